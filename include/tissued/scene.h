@@ -1,0 +1,192 @@
+/*
+ * tissued scenes: one experiment as a JSON document (see docs/SCENE.md).
+ *
+ * A scene says which tissue to build (lattice, cell mechanics, preparation),
+ * the dynamics parameters, a protocol (a list of stages, each setting some
+ * parameters on entry and then lasting a number of steps, a time or a
+ * strain) and what to observe. Every key has a default, so "{}" is a valid
+ * scene: the paper's Table I with p0 = 3.9, v = 0.12, shear rate 7.36e-5 and
+ * one stage lasting strain 1.
+ *
+ * This layer does the JSON; the engine (engine.h) does the physics. The
+ * same live-parameter table serves the scene parser and the server's
+ * get/set/help commands, so one table says which parameters exist, their
+ * ranges and their documentation.
+ *
+ * Errors: every function returns a td_status and fills td_error with a
+ * message that starts with the key's path, e.g.
+ *   "dynamics.dt: must be > 0 (got -1)"
+ *   "protocol[1].for: needs exactly one of time, strain, steps"
+ */
+#ifndef TISSUED_SCENE_H
+#define TISSUED_SCENE_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include <cjson/cJSON.h>
+
+#include "tissued/engine.h"
+
+/* Largest tissue a scene may ask for (cells); larger is an "absurd size" error. */
+#define TD_SCENE_MAX_CELLS 4000000
+
+/* ------------------------------------------------------------------ */
+/* Live parameters: one row per field of td_params.                    */
+/* ------------------------------------------------------------------ */
+
+typedef enum {
+    TD_PTYPE_DOUBLE = 0,     /* double field; JSON number */
+    TD_PTYPE_INT = 1,        /* int field; JSON number that is an integer */
+    TD_PTYPE_INTEGRATOR = 2  /* td_integrator field; JSON string "euler" or "heun" */
+} td_param_type;
+
+typedef struct {
+    const char *name;    /* JSON key, e.g. "shear_rate" (same as the td_params field) */
+    size_t offset;       /* offsetof(td_params, field) */
+    int type;            /* td_param_type */
+    double min, max;     /* allowed range (for TD_PTYPE_INTEGRATOR: enum values) */
+    bool min_open;       /* true: value must be > min (not >= min) */
+    bool max_open;       /* true: value must be < max */
+    bool live;           /* may be changed between steps (server `set`, protocol `set`) */
+    const char *section; /* scene section holding its initial value: "tissue" or "dynamics" */
+    const char *doc;     /* one line for `help` and docs/SCENE.md */
+} td_param_info;
+
+/* The whole table; *n (if non-NULL) receives its length. Static, never freed. */
+const td_param_info *td_param_table(int *n);
+/* Row by JSON name, NULL if no such parameter. */
+const td_param_info *td_param_find(const char *name);
+
+/*
+ * Read one parameter from a JSON value into *p, checking type, finiteness and
+ * the table's range. path is used in the message (e.g. "protocol[0].set.dt"
+ * or "set dt"); on error *p is unchanged. The engine's td_params_validate
+ * remains the final word (cross-field rules such as t1_new_length > l_T1).
+ */
+td_status td_param_from_json(const td_param_info *info, const cJSON *value, const char *path,
+                             td_params *p, td_error *err);
+/* The parameter's current value as a new JSON item (number or string). */
+cJSON *td_param_to_json(const td_param_info *info, const td_params *p);
+/* Numeric value of a parameter (integrator as 0/1). */
+double td_param_get(const td_param_info *info, const td_params *p);
+/* All parameters as a JSON object {name: value}; caller frees with cJSON_Delete. */
+cJSON *td_params_to_json(const td_params *p);
+
+/* ------------------------------------------------------------------ */
+/* Protocol                                                             */
+/* ------------------------------------------------------------------ */
+
+typedef enum { TD_FOR_STEPS = 0, TD_FOR_TIME = 1, TD_FOR_STRAIN = 2 } td_stage_kind;
+
+/* One protocol stage: parameters to set on entry, then a duration. */
+typedef struct {
+    td_params set_values; /* values to set (only fields whose bit is in set_mask matter) */
+    uint32_t set_mask;    /* bit (1u << i) per row i of td_param_table() */
+    td_stage_kind kind;
+    double amount;        /* steps (an integer), time, or strain (|gamma - gamma at stage start|) */
+} td_stage;
+
+/*
+ * Parse a JSON array of stages ({"set": {...}, "for": {"steps"|"time"|"strain": x}}).
+ * *stages is allocated (free() it); an empty array is an error. Paths in
+ * messages are "protocol[i]...". The check that a strain stage has a
+ * non-zero shear rate needs the parameters in force, so it is done by
+ * td_protocol_check (the scene parser calls it with the scene's params).
+ */
+td_status td_protocol_from_cjson(const cJSON *array, td_stage **stages, int *n, td_error *err);
+/*
+ * Check a protocol against starting parameters: applies each stage's set in
+ * turn and validates the result with the engine's td_params_validate; a
+ * strain stage whose shear rate is 0 is an error.
+ */
+td_status td_protocol_check(const td_stage *stages, int n, const td_params *start,
+                            td_error *err);
+/* The protocol as a JSON array (the canonical form, inverse of td_protocol_from_cjson). */
+cJSON *td_protocol_to_json(const td_stage *stages, int n);
+
+/*
+ * Where a sim is in its protocol. Checkpoints store these four fields.
+ * Invariant: for stage < n_stages the stage has been entered (its set has
+ * been applied to the sim) and the start fields hold the sim's step, time
+ * and strain at entry. stage == n_stages: protocol finished.
+ */
+typedef struct {
+    int stage;                /* index of the current stage, n_stages when finished */
+    int64_t stage_start_step;
+    double stage_start_time, stage_start_gamma;
+} td_protocol_cursor;
+
+/*
+ * Start a protocol on a sim from its current state: enters stage 0 (applies
+ * its set), cursor at the sim's current step/time/strain. n == 0 leaves the
+ * cursor finished.
+ */
+td_status td_protocol_begin(td_sim *sim, const td_stage *stages, int n, td_protocol_cursor *cur,
+                            td_error *err);
+/*
+ * Advance up to max_steps steps, never crossing a stage boundary inside one
+ * call: when the current stage's duration is reached (at the exact step:
+ * steps stages after `amount` steps, time/strain stages at the first step
+ * where the elapsed time/strain reaches `amount` up to rounding), the next
+ * stage is entered (its set applied), *stage_changed is set and the call
+ * returns. *steps_done (if non-NULL) gets the number of steps taken. Engine
+ * errors (TD_ERR_UNSTABLE...) are returned as is, with the cursor
+ * consistent with the sim's last good state. Finished protocol: returns
+ * TD_OK with 0 steps.
+ */
+td_status td_protocol_advance(td_sim *sim, const td_stage *stages, int n, td_protocol_cursor *cur,
+                              int64_t max_steps, int64_t *steps_done, bool *stage_changed,
+                              td_error *err);
+/* Steps left in the current stage given the sim's present dt and shear rate (0 when finished). */
+int64_t td_protocol_steps_left(const td_sim *sim, const td_stage *stages, int n,
+                               const td_protocol_cursor *cur);
+/* true when the protocol is finished. */
+bool td_protocol_done(int n, const td_protocol_cursor *cur);
+
+/* ------------------------------------------------------------------ */
+/* Scenes                                                               */
+/* ------------------------------------------------------------------ */
+
+typedef struct {
+    int every;          /* sample stress/observables every k steps (0 = never; step 0 and the end
+                           are sampled when every > 0) */
+    int snapshot_every; /* full snapshot (vertex positions) every k steps, 0 = never (h5, server) */
+    bool stage_ends;    /* also sample when a stage ends (default true) */
+} td_observe;
+
+typedef struct {
+    td_lattice lattice;
+    td_prepare prepare;
+    td_params params;    /* parameters before the protocol's first stage */
+    td_stage *stages;
+    int n_stages;
+    td_observe observe;
+    char *name;          /* "name" key, "" by default */
+    char *json;          /* canonical JSON of the whole scene with defaults filled */
+} td_scene;
+
+/* The built-in default scene (same as parsing "{}"). */
+td_status td_scene_default(td_scene *out, td_error *err);
+/* Parse a JSON text. "{}" is valid. On error *out is zeroed and needs no free. */
+td_status td_scene_parse(const char *json_text, td_scene *out, td_error *err);
+td_status td_scene_from_cjson(const cJSON *root, td_scene *out, td_error *err);
+/* Load from a file; path "-" reads stdin. */
+td_status td_scene_load_file(const char *path, td_scene *out, td_error *err);
+void td_scene_free(td_scene *s);
+
+/* td_sim_create + td_sim_prepare with the scene's lattice, params and preparation.
+   *t1_during_prepare may be NULL. */
+td_sim *td_scene_build(const td_scene *s, int64_t *t1_during_prepare, td_error *err);
+
+/*
+ * The sample object printed by `tissued run` and reused by the server's
+ * stress stream: step, time, strain, shear_rate, v, p0, stage, t1_count and,
+ * if obs is non-NULL, sxx, sxy, syy, sxx_aw, sxy_aw, syy_aw, energy,
+ * shape_index. cur may be NULL (no "stage" key). Caller frees.
+ */
+cJSON *td_sample_json(const td_sim *sim, const td_observables *obs,
+                      const td_protocol_cursor *cur);
+
+#endif
