@@ -103,6 +103,8 @@ td_status td_protocol_from_cjson(const cJSON *array, td_stage **stages, int *n, 
  */
 td_status td_protocol_check(const td_stage *stages, int n, const td_params *start,
                             td_error *err);
+/* Apply a stage's set (the fields in set_mask) to *p; no validation. */
+void td_stage_apply_set(const td_stage *st, td_params *p);
 /* The protocol as a JSON array (the canonical form, inverse of td_protocol_from_cjson). */
 cJSON *td_protocol_to_json(const td_stage *stages, int n);
 
@@ -139,7 +141,9 @@ td_status td_protocol_begin(td_sim *sim, const td_stage *stages, int n, td_proto
 td_status td_protocol_advance(td_sim *sim, const td_stage *stages, int n, td_protocol_cursor *cur,
                               int64_t max_steps, int64_t *steps_done, bool *stage_changed,
                               td_error *err);
-/* Steps left in the current stage given the sim's present dt and shear rate (0 when finished). */
+/* Steps left in the current stage given the sim's present dt and shear rate: 0 when the
+   stage's duration is reached or the protocol finished, -1 for a strain stage that can
+   never end (shear rate 0). */
 int64_t td_protocol_steps_left(const td_sim *sim, const td_stage *stages, int n,
                                const td_protocol_cursor *cur);
 /* true when the protocol is finished. */
