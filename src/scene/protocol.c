@@ -169,7 +169,7 @@ td_status td_protocol_check(const td_stage *stages, int n, const td_params *star
             return sj_fail(err, path, "parameters in force are invalid: %s", e.msg);
         if (stages[i].kind == TD_FOR_STRAIN && p.shear_rate == 0.0) {
             char sub[SJ_PATH_MAX];
-            snprintf(sub, sizeof sub, "%s.for.strain", path);
+            snprintf(sub, sizeof sub, "%.140s.for.strain", path);
             return sj_fail(err, sub,
                            "the shear rate in this stage is 0, so the strain never grows "
                            "(set shear_rate, or use time or steps)");
@@ -231,7 +231,7 @@ static td_status enter_stage(td_sim *sim, const td_stage *stages, int n, td_prot
         td_error e = {0};
         if (td_sim_set_params(sim, &p, &e) != TD_OK) {
             err->code = e.code;
-            snprintf(err->msg, sizeof err->msg, "protocol[%d].set: %s", stage, e.msg);
+            snprintf(err->msg, sizeof err->msg, "protocol[%d].set: %.280s", stage, e.msg);
             return e.code;
         }
     }

@@ -16,7 +16,7 @@ td_status sj_fail(td_error *err, const char *path, const char *fmt, ...)
         va_end(ap);
         err->code = TD_ERR_INVALID;
         if (path && path[0])
-            snprintf(err->msg, sizeof err->msg, "%s: %s", path, msg);
+            snprintf(err->msg, sizeof err->msg, "%.150s: %.160s", path, msg);
         else
             snprintf(err->msg, sizeof err->msg, "%s", msg);
     }

@@ -1,0 +1,58 @@
+/*
+ * tissued: one executable, a small table of subcommands.
+ *   tissued run [SCENE.json]    headless run of a scene, samples as JSON lines
+ *   tissued serve ...           the steering daemon (when built)
+ */
+#include <stdio.h>
+#include <string.h>
+
+#include "commands.h"
+#include "tissued/engine.h"
+#include "tissued_build.h"
+
+typedef struct {
+    const char *name;
+    int (*handler)(int argc, char **argv);
+    const char *help;
+} command;
+
+static const command commands[] = {
+    {"run", tissued_run_main, "run a scene to the end without network; samples on stdout"},
+#ifdef TISSUED_HAVE_SERVE
+    {"serve", tissued_serve_main, "start the steering daemon"},
+#endif
+};
+
+#define N_COMMANDS (sizeof commands / sizeof commands[0])
+
+static void usage(FILE *f)
+{
+    fprintf(f, "usage: tissued COMMAND [ARGS...]\n\ncommands:\n");
+    for (size_t i = 0; i < N_COMMANDS; i++)
+        fprintf(f, "  %-8s %s\n", commands[i].name, commands[i].help);
+    fprintf(f, "\n`tissued COMMAND --help` describes a command; `tissued --version`.\n");
+}
+
+int main(int argc, char **argv)
+{
+    if (argc < 2) {
+        usage(stderr);
+        return 2;
+    }
+    const char *name = argv[1];
+    if (strcmp(name, "--help") == 0 || strcmp(name, "-h") == 0 || strcmp(name, "help") == 0) {
+        usage(stdout);
+        return 0;
+    }
+    if (strcmp(name, "--version") == 0) {
+        printf("tissued %s (git %s, engine %s)\n", TISSUED_VERSION, TISSUED_GIT_HASH,
+               TD_ENGINE_VERSION);
+        return 0;
+    }
+    for (size_t i = 0; i < N_COMMANDS; i++)
+        if (strcmp(commands[i].name, name) == 0)
+            return commands[i].handler(argc - 1, argv + 1);
+    fprintf(stderr, "tissued: unknown command '%s'\n\n", name);
+    usage(stderr);
+    return 2;
+}

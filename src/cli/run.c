@@ -1,0 +1,302 @@
+/*
+ * tissued run: the headless batch runner.
+ *
+ *   parse args -> load scene -> build sim (create + prepare) ->
+ *   loop advancing the protocol -> per-sample callback (on_sample)
+ *
+ * One JSON object per sample on stdout, a summary line on stderr. The
+ * engine measures observables only on sampled steps. Exit codes:
+ *   0 done, 1 internal/engine error, 2 bad scene or usage,
+ *   3 numerical instability, 130 interrupted (SIGINT/SIGTERM).
+ *
+ * Hook for the HDF5 layer: options (--out, --restart) go in run_options,
+ * the writer in run_ctx; on_sample (and a snapshot stop, see next_stop) is
+ * where each record is written; a restart replaces build_sim's
+ * create+prepare by loading the checkpoint (sim + protocol cursor).
+ */
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "commands.h"
+#include "tissued/engine.h"
+#include "tissued/scene.h"
+
+enum {
+    RUN_OK = 0,
+    RUN_ERROR = 1,
+    RUN_BAD_SCENE = 2,
+    RUN_UNSTABLE = 3,
+    RUN_INTERRUPTED = 130
+};
+
+/* Steps per protocol call at most, so an interrupt is noticed promptly. */
+#define MAX_CHUNK 10000
+
+typedef struct {
+    const char *scene_path; /* NULL: the built-in default scene; "-": stdin */
+    bool check_only;        /* --check: validate, print the canonical scene, exit */
+    bool quiet;             /* --quiet: no summary on stderr */
+} run_options;
+
+typedef struct {
+    FILE *out;
+    int64_t samples;
+    int64_t last_sample_step; /* never sample the same step twice */
+} run_ctx;
+
+/* Signal handlers only set a flag; the loop checks it between chunks. */
+static volatile sig_atomic_t interrupted;
+
+static void on_signal(int sig)
+{
+    (void)sig;
+    interrupted = 1;
+}
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+            "usage: tissued run [OPTIONS] [SCENE.json | -]\n"
+            "\n"
+            "Build the scene's tissue, prepare it, run its protocol to the end and print\n"
+            "one JSON object per sample on stdout (step, time, strain, stage, shear_rate,\n"
+            "v, p0, sxx, sxy, syy, sxx_aw, sxy_aw, syy_aw, energy, shape_index, t1_count).\n"
+            "No file: the built-in default scene (the paper's Table I at the DST point).\n"
+            "'-': read the scene from stdin. Format: docs/SCENE.md.\n"
+            "\n"
+            "options:\n"
+            "  --check     validate the scene, print it with every default filled, exit\n"
+            "  --quiet     no summary line on stderr\n"
+            "  --params    list the parameters (name, range, doc) and exit\n"
+            "  --help      this text\n"
+            "\n"
+            "exit status: 0 done, 1 internal error, 2 bad scene or usage,\n"
+            "             3 numerical instability (message names step and cause),\n"
+            "             130 interrupted\n");
+}
+
+static void print_params(FILE *f)
+{
+    int n;
+    const td_param_info *tab = td_param_table(&n);
+    for (int i = 0; i < n; i++) {
+        const td_param_info *p = &tab[i];
+        if (p->type == TD_PTYPE_INTEGRATOR)
+            fprintf(f, "%-20s %-8s euler|heun          %s\n", p->name, p->section, p->doc);
+        else
+            fprintf(f, "%-20s %-8s %s%g, %g%s %*s%s\n", p->name, p->section,
+                    p->min_open ? "(" : "[", p->min, p->max, p->max_open ? ")" : "]", 4, "",
+                    p->doc);
+    }
+}
+
+/* Returns -1 to go on, else an exit status. */
+static int parse_args(int argc, char **argv, run_options *o)
+{
+    memset(o, 0, sizeof *o);
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
+            usage(stdout);
+            return RUN_OK;
+        } else if (strcmp(a, "--params") == 0) {
+            print_params(stdout);
+            return RUN_OK;
+        } else if (strcmp(a, "--check") == 0) {
+            o->check_only = true;
+        } else if (strcmp(a, "--quiet") == 0 || strcmp(a, "-q") == 0) {
+            o->quiet = true;
+        } else if (a[0] == '-' && a[1] != '\0') {
+            fprintf(stderr, "tissued run: unknown option '%s' (see --help)\n", a);
+            return RUN_BAD_SCENE;
+        } else if (o->scene_path) {
+            fprintf(stderr, "tissued run: one scene at a time (got '%s' and '%s')\n",
+                    o->scene_path, a);
+            return RUN_BAD_SCENE;
+        } else {
+            o->scene_path = a;
+        }
+    }
+    return -1;
+}
+
+static double now_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static bool observables_finite(const td_observables *o)
+{
+    return isfinite(o->sxx) && isfinite(o->sxy) && isfinite(o->syy) && isfinite(o->sxx_aw) &&
+           isfinite(o->sxy_aw) && isfinite(o->syy_aw) && isfinite(o->energy) &&
+           isfinite(o->shape_index);
+}
+
+/* One sample: measure, check, print. Returns TD_OK or the failure. */
+static td_status on_sample(run_ctx *ctx, td_sim *sim, const td_protocol_cursor *cur,
+                           td_error *err)
+{
+    td_view v;
+    td_sim_view(sim, &v);
+    if (v.step == ctx->last_sample_step)
+        return TD_OK;
+    td_observables obs;
+    td_status st = td_sim_measure(sim, &obs, err);
+    if (st != TD_OK)
+        return st;
+    if (!observables_finite(&obs)) {
+        err->code = TD_ERR_UNSTABLE;
+        snprintf(err->msg, sizeof err->msg,
+                 "step %lld: non-finite observables (stress or energy); the tissue blew up",
+                 (long long)v.step);
+        return TD_ERR_UNSTABLE;
+    }
+    cJSON *o = td_sample_json(sim, &obs, cur);
+    char *line = o ? cJSON_PrintUnformatted(o) : NULL;
+    cJSON_Delete(o);
+    if (!line) {
+        err->code = TD_ERR_NOMEM;
+        snprintf(err->msg, sizeof err->msg, "out of memory formatting a sample");
+        return TD_ERR_NOMEM;
+    }
+    fputs(line, ctx->out);
+    fputc('\n', ctx->out);
+    cJSON_free(line);
+    ctx->samples++;
+    ctx->last_sample_step = v.step;
+    return TD_OK;
+}
+
+static int64_t steps_to_multiple(int64_t step, int64_t every)
+{
+    return every - step % every;
+}
+
+/* Steps to the next point where the loop must stop (a sample; later a snapshot). */
+static int64_t next_stop(const td_scene *sc, int64_t step)
+{
+    int64_t n = MAX_CHUNK;
+    if (sc->observe.every > 0) {
+        int64_t k = steps_to_multiple(step, sc->observe.every);
+        if (k < n)
+            n = k;
+    }
+    return n;
+}
+
+static int exit_for(td_status st)
+{
+    switch (st) {
+    case TD_OK: return RUN_OK;
+    case TD_ERR_UNSTABLE: return RUN_UNSTABLE;
+    case TD_ERR_INVALID: return RUN_BAD_SCENE;
+    default: return RUN_ERROR;
+    }
+}
+
+static int run_scene(const run_options *opt, const td_scene *sc)
+{
+    td_error err = {0};
+    run_ctx ctx = {.out = stdout, .samples = 0, .last_sample_step = -1};
+    double t_start = now_seconds();
+    int64_t t1_prep = 0;
+    td_sim *sim = td_scene_build(sc, &t1_prep, &err);
+    if (!sim) {
+        fprintf(stderr, "tissued run: cannot build the tissue: %s\n", err.msg);
+        return err.code == TD_ERR_INVALID ? RUN_BAD_SCENE
+               : err.code == TD_ERR_UNSTABLE ? RUN_UNSTABLE
+                                             : RUN_ERROR;
+    }
+    double t_run = now_seconds();
+
+    td_protocol_cursor cur;
+    td_status st = td_protocol_begin(sim, sc->stages, sc->n_stages, &cur, &err);
+    td_view v;
+    td_sim_view(sim, &v);
+    int64_t first_step = v.step;
+    if (st == TD_OK && sc->observe.every > 0)
+        st = on_sample(&ctx, sim, &cur, &err);
+
+    while (st == TD_OK && !td_protocol_done(sc->n_stages, &cur) && !interrupted) {
+        td_sim_view(sim, &v);
+        int64_t done = 0;
+        bool changed = false;
+        st = td_protocol_advance(sim, sc->stages, sc->n_stages, &cur, next_stop(sc, v.step),
+                                 &done, &changed, &err);
+        if (st != TD_OK)
+            break;
+        td_sim_view(sim, &v);
+        bool finished = td_protocol_done(sc->n_stages, &cur);
+        bool due = (sc->observe.every > 0 && (v.step % sc->observe.every == 0 || finished)) ||
+                   (changed && sc->observe.stage_ends);
+        if (due)
+            st = on_sample(&ctx, sim, &cur, &err);
+    }
+    fflush(ctx.out);
+
+    td_sim_view(sim, &v);
+    double t_end = now_seconds();
+    int64_t steps = v.step - first_step;
+    double secs = t_end - t_run;
+    int status = exit_for(st);
+    if (st != TD_OK) {
+        fprintf(stderr, "tissued run: %s: %s\n",
+                st == TD_ERR_UNSTABLE ? "numerical instability" : td_status_name(st), err.msg);
+    } else if (interrupted) {
+        status = RUN_INTERRUPTED;
+        fprintf(stderr, "tissued run: interrupted at step %lld\n", (long long)v.step);
+    }
+    if (!opt->quiet)
+        fprintf(stderr,
+                "tissued run: %s: %d cells, %lld steps in %.3f s (%.0f steps/s), strain %.6g, "
+                "%lld T1s (%lld during preparation), %lld samples, preparation %.3f s\n",
+                status == RUN_OK ? "done" : "stopped", v.n_cells, (long long)steps, secs,
+                secs > 0 ? (double)steps / secs : 0.0, v.gamma, (long long)v.t1_count,
+                (long long)t1_prep, (long long)ctx.samples, t_run - t_start);
+    td_sim_free(sim);
+    return status;
+}
+
+int tissued_run_main(int argc, char **argv)
+{
+    run_options opt;
+    int rc = parse_args(argc, argv, &opt);
+    if (rc >= 0)
+        return rc;
+
+    td_scene sc;
+    td_error err = {0};
+    td_status st = opt.scene_path ? td_scene_load_file(opt.scene_path, &sc, &err)
+                                  : td_scene_default(&sc, &err);
+    if (st != TD_OK) {
+        const char *where = !opt.scene_path                  ? "default scene"
+                            : strcmp(opt.scene_path, "-") == 0 ? "stdin"
+                                                               : opt.scene_path;
+        fprintf(stderr, "tissued run: %s: %s\n", where, err.msg);
+        return st == TD_ERR_INVALID ? RUN_BAD_SCENE : RUN_ERROR;
+    }
+    if (opt.check_only) {
+        printf("%s\n", sc.json);
+        td_scene_free(&sc);
+        return RUN_OK;
+    }
+
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+
+    static char outbuf[1 << 16];
+    setvbuf(stdout, outbuf, _IOFBF, sizeof outbuf);
+    rc = run_scene(&opt, &sc);
+    td_scene_free(&sc);
+    return rc;
+}
