@@ -1,0 +1,247 @@
+/* Allocation, creation, preparation and the read-only view. */
+#include "sim_internal.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+static void forces_free(td_forces *f)
+{
+    free(f->fx);
+    free(f->fy);
+    free(f->mx);
+    free(f->my);
+    free(f->lsum);
+}
+
+static bool forces_alloc(td_forces *f, int nv)
+{
+    size_t n = (size_t)nv;
+    f->fx = calloc(n, sizeof(double));
+    f->fy = calloc(n, sizeof(double));
+    f->mx = calloc(n, sizeof(double));
+    f->my = calloc(n, sizeof(double));
+    f->lsum = calloc(n, sizeof(double));
+    return f->fx && f->fy && f->mx && f->my && f->lsum;
+}
+
+static void topo_backup_free(td_topo_backup *b)
+{
+    free(b->cell_nv);
+    free(b->cell_v);
+    free(b->vnbr);
+    free(b->vcell);
+    memset(b, 0, sizeof *b);
+}
+
+void td_sim_free(td_sim *s)
+{
+    if (!s)
+        return;
+    free(s->cell_nv);
+    free(s->cell_v);
+    free(s->vnbr);
+    free(s->vcell);
+    for (int i = 0; i < 2; i++) {
+        free(s->xbuf[i]);
+        free(s->ybuf[i]);
+        free(s->thbuf[i]);
+        forces_free(&s->fbuf[i]);
+    }
+    free(s->A0);
+    free(s->P0);
+    free(s->type);
+    free(s->area);
+    free(s->perim);
+    free(s->area_new);
+    free(s->perim_new);
+    free(s->xp);
+    free(s->yp);
+    forces_free(&s->fpred);
+    free(s->t1_pairs);
+    free(s->vstamp);
+    topo_backup_free(&s->topo_backup);
+    free(s);
+}
+
+td_sim *td_sim_alloc(int n_cells, int stride, td_error *err)
+{
+    td_sim *s = calloc(1, sizeof *s);
+    if (!s) {
+        td_fail(err, TD_ERR_NOMEM, "out of memory allocating the simulation");
+        return NULL;
+    }
+    size_t N = (size_t)n_cells, V = 2 * N;
+    s->n_cells = n_cells;
+    s->n_vertices = (int)V;
+    s->stride = stride;
+    s->cell_nv = calloc(N, sizeof(int));
+    s->cell_v = calloc(N * (size_t)stride, sizeof(int));
+    s->vnbr = calloc(3 * V, sizeof(int));
+    s->vcell = calloc(3 * V, sizeof(int));
+    bool ok = s->cell_nv && s->cell_v && s->vnbr && s->vcell;
+    for (int i = 0; i < 2; i++) {
+        s->xbuf[i] = calloc(V, sizeof(double));
+        s->ybuf[i] = calloc(V, sizeof(double));
+        s->thbuf[i] = calloc(N, sizeof(double));
+        ok = ok && s->xbuf[i] && s->ybuf[i] && s->thbuf[i] && forces_alloc(&s->fbuf[i], (int)V);
+    }
+    s->A0 = calloc(N, sizeof(double));
+    s->P0 = calloc(N, sizeof(double));
+    s->type = calloc(N, 1);
+    s->area = calloc(N, sizeof(double));
+    s->perim = calloc(N, sizeof(double));
+    s->area_new = calloc(N, sizeof(double));
+    s->perim_new = calloc(N, sizeof(double));
+    s->xp = calloc(V, sizeof(double));
+    s->yp = calloc(V, sizeof(double));
+    s->t1_cap = 64;
+    s->t1_pairs = malloc(2 * (size_t)s->t1_cap * sizeof(int));
+    s->vstamp = malloc(V * sizeof(int64_t));
+    ok = ok && s->A0 && s->P0 && s->type && s->area && s->perim && s->area_new &&
+         s->perim_new && s->xp && s->yp && forces_alloc(&s->fpred, (int)V) && s->t1_pairs &&
+         s->vstamp;
+    if (!ok) {
+        td_sim_free(s);
+        td_fail(err, TD_ERR_NOMEM, "out of memory allocating a tissue of %d cells", n_cells);
+        return NULL;
+    }
+    for (size_t i = 0; i < V; i++)
+        s->vstamp[i] = -1;
+    s->cur = 0;
+    s->x = s->xbuf[0];
+    s->y = s->ybuf[0];
+    s->theta = s->thbuf[0];
+    s->fcur = 0;
+    s->forces_valid = false;
+    return s;
+}
+
+td_status td_sim_grow_stride(td_sim *s, int new_stride)
+{
+    size_t N = (size_t)s->n_cells;
+    int *nv = calloc(N * (size_t)new_stride, sizeof(int));
+    if (!nv)
+        return TD_ERR_NOMEM;
+    for (size_t c = 0; c < N; c++)
+        memcpy(nv + c * (size_t)new_stride, s->cell_v + c * (size_t)s->stride,
+               (size_t)s->cell_nv[c] * sizeof(int));
+    free(s->cell_v);
+    s->cell_v = nv;
+    s->stride = new_stride;
+    return TD_OK;
+}
+
+td_status td_sim_prepare(td_sim *s, const td_prepare *prep, int64_t *t1_prep, td_error *err)
+{
+    if (!isfinite(prep->v) || prep->v < 0 || !isfinite(prep->Dr) || prep->Dr < 0 ||
+        !isfinite(prep->time) || prep->time < 0 || !isfinite(prep->relax_time) ||
+        prep->relax_time < 0)
+        return td_fail(err, TD_ERR_INVALID,
+                       "prepare: v, Dr, time and relax_time must be finite and >= 0");
+    td_params keep = s->p, phase = s->p;
+    phase.shear_rate = 0.0;
+    phase.v = prep->v;
+    phase.Dr = prep->Dr;
+    td_status st = td_sim_set_params(s, &phase, err);
+    if (st)
+        return st;
+    int64_t n1 = llround(prep->time / s->p.dt);
+    st = td_sim_step(s, n1, err);
+    if (!st) {
+        phase.v = 0.0;
+        st = td_sim_set_params(s, &phase, err);
+    }
+    if (!st)
+        st = td_sim_step(s, llround(prep->relax_time / s->p.dt), err);
+    int64_t t1 = s->t1_count;
+    td_error ignore;
+    td_sim_set_params(s, &keep, &ignore);
+    if (st)
+        return st;
+    if (t1_prep)
+        *t1_prep = t1;
+    s->step = 0;
+    s->time = 0.0;
+    s->t1_count = 0;
+    td_sim_set_strain(s, 0.0);
+    return TD_OK;
+}
+
+void td_sim_view(const td_sim *s, td_view *v)
+{
+    v->n_cells = s->n_cells;
+    v->n_vertices = s->n_vertices;
+    v->x = s->x;
+    v->y = s->y;
+    v->theta = s->theta;
+    v->A0 = s->A0;
+    v->P0 = s->P0;
+    v->cell_type = s->type;
+    v->vertex_neighbors = s->vnbr;
+    v->vertex_cells = s->vcell;
+    v->Lx = s->Lx;
+    v->Ly = s->Ly;
+    v->gamma = s->gamma;
+    v->delta = s->delta;
+    v->time = s->time;
+    v->step = s->step;
+    v->t1_count = s->t1_count;
+}
+
+int td_sim_cell_vertices(const td_sim *s, int c, const int **verts)
+{
+    *verts = s->cell_v + (size_t)c * (size_t)s->stride;
+    return s->cell_nv[c];
+}
+
+int td_sim_total_cell_vertices(const td_sim *s)
+{
+    int n = 0;
+    for (int c = 0; c < s->n_cells; c++)
+        n += s->cell_nv[c];
+    return n;
+}
+
+void td_sim_cells_csr(const td_sim *s, int *offsets, int *indices)
+{
+    int k = 0;
+    for (int c = 0; c < s->n_cells; c++) {
+        offsets[c] = k;
+        const int *cv = s->cell_v + (size_t)c * (size_t)s->stride;
+        for (int i = 0; i < s->cell_nv[c]; i++)
+            indices[k++] = cv[i];
+    }
+    offsets[s->n_cells] = k;
+}
+
+void td_sim_set_vertex(td_sim *s, int i, double x, double y)
+{
+    if (i < 0 || i >= s->n_vertices || !isfinite(x) || !isfinite(y))
+        return;
+    td_box b = td_sim_box(s);
+    td_wrap_any(&b, &x, &y);
+    s->x[i] = x;
+    s->y[i] = y;
+    s->forces_valid = false;
+}
+
+void td_sim_translate(td_sim *s, double dx, double dy)
+{
+    for (int i = 0; i < s->n_vertices; i++)
+        td_sim_set_vertex(s, i, s->x[i] + dx, s->y[i] + dy);
+}
+
+void td_sim_set_strain(td_sim *s, double gamma)
+{
+    s->gamma = gamma;
+    s->delta = td_fold_offset(gamma, s->Lx, s->Ly);
+    s->forces_valid = false;
+}
+
+void td_sim_affine_shear(td_sim *s, double dgamma)
+{
+    td_sim_set_strain(s, s->gamma + dgamma);
+    for (int i = 0; i < s->n_vertices; i++)
+        td_sim_set_vertex(s, i, s->x[i] + dgamma * (s->y[i] - 0.5 * s->Ly), s->y[i]);
+}

@@ -1,0 +1,110 @@
+/* The simulation's data, shared by the engine's source files only. */
+#ifndef TD_SIM_INTERNAL_H
+#define TD_SIM_INTERNAL_H
+
+#include "tissued/engine.h"
+#include "box.h"
+#include "rng.h"
+
+#include <stdarg.h>
+
+#define TD_TWO_PI 6.283185307179586476925286766559
+/* Largest cell a T1 may create; keeps per-cell scratch on the stack. */
+#define TD_MAX_CELL_SIDES 64
+
+/* Per-vertex accumulators of one force evaluation (struct of arrays). */
+typedef struct {
+    double *fx, *fy;   /* elastic force */
+    double *mx, *my;   /* sum over the vertex's cells of l_i * n_i */
+    double *lsum;      /* sum over the vertex's cells of l_i (= 2 L_T) */
+} td_forces;
+
+/* Copy of the topology taken before the first T1 of a step, for rollback. */
+typedef struct {
+    bool valid;
+    int stride;
+    int *cell_nv, *cell_v, *vnbr, *vcell;
+} td_topo_backup;
+
+struct td_sim {
+    int n_cells, n_vertices;
+
+    /* Topology: cellGPU-style fixed-degree vertex arrays, cell lists with a
+       common capacity `stride` that grows when a T1 needs it. */
+    int stride;
+    int *cell_nv;   /* vertices in each cell */
+    int *cell_v;    /* cell c's CCW list at cell_v[c*stride ...] */
+    int *vnbr;      /* 3 neighbouring vertices per vertex */
+    int *vcell;     /* 3 cells per vertex */
+
+    /* Positions and polarities are double-buffered: a step writes the other
+       buffer and swaps, so a failed step leaves the last good state. */
+    double *xbuf[2], *ybuf[2], *thbuf[2];
+    int cur;
+    double *x, *y, *theta;
+
+    double *A0, *P0;
+    uint8_t *type;
+
+    /* Forces at the current positions, double-buffered for the same reason.
+       `forces_valid` is false after anything that invalidates them. */
+    td_forces fbuf[2];
+    int fcur;
+    bool forces_valid;
+    double *area, *perim;       /* geometry from the last force evaluation */
+    double *area_new, *perim_new;
+
+    /* Heun predictor scratch */
+    double *xp, *yp;
+    td_forces fpred;
+
+    double Lx, Ly, gamma, delta, time;
+    int64_t step, t1_count;
+    td_params p;
+    td_rng rng;
+    double bidispersity;
+    uint64_t seed;
+
+    /* T1 scratch */
+    int *t1_pairs;      /* candidate (a, b) pairs */
+    int t1_cap;
+    int64_t *vstamp;    /* T1 pass id that last moved each vertex */
+    int64_t t1_pass_id;
+    td_topo_backup topo_backup;
+};
+
+/* error helpers */
+td_status td_fail(td_error *err, td_status code, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+
+static inline td_box td_sim_box(const td_sim *s)
+{
+    td_box b = {s->Lx, s->Ly, s->delta};
+    return b;
+}
+
+/* allocation of every array for n cells (topology stride given) */
+td_sim *td_sim_alloc(int n_cells, int stride, td_error *err);
+/* grow the common cell-list capacity */
+td_status td_sim_grow_stride(td_sim *s, int new_stride);
+
+/* topology.c */
+td_status td_topology_build(td_sim *s, td_error *err);
+
+/* forces.c: evaluate elastic forces, motility sums and geometry at (x, y).
+   Returns -1 if every cell has a positive finite area, else the first bad
+   cell's index. */
+int td_compute_forces(const td_sim *s, const double *x, const double *y, const td_box *box,
+                      const td_forces *f, double *area, double *perim);
+/* area and perimeter of one cell at the current positions */
+void td_cell_geometry(const td_sim *s, int c, double *area, double *perim);
+
+/* t1.c: one T1 pass over all edges; returns the number performed */
+int td_t1_pass(td_sim *s);
+void td_topo_backup_take(td_sim *s);
+void td_topo_backup_restore(td_sim *s);
+
+/* params.c */
+void td_update_targets(td_sim *s);
+
+#endif

@@ -1,0 +1,271 @@
+/*
+ * Time stepping. A step moves the vertices using the forces cached for the
+ * current state, rotates the polarities, advances the strain, performs T1s and
+ * then evaluates the forces of the new state, which doubles as the check that
+ * every cell still has a positive, finite area. If any check fails the step
+ * is undone (positions, polarities, strain, clock, topology and the random
+ * generator), so the caller always holds the last good state.
+ */
+#include "sim_internal.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+/* Everything a failed step has to put back. */
+typedef struct {
+    int cur;
+    double *theta;
+    double gamma, delta, time;
+    int64_t t1_count;
+    td_rng rng;
+} step_undo;
+
+typedef struct {
+    int vertex;   /* vertex with the largest non-affine move, or the first non-finite one */
+    double move;  /* its move length (NaN if non-finite) */
+} move_report;
+
+static td_status fail_area(td_sim *s, td_error *err, int64_t stepno, int cell)
+{
+    double A = s->area_new[cell];
+    return td_fail(err, TD_ERR_UNSTABLE,
+                   "step %lld: cell %d has %s area %g after the step; likely cause: dt = %g too "
+                   "large for v = %g, shear rate %g, kA = %g, kP = %g (try a smaller dt, or "
+                   "max_substeps > 1)",
+                   (long long)stepno, cell, isfinite(A) ? "non-positive" : "non-finite", A,
+                   s->p.dt, s->p.v, s->p.shear_rate, s->p.kA, s->p.kP);
+}
+
+static td_status fail_move(td_sim *s, td_error *err, int64_t stepno, const move_report *r,
+                           double h)
+{
+    int v = r->vertex;
+    const td_forces *f = &s->fbuf[s->fcur];
+    double F = hypot(f->fx[v], f->fy[v]);
+    double mot = s->p.v * s->p.motility_weight_sum;
+    double limit = s->p.max_move_fraction * s->p.l_T1;
+    const char *cause = mot > F ? "motility" : "elastic forces";
+    double safe = limit * s->p.zeta / (F + mot);
+    if (!isfinite(r->move))
+        return td_fail(err, TD_ERR_UNSTABLE,
+                       "step %lld: vertex %d would move to a non-finite position; likely cause: "
+                       "dt = %g too large for v = %g (elastic force %g)",
+                       (long long)stepno, v, h, s->p.v, F);
+    return td_fail(err, TD_ERR_UNSTABLE,
+                   "step %lld: vertex %d would move %.3g in one step (limit %.3g = "
+                   "max_move_fraction %g x l_T1 %g); likely cause: dt = %g too large for v = %g "
+                   "(%s dominate: |F| = %.3g, v*w = %.3g); try dt <= %.2g or max_substeps > 1",
+                   (long long)stepno, v, r->move, limit, s->p.max_move_fraction, s->p.l_T1, h,
+                   s->p.v, cause, F, mot, safe);
+}
+
+/* Non-affine velocity of vertex i from forces f: (F + v sum w n) / zeta. */
+static inline void velocity(const td_sim *s, const td_forces *f, int i, double *ux, double *uy)
+{
+    double fx = f->fx[i], fy = f->fy[i];
+    if (s->p.v != 0.0) {
+        double scale = s->p.v * s->p.motility_weight_sum / f->lsum[i];
+        fx += scale * f->mx[i];
+        fy += scale * f->my[i];
+    }
+    *ux = fx / s->p.zeta;
+    *uy = fy / s->p.zeta;
+}
+
+/*
+ * Write the moved positions into (xo, yo). Returns the largest non-affine
+ * move (NaN when a position is not finite) and the vertex it belongs to.
+ */
+static move_report move_euler(const td_sim *s, double h, const td_box *box_new, double *xo,
+                              double *yo)
+{
+    move_report r = {0, 0.0};
+    double max2 = 0.0, rate = s->p.shear_rate, half = 0.5 * s->Ly;
+    const td_forces *f = &s->fbuf[s->fcur];
+    for (int i = 0; i < s->n_vertices; i++) {
+        double ux, uy;
+        velocity(s, f, i, &ux, &uy);
+        double dx = h * ux, dy = h * uy;
+        double d2 = dx * dx + dy * dy;
+        double x = s->x[i] + dx, y = s->y[i] + dy;
+        if (rate != 0.0)
+            x += h * rate * (s->y[i] - half);
+        if (!(d2 <= max2)) { /* also true for NaN */
+            max2 = d2;
+            r.vertex = i;
+            if (!isfinite(d2) || !isfinite(x)) {
+                r.move = NAN;
+                return r;
+            }
+        }
+        td_wrap_small(box_new, &x, &y);
+        xo[i] = x;
+        yo[i] = y;
+    }
+    r.move = sqrt(max2);
+    return r;
+}
+
+/* Heun: predict with Euler, evaluate forces there, move with the average. */
+static move_report move_heun(td_sim *s, double h, const td_box *box_new, double *xo, double *yo)
+{
+    move_report r = {0, 0.0};
+    double rate = s->p.shear_rate, half = 0.5 * s->Ly;
+    const td_forces *f = &s->fbuf[s->fcur];
+    for (int i = 0; i < s->n_vertices; i++) {
+        double ux, uy;
+        velocity(s, f, i, &ux, &uy);
+        s->xp[i] = s->x[i] + h * ux + h * rate * (s->y[i] - half);
+        s->yp[i] = s->y[i] + h * uy;
+        if (!isfinite(s->xp[i]) || !isfinite(s->yp[i])) {
+            r.vertex = i;
+            r.move = NAN;
+            return r;
+        }
+    }
+    /* positions slightly outside the box are fine: forces use minimum images */
+    td_compute_forces(s, s->xp, s->yp, box_new, &s->fpred, s->area_new, s->perim_new);
+    double max2 = 0.0;
+    for (int i = 0; i < s->n_vertices; i++) {
+        double ux, uy, vx, vy;
+        velocity(s, f, i, &ux, &uy);
+        velocity(s, &s->fpred, i, &vx, &vy);
+        double dx = 0.5 * h * (ux + vx), dy = 0.5 * h * (uy + vy);
+        double d2 = dx * dx + dy * dy;
+        double x = s->x[i] + dx + h * rate * (0.5 * (s->y[i] + s->yp[i]) - half);
+        double y = s->y[i] + dy;
+        if (!(d2 <= max2)) {
+            max2 = d2;
+            r.vertex = i;
+            if (!isfinite(d2) || !isfinite(x)) {
+                r.move = NAN;
+                return r;
+            }
+        }
+        td_wrap_small(box_new, &x, &y);
+        xo[i] = x;
+        yo[i] = y;
+    }
+    r.move = sqrt(max2);
+    return r;
+}
+
+/* Evaluate forces for the current state if they are stale. */
+static td_status ensure_forces(td_sim *s, td_error *err)
+{
+    if (s->forces_valid)
+        return TD_OK;
+    td_box box = td_sim_box(s);
+    int bad = td_compute_forces(s, s->x, s->y, &box, &s->fbuf[s->fcur], s->area, s->perim);
+    if (bad >= 0)
+        return td_fail(err, TD_ERR_UNSTABLE,
+                       "step %lld: cell %d has non-positive or non-finite area %g in the "
+                       "current state",
+                       (long long)s->step, bad, s->area[bad]);
+    s->forces_valid = true;
+    return TD_OK;
+}
+
+/*
+ * One move of length h. On a too-large move, returns TD_ERR_UNSTABLE with
+ * *too_far set and the state untouched, so the caller may sub-step.
+ */
+static td_status advance(td_sim *s, double h, int64_t stepno, bool *too_far, double *move,
+                         td_error *err)
+{
+    *too_far = false;
+    int other = 1 - s->cur;
+    double gamma_new = s->gamma + s->p.shear_rate * h;
+    td_box box_new = {s->Lx, s->Ly, td_fold_offset(gamma_new, s->Lx, s->Ly)};
+    move_report r = s->p.integrator == TD_INTEGRATOR_HEUN
+                        ? move_heun(s, h, &box_new, s->xbuf[other], s->ybuf[other])
+                        : move_euler(s, h, &box_new, s->xbuf[other], s->ybuf[other]);
+    *move = r.move;
+    double limit = s->p.max_move_fraction * s->p.l_T1;
+    if (!(r.move <= limit)) {
+        *too_far = isfinite(r.move);
+        return fail_move(s, err, stepno, &r, h);
+    }
+
+    step_undo u = {s->cur, s->theta, s->gamma, s->delta, s->time, s->t1_count, s->rng};
+    bool noise = s->p.v != 0.0 && s->p.Dr != 0.0;
+    if (noise) {
+        double *th_new = s->theta == s->thbuf[0] ? s->thbuf[1] : s->thbuf[0];
+        double amp = sqrt(2.0 * s->p.Dr * h);
+        for (int c = 0; c < s->n_cells; c++)
+            th_new[c] = s->theta[c] + amp * td_rng_normal(&s->rng);
+        s->theta = th_new;
+    }
+    s->cur = other;
+    s->x = s->xbuf[other];
+    s->y = s->ybuf[other];
+    s->gamma = gamma_new;
+    s->delta = box_new.delta;
+    s->time += h;
+
+    s->topo_backup.valid = false;
+    td_t1_pass(s);
+
+    td_box box = td_sim_box(s);
+    int fnext = 1 - s->fcur;
+    int bad = td_compute_forces(s, s->x, s->y, &box, &s->fbuf[fnext], s->area_new, s->perim_new);
+    if (bad >= 0) {
+        td_status st = fail_area(s, err, stepno, bad);
+        td_topo_backup_restore(s);
+        s->cur = u.cur;
+        s->x = s->xbuf[u.cur];
+        s->y = s->ybuf[u.cur];
+        s->theta = u.theta;
+        s->gamma = u.gamma;
+        s->delta = u.delta;
+        s->time = u.time;
+        s->t1_count = u.t1_count;
+        s->rng = u.rng;
+        return st;
+    }
+    s->fcur = fnext;
+    double *t = s->area;
+    s->area = s->area_new;
+    s->area_new = t;
+    t = s->perim;
+    s->perim = s->perim_new;
+    s->perim_new = t;
+    return TD_OK;
+}
+
+td_status td_sim_step(td_sim *s, int64_t nsteps, td_error *err)
+{
+    for (int64_t k = 0; k < nsteps; k++) {
+        td_status st = ensure_forces(s, err);
+        if (st)
+            return st;
+        int64_t stepno = s->step + 1;
+        bool too_far;
+        double move;
+        st = advance(s, s->p.dt, stepno, &too_far, &move, err);
+        if (st && too_far && s->p.max_substeps > 1) {
+            /* Sub-step: split the step so each part moves less than the limit. */
+            double limit = s->p.max_move_fraction * s->p.l_T1;
+            int n = (int)ceil(move / limit * 1.25);
+            if (n < 2)
+                n = 2;
+            if (n <= s->p.max_substeps) {
+                double h = s->p.dt / n;
+                st = TD_OK;
+                for (int j = 0; j < n && !st; j++)
+                    st = advance(s, h, stepno, &too_far, &move, err);
+                if (st && err) {
+                    size_t len = strlen(err->msg);
+                    snprintf(err->msg + len, sizeof err->msg - len,
+                             " [while sub-stepping x%d; the state is the last good sub-step]",
+                             n);
+                }
+            }
+        }
+        if (st)
+            return st;
+        s->step = stepno;
+    }
+    return TD_OK;
+}

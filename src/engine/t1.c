@@ -1,0 +1,294 @@
+/*
+ * T1 transitions (MODEL.md). Edge a-b is shared by cells alpha and beta; a's
+ * third cell is gamma and b's is delta. With a -> b in alpha's CCW list:
+ *
+ *   alpha: ... a_prev a b b_next ...      ->  ... a_prev a b_next ...
+ *   beta:  ... b_prev b a a_next ...      ->  ... b_prev b a_next ...
+ *   gamma: ... a_next a a_prev ...        ->  ... a_next b a a_prev ...
+ *   delta: ... b_next b b_prev ...        ->  ... b_next a b b_prev ...
+ *
+ * so a becomes a' (alpha, gamma, delta) and b becomes b' (beta, gamma, delta).
+ * The new edge is perpendicular to the old one, centred on its minimum-image
+ * midpoint, with a' on alpha's side (the left of a -> b).
+ */
+#include "sim_internal.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+static int index_of(const int *list, int n, int value)
+{
+    for (int k = 0; k < n; k++)
+        if (list[k] == value)
+            return k;
+    return -1;
+}
+
+static void replace(int *three, int from, int to)
+{
+    for (int k = 0; k < 3; k++)
+        if (three[k] == from) {
+            three[k] = to;
+            return;
+        }
+}
+
+static int *cell_list(td_sim *s, int c)
+{
+    return s->cell_v + (size_t)c * (size_t)s->stride;
+}
+
+static void list_remove(td_sim *s, int c, int value)
+{
+    int *l = cell_list(s, c), n = s->cell_nv[c];
+    int k = index_of(l, n, value);
+    memmove(l + k, l + k + 1, (size_t)(n - k - 1) * sizeof(int));
+    s->cell_nv[c] = n - 1;
+}
+
+static void list_insert_before(td_sim *s, int c, int before, int value)
+{
+    int *l = cell_list(s, c), n = s->cell_nv[c];
+    int k = index_of(l, n, before);
+    memmove(l + k + 1, l + k, (size_t)(n - k) * sizeof(int));
+    l[k] = value;
+    s->cell_nv[c] = n + 1;
+}
+
+/* What a T1 changes, so that it can be undone if it inverts a cell. */
+typedef struct {
+    int cells[4], nv[4], lists[4][TD_MAX_CELL_SIDES];
+    int verts[4], nbr[4][3], vc[4][3];
+    double xa, ya, xb, yb;
+} t1_undo;
+
+static void undo_save(td_sim *s, t1_undo *u, const int cells[4], const int verts[4], int a, int b)
+{
+    for (int k = 0; k < 4; k++) {
+        u->cells[k] = cells[k];
+        u->nv[k] = s->cell_nv[cells[k]];
+        memcpy(u->lists[k], cell_list(s, cells[k]), (size_t)u->nv[k] * sizeof(int));
+        u->verts[k] = verts[k];
+        memcpy(u->nbr[k], s->vnbr + 3 * verts[k], sizeof u->nbr[k]);
+        memcpy(u->vc[k], s->vcell + 3 * verts[k], sizeof u->vc[k]);
+    }
+    u->xa = s->x[a];
+    u->ya = s->y[a];
+    u->xb = s->x[b];
+    u->yb = s->y[b];
+}
+
+static void undo_apply(td_sim *s, const t1_undo *u, int a, int b)
+{
+    for (int k = 0; k < 4; k++) {
+        s->cell_nv[u->cells[k]] = u->nv[k];
+        memcpy(cell_list(s, u->cells[k]), u->lists[k], (size_t)u->nv[k] * sizeof(int));
+        memcpy(s->vnbr + 3 * u->verts[k], u->nbr[k], sizeof u->nbr[k]);
+        memcpy(s->vcell + 3 * u->verts[k], u->vc[k], sizeof u->vc[k]);
+    }
+    s->x[a] = u->xa;
+    s->y[a] = u->ya;
+    s->x[b] = u->xb;
+    s->y[b] = u->yb;
+}
+
+/* Try the T1 on edge a-b; returns true if it was done. */
+static bool t1_try(td_sim *s, int a, int b)
+{
+    const int *ca = s->vcell + 3 * a, *cb = s->vcell + 3 * b;
+    int common[2], nc = 0, gamma = -1, delta = -1;
+    for (int k = 0; k < 3; k++) {
+        if (index_of(cb, 3, ca[k]) >= 0) {
+            if (nc < 2)
+                common[nc] = ca[k];
+            nc++;
+        } else {
+            gamma = ca[k];
+        }
+        if (index_of(ca, 3, cb[k]) < 0)
+            delta = cb[k];
+    }
+    if (nc != 2 || gamma < 0 || delta < 0 || gamma == delta)
+        return false; /* degenerate neighbourhood (tiny systems) */
+    int alpha = common[0], beta = common[1];
+    {
+        int *l = cell_list(s, alpha), n = s->cell_nv[alpha];
+        int ia = index_of(l, n, a);
+        if (l[(ia + 1) % n] != b) {
+            alpha = common[1];
+            beta = common[0];
+        }
+    }
+    /* the triangle refusal: alpha and beta each lose a side */
+    if (s->cell_nv[alpha] <= 3 || s->cell_nv[beta] <= 3)
+        return false;
+    if (s->cell_nv[gamma] >= TD_MAX_CELL_SIDES || s->cell_nv[delta] >= TD_MAX_CELL_SIDES)
+        return false;
+    int need = (s->cell_nv[gamma] > s->cell_nv[delta] ? s->cell_nv[gamma] : s->cell_nv[delta]) + 1;
+    if (need > s->stride && td_sim_grow_stride(s, need + 4) != TD_OK)
+        return false;
+
+    int *la = cell_list(s, alpha), na = s->cell_nv[alpha];
+    int ia = index_of(la, na, a);
+    if (la[(ia + 1) % na] != b)
+        return false;
+    int b_next = la[(ia + 2) % na];
+    int *lb = cell_list(s, beta), nb = s->cell_nv[beta];
+    int ib = index_of(lb, nb, b);
+    if (lb[(ib + 1) % nb] != a)
+        return false;
+    int a_next = lb[(ib + 2) % nb];
+
+    int cells[4] = {alpha, beta, gamma, delta};
+    int verts[4] = {a, b, a_next, b_next};
+    t1_undo undo;
+    undo_save(s, &undo, cells, verts, a, b);
+
+    list_remove(s, alpha, b);
+    list_remove(s, beta, a);
+    list_insert_before(s, gamma, a, b);
+    list_insert_before(s, delta, b, a);
+    replace(s->vnbr + 3 * a, a_next, b_next);
+    replace(s->vnbr + 3 * b, b_next, a_next);
+    replace(s->vnbr + 3 * a_next, a, b);
+    replace(s->vnbr + 3 * b_next, b, a);
+    replace(s->vcell + 3 * a, beta, delta);
+    replace(s->vcell + 3 * b, alpha, gamma);
+
+    td_box box = td_sim_box(s);
+    double dx = s->x[b] - s->x[a], dy = s->y[b] - s->y[a];
+    td_min_image(&box, &dx, &dy);
+    double len = sqrt(dx * dx + dy * dy);
+    double ux = 1.0, uy = 0.0;
+    if (len > 0) {
+        ux = dx / len;
+        uy = dy / len;
+    }
+    double mx = s->x[a] + 0.5 * dx, my = s->y[a] + 0.5 * dy;
+    double h = 0.5 * s->p.t1_new_length;
+    double xa = mx - h * uy, ya = my + h * ux; /* left of a -> b: alpha's side */
+    double xb = mx + h * uy, yb = my - h * ux;
+    td_wrap_any(&box, &xa, &ya);
+    td_wrap_any(&box, &xb, &yb);
+    s->x[a] = xa;
+    s->y[a] = ya;
+    s->x[b] = xb;
+    s->y[b] = yb;
+
+    /* A T1 in a badly distorted neighbourhood can invert a cell: undo it. */
+    for (int k = 0; k < 4; k++) {
+        double A, P;
+        td_cell_geometry(s, cells[k], &A, &P);
+        if (!(A > 0)) {
+            undo_apply(s, &undo, a, b);
+            return false;
+        }
+    }
+    return true;
+}
+
+static int pair_cmp(const void *p, const void *q)
+{
+    const int *a = p, *b = q;
+    if (a[0] != b[0])
+        return a[0] < b[0] ? -1 : 1;
+    return (a[1] > b[1]) - (a[1] < b[1]);
+}
+
+int td_t1_pass(td_sim *s)
+{
+    td_box box = td_sim_box(s);
+    double l2 = s->p.l_T1 * s->p.l_T1;
+    int n = 0;
+    for (int i = 0; i < s->n_vertices; i++) {
+        for (int k = 0; k < 3; k++) {
+            int j = s->vnbr[3 * i + k];
+            if (j <= i)
+                continue;
+            double dx = s->x[j] - s->x[i], dy = s->y[j] - s->y[i];
+            td_min_image(&box, &dx, &dy);
+            if (dx * dx + dy * dy >= l2)
+                continue;
+            if (n == s->t1_cap) {
+                int *grown = realloc(s->t1_pairs, 4 * (size_t)s->t1_cap * sizeof(int));
+                if (!grown)
+                    goto process; /* handle those found so far; the rest next step */
+                s->t1_pairs = grown;
+                s->t1_cap *= 2;
+            }
+            s->t1_pairs[2 * n] = i;
+            s->t1_pairs[2 * n + 1] = j;
+            n++;
+        }
+    }
+process:
+    if (n == 0)
+        return 0;
+    /* A canonical order (the neighbour slots' order depends on history), then
+       a seeded shuffle so no direction in the box is favoured. */
+    qsort(s->t1_pairs, (size_t)n, 2 * sizeof(int), pair_cmp);
+    for (int i = n - 1; i > 0; i--) {
+        int j = (int)td_rng_below(&s->rng, (uint64_t)i + 1);
+        int t0 = s->t1_pairs[2 * i], t1 = s->t1_pairs[2 * i + 1];
+        s->t1_pairs[2 * i] = s->t1_pairs[2 * j];
+        s->t1_pairs[2 * i + 1] = s->t1_pairs[2 * j + 1];
+        s->t1_pairs[2 * j] = t0;
+        s->t1_pairs[2 * j + 1] = t1;
+    }
+    s->t1_pass_id++;
+    int done = 0;
+    for (int k = 0; k < n; k++) {
+        int a = s->t1_pairs[2 * k], b = s->t1_pairs[2 * k + 1];
+        if (s->vstamp[a] == s->t1_pass_id || s->vstamp[b] == s->t1_pass_id)
+            continue; /* a vertex already moved by a T1 in this step */
+        if (index_of(s->vnbr + 3 * a, 3, b) < 0)
+            continue;
+        if (!s->topo_backup.valid)
+            td_topo_backup_take(s);
+        if (t1_try(s, a, b)) {
+            s->vstamp[a] = s->vstamp[b] = s->t1_pass_id;
+            s->t1_count++;
+            done++;
+        }
+    }
+    return done;
+}
+
+void td_topo_backup_take(td_sim *s)
+{
+    td_topo_backup *bk = &s->topo_backup;
+    size_t N = (size_t)s->n_cells, V = (size_t)s->n_vertices;
+    if (!bk->cell_nv) {
+        bk->cell_nv = malloc(N * sizeof(int));
+        bk->vnbr = malloc(3 * V * sizeof(int));
+        bk->vcell = malloc(3 * V * sizeof(int));
+    }
+    if (bk->stride != s->stride || !bk->cell_v) {
+        free(bk->cell_v);
+        bk->cell_v = malloc(N * (size_t)s->stride * sizeof(int));
+        bk->stride = s->stride;
+    }
+    if (!bk->cell_nv || !bk->vnbr || !bk->vcell || !bk->cell_v)
+        return; /* without memory for a backup, a later rollback keeps the new topology */
+    memcpy(bk->cell_nv, s->cell_nv, N * sizeof(int));
+    memcpy(bk->cell_v, s->cell_v, N * (size_t)s->stride * sizeof(int));
+    memcpy(bk->vnbr, s->vnbr, 3 * V * sizeof(int));
+    memcpy(bk->vcell, s->vcell, 3 * V * sizeof(int));
+    bk->valid = true;
+}
+
+void td_topo_backup_restore(td_sim *s)
+{
+    td_topo_backup *bk = &s->topo_backup;
+    if (!bk->valid)
+        return;
+    size_t N = (size_t)s->n_cells, V = (size_t)s->n_vertices;
+    memcpy(s->cell_nv, bk->cell_nv, N * sizeof(int));
+    for (size_t c = 0; c < N; c++)
+        memcpy(s->cell_v + c * (size_t)s->stride, bk->cell_v + c * (size_t)bk->stride,
+               (size_t)bk->cell_nv[c] * sizeof(int));
+    memcpy(s->vnbr, bk->vnbr, 3 * V * sizeof(int));
+    memcpy(s->vcell, bk->vcell, 3 * V * sizeof(int));
+    bk->valid = false;
+}

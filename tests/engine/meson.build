@@ -1,0 +1,6 @@
+test_engine = executable('test_engine', 'test_engine.c',
+  dependencies : [engine_dep])
+foreach t : ['hexagon', 'forces_fd', 'sheared_active_run', 'stress', 'lees_edwards',
+             'determinism', 'state_roundtrip', 'blowup', 'params', 'prepare', 'heun']
+  test('engine-' + t, test_engine, args : [t], suite : 'engine', timeout : 120)
+endforeach

@@ -1,0 +1,551 @@
+/* Physics and topology tests of the engine, run through its public API. */
+#include "check.h"
+#include "tissued/engine.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+static const double HEX_AREA = 2.598076211353316; /* 3 sqrt(3) / 2 */
+static const double HEX_Q = 3.722419436408964;    /* 6 / sqrt(HEX_AREA) */
+
+static td_sim *make(int cols, int rows, double bidisp, uint64_t seed, const td_params *p)
+{
+    td_lattice lat = {cols, rows, bidisp, seed};
+    td_error err;
+    td_sim *s = td_sim_create(&lat, p, &err);
+    if (!s) {
+        fprintf(stderr, "create failed: %s\n", err.msg);
+        exit(2);
+    }
+    return s;
+}
+
+/* A simple deterministic generator for the tests' own perturbations. */
+static double test_rand(uint64_t *st)
+{
+    *st = *st * 6364136223846793005ULL + 1442695040888963407ULL;
+    return (double)(*st >> 11) * 0x1.0p-53;
+}
+
+static void test_hexagon(void)
+{
+    td_params p;
+    td_params_default(&p);
+    p.p0 = HEX_Q;
+    td_sim *s = make(6, 6, 1.0, 1, &p);
+    td_error err;
+    td_observables o;
+    CHECK(td_sim_measure(s, &o, &err) == TD_OK, "%s", err.msg);
+    td_view v;
+    td_sim_view(s, &v);
+    double area_cell[36], per[36];
+    td_cell_fields f = {area_cell, per, NULL, NULL, NULL, NULL, NULL};
+    td_sim_cell_fields(s, &f, &err);
+    for (int c = 0; c < 36; c++) {
+        CHECK(fabs(area_cell[c] - HEX_AREA) < 1e-12, "cell %d area %.15g", c, area_cell[c]);
+        CHECK(fabs(per[c] - 6.0) < 1e-12, "cell %d perimeter %.15g", c, per[c]);
+        CHECK(fabs(v.A0[c] - HEX_AREA) < 1e-12, "A0 %.15g", v.A0[c]);
+    }
+    CHECK(fabs(o.shape_index - HEX_Q) < 1e-12, "q = %.15g", o.shape_index);
+    CHECK(fabs(o.shape_index - 3.7224) < 1e-4, "q = %.6f vs 3.7224", o.shape_index);
+    CHECK(fabs(v.Lx * v.Ly - o.area_sum) < 1e-9, "area sum");
+    double fx[72], fy[72];
+    td_sim_elastic_forces(s, fx, fy);
+    double fmax = 0;
+    for (int i = 0; i < 72; i++)
+        fmax = fmax > hypot(fx[i], fy[i]) ? fmax : hypot(fx[i], fy[i]);
+    CHECK(fmax < 1e-12, "hexagonal lattice at its targets has force %g", fmax);
+    CHECK(fabs(o.energy) < 1e-20, "energy %g", o.energy);
+    /* away from the target shape, the lattice is still in balance by symmetry */
+    p.p0 = 3.9;
+    CHECK(td_sim_set_params(s, &p, &err) == TD_OK, "%s", err.msg);
+    td_sim_elastic_forces(s, fx, fy);
+    fmax = 0;
+    for (int i = 0; i < 72; i++)
+        fmax = fmax > hypot(fx[i], fy[i]) ? fmax : hypot(fx[i], fy[i]);
+    CHECK(fmax < 1e-12, "symmetric lattice force %g", fmax);
+    CHECK(td_sim_check_topology(s, &err) == TD_OK, "%s", err.msg);
+    td_sim_free(s);
+}
+
+/* Disorder a tissue, optionally shear it and move it across the boundary. */
+static void disorder(td_sim *s, uint64_t *rs, double amp)
+{
+    td_view v;
+    td_sim_view(s, &v);
+    for (int i = 0; i < v.n_vertices; i++)
+        td_sim_set_vertex(s, i, v.x[i] + amp * (test_rand(rs) - 0.5),
+                          v.y[i] + amp * (test_rand(rs) - 0.5));
+}
+
+static void fd_case(double strain, double shift, uint64_t seed)
+{
+    td_params p;
+    td_params_default(&p);
+    p.p0 = 3.8;
+    td_sim *s = make(4, 4, 1.4, seed, &p);
+    uint64_t rs = seed * 977 + 3;
+    if (strain != 0)
+        td_sim_affine_shear(s, strain);
+    td_sim_translate(s, shift, 0.37 * shift);
+    disorder(s, &rs, 0.3);
+    td_error err;
+    CHECK(td_sim_check_topology(s, &err) == TD_OK, "%s", err.msg);
+    td_view v;
+    td_sim_view(s, &v);
+    int V = v.n_vertices;
+    double *fx = malloc(V * sizeof *fx), *fy = malloc(V * sizeof *fy);
+    td_sim_elastic_forces(s, fx, fy);
+    double fscale = 0, worst = 0;
+    for (int i = 0; i < V; i++)
+        fscale = fmax(fscale, hypot(fx[i], fy[i]));
+    const double h = 1e-6;
+    for (int i = 0; i < V; i++) {
+        for (int d = 0; d < 2; d++) {
+            td_sim_view(s, &v);
+            double x0 = v.x[i], y0 = v.y[i];
+            td_sim_set_vertex(s, i, x0 + (d == 0 ? h : 0), y0 + (d == 1 ? h : 0));
+            double ep = td_sim_energy(s);
+            td_sim_set_vertex(s, i, x0 - (d == 0 ? h : 0), y0 - (d == 1 ? h : 0));
+            double em = td_sim_energy(s);
+            td_sim_set_vertex(s, i, x0, y0);
+            double fd = -(ep - em) / (2 * h);
+            double an = d == 0 ? fx[i] : fy[i];
+            worst = fmax(worst, fabs(fd - an) / fscale);
+        }
+    }
+    CHECK(worst < 1e-6, "strain %g shift %g: force vs -dE/dr relative error %g", strain, shift,
+          worst);
+    CHECK(fscale > 0.01, "disordered tissue should have forces (max %g)", fscale);
+    free(fx);
+    free(fy);
+    td_sim_free(s);
+}
+
+static void test_forces_fd(void)
+{
+    fd_case(0.0, 0.0, 1);
+    fd_case(0.0, 2.5, 2);   /* wrapped across the periodic boundary */
+    fd_case(0.31, 1.7, 3);  /* sheared, Lees-Edwards offset non-zero */
+    fd_case(-2.77, 4.1, 4); /* large negative strain */
+}
+
+/* Count cells whose number of sides changed, for the T1 side-count test. */
+static void side_counts(td_sim *s, int *out)
+{
+    td_view v;
+    td_sim_view(s, &v);
+    for (int c = 0; c < v.n_cells; c++) {
+        const int *vl;
+        out[c] = td_sim_cell_vertices(s, c, &vl);
+    }
+}
+
+static void test_sheared_active_run(void)
+{
+    td_params p;
+    td_params_default(&p);
+    p.p0 = 3.85;
+    p.v = 1.0;
+    p.shear_rate = 0.05;
+    td_sim *s = make(6, 6, 1.4, 7, &p);
+    td_error err;
+    td_view v;
+    td_sim_view(s, &v);
+    int N = v.n_cells;
+    int *before = malloc(N * sizeof(int)), *after = malloc(N * sizeof(int));
+    int64_t last_t1 = 0, single_t1_checked = 0;
+    double box = v.Lx * v.Ly;
+    for (int k = 0; k < 4000; k++) {
+        side_counts(s, before);
+        if (td_sim_step(s, 1, &err) != TD_OK) {
+            CHECK(0, "step failed: %s", err.msg);
+            break;
+        }
+        td_observables o;
+        CHECK(td_sim_measure(s, &o, &err) == TD_OK, "%s", err.msg);
+        CHECK(fabs(o.area_sum - box) < 1e-9 * box, "step %d: area sum %.15g vs box %.15g", k,
+              o.area_sum, box);
+        td_sim_view(s, &v);
+        if (v.t1_count != last_t1) {
+            CHECK(td_sim_check_topology(s, &err) == TD_OK, "after T1 at step %d: %s", k,
+                  err.msg);
+            if (v.t1_count == last_t1 + 1) {
+                side_counts(s, after);
+                int lost = 0, gained = 0, other = 0;
+                for (int c = 0; c < N; c++) {
+                    int d = after[c] - before[c];
+                    if (d == -1)
+                        lost++;
+                    else if (d == 1)
+                        gained++;
+                    else if (d != 0)
+                        other++;
+                }
+                CHECK(lost == 2 && gained == 2 && other == 0,
+                      "T1 at step %d: %d cells lost, %d gained a side", k, lost, gained);
+                single_t1_checked++;
+            }
+            last_t1 = v.t1_count;
+        }
+    }
+    td_sim_view(s, &v);
+    CHECK(v.t1_count > 10, "expected T1s in a sheared active run, got %lld",
+          (long long)v.t1_count);
+    CHECK(single_t1_checked > 5, "single-T1 steps checked: %lld", (long long)single_t1_checked);
+    CHECK(fabs(v.gamma - 4000 * 0.01 * 0.05) < 1e-12, "strain %.15g", v.gamma);
+    free(before);
+    free(after);
+    td_sim_free(s);
+}
+
+/* The test's own virial stress of one cell: -(1/A) sum_c F_c (outer) r_c. */
+static void virial_cell(td_sim *s, int c, const td_params *p, double sig[2][2], double *area)
+{
+    td_view v;
+    td_sim_view(s, &v);
+    const int *vl;
+    int m = td_sim_cell_vertices(s, c, &vl);
+    double X[64], Y[64];
+    X[0] = v.x[vl[0]];
+    Y[0] = v.y[vl[0]];
+    for (int i = 1; i < m; i++) {
+        double dx = v.x[vl[i]] - v.x[vl[i - 1]], dy = v.y[vl[i]] - v.y[vl[i - 1]];
+        if (dy > v.Ly / 2) { dy -= v.Ly; dx -= v.delta; }
+        else if (dy < -v.Ly / 2) { dy += v.Ly; dx += v.delta; }
+        while (dx > v.Lx / 2) dx -= v.Lx;
+        while (dx < -v.Lx / 2) dx += v.Lx;
+        X[i] = X[i - 1] + dx;
+        Y[i] = Y[i - 1] + dy;
+    }
+    double A = 0, P = 0;
+    for (int i = 0; i < m; i++) {
+        int j = (i + 1) % m;
+        A += 0.5 * (X[i] * Y[j] - X[j] * Y[i]);
+        P += hypot(X[j] - X[i], Y[j] - Y[i]);
+    }
+    double pa = p->kA * (A - v.A0[c]), tp = p->kP * (P - v.P0[c]);
+    memset(sig, 0, 4 * sizeof(double));
+    for (int i = 0; i < m; i++) {
+        int ip = (i + m - 1) % m, in = (i + 1) % m;
+        double dAx = 0.5 * (Y[in] - Y[ip]), dAy = 0.5 * (X[ip] - X[in]);
+        double lp = hypot(X[i] - X[ip], Y[i] - Y[ip]), ln = hypot(X[in] - X[i], Y[in] - Y[i]);
+        double dPx = (X[i] - X[ip]) / lp - (X[in] - X[i]) / ln;
+        double dPy = (Y[i] - Y[ip]) / lp - (Y[in] - Y[i]) / ln;
+        double Fx = -pa * dAx - tp * dPx, Fy = -pa * dAy - tp * dPy;
+        double r[2] = {X[i] - X[0], Y[i] - Y[0]}, F[2] = {Fx, Fy};
+        for (int a = 0; a < 2; a++)
+            for (int b = 0; b < 2; b++)
+                sig[a][b] -= F[a] * r[b] / A;
+    }
+    *area = A;
+}
+
+static void test_stress(void)
+{
+    td_params p;
+    td_params_default(&p);
+    p.p0 = 3.6;
+    p.v = 0;
+    p.shear_rate = 0;
+    td_sim *s = make(6, 6, 1.0, 3, &p);
+    td_error err;
+    td_observables o0, o1;
+    CHECK(td_sim_measure(s, &o0, &err) == TD_OK, "%s", err.msg);
+    CHECK(fabs(o0.sxy) < 1e-12, "unsheared regular lattice sxy = %g", o0.sxy);
+    td_sim_affine_shear(s, 0.01);
+    CHECK(td_sim_measure(s, &o1, &err) == TD_OK, "%s", err.msg);
+    CHECK(o1.sxy > 1e-4, "solid p0 = 3.6 under positive shear: sxy = %g must be > 0", o1.sxy);
+    CHECK(o1.sxy_aw > 1e-4, "area-weighted sxy = %g", o1.sxy_aw);
+
+    /* disordered, sheared: the closed form equals the virial sum, which is symmetric */
+    uint64_t rs = 11;
+    disorder(s, &rs, 0.25);
+    td_sim_affine_shear(s, 0.2);
+    int N = 36;
+    double sxy[36], sxx[36], syy[36];
+    td_cell_fields f = {NULL, NULL, NULL, NULL, sxx, sxy, syy};
+    td_sim_cell_fields(s, &f, &err);
+    double mean = 0;
+    for (int c = 0; c < N; c++) {
+        double sig[2][2], A;
+        virial_cell(s, c, &p, sig, &A);
+        CHECK(fabs(sig[0][1] - sig[1][0]) < 1e-10, "cell %d virial asymmetric %g vs %g", c,
+              sig[0][1], sig[1][0]);
+        CHECK(fabs(sig[0][1] - sxy[c]) < 1e-10, "cell %d sxy %g vs virial %g", c, sxy[c],
+              sig[0][1]);
+        CHECK(fabs(sig[0][0] - sxx[c]) < 1e-10, "cell %d sxx", c);
+        CHECK(fabs(sig[1][1] - syy[c]) < 1e-10, "cell %d syy", c);
+        mean += sxy[c] / N;
+    }
+    CHECK(td_sim_measure(s, &o1, &err) == TD_OK, "%s", err.msg);
+    CHECK(fabs(o1.sxy - mean) < 1e-12, "tissue sxy is the plain mean of cells");
+    td_sim_free(s);
+}
+
+static void test_lees_edwards_invariance(void)
+{
+    td_params p;
+    td_params_default(&p);
+    td_sim *s = make(6, 6, 1.4, 5, &p);
+    uint64_t rs = 99;
+    td_sim_affine_shear(s, 0.23);
+    disorder(s, &rs, 0.3);
+    td_view v;
+    td_sim_view(s, &v);
+    int V = v.n_vertices;
+    double E0 = td_sim_energy(s);
+    double *f0x = malloc(V * sizeof(double)), *f0y = malloc(V * sizeof(double));
+    double *f1x = malloc(V * sizeof(double)), *f1y = malloc(V * sizeof(double));
+    td_sim_elastic_forces(s, f0x, f0y);
+    td_sim_translate(s, 3.3, 4.9); /* crosses both boundaries */
+    double E1 = td_sim_energy(s);
+    td_sim_elastic_forces(s, f1x, f1y);
+    double df = 0;
+    for (int i = 0; i < V; i++)
+        df = fmax(df, hypot(f1x[i] - f0x[i], f1y[i] - f0y[i]));
+    CHECK(fabs(E1 - E0) < 1e-9 * fabs(E0), "translation changed energy %.15g -> %.15g", E0, E1);
+    CHECK(df < 1e-9, "translation changed forces by %g", df);
+    td_sim_view(s, &v);
+    td_sim_set_strain(s, v.gamma + v.Lx / v.Ly); /* one whole offset period */
+    double E2 = td_sim_energy(s);
+    td_sim_elastic_forces(s, f1x, f1y);
+    df = 0;
+    for (int i = 0; i < V; i++)
+        df = fmax(df, hypot(f1x[i] - f0x[i], f1y[i] - f0y[i]));
+    CHECK(fabs(E2 - E0) < 1e-9 * fabs(E0), "strain period changed energy %.15g -> %.15g", E0,
+          E2);
+    CHECK(df < 1e-9, "strain period changed forces by %g", df);
+    td_sim_set_strain(s, v.gamma + 7 * v.Lx / v.Ly);
+    CHECK(fabs(td_sim_energy(s) - E0) < 1e-9 * fabs(E0), "7 periods");
+    free(f0x);
+    free(f0y);
+    free(f1x);
+    free(f1y);
+    td_sim_free(s);
+}
+
+static td_sim *run_active(uint64_t seed, int64_t steps)
+{
+    td_params p;
+    td_params_default(&p);
+    p.v = 0.8;
+    p.shear_rate = 0.02;
+    td_sim *s = make(6, 6, 1.4, seed, &p);
+    td_error err;
+    CHECK(td_sim_step(s, steps, &err) == TD_OK, "%s", err.msg);
+    return s;
+}
+
+static bool same_positions(td_sim *a, td_sim *b)
+{
+    td_view va, vb;
+    td_sim_view(a, &va);
+    td_sim_view(b, &vb);
+    return va.n_vertices == vb.n_vertices &&
+           memcmp(va.x, vb.x, va.n_vertices * sizeof(double)) == 0 &&
+           memcmp(va.y, vb.y, va.n_vertices * sizeof(double)) == 0 &&
+           memcmp(va.theta, vb.theta, va.n_cells * sizeof(double)) == 0 &&
+           va.t1_count == vb.t1_count;
+}
+
+static void test_determinism(void)
+{
+    td_sim *a = run_active(42, 1500), *b = run_active(42, 1500), *c = run_active(43, 1500);
+    CHECK(same_positions(a, b), "same seed must give bit-identical states");
+    CHECK(!same_positions(a, c), "different seeds must differ");
+    td_view v;
+    td_sim_view(a, &v);
+    CHECK(v.t1_count > 0, "the determinism run should include T1s (got %lld)",
+          (long long)v.t1_count);
+    td_sim_free(a);
+    td_sim_free(b);
+    td_sim_free(c);
+}
+
+static void test_state_roundtrip(void)
+{
+    td_sim *a = run_active(9, 700);
+    td_error err;
+    td_state st;
+    CHECK(td_sim_export_state(a, &st, &err) == TD_OK, "%s", err.msg);
+    td_sim *b = td_sim_from_state(&st, &err);
+    CHECK(b != NULL, "%s", err.msg);
+    if (b) {
+        CHECK(td_sim_step(a, 800, &err) == TD_OK, "%s", err.msg);
+        CHECK(td_sim_step(b, 800, &err) == TD_OK, "%s", err.msg);
+        CHECK(same_positions(a, b), "restored state must continue bit-for-bit");
+        td_observables oa, ob;
+        td_sim_measure(a, &oa, &err);
+        td_sim_measure(b, &ob, &err);
+        CHECK(memcmp(&oa, &ob, sizeof oa) == 0, "observables differ after restore");
+        td_sim_free(b);
+    }
+    /* corrupt states are refused */
+    st.cell_indices[5] = st.n_vertices + 3;
+    CHECK(td_sim_from_state(&st, &err) == NULL && err.code == TD_ERR_STATE,
+          "bad vertex index accepted");
+    st.cell_indices[5] = st.cell_indices[6];
+    CHECK(td_sim_from_state(&st, &err) == NULL, "duplicate vertex accepted");
+    td_state_free(&st);
+    td_sim_free(a);
+}
+
+static void test_blowup(void)
+{
+    td_params p;
+    td_params_default(&p);
+    p.dt = 1.0;
+    p.v = 50;
+    td_sim *s = make(4, 4, 1.4, 1, &p);
+    td_error err;
+    td_status st = td_sim_step(s, 100, &err);
+    CHECK(st == TD_ERR_UNSTABLE, "dt = 1, v = 50 must be detected (got %d)", st);
+    CHECK(strstr(err.msg, "dt") && strstr(err.msg, "step 1"), "message: %s", err.msg);
+    td_observables o;
+    CHECK(td_sim_measure(s, &o, &err) == TD_OK, "last good state measurable: %s", err.msg);
+    CHECK(isfinite(o.sxy) && isfinite(o.energy), "no NaN in the last good state");
+    CHECK(td_sim_check_topology(s, &err) == TD_OK, "%s", err.msg);
+    /* steering out of it: a sane dt continues from the kept state */
+    p.dt = 0.01;
+    p.v = 0.5;
+    CHECK(td_sim_set_params(s, &p, &err) == TD_OK, "%s", err.msg);
+    CHECK(td_sim_step(s, 200, &err) == TD_OK, "after fixing dt: %s", err.msg);
+    td_sim_free(s);
+
+    /* sub-stepping rescues a step that is too large, and costs more steps */
+    td_params_default(&p);
+    p.dt = 0.2;
+    p.v = 1.0;
+    p.max_substeps = 50;
+    s = make(4, 4, 1.4, 2, &p);
+    CHECK(td_sim_step(s, 50, &err) == TD_OK, "sub-stepping should rescue: %s", err.msg);
+    td_view v;
+    td_sim_view(s, &v);
+    CHECK(fabs(v.time - 10.0) < 1e-9 && v.step == 50, "time %g step %lld", v.time,
+          (long long)v.step);
+    td_sim_free(s);
+}
+
+static void test_params(void)
+{
+    td_params p;
+    td_params_default(&p);
+    td_error err;
+    CHECK(td_params_validate(&p, &err) == TD_OK, "defaults valid: %s", err.msg);
+    CHECK(fabs(p.p0 - 3.9) < 1e-15 && fabs(p.v - 0.12) < 1e-15 && fabs(p.kA - 0.5) < 1e-15 &&
+              fabs(p.shear_rate - 7.36e-5) < 1e-20 && fabs(p.dt - 0.01) < 1e-15 &&
+              fabs(p.l_T1 - 0.07) < 1e-15 && fabs(p.Dr - 0.5) < 1e-15,
+          "Table I defaults");
+    td_params q = p;
+    q.dt = -1;
+    CHECK(td_params_validate(&q, &err) == TD_ERR_INVALID && strstr(err.msg, "dt"), "%s",
+          err.msg);
+    q = p;
+    q.v = NAN;
+    CHECK(td_params_validate(&q, &err) == TD_ERR_INVALID && strstr(err.msg, "v:"), "%s",
+          err.msg);
+    q = p;
+    q.t1_new_length = 0.05;
+    CHECK(td_params_validate(&q, &err) == TD_ERR_INVALID && strstr(err.msg, "flip"), "%s",
+          err.msg);
+    td_sim *s = make(4, 4, 1.4, 1, &p);
+    q = p;
+    q.kA = -3;
+    CHECK(td_sim_set_params(s, &q, &err) == TD_ERR_INVALID, "negative kA accepted");
+    td_params now;
+    td_sim_get_params(s, &now);
+    CHECK(memcmp(&now, &p, sizeof p) == 0, "failed set must change nothing");
+    td_lattice bad = {4, 3, 1.4, 1};
+    CHECK(td_sim_create(&bad, &p, &err) == NULL && strstr(err.msg, "even"), "%s", err.msg);
+    td_sim_free(s);
+}
+
+static void test_prepare(void)
+{
+    td_params p;
+    td_params_default(&p);
+    td_sim *s = make(6, 6, 1.4, 4, &p);
+    td_prepare prep;
+    td_prepare_default(&prep);
+    td_error err;
+    int64_t t1 = -1;
+    CHECK(td_sim_prepare(s, &prep, &t1, &err) == TD_OK, "%s", err.msg);
+    td_view v;
+    td_sim_view(s, &v);
+    CHECK(v.step == 0 && v.time == 0 && v.gamma == 0 && v.t1_count == 0,
+          "preparation resets the clock");
+    CHECK(t1 > 0, "randomisation at v = 4 should cause T1s (got %lld)", (long long)t1);
+    td_params now;
+    td_sim_get_params(s, &now);
+    CHECK(memcmp(&now, &p, sizeof p) == 0, "preparation restores the parameters");
+    CHECK(td_sim_check_topology(s, &err) == TD_OK, "%s", err.msg);
+    td_observables o;
+    td_sim_measure(s, &o, &err);
+    CHECK(o.shape_index > 3.75, "randomised tissue q = %g", o.shape_index);
+    td_sim_free(s);
+}
+
+static void test_heun(void)
+{
+    /* deterministic relaxation: Heun at dt is closer to a fine Euler run than Euler at dt */
+    double res[3];
+    for (int k = 0; k < 3; k++) {
+        td_params p;
+        td_params_default(&p);
+        p.v = 0;
+        p.p0 = 3.65;
+        p.shear_rate = 1e-2;
+        p.dt = k == 0 ? 0.0005 : 0.01;
+        p.integrator = k == 2 ? TD_INTEGRATOR_HEUN : TD_INTEGRATOR_EULER;
+        td_sim *s = make(4, 4, 1.4, 8, &p);
+        uint64_t rs = 5;
+        disorder(s, &rs, 0.1);
+        td_error err;
+        CHECK(td_sim_step(s, (int64_t)llround(2.0 / p.dt), &err) == TD_OK, "%s", err.msg);
+        td_observables o;
+        td_sim_measure(s, &o, &err);
+        res[k] = o.sxy;
+        td_sim_free(s);
+    }
+    double e_euler = fabs(res[1] - res[0]), e_heun = fabs(res[2] - res[0]);
+    CHECK(e_heun < e_euler, "Heun error %g should be below Euler error %g", e_heun, e_euler);
+}
+
+typedef struct {
+    const char *name;
+    void (*fn)(void);
+} test_case;
+
+static const test_case TESTS[] = {
+    {"hexagon", test_hexagon},
+    {"forces_fd", test_forces_fd},
+    {"sheared_active_run", test_sheared_active_run},
+    {"stress", test_stress},
+    {"lees_edwards", test_lees_edwards_invariance},
+    {"determinism", test_determinism},
+    {"state_roundtrip", test_state_roundtrip},
+    {"blowup", test_blowup},
+    {"params", test_params},
+    {"prepare", test_prepare},
+    {"heun", test_heun},
+};
+
+int main(int argc, char **argv)
+{
+    int ran = 0;
+    for (size_t i = 0; i < sizeof TESTS / sizeof TESTS[0]; i++) {
+        if (argc > 1 && strcmp(argv[1], TESTS[i].name) != 0)
+            continue;
+        int before = check_failures;
+        TESTS[i].fn();
+        printf("%s %s\n", check_failures == before ? "ok" : "FAIL", TESTS[i].name);
+        ran++;
+    }
+    if (!ran) {
+        fprintf(stderr, "no test named %s\n", argc > 1 ? argv[1] : "");
+        return 2;
+    }
+    return check_failures ? 1 : 0;
+}

@@ -1,0 +1,5 @@
+subdir('engine')
+subdir('scene')
+subdir('h5')
+subdir('server')
+subdir('clients')
