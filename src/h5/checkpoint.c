@@ -1,0 +1,600 @@
+/*
+ * Checkpoints: a td_state plus the scene and the protocol cursor in one
+ * small HDF5 file (layout in docs/HDF5_LAYOUT.md, "Checkpoint files").
+ *
+ * Writing is atomic: the file is built as PATH.tmp in the same directory,
+ * closed, fsync'ed, renamed over PATH, and the directory is fsync'ed, so
+ * PATH is always either the previous complete checkpoint or the new one.
+ *
+ * Reading trusts nothing: the file must be HDF5, carry the format tag and a
+ * known version, every array must have the shape its counts say, and the
+ * 64-bit checksum over the state, cursor and scene must match. The file is
+ * written with the latest HDF5 format, whose metadata is checksummed, so a
+ * damaged header is caught by HDF5 itself before it is parsed.
+ */
+#include <errno.h>
+#include <fcntl.h>
+#include <inttypes.h>
+#include <libgen.h>
+#include <limits.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "h5util.h"
+#include "tissued/h5.h"
+#include "tissued_build.h"
+
+_Static_assert(sizeof(int) == 4, "cell indices are stored as 32-bit integers");
+
+/* Upper bounds that keep a hostile header from asking for absurd allocations. */
+#define CKPT_MAX_CELLS ((int64_t)TD_SCENE_MAX_CELLS)
+#define CKPT_MAX_ENTRIES (64 * CKPT_MAX_CELLS)
+#define CKPT_MAX_SCENE (64u << 20)
+
+/* ---------------- checksum ---------------- */
+
+typedef struct {
+    uint64_t h;
+} fnv;
+
+static void fnv_bytes(fnv *f, const void *p, size_t n)
+{
+    const unsigned char *b = p;
+    for (size_t i = 0; i < n; i++) {
+        f->h ^= b[i];
+        f->h *= 1099511628211ull;
+    }
+}
+static void fnv_i64(fnv *f, int64_t v) { fnv_bytes(f, &v, sizeof v); }
+static void fnv_f64(fnv *f, double v) { fnv_bytes(f, &v, sizeof v); }
+
+static void hash_state(fnv *f, const td_state *s)
+{
+    fnv_i64(f, s->n_cells);
+    fnv_i64(f, s->n_vertices);
+    fnv_i64(f, s->n_cell_entries);
+    fnv_f64(f, s->Lx);
+    fnv_f64(f, s->Ly);
+    fnv_f64(f, s->gamma);
+    fnv_f64(f, s->time);
+    fnv_i64(f, s->step);
+    fnv_i64(f, s->t1_count);
+    fnv_bytes(f, s->x, sizeof(double) * (size_t)s->n_vertices);
+    fnv_bytes(f, s->y, sizeof(double) * (size_t)s->n_vertices);
+    fnv_bytes(f, s->theta, sizeof(double) * (size_t)s->n_cells);
+    fnv_bytes(f, s->A0, sizeof(double) * (size_t)s->n_cells);
+    fnv_bytes(f, s->cell_type, (size_t)s->n_cells);
+    fnv_bytes(f, s->cell_offsets, sizeof(int) * (size_t)(s->n_cells + 1));
+    fnv_bytes(f, s->cell_indices, sizeof(int) * (size_t)s->n_cell_entries);
+    fnv_bytes(f, s->rng_state, sizeof s->rng_state);
+    fnv_bytes(f, s->rng_extra, sizeof s->rng_extra);
+    fnv_f64(f, s->bidispersity);
+    fnv_bytes(f, &s->seed, sizeof s->seed);
+    const td_params *p = &s->params;
+    double d[] = {p->p0, p->kA, p->kP, p->v, p->Dr, p->l_T1, p->t1_new_length, p->shear_rate,
+                  p->dt, p->zeta, p->motility_weight_sum, p->max_move_fraction};
+    for (size_t i = 0; i < sizeof d / sizeof d[0]; i++)
+        fnv_f64(f, d[i]);
+    fnv_i64(f, p->max_substeps);
+    fnv_i64(f, (int64_t)p->integrator);
+}
+
+uint64_t td_state_checksum(const td_state *st)
+{
+    fnv f = {14695981039346656037ull};
+    hash_state(&f, st);
+    return f.h;
+}
+
+static uint64_t ckpt_checksum(const td_state *st, const char *scene, const td_protocol_cursor *c)
+{
+    fnv f = {14695981039346656037ull};
+    hash_state(&f, st);
+    fnv_i64(&f, c->stage);
+    fnv_i64(&f, c->stage_start_step);
+    fnv_f64(&f, c->stage_start_time);
+    fnv_f64(&f, c->stage_start_gamma);
+    fnv_bytes(&f, scene, strlen(scene));
+    return f.h;
+}
+
+/* ---------------- writing ---------------- */
+
+static int write_array(hid_t g, const char *name, hid_t ftype, hid_t mtype, const void *buf,
+                       hsize_t n)
+{
+    hid_t sp = H5Screate_simple(1, &n, NULL);
+    if (sp < 0)
+        return -1;
+    hid_t d = H5Dcreate2(g, name, ftype, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    int rc = -1;
+    if (d >= 0 && (n == 0 || H5Dwrite(d, mtype, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf) >= 0))
+        rc = 0;
+    if (d >= 0)
+        H5Dclose(d);
+    H5Sclose(sp);
+    return rc;
+}
+
+static int write_params(hid_t g, const td_params *p)
+{
+    hid_t mt = H5Tcreate(H5T_COMPOUND, sizeof(td_params));
+    if (mt < 0)
+        return -1;
+    int rc = -1;
+    hid_t ft = -1, sp = -1, d = -1;
+    if (td_h5_params_insert(mt, 0) < 0 || (ft = H5Tcopy(mt)) < 0 || H5Tpack(ft) < 0)
+        goto done;
+    sp = H5Screate(H5S_SCALAR);
+    d = H5Dcreate2(g, "params", ft, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    if (d >= 0 && H5Dwrite(d, mt, H5S_ALL, H5S_ALL, H5P_DEFAULT, p) >= 0)
+        rc = 0;
+done:
+    if (d >= 0)
+        H5Dclose(d);
+    if (sp >= 0)
+        H5Sclose(sp);
+    if (ft >= 0)
+        H5Tclose(ft);
+    H5Tclose(mt);
+    return rc;
+}
+
+static int write_contents(hid_t f, const td_state *st, const char *scene,
+                          const td_protocol_cursor *cur, int64_t now_unix)
+{
+    const char *author = getenv("USER");
+    if (td_h5_write_h5md(f, author && author[0] ? author : "unknown") < 0)
+        return -1;
+    hid_t c = td_h5_group(f, "checkpoint");
+    if (c < 0)
+        return -1;
+    char now[32];
+    time_t t = (time_t)now_unix;
+    struct tm tm;
+    gmtime_r(&t, &tm);
+    strftime(now, sizeof now, "%Y-%m-%dT%H:%M:%SZ", &tm);
+    int32_t fv = TD_CKPT_FORMAT_VERSION;
+    uint64_t sum = ckpt_checksum(st, scene, cur);
+    int rc = td_h5_attr_str(c, "format", TD_CKPT_FORMAT) | td_h5_attr_i32(c, "format_version", &fv, 1) |
+             td_h5_attr_u64(c, "checksum", &sum, 1) | td_h5_attr_str(c, "program", "tissued") |
+             td_h5_attr_str(c, "version", TISSUED_VERSION) |
+             td_h5_attr_str(c, "git_hash", TISSUED_GIT_HASH) |
+             td_h5_attr_str(c, "engine_version", TD_ENGINE_VERSION) |
+             td_h5_attr_str(c, "written_utc", now) | td_h5_attr_i64(c, "written_unix", &now_unix, 1);
+    hid_t s = td_h5_group(c, "state");
+    if (s < 0) {
+        H5Gclose(c);
+        return -1;
+    }
+    int64_t counts[] = {st->n_cells, st->n_vertices, st->n_cell_entries, st->step, st->t1_count};
+    rc |= td_h5_attr_i64(s, "n_cells", &counts[0], 1) | td_h5_attr_i64(s, "n_vertices", &counts[1], 1) |
+          td_h5_attr_i64(s, "n_cell_entries", &counts[2], 1) | td_h5_attr_i64(s, "step", &counts[3], 1) |
+          td_h5_attr_i64(s, "t1_count", &counts[4], 1) | td_h5_attr_f64(s, "Lx", &st->Lx, 1) |
+          td_h5_attr_f64(s, "Ly", &st->Ly, 1) | td_h5_attr_f64(s, "gamma", &st->gamma, 1) |
+          td_h5_attr_f64(s, "time", &st->time, 1) |
+          td_h5_attr_f64(s, "bidispersity", &st->bidispersity, 1) |
+          td_h5_attr_u64(s, "seed", &st->seed, 1);
+    hsize_t V = (hsize_t)st->n_vertices, N = (hsize_t)st->n_cells;
+    rc |= write_array(s, "x", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, st->x, V) |
+          write_array(s, "y", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, st->y, V) |
+          write_array(s, "theta", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, st->theta, N) |
+          write_array(s, "A0", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, st->A0, N) |
+          write_array(s, "cell_type", H5T_STD_U8LE, H5T_NATIVE_UINT8, st->cell_type, N) |
+          write_array(s, "cell_offsets", H5T_STD_I32LE, H5T_NATIVE_INT, st->cell_offsets, N + 1) |
+          write_array(s, "cell_indices", H5T_STD_I32LE, H5T_NATIVE_INT, st->cell_indices,
+                      (hsize_t)st->n_cell_entries) |
+          write_array(s, "rng_state", H5T_STD_U64LE, H5T_NATIVE_UINT64, st->rng_state, 4) |
+          write_array(s, "rng_extra", H5T_STD_U64LE, H5T_NATIVE_UINT64, st->rng_extra, 2) |
+          write_params(s, &st->params);
+    H5Gclose(s);
+    hid_t p = td_h5_group(c, "protocol");
+    if (p < 0) {
+        H5Gclose(c);
+        return -1;
+    }
+    int32_t stage = cur->stage;
+    rc |= td_h5_attr_i32(p, "stage", &stage, 1) |
+          td_h5_attr_i64(p, "stage_start_step", &cur->stage_start_step, 1) |
+          td_h5_attr_f64(p, "stage_start_time", &cur->stage_start_time, 1) |
+          td_h5_attr_f64(p, "stage_start_gamma", &cur->stage_start_gamma, 1) |
+          td_h5_write_str_dataset(p, "scene_json", scene);
+    H5Gclose(p);
+    H5Gclose(c);
+    return rc;
+}
+
+static int fsync_path(const char *path, int flags)
+{
+    int fd = open(path, flags);
+    if (fd < 0)
+        return -1;
+    int rc = fsync(fd);
+    close(fd);
+    return rc;
+}
+
+td_status td_ckpt_write(const char *path, const td_state *st, const char *scene_json,
+                        const td_protocol_cursor *cursor, td_error *err)
+{
+    if (!path || !path[0] || !st) {
+        td_h5_fail(err, TD_ERR_INVALID, "checkpoint: no file name or no state");
+        return TD_ERR_INVALID;
+    }
+    td_protocol_cursor none = {0, st->step, st->time, st->gamma};
+    const td_protocol_cursor *cur = cursor ? cursor : &none;
+    const char *scene = scene_json ? scene_json : "";
+    char tmp[PATH_MAX];
+    if ((size_t)snprintf(tmp, sizeof tmp, "%s.tmp", path) >= sizeof tmp) {
+        td_h5_fail(err, TD_ERR_INVALID, "checkpoint: file name too long");
+        return TD_ERR_INVALID;
+    }
+    td_h5_quiet q;
+    td_h5_quiet_begin(&q);
+    td_status s = TD_OK;
+    hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
+    H5Pset_libver_bounds(fapl, H5F_LIBVER_LATEST, H5F_LIBVER_LATEST);
+    hid_t f = H5Fcreate(tmp, H5F_ACC_TRUNC, H5P_DEFAULT, fapl);
+    H5Pclose(fapl);
+    if (f < 0) {
+        td_h5_fail(err, TD_ERR_INVALID, "checkpoint: cannot create '%s'", tmp);
+        td_h5_quiet_end(&q);
+        return TD_ERR_INVALID;
+    }
+    int rc = write_contents(f, st, scene, cur, (int64_t)time(NULL));
+    if (H5Fclose(f) < 0)
+        rc = -1;
+    if (rc) {
+        td_h5_fail(err, TD_ERR_INVALID, "checkpoint: writing '%s' failed", tmp);
+        s = TD_ERR_INVALID;
+    }
+    td_h5_quiet_end(&q);
+    if (s == TD_OK && fsync_path(tmp, O_RDONLY) < 0) {
+        td_h5_fail(err, TD_ERR_INVALID, "checkpoint: fsync of '%s' failed: %s", tmp,
+                   strerror(errno));
+        s = TD_ERR_INVALID;
+    }
+    if (s == TD_OK && rename(tmp, path) < 0) {
+        td_h5_fail(err, TD_ERR_INVALID, "checkpoint: rename '%s' -> '%s' failed: %s", tmp, path,
+                   strerror(errno));
+        s = TD_ERR_INVALID;
+    }
+    if (s != TD_OK) {
+        unlink(tmp);
+        return s;
+    }
+    /* make the rename itself durable */
+    char dir[PATH_MAX];
+    snprintf(dir, sizeof dir, "%s", path);
+    fsync_path(dirname(dir), O_RDONLY | O_DIRECTORY);
+    return TD_OK;
+}
+
+td_status td_ckpt_write_sim(const char *path, const td_sim *sim, const char *scene_json,
+                            const td_protocol_cursor *cursor, td_error *err)
+{
+    td_state st;
+    td_status s = td_sim_export_state(sim, &st, err);
+    if (s != TD_OK)
+        return s;
+    s = td_ckpt_write(path, &st, scene_json, cursor, err);
+    td_state_free(&st);
+    return s;
+}
+
+/* ---------------- reading ---------------- */
+
+typedef struct {
+    const char *path;
+    td_error *err;
+} rd;
+
+static td_status bad(rd *r, const char *fmt, const char *what)
+{
+    char m[200];
+    snprintf(m, sizeof m, fmt, what);
+    td_h5_fail(r->err, TD_ERR_STATE, "checkpoint '%.100s': %s", r->path, m);
+    return TD_ERR_STATE;
+}
+
+static td_status get_attr(rd *r, hid_t loc, const char *name, hid_t mtype, void *out)
+{
+    if (H5Aexists(loc, name) <= 0)
+        return bad(r, "missing attribute '%s' (not a tissued checkpoint, or damaged)", name);
+    hid_t a = H5Aopen(loc, name, H5P_DEFAULT);
+    hid_t sp = a >= 0 ? H5Aget_space(a) : -1;
+    hid_t ft = a >= 0 ? H5Aget_type(a) : -1;
+    td_status s = TD_OK;
+    if (sp < 0 || ft < 0 || H5Sget_simple_extent_npoints(sp) != 1 ||
+        H5Tget_class(ft) != H5Tget_class(mtype))
+        s = bad(r, "attribute '%s' has the wrong type or shape", name);
+    else if (H5Aread(a, mtype, out) < 0)
+        s = bad(r, "cannot read attribute '%s'", name);
+    if (ft >= 0)
+        H5Tclose(ft);
+    if (sp >= 0)
+        H5Sclose(sp);
+    if (a >= 0)
+        H5Aclose(a);
+    return s;
+}
+
+/* Read a 1-D dataset of exactly n elements of the given class into buf. */
+static td_status get_array(rd *r, hid_t g, const char *name, hid_t mtype, void *buf, hsize_t n)
+{
+    if (H5Lexists(g, name, H5P_DEFAULT) <= 0)
+        return bad(r, "missing dataset '%s'", name);
+    hid_t d = H5Dopen2(g, name, H5P_DEFAULT);
+    hid_t sp = d >= 0 ? H5Dget_space(d) : -1;
+    hid_t ft = d >= 0 ? H5Dget_type(d) : -1;
+    td_status s = TD_OK;
+    hsize_t dims[2] = {0, 0};
+    if (sp < 0 || ft < 0)
+        s = bad(r, "cannot open dataset '%s'", name);
+    else if (H5Sget_simple_extent_ndims(sp) != 1 || H5Sget_simple_extent_dims(sp, dims, NULL) < 0 ||
+             dims[0] != n)
+        s = bad(r, "dataset '%s' does not have the size its counts say", name);
+    else if (H5Tget_class(ft) != H5Tget_class(mtype) || H5Tget_size(ft) != H5Tget_size(mtype))
+        s = bad(r, "dataset '%s' has the wrong element type", name);
+    else if (n > 0 && H5Dread(d, mtype, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf) < 0)
+        s = bad(r, "cannot read dataset '%s' (damaged file)", name);
+    if (ft >= 0)
+        H5Tclose(ft);
+    if (sp >= 0)
+        H5Sclose(sp);
+    if (d >= 0)
+        H5Dclose(d);
+    return s;
+}
+
+static td_status get_params(rd *r, hid_t g, td_params *p)
+{
+    if (H5Lexists(g, "params", H5P_DEFAULT) <= 0)
+        return bad(r, "missing dataset '%s'", "params");
+    hid_t d = H5Dopen2(g, "params", H5P_DEFAULT);
+    hid_t ft = d >= 0 ? H5Dget_type(d) : -1;
+    hid_t sp = d >= 0 ? H5Dget_space(d) : -1;
+    hid_t mt = H5Tcreate(H5T_COMPOUND, sizeof(td_params));
+    td_status s = TD_OK;
+    if (ft < 0 || sp < 0 || mt < 0 || H5Tget_class(ft) != H5T_COMPOUND ||
+        H5Sget_simple_extent_npoints(sp) != 1) {
+        s = bad(r, "dataset '%s' is not a parameter record", "params");
+        goto done;
+    }
+    for (int i = 0; td_h5_params_members[i]; i++)
+        if (H5Tget_member_index(ft, td_h5_params_members[i]) < 0) {
+            s = bad(r, "the parameters lack '%s' (written by another program?)",
+                    td_h5_params_members[i]);
+            goto done;
+        }
+    memset(p, 0, sizeof *p);
+    if (td_h5_params_insert(mt, 0) < 0 || H5Dread(d, mt, H5S_ALL, H5S_ALL, H5P_DEFAULT, p) < 0)
+        s = bad(r, "cannot read dataset '%s'", "params");
+done:
+    if (mt >= 0)
+        H5Tclose(mt);
+    if (sp >= 0)
+        H5Sclose(sp);
+    if (ft >= 0)
+        H5Tclose(ft);
+    if (d >= 0)
+        H5Dclose(d);
+    return s;
+}
+
+static td_status read_state(rd *r, hid_t s, td_state *st)
+{
+    int64_t nc, nv, ne;
+    td_status e;
+    if ((e = get_attr(r, s, "n_cells", H5T_NATIVE_INT64, &nc)) ||
+        (e = get_attr(r, s, "n_vertices", H5T_NATIVE_INT64, &nv)) ||
+        (e = get_attr(r, s, "n_cell_entries", H5T_NATIVE_INT64, &ne)) ||
+        (e = get_attr(r, s, "step", H5T_NATIVE_INT64, &st->step)) ||
+        (e = get_attr(r, s, "t1_count", H5T_NATIVE_INT64, &st->t1_count)) ||
+        (e = get_attr(r, s, "Lx", H5T_NATIVE_DOUBLE, &st->Lx)) ||
+        (e = get_attr(r, s, "Ly", H5T_NATIVE_DOUBLE, &st->Ly)) ||
+        (e = get_attr(r, s, "gamma", H5T_NATIVE_DOUBLE, &st->gamma)) ||
+        (e = get_attr(r, s, "time", H5T_NATIVE_DOUBLE, &st->time)) ||
+        (e = get_attr(r, s, "bidispersity", H5T_NATIVE_DOUBLE, &st->bidispersity)) ||
+        (e = get_attr(r, s, "seed", H5T_NATIVE_UINT64, &st->seed)))
+        return e;
+    if (nc < 1 || nc > CKPT_MAX_CELLS || nv < 1 || nv > 4 * CKPT_MAX_CELLS || ne < 0 ||
+        ne > CKPT_MAX_ENTRIES)
+        return bad(r, "%s: cell or vertex counts out of range", "state");
+    st->n_cells = (int)nc;
+    st->n_vertices = (int)nv;
+    st->n_cell_entries = (int)ne;
+    st->x = malloc(sizeof(double) * (size_t)nv);
+    st->y = malloc(sizeof(double) * (size_t)nv);
+    st->theta = malloc(sizeof(double) * (size_t)nc);
+    st->A0 = malloc(sizeof(double) * (size_t)nc);
+    st->cell_type = malloc((size_t)nc);
+    st->cell_offsets = malloc(sizeof(int) * (size_t)(nc + 1));
+    st->cell_indices = malloc(sizeof(int) * (size_t)(ne > 0 ? ne : 1));
+    if (!st->x || !st->y || !st->theta || !st->A0 || !st->cell_type || !st->cell_offsets ||
+        !st->cell_indices) {
+        td_h5_fail(r->err, TD_ERR_NOMEM, "checkpoint: out of memory");
+        return TD_ERR_NOMEM;
+    }
+    if ((e = get_array(r, s, "x", H5T_NATIVE_DOUBLE, st->x, (hsize_t)nv)) ||
+        (e = get_array(r, s, "y", H5T_NATIVE_DOUBLE, st->y, (hsize_t)nv)) ||
+        (e = get_array(r, s, "theta", H5T_NATIVE_DOUBLE, st->theta, (hsize_t)nc)) ||
+        (e = get_array(r, s, "A0", H5T_NATIVE_DOUBLE, st->A0, (hsize_t)nc)) ||
+        (e = get_array(r, s, "cell_type", H5T_NATIVE_UINT8, st->cell_type, (hsize_t)nc)) ||
+        (e = get_array(r, s, "cell_offsets", H5T_NATIVE_INT, st->cell_offsets, (hsize_t)nc + 1)) ||
+        (e = get_array(r, s, "cell_indices", H5T_NATIVE_INT, st->cell_indices, (hsize_t)ne)) ||
+        (e = get_array(r, s, "rng_state", H5T_NATIVE_UINT64, st->rng_state, 4)) ||
+        (e = get_array(r, s, "rng_extra", H5T_NATIVE_UINT64, st->rng_extra, 2)) ||
+        (e = get_params(r, s, &st->params)))
+        return e;
+    return TD_OK;
+}
+
+static td_status read_protocol(rd *r, hid_t p, td_ckpt_meta *m)
+{
+    int32_t stage;
+    td_status e;
+    if ((e = get_attr(r, p, "stage", H5T_NATIVE_INT32, &stage)) ||
+        (e = get_attr(r, p, "stage_start_step", H5T_NATIVE_INT64, &m->cursor.stage_start_step)) ||
+        (e = get_attr(r, p, "stage_start_time", H5T_NATIVE_DOUBLE, &m->cursor.stage_start_time)) ||
+        (e = get_attr(r, p, "stage_start_gamma", H5T_NATIVE_DOUBLE, &m->cursor.stage_start_gamma)))
+        return e;
+    if (stage < 0)
+        return bad(r, "%s: negative protocol stage", "protocol");
+    m->cursor.stage = stage;
+    m->scene_json = td_h5_read_str_dataset(p, "scene_json");
+    if (!m->scene_json)
+        return bad(r, "missing or unreadable dataset '%s'", "protocol/scene_json");
+    if (strlen(m->scene_json) > CKPT_MAX_SCENE)
+        return bad(r, "%s too large", "scene_json");
+    return TD_OK;
+}
+
+/* Why a file that is not a checkpoint was refused, in words. */
+static td_status not_checkpoint(rd *r, hid_t f)
+{
+    char *fmt = NULL;
+    if (H5Lexists(f, "provenance", H5P_DEFAULT) > 0) {
+        hid_t g = H5Gopen2(f, "provenance", H5P_DEFAULT);
+        if (g >= 0) {
+            fmt = td_h5_read_str_attr(g, "format");
+            H5Gclose(g);
+        }
+    }
+    td_status s;
+    if (fmt && strcmp(fmt, TD_REC_FORMAT) == 0)
+        s = bad(r, "%s (a run recording), not a checkpoint", "is a tissued recording");
+    else
+        s = bad(r, "%s", "is an HDF5 file but not a tissued checkpoint (no /checkpoint group)");
+    free(fmt);
+    return s;
+}
+
+static td_status read_file(rd *r, hid_t f, td_state *st, td_ckpt_meta *m)
+{
+    if (H5Lexists(f, "checkpoint", H5P_DEFAULT) <= 0)
+        return not_checkpoint(r, f);
+    hid_t c = H5Gopen2(f, "checkpoint", H5P_DEFAULT);
+    if (c < 0)
+        return bad(r, "%s", "cannot open /checkpoint (damaged file)");
+    td_status e = TD_OK;
+    char *fmt = td_h5_read_str_attr(c, "format");
+    int32_t ver = 0;
+    uint64_t sum = 0;
+    hid_t s = -1, p = -1;
+    if (!fmt || strcmp(fmt, TD_CKPT_FORMAT) != 0) {
+        e = bad(r, "%s", "/checkpoint has no 'tissued-checkpoint' format tag (foreign file)");
+        goto done;
+    }
+    if ((e = get_attr(r, c, "format_version", H5T_NATIVE_INT32, &ver)))
+        goto done;
+    if (ver != TD_CKPT_FORMAT_VERSION) {
+        char v[32];
+        snprintf(v, sizeof v, "%d", (int)ver);
+        e = bad(r, "format version %s is not supported by this tissued (expects 1)", v);
+        goto done;
+    }
+    if ((e = get_attr(r, c, "checksum", H5T_NATIVE_UINT64, &sum)) ||
+        (e = get_attr(r, c, "written_unix", H5T_NATIVE_INT64, &m->written_unix)))
+        goto done;
+    if (H5Lexists(c, "state", H5P_DEFAULT) <= 0 || H5Lexists(c, "protocol", H5P_DEFAULT) <= 0) {
+        e = bad(r, "%s", "missing /checkpoint/state or /checkpoint/protocol");
+        goto done;
+    }
+    s = H5Gopen2(c, "state", H5P_DEFAULT);
+    p = H5Gopen2(c, "protocol", H5P_DEFAULT);
+    if (s < 0 || p < 0) {
+        e = bad(r, "%s", "cannot open the state or protocol group (damaged file)");
+        goto done;
+    }
+    if ((e = read_state(r, s, st)) || (e = read_protocol(r, p, m)))
+        goto done;
+    if (ckpt_checksum(st, m->scene_json, &m->cursor) != sum)
+        e = bad(r, "%s", "checksum mismatch: the file is corrupt");
+done:
+    if (p >= 0)
+        H5Gclose(p);
+    if (s >= 0)
+        H5Gclose(s);
+    free(fmt);
+    H5Gclose(c);
+    return e;
+}
+
+void td_ckpt_meta_free(td_ckpt_meta *m)
+{
+    if (!m)
+        return;
+    free(m->scene_json);
+    memset(m, 0, sizeof *m);
+}
+
+td_status td_ckpt_read(const char *path, td_state *st, td_ckpt_meta *meta, td_error *err)
+{
+    memset(st, 0, sizeof *st);
+    memset(meta, 0, sizeof *meta);
+    rd r = {path ? path : "", err};
+    struct stat sb;
+    if (!path || stat(path, &sb) != 0) {
+        if (err) {
+            err->code = TD_ERR_INVALID;
+            snprintf(err->msg, sizeof err->msg, "checkpoint '%.200s': %s", r.path,
+                     path ? strerror(errno) : "no file name");
+        }
+        return TD_ERR_INVALID;
+    }
+    if (!S_ISREG(sb.st_mode))
+        return bad(&r, "%s", "not a regular file");
+    if (sb.st_size == 0)
+        return bad(&r, "%s", "empty file");
+    td_h5_quiet q;
+    td_h5_quiet_begin(&q);
+    td_status e;
+    htri_t is = H5Fis_hdf5(path);
+    if (is <= 0) {
+        H5Eclear2(H5E_DEFAULT);
+        e = bad(&r, "%s", "not an HDF5 file");
+        td_h5_quiet_end(&q);
+        return e;
+    }
+    hid_t f = H5Fopen(path, H5F_ACC_RDONLY, H5P_DEFAULT);
+    if (f < 0) {
+        e = bad(&r, "%s", "cannot open: truncated or corrupt HDF5 file");
+        td_h5_quiet_end(&q);
+        return e;
+    }
+    e = read_file(&r, f, st, meta);
+    H5Fclose(f);
+    H5Eclear2(H5E_DEFAULT);
+    td_h5_quiet_end(&q);
+    if (e != TD_OK) {
+        td_state_free(st);
+        memset(st, 0, sizeof *st);
+        td_ckpt_meta_free(meta);
+    }
+    return e;
+}
+
+td_sim *td_ckpt_load_sim(const char *path, td_ckpt_meta *meta, td_error *err)
+{
+    td_state st;
+    if (td_ckpt_read(path, &st, meta, err) != TD_OK)
+        return NULL;
+    td_sim *sim = td_sim_from_state(&st, err);
+    td_state_free(&st);
+    if (!sim) {
+        if (err) {
+            char m[200];
+            snprintf(m, sizeof m, "%.199s", err->msg);
+            snprintf(err->msg, sizeof err->msg, "checkpoint '%.80s': inconsistent state: %s",
+                     path, m);
+            err->code = TD_ERR_STATE;
+        }
+        td_ckpt_meta_free(meta);
+    }
+    return sim;
+}

@@ -1,0 +1,85 @@
+/*
+ * Small HDF5 helpers shared by the recorder and the checkpoint code
+ * (internal to src/h5; not installed).
+ */
+#ifndef TD_H5UTIL_H
+#define TD_H5UTIL_H
+
+#include <hdf5.h>
+#include <stdint.h>
+
+#include "tissued/engine.h"
+
+/* Silence HDF5's automatic error printing for the duration of one public call
+   (saved and restored, so a caller's own handler survives). */
+typedef struct {
+    H5E_auto2_t func;
+    void *data;
+} td_h5_quiet;
+
+void td_h5_quiet_begin(td_h5_quiet *q);
+void td_h5_quiet_end(const td_h5_quiet *q);
+
+/* Fill err with code and a printf message, followed by HDF5's innermost error
+   description when its error stack holds one ("...: HDF5: <desc>"). */
+void td_h5_fail(td_error *err, td_status code, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+
+/* Attributes on an object (file, group or dataset). Return 0 on success, -1 on failure. */
+int td_h5_attr_str(hid_t loc, const char *name, const char *value);
+int td_h5_attr_f64(hid_t loc, const char *name, const double *v, hsize_t n);
+int td_h5_attr_i64(hid_t loc, const char *name, const int64_t *v, hsize_t n);
+int td_h5_attr_u64(hid_t loc, const char *name, const uint64_t *v, hsize_t n);
+int td_h5_attr_i32(hid_t loc, const char *name, const int32_t *v, hsize_t n);
+/* Strings as datasets (scalar, variable length UTF-8). */
+int td_h5_write_str_dataset(hid_t loc, const char *name, const char *value);
+/* Read a string attribute or scalar string dataset (fixed or variable length) into a malloc'ed
+   copy; NULL if missing or not a string. */
+char *td_h5_read_str_attr(hid_t loc, const char *name);
+char *td_h5_read_str_dataset(hid_t loc, const char *name);
+
+/* Create a group path (intermediate groups too). Returns the group or -1. */
+hid_t td_h5_group(hid_t loc, const char *path);
+
+/*
+ * An appendable (extendible, chunked) dataset of rank 1-3: the first
+ * dimension grows, the others (inner) are fixed.
+ */
+typedef struct {
+    hid_t ds;
+    hid_t memtype;    /* in-memory element type (not owned: a predefined type) */
+    int rank;
+    hsize_t inner[2]; /* fixed trailing dimensions (rank-1 of them) */
+    hsize_t n;        /* current length of the first dimension */
+} td_h5_ext;
+
+/* deflate < 0: no compression; else gzip level with the shuffle filter. */
+int td_h5_ext_create(td_h5_ext *e, hid_t loc, const char *name, hid_t filetype, hid_t memtype,
+                     int rank, const hsize_t *inner, hsize_t chunk_rows, int deflate);
+int td_h5_ext_append(td_h5_ext *e, const void *buf, hsize_t nrows);
+void td_h5_ext_close(td_h5_ext *e);
+
+/* The /h5md group of H5MD 1.1: version, creator (tissued + version), author. */
+int td_h5_write_h5md(hid_t file, const char *author);
+
+#endif
+
+/*
+ * Compound type for td_params, one member per field (named as in engine.h;
+ * integrator as a 32-bit int), laid out at base_offset inside a larger
+ * struct of size total_size (pass 0, sizeof(td_params) for a bare td_params).
+ * Add members to a compound being built with td_h5_params_insert.
+ */
+int td_h5_params_insert(hid_t compound, size_t base_offset);
+/* Names of the td_params members (NULL-terminated) for checking a file's type. */
+extern const char *const td_h5_params_members[];
+
+/* One row of the parameter-change log. */
+typedef struct {
+    int64_t step;
+    double time;
+    char source[48];
+    td_params p;
+} td_h5_param_row;
+/* Compound type of td_h5_param_row (caller closes). */
+hid_t td_h5_param_row_type(void);

@@ -1,0 +1,681 @@
+/*
+ * Run recordings: an H5MD-like file written with SWMR (layout in
+ * docs/HDF5_LAYOUT.md). Every group, attribute and dataset is created in
+ * td_rec_create, before H5Fstart_swmr_write, because SWMR forbids creating
+ * objects later; after that the only changes are appends to chunked
+ * datasets, which a SWMR reader sees after each flush.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "h5util.h"
+#include "tissued/h5.h"
+#include "tissued_build.h"
+
+/* Time-series datasets of the observables (all share one step and one time dataset). */
+enum {
+    OBS_SXX, OBS_SXY, OBS_SYY, OBS_SXX_AW, OBS_SXY_AW, OBS_SYY_AW, OBS_ENERGY, OBS_SHAPE,
+    OBS_MIN_AREA, OBS_AREA_SUM, OBS_STRAIN, OBS_SHEAR_RATE, OBS_N_DOUBLE
+};
+static const char *const obs_names[OBS_N_DOUBLE] = {
+    "stress_xx", "stress_xy", "stress_yy", "stress_xx_aw", "stress_xy_aw", "stress_yy_aw",
+    "energy", "shape_index", "min_area", "area_sum", "strain", "shear_rate"};
+
+/* Per-cell snapshot fields under /particles/cells/<name>/value, shape [frame, N]. */
+enum { CF_A0, CF_P0, CF_AREA, CF_PERIM, CF_TENSION, CF_PRESSURE, CF_POLARITY, CF_N_DOUBLE };
+static const char *const cell_field_names[CF_N_DOUBLE] = {
+    "A0", "P0", "area", "perimeter", "tension", "pressure", "polarity"};
+
+struct td_rec {
+    hid_t file;
+    char *path;
+    int n_cells, n_vertices;
+    int flush_every;
+    double flush_seconds;
+    int64_t n_samples, n_snapshots;
+    int since_flush;
+    double last_flush_wall;
+
+    td_h5_ext obs_step, obs_time, obs[OBS_N_DOUBLE], obs_t1, obs_stage;
+
+    td_h5_ext snap_step, snap_time, position, cell_field[CF_N_DOUBLE], cell_type;
+    td_h5_ext le_strain, le_offset;
+    td_h5_ext cell_offsets, cell_start, cell_count, cell_indices;
+    td_h5_ext edge_start, edge_count, edge_vertices, edge_cells, edge_tension;
+
+    td_h5_ext param_log;
+    hid_t param_row_type;
+    hid_t last_flush_ds;
+
+    /* snapshot scratch buffers, sized at create */
+    double *xy, *fields[CF_N_DOUBLE];
+    int *offsets, *indices, *edge_v, *edge_c;
+    double *edge_t;
+    int max_entries, max_edges;
+};
+
+void td_rec_options_default(td_rec_options *o)
+{
+    memset(o, 0, sizeof *o);
+    o->scene_json = NULL;
+    o->author = NULL;
+    o->flush_every = 10;
+    o->flush_seconds = 5.0;
+    o->deflate = 4;
+    o->overwrite = false;
+}
+
+static double wall_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static void utc_now(char *buf, size_t n)
+{
+    time_t t = time(NULL);
+    struct tm tm;
+    gmtime_r(&t, &tm);
+    strftime(buf, n, "%Y-%m-%dT%H:%M:%SZ", &tm);
+}
+
+/* Every appendable dataset of a recorder, for initialisation and closing. */
+static int rec_exts(td_rec *r, td_h5_ext **out)
+{
+    td_h5_ext *fixed[] = {&r->obs_step, &r->obs_time, &r->obs_t1, &r->obs_stage, &r->snap_step,
+                          &r->snap_time, &r->position, &r->cell_type, &r->le_strain,
+                          &r->le_offset, &r->cell_offsets, &r->cell_start, &r->cell_count,
+                          &r->cell_indices, &r->edge_start, &r->edge_count, &r->edge_vertices,
+                          &r->edge_cells, &r->edge_tension, &r->param_log};
+    int n = 0;
+    for (size_t i = 0; i < sizeof fixed / sizeof fixed[0]; i++)
+        out[n++] = fixed[i];
+    for (int i = 0; i < OBS_N_DOUBLE; i++)
+        out[n++] = &r->obs[i];
+    for (int i = 0; i < CF_N_DOUBLE; i++)
+        out[n++] = &r->cell_field[i];
+    return n;
+}
+
+#define REC_MAX_EXTS (20 + OBS_N_DOUBLE + CF_N_DOUBLE)
+
+static void rec_close_ids(td_rec *r)
+{
+    td_h5_ext *all[REC_MAX_EXTS];
+    int n = rec_exts(r, all);
+    for (int i = 0; i < n; i++)
+        td_h5_ext_close(all[i]);
+    if (r->param_row_type >= 0)
+        H5Tclose(r->param_row_type);
+    r->param_row_type = -1;
+    if (r->last_flush_ds >= 0)
+        H5Dclose(r->last_flush_ds);
+    r->last_flush_ds = -1;
+    if (r->file >= 0)
+        H5Fclose(r->file);
+    r->file = -1;
+}
+
+static void rec_free(td_rec *r)
+{
+    if (!r)
+        return;
+    rec_close_ids(r);
+    free(r->path);
+    free(r->xy);
+    for (int i = 0; i < CF_N_DOUBLE; i++)
+        free(r->fields[i]);
+    free(r->offsets);
+    free(r->indices);
+    free(r->edge_v);
+    free(r->edge_c);
+    free(r->edge_t);
+    free(r);
+}
+
+static int link_hard(hid_t file, const char *target, const char *name)
+{
+    hid_t lcpl = H5Pcreate(H5P_LINK_CREATE);
+    H5Pset_create_intermediate_group(lcpl, 1);
+    herr_t rc = H5Lcreate_hard(file, target, file, name, lcpl, H5P_DEFAULT);
+    H5Pclose(lcpl);
+    return rc < 0 ? -1 : 0;
+}
+
+/* /parameters: every parameter at the start as an attribute, plus the tissue size. */
+static int write_parameters(hid_t f, const td_sim *sim, const td_state *st)
+{
+    hid_t g = td_h5_group(f, "parameters");
+    if (g < 0)
+        return -1;
+    td_params p;
+    td_sim_get_params(sim, &p);
+    double d[] = {p.p0, p.kA, p.kP, p.v, p.Dr, p.l_T1, p.t1_new_length, p.shear_rate, p.dt,
+                  p.zeta, p.motility_weight_sum, p.max_move_fraction};
+    int rc = 0;
+    for (int i = 0; i < 12; i++)
+        rc |= td_h5_attr_f64(g, td_h5_params_members[i], &d[i], 1);
+    int32_t ms = p.max_substeps, integ = (int32_t)p.integrator;
+    rc |= td_h5_attr_i32(g, "max_substeps", &ms, 1);
+    rc |= td_h5_attr_i32(g, "integrator", &integ, 1);
+    rc |= td_h5_attr_str(g, "integrator_name", p.integrator == TD_INTEGRATOR_HEUN ? "heun" : "euler");
+    int64_t n[2] = {st->n_cells, st->n_vertices};
+    rc |= td_h5_attr_i64(g, "n_cells", &n[0], 1);
+    rc |= td_h5_attr_i64(g, "n_vertices", &n[1], 1);
+    double box[2] = {st->Lx, st->Ly};
+    rc |= td_h5_attr_f64(g, "box", box, 2);
+    rc |= td_h5_attr_f64(g, "bidispersity", &st->bidispersity, 1);
+    rc |= td_h5_attr_u64(g, "seed", &st->seed, 1);
+    H5Gclose(g);
+    return rc;
+}
+
+static int write_provenance(td_rec *r, const td_rec_options *o, const td_state *st)
+{
+    hid_t g = td_h5_group(r->file, "provenance");
+    if (g < 0)
+        return -1;
+    char now[32];
+    utc_now(now, sizeof now);
+    int rc = td_h5_attr_str(g, "format", TD_REC_FORMAT) |
+             td_h5_attr_str(g, "layout_version", TD_H5_LAYOUT_VERSION) |
+             td_h5_attr_str(g, "program", "tissued") |
+             td_h5_attr_str(g, "version", TISSUED_VERSION) |
+             td_h5_attr_str(g, "git_hash", TISSUED_GIT_HASH) |
+             td_h5_attr_str(g, "engine_version", TD_ENGINE_VERSION) |
+             td_h5_attr_str(g, "created_utc", now) | td_h5_attr_u64(g, "seed", &st->seed, 1);
+    int64_t start[2] = {st->step, 0};
+    rc |= td_h5_attr_i64(g, "start_step", &start[0], 1);
+    rc |= td_h5_attr_f64(g, "start_time", &st->time, 1);
+    rc |= td_h5_write_str_dataset(g, "scene_json", o->scene_json ? o->scene_json : "");
+    /* Rewritten at every flush: the time the file was last made consistent. */
+    hid_t t = H5Tcopy(H5T_C_S1);
+    H5Tset_size(t, 32);
+    hid_t sp = H5Screate(H5S_SCALAR);
+    r->last_flush_ds = H5Dcreate2(g, "last_flush_utc", t, sp, H5P_DEFAULT, H5P_DEFAULT,
+                                  H5P_DEFAULT);
+    char buf[32] = {0};
+    memcpy(buf, now, strlen(now));
+    if (r->last_flush_ds < 0 ||
+        H5Dwrite(r->last_flush_ds, t, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf) < 0)
+        rc = -1;
+    H5Sclose(sp);
+    H5Tclose(t);
+    /* The parameter log: one row per change, the first row the parameters at the start. */
+    r->param_row_type = td_h5_param_row_type();
+    hid_t ft = r->param_row_type >= 0 ? H5Tcopy(r->param_row_type) : -1;
+    if (ft < 0 || H5Tpack(ft) < 0 ||
+        td_h5_ext_create(&r->param_log, g, "parameter_log", ft, r->param_row_type, 1, NULL, 64,
+                         -1) < 0)
+        rc = -1;
+    if (ft >= 0)
+        H5Tclose(ft);
+    H5Gclose(g);
+    return rc;
+}
+
+static hsize_t min_h(hsize_t a, hsize_t b) { return a < b ? a : b; }
+
+/* Observables: /observables/<name>/{step,time,value}, step and time shared by hard links. */
+static int create_observables(td_rec *r)
+{
+    hid_t f = r->file;
+    if (td_h5_ext_create(&r->obs_step, f, "observables/stress_xy/step", H5T_STD_I64LE,
+                         H5T_NATIVE_INT64, 1, NULL, 1024, -1) < 0 ||
+        td_h5_ext_create(&r->obs_time, f, "observables/stress_xy/time", H5T_IEEE_F64LE,
+                         H5T_NATIVE_DOUBLE, 1, NULL, 1024, -1) < 0)
+        return -1;
+    char name[128];
+    for (int i = 0; i < OBS_N_DOUBLE; i++) {
+        snprintf(name, sizeof name, "observables/%s/value", obs_names[i]);
+        if (td_h5_ext_create(&r->obs[i], f, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 1, NULL,
+                             1024, -1) < 0)
+            return -1;
+    }
+    if (td_h5_ext_create(&r->obs_t1, f, "observables/t1_count/value", H5T_STD_I64LE,
+                         H5T_NATIVE_INT64, 1, NULL, 1024, -1) < 0 ||
+        td_h5_ext_create(&r->obs_stage, f, "observables/stage/value", H5T_STD_I32LE,
+                         H5T_NATIVE_INT32, 1, NULL, 1024, -1) < 0)
+        return -1;
+    const char *extra[] = {"t1_count", "stage"};
+    for (int i = 0; i < OBS_N_DOUBLE + 2; i++) {
+        const char *n = i < OBS_N_DOUBLE ? obs_names[i] : extra[i - OBS_N_DOUBLE];
+        if (strcmp(n, "stress_xy") == 0)
+            continue;
+        char s[128], t[128];
+        snprintf(s, sizeof s, "observables/%s/step", n);
+        snprintf(t, sizeof t, "observables/%s/time", n);
+        if (link_hard(f, "observables/stress_xy/step", s) < 0 ||
+            link_hard(f, "observables/stress_xy/time", t) < 0)
+            return -1;
+    }
+    return 0;
+}
+
+/* Snapshots: H5MD particle groups for vertices and cells, our /tissue group for the rest. */
+static int create_snapshots(td_rec *r, const td_state *st, int deflate)
+{
+    hid_t f = r->file;
+    hsize_t V = (hsize_t)st->n_vertices, N = (hsize_t)st->n_cells;
+    hsize_t inner2[2] = {V, 2};
+    if (td_h5_ext_create(&r->snap_step, f, "particles/vertices/position/step", H5T_STD_I64LE,
+                         H5T_NATIVE_INT64, 1, NULL, 256, -1) < 0 ||
+        td_h5_ext_create(&r->snap_time, f, "particles/vertices/position/time", H5T_IEEE_F64LE,
+                         H5T_NATIVE_DOUBLE, 1, NULL, 256, -1) < 0 ||
+        td_h5_ext_create(&r->position, f, "particles/vertices/position/value", H5T_IEEE_F64LE,
+                         H5T_NATIVE_DOUBLE, 3, inner2, 1, deflate) < 0)
+        return -1;
+    /* H5MD box: fixed edges; the Lees-Edwards strain/offset are time series in /tissue. */
+    hid_t box = td_h5_group(f, "particles/vertices/box");
+    if (box < 0)
+        return -1;
+    int32_t dim = 2;
+    double edges[2] = {st->Lx, st->Ly};
+    int rc = td_h5_attr_i32(box, "dimension", &dim, 1) | td_h5_attr_f64(box, "edges", edges, 2) |
+             td_h5_attr_str(box, "boundary", "lees-edwards periodic");
+    H5Gclose(box);
+    if (rc)
+        return -1;
+    if (link_hard(f, "particles/vertices/position/step", "tissue/step") < 0 ||
+        link_hard(f, "particles/vertices/position/time", "tissue/time") < 0)
+        return -1;
+    char name[128];
+    for (int i = 0; i < CF_N_DOUBLE; i++) {
+        snprintf(name, sizeof name, "particles/cells/%s/value", cell_field_names[i]);
+        if (td_h5_ext_create(&r->cell_field[i], f, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 2,
+                             &N, 1, deflate) < 0)
+            return -1;
+    }
+    if (td_h5_ext_create(&r->cell_type, f, "particles/cells/type/value", H5T_STD_U8LE,
+                         H5T_NATIVE_UINT8, 2, &N, 1, deflate) < 0)
+        return -1;
+    for (int i = 0; i <= CF_N_DOUBLE; i++) {
+        const char *n = i < CF_N_DOUBLE ? cell_field_names[i] : "type";
+        char s[128], t[128];
+        snprintf(s, sizeof s, "particles/cells/%s/step", n);
+        snprintf(t, sizeof t, "particles/cells/%s/time", n);
+        if (link_hard(f, "particles/vertices/position/step", s) < 0 ||
+            link_hard(f, "particles/vertices/position/time", t) < 0)
+            return -1;
+    }
+    /* Our group: Lees-Edwards per frame and the topology as CSR in flat appendable arrays. */
+    hsize_t N1 = N + 1;
+    hsize_t flat_chunk = min_h(65536, 6 * N > 1024 ? 6 * N : 1024);
+    hsize_t two = 2;
+    if (td_h5_ext_create(&r->le_strain, f, "tissue/lees_edwards/strain", H5T_IEEE_F64LE,
+                         H5T_NATIVE_DOUBLE, 1, NULL, 256, -1) < 0 ||
+        td_h5_ext_create(&r->le_offset, f, "tissue/lees_edwards/offset", H5T_IEEE_F64LE,
+                         H5T_NATIVE_DOUBLE, 1, NULL, 256, -1) < 0 ||
+        td_h5_ext_create(&r->cell_offsets, f, "tissue/cells/offsets", H5T_STD_I32LE,
+                         H5T_NATIVE_INT32, 2, &N1, 1, deflate) < 0 ||
+        td_h5_ext_create(&r->cell_start, f, "tissue/cells/start", H5T_STD_I64LE,
+                         H5T_NATIVE_INT64, 1, NULL, 256, -1) < 0 ||
+        td_h5_ext_create(&r->cell_count, f, "tissue/cells/count", H5T_STD_I64LE,
+                         H5T_NATIVE_INT64, 1, NULL, 256, -1) < 0 ||
+        td_h5_ext_create(&r->cell_indices, f, "tissue/cells/indices", H5T_STD_I32LE,
+                         H5T_NATIVE_INT32, 1, NULL, flat_chunk, deflate) < 0 ||
+        td_h5_ext_create(&r->edge_start, f, "tissue/edges/start", H5T_STD_I64LE,
+                         H5T_NATIVE_INT64, 1, NULL, 256, -1) < 0 ||
+        td_h5_ext_create(&r->edge_count, f, "tissue/edges/count", H5T_STD_I64LE,
+                         H5T_NATIVE_INT64, 1, NULL, 256, -1) < 0 ||
+        td_h5_ext_create(&r->edge_vertices, f, "tissue/edges/vertices", H5T_STD_I32LE,
+                         H5T_NATIVE_INT32, 2, &two, flat_chunk / 2, deflate) < 0 ||
+        td_h5_ext_create(&r->edge_cells, f, "tissue/edges/cells", H5T_STD_I32LE,
+                         H5T_NATIVE_INT32, 2, &two, flat_chunk / 2, deflate) < 0 ||
+        td_h5_ext_create(&r->edge_tension, f, "tissue/edges/tension", H5T_IEEE_F64LE,
+                         H5T_NATIVE_DOUBLE, 1, NULL, flat_chunk / 2, deflate) < 0)
+        return -1;
+    return 0;
+}
+
+static int alloc_buffers(td_rec *r)
+{
+    int N = r->n_cells, V = r->n_vertices;
+    /* A T1 keeps the total number of polygon entries (6 N on a torus); allow growth anyway. */
+    r->max_entries = 6 * N + 64;
+    r->max_edges = 3 * V / 2 + 8;
+    r->xy = malloc(sizeof(double) * 2 * (size_t)V);
+    for (int i = 0; i < CF_N_DOUBLE; i++)
+        r->fields[i] = malloc(sizeof(double) * (size_t)N);
+    r->offsets = malloc(sizeof(int) * (size_t)(N + 1));
+    r->indices = malloc(sizeof(int) * (size_t)r->max_entries);
+    r->edge_v = malloc(sizeof(int) * 2 * (size_t)r->max_edges);
+    r->edge_c = malloc(sizeof(int) * 2 * (size_t)r->max_edges);
+    r->edge_t = malloc(sizeof(double) * (size_t)r->max_edges);
+    if (!r->xy || !r->offsets || !r->indices || !r->edge_v || !r->edge_c || !r->edge_t)
+        return -1;
+    for (int i = 0; i < CF_N_DOUBLE; i++)
+        if (!r->fields[i])
+            return -1;
+    return 0;
+}
+
+td_rec *td_rec_create(const char *path, const td_sim *sim, const td_rec_options *opt,
+                      td_error *err)
+{
+    if (!path || !path[0] || !sim) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: no file name or no simulation");
+        return NULL;
+    }
+    td_rec_options o;
+    td_rec_options_default(&o);
+    if (opt)
+        o = *opt;
+    if (o.flush_every < 1)
+        o.flush_every = 1;
+    if (o.deflate > 9)
+        o.deflate = 9;
+    const char *author = o.author ? o.author : getenv("USER");
+    if (!author || !author[0])
+        author = "unknown";
+
+    td_state st;
+    td_error e2;
+    if (td_sim_export_state(sim, &st, &e2) != TD_OK) {
+        if (err)
+            *err = e2;
+        return NULL;
+    }
+    td_h5_quiet q;
+    td_h5_quiet_begin(&q);
+    td_rec *r = calloc(1, sizeof *r);
+    hid_t fapl = -1;
+    if (!r) {
+        td_h5_fail(err, TD_ERR_NOMEM, "record: out of memory");
+        goto fail;
+    }
+    /* every id starts invalid so rec_free can close what exists */
+    r->file = r->param_row_type = r->last_flush_ds = -1;
+    td_h5_ext *all[REC_MAX_EXTS];
+    int n_ext = rec_exts(r, all);
+    for (int i = 0; i < n_ext; i++)
+        all[i]->ds = -1;
+    r->path = strdup(path);
+    r->n_cells = st.n_cells;
+    r->n_vertices = st.n_vertices;
+    r->flush_every = o.flush_every;
+    r->flush_seconds = o.flush_seconds;
+    if (!r->path || alloc_buffers(r) < 0) {
+        td_h5_fail(err, TD_ERR_NOMEM, "record: out of memory");
+        goto fail;
+    }
+    /* SWMR needs the latest file format (and it gives metadata checksums). */
+    fapl = H5Pcreate(H5P_FILE_ACCESS);
+    if (fapl < 0 || H5Pset_libver_bounds(fapl, H5F_LIBVER_LATEST, H5F_LIBVER_LATEST) < 0) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: cannot set up HDF5 file access");
+        goto fail;
+    }
+    r->file = H5Fcreate(path, o.overwrite ? H5F_ACC_TRUNC : H5F_ACC_EXCL, H5P_DEFAULT, fapl);
+    if (r->file < 0) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: cannot create '%s'%s", path,
+                   o.overwrite ? "" : " (it may exist already; refusing to overwrite)");
+        goto fail;
+    }
+    if (td_h5_write_h5md(r->file, author) < 0 || write_parameters(r->file, sim, &st) < 0 ||
+        write_provenance(r, &o, &st) < 0 || create_observables(r) < 0 ||
+        create_snapshots(r, &st, o.deflate < 0 ? -1 : o.deflate) < 0) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: cannot lay out '%s'", path);
+        goto fail;
+    }
+    H5Pclose(fapl);
+    fapl = -1;
+    td_state_free(&st);
+    td_h5_quiet_end(&q);
+    /* The starting parameters are the log's first row. */
+    if (td_rec_log_params(r, sim, "start", err) != TD_OK)
+        goto fail_after;
+    td_h5_quiet_begin(&q);
+    if (H5Fstart_swmr_write(r->file) < 0) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: cannot start SWMR writing on '%s'", path);
+        td_h5_quiet_end(&q);
+        goto fail_after;
+    }
+    td_h5_quiet_end(&q);
+    r->last_flush_wall = wall_now();
+    return r;
+fail:
+    if (fapl >= 0)
+        H5Pclose(fapl);
+    td_state_free(&st);
+    rec_free(r);
+    td_h5_quiet_end(&q);
+    return NULL;
+fail_after:
+    td_h5_quiet_begin(&q);
+    rec_free(r);
+    td_h5_quiet_end(&q);
+    return NULL;
+}
+
+static td_status do_flush(td_rec *r, td_error *err)
+{
+    char now[32] = {0};
+    utc_now(now, sizeof now);
+    hid_t t = H5Tcopy(H5T_C_S1);
+    H5Tset_size(t, 32);
+    herr_t w = H5Dwrite(r->last_flush_ds, t, H5S_ALL, H5S_ALL, H5P_DEFAULT, now);
+    H5Tclose(t);
+    if (w < 0 || H5Fflush(r->file, H5F_SCOPE_GLOBAL) < 0) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: flush of '%s' failed", r->path);
+        return TD_ERR_INVALID;
+    }
+    r->since_flush = 0;
+    r->last_flush_wall = wall_now();
+    return TD_OK;
+}
+
+td_status td_rec_flush(td_rec *r, td_error *err)
+{
+    if (!r) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: not recording");
+        return TD_ERR_INVALID;
+    }
+    td_h5_quiet q;
+    td_h5_quiet_begin(&q);
+    td_status s = do_flush(r, err);
+    td_h5_quiet_end(&q);
+    return s;
+}
+
+td_status td_rec_sample(td_rec *r, td_sim *sim, const td_observables *obs_in, int stage,
+                        td_error *err)
+{
+    if (!r || !sim) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: not recording");
+        return TD_ERR_INVALID;
+    }
+    td_observables o;
+    if (obs_in) {
+        o = *obs_in;
+    } else {
+        td_status s = td_sim_measure(sim, &o, err);
+        if (s != TD_OK)
+            return s;
+    }
+    td_view v;
+    td_sim_view(sim, &v);
+    td_params p;
+    td_sim_get_params(sim, &p);
+    double vals[OBS_N_DOUBLE] = {o.sxx, o.sxy, o.syy, o.sxx_aw, o.sxy_aw, o.syy_aw, o.energy,
+                                 o.shape_index, o.min_area, o.area_sum, v.gamma, p.shear_rate};
+    int32_t st32 = stage;
+    td_h5_quiet q;
+    td_h5_quiet_begin(&q);
+    int rc = td_h5_ext_append(&r->obs_step, &v.step, 1) |
+             td_h5_ext_append(&r->obs_time, &v.time, 1);
+    for (int i = 0; i < OBS_N_DOUBLE; i++)
+        rc |= td_h5_ext_append(&r->obs[i], &vals[i], 1);
+    rc |= td_h5_ext_append(&r->obs_t1, &v.t1_count, 1);
+    rc |= td_h5_ext_append(&r->obs_stage, &st32, 1);
+    td_status s = TD_OK;
+    if (rc) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: writing a sample to '%s' failed", r->path);
+        s = TD_ERR_INVALID;
+    } else {
+        r->n_samples++;
+        r->since_flush++;
+        if (r->since_flush >= r->flush_every ||
+            (r->flush_seconds > 0 && wall_now() - r->last_flush_wall >= r->flush_seconds))
+            s = do_flush(r, err);
+    }
+    td_h5_quiet_end(&q);
+    return s;
+}
+
+/* Edges from the vertex adjacency: each edge once (lower vertex first), with the two cells it
+   separates and its tension T_a + T_b. */
+static int build_edges(td_rec *r, const td_view *v, const double *tension)
+{
+    int ne = 0;
+    for (int a = 0; a < v->n_vertices; a++) {
+        for (int k = 0; k < 3; k++) {
+            int b = v->vertex_neighbors[3 * a + k];
+            if (b <= a)
+                continue;
+            if (ne >= r->max_edges)
+                return -1;
+            int cells[2] = {-1, -1}, nc = 0;
+            for (int i = 0; i < 3 && nc < 2; i++)
+                for (int j = 0; j < 3; j++)
+                    if (v->vertex_cells[3 * a + i] == v->vertex_cells[3 * b + j]) {
+                        cells[nc++] = v->vertex_cells[3 * a + i];
+                        break;
+                    }
+            r->edge_v[2 * ne] = a;
+            r->edge_v[2 * ne + 1] = b;
+            r->edge_c[2 * ne] = cells[0];
+            r->edge_c[2 * ne + 1] = cells[1];
+            double t = 0;
+            for (int i = 0; i < nc; i++)
+                t += tension[cells[i]];
+            r->edge_t[ne] = t;
+            ne++;
+        }
+    }
+    return ne;
+}
+
+td_status td_rec_snapshot(td_rec *r, td_sim *sim, td_error *err)
+{
+    if (!r || !sim) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: not recording");
+        return TD_ERR_INVALID;
+    }
+    td_view v;
+    td_sim_view(sim, &v);
+    if (v.n_cells != r->n_cells || v.n_vertices != r->n_vertices) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: the tissue changed size (%d cells, file has %d)",
+                   v.n_cells, r->n_cells);
+        return TD_ERR_INVALID;
+    }
+    td_cell_fields cf = {.area = r->fields[CF_AREA], .perimeter = r->fields[CF_PERIM],
+                         .pressure = r->fields[CF_PRESSURE], .tension = r->fields[CF_TENSION]};
+    td_status s = td_sim_cell_fields(sim, &cf, err);
+    if (s != TD_OK)
+        return s;
+    td_sim_view(sim, &v); /* pointers may move after a computing call */
+    int total = td_sim_total_cell_vertices(sim);
+    if (total > r->max_entries) {
+        int *ni = realloc(r->indices, sizeof(int) * (size_t)total);
+        if (!ni) {
+            td_h5_fail(err, TD_ERR_NOMEM, "record: out of memory");
+            return TD_ERR_NOMEM;
+        }
+        r->indices = ni;
+        r->max_entries = total;
+    }
+    td_sim_cells_csr(sim, r->offsets, r->indices);
+    for (int i = 0; i < v.n_vertices; i++) {
+        r->xy[2 * i] = v.x[i];
+        r->xy[2 * i + 1] = v.y[i];
+    }
+    memcpy(r->fields[CF_A0], v.A0, sizeof(double) * (size_t)v.n_cells);
+    memcpy(r->fields[CF_P0], v.P0, sizeof(double) * (size_t)v.n_cells);
+    memcpy(r->fields[CF_POLARITY], v.theta, sizeof(double) * (size_t)v.n_cells);
+    int ne = build_edges(r, &v, r->fields[CF_TENSION]);
+    if (ne < 0) {
+        td_h5_fail(err, TD_ERR_TOPOLOGY, "record: more edges than 3V/2");
+        return TD_ERR_TOPOLOGY;
+    }
+    int64_t cstart = (int64_t)r->cell_indices.n, ccount = total;
+    int64_t estart = (int64_t)r->edge_tension.n, ecount = ne;
+
+    td_h5_quiet q;
+    td_h5_quiet_begin(&q);
+    int rc = td_h5_ext_append(&r->snap_step, &v.step, 1) |
+             td_h5_ext_append(&r->snap_time, &v.time, 1) |
+             td_h5_ext_append(&r->position, r->xy, 1) |
+             td_h5_ext_append(&r->cell_type, v.cell_type, 1) |
+             td_h5_ext_append(&r->le_strain, &v.gamma, 1) |
+             td_h5_ext_append(&r->le_offset, &v.delta, 1) |
+             td_h5_ext_append(&r->cell_offsets, r->offsets, 1) |
+             td_h5_ext_append(&r->cell_start, &cstart, 1) |
+             td_h5_ext_append(&r->cell_count, &ccount, 1) |
+             td_h5_ext_append(&r->cell_indices, r->indices, (hsize_t)total) |
+             td_h5_ext_append(&r->edge_start, &estart, 1) |
+             td_h5_ext_append(&r->edge_count, &ecount, 1) |
+             td_h5_ext_append(&r->edge_vertices, r->edge_v, (hsize_t)ne) |
+             td_h5_ext_append(&r->edge_cells, r->edge_c, (hsize_t)ne) |
+             td_h5_ext_append(&r->edge_tension, r->edge_t, (hsize_t)ne);
+    for (int i = 0; i < CF_N_DOUBLE; i++)
+        rc |= td_h5_ext_append(&r->cell_field[i], r->fields[i], 1);
+    if (rc) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: writing a snapshot to '%s' failed", r->path);
+        s = TD_ERR_INVALID;
+    } else {
+        r->n_snapshots++;
+        s = do_flush(r, err);
+    }
+    td_h5_quiet_end(&q);
+    return s;
+}
+
+td_status td_rec_log_params(td_rec *r, const td_sim *sim, const char *source, td_error *err)
+{
+    if (!r || !sim) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: not recording");
+        return TD_ERR_INVALID;
+    }
+    td_h5_param_row row;
+    memset(&row, 0, sizeof row);
+    td_view v;
+    td_sim_view(sim, &v);
+    row.step = v.step;
+    row.time = v.time;
+    snprintf(row.source, sizeof row.source, "%s", source ? source : "");
+    td_sim_get_params(sim, &row.p);
+    td_h5_quiet q;
+    td_h5_quiet_begin(&q);
+    td_status s = TD_OK;
+    if (td_h5_ext_append(&r->param_log, &row, 1) < 0) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: writing the parameter log of '%s' failed",
+                   r->path);
+        s = TD_ERR_INVALID;
+    } else if (r->n_samples + r->n_snapshots > 0 || r->param_log.n > 1) {
+        /* changes during the run are rare and precious: flush (not for the first row, which
+           is written before SWMR starts) */
+        s = do_flush(r, err);
+    }
+    td_h5_quiet_end(&q);
+    return s;
+}
+
+td_status td_rec_close(td_rec *r, td_error *err)
+{
+    if (!r)
+        return TD_OK;
+    td_h5_quiet q;
+    td_h5_quiet_begin(&q);
+    td_status s = do_flush(r, err);
+    rec_close_ids(r);
+    td_h5_quiet_end(&q);
+    rec_free(r);
+    return s;
+}
+
+int64_t td_rec_n_samples(const td_rec *r) { return r ? r->n_samples : 0; }
+int64_t td_rec_n_snapshots(const td_rec *r) { return r ? r->n_snapshots : 0; }
+const char *td_rec_path(const td_rec *r) { return r ? r->path : NULL; }
