@@ -6,3 +6,11 @@ test('scene_parse', test_scene_parse, suite : 'scene', timeout : 30)
 test_protocol = executable('test_protocol', 'test_protocol.c',
   dependencies : [scene_dep])
 test('protocol_stages', test_protocol, suite : 'scene', timeout : 60)
+
+# `tissued run` end to end (a Debian python: /usr/bin/python3 sees python3-* modules).
+python3_debian = find_program('/usr/bin/python3', required : false)
+if python3_debian.found()
+  test('run_cli', python3_debian,
+    args : [files('test_run.py'), tissued_exe, meson.project_source_root()],
+    suite : 'scene', timeout : 120)
+endif

@@ -1,0 +1,169 @@
+#!/usr/bin/python3
+"""`tissued run` end to end: usage, bad scenes (exit 2 with the key's path on
+stderr), determinism (same seed: byte-identical stdout; other seed: different),
+stage boundaries in the output, the blow-up scene (exit 3, a message naming
+the step and cause, no NaN printed), the example scenes in scenes/.
+
+usage: test_run.py TISSUED_EXE SOURCE_ROOT
+"""
+import json
+import math
+import os
+import subprocess
+import sys
+
+EXE, ROOT = sys.argv[1], sys.argv[2]
+failures = []
+
+SMALL = {"tissue": {"cells": 16, "prepare": {"time": 0.5, "relax_time": 0.2}}}
+
+
+def run(args, stdin=None, timeout=60):
+    p = subprocess.run([EXE, "run"] + args, input=stdin, capture_output=True, text=True,
+                       timeout=timeout)
+    return p.returncode, p.stdout, p.stderr
+
+
+def scene(extra):
+    s = json.loads(json.dumps(SMALL))
+    for k, v in extra.items():
+        if isinstance(v, dict) and isinstance(s.get(k), dict):
+            s[k].update(v)
+        else:
+            s[k] = v
+    return json.dumps(s)
+
+
+def check(cond, what):
+    if not cond:
+        failures.append(what)
+        print("FAIL:", what, file=sys.stderr)
+
+
+def samples(out):
+    return [json.loads(line) for line in out.splitlines()]
+
+
+def test_usage():
+    rc, out, _ = run(["--help"])
+    check(rc == 0 and "exit status" in out and "SCENE" in out, "--help")
+    rc, _, err = run(["--bogus"])
+    check(rc == 2 and "--bogus" in err, "unknown option -> 2")
+    rc, _, err = run(["/nonexistent.json"])
+    check(rc == 2 and "/nonexistent.json: cannot open" in err, "missing file -> 2")
+    rc, _, err = run(["a.json", "b.json"])
+    check(rc == 2, "two scenes -> 2")
+    rc, out, _ = run(["--params"])
+    check(rc == 0 and all(n in out for n in ["p0", "kA", "kP", "v", "Dr", "l_T1",
+          "t1_new_length", "shear_rate", "dt", "zeta", "motility_weight_sum",
+          "max_move_fraction", "max_substeps", "integrator"]), "--params lists all")
+    top = subprocess.run([EXE, "--help"], capture_output=True, text=True)
+    check(top.returncode == 0 and "run" in top.stdout, "tissued --help")
+    top = subprocess.run([EXE, "frobnicate"], capture_output=True, text=True)
+    check(top.returncode == 2 and "frobnicate" in top.stderr, "unknown command -> 2")
+
+
+BAD = [
+    ('{"tissue": {"cells": 50}}', "tissue.cells: must be k*k with k even"),
+    ('{"dynamics": {"dt": -1}}', "dynamics.dt: must be > 0 (got -1)"),
+    ('{"dynamics": {"dt": 1e999}}', "dynamics.dt: must be finite"),
+    ('{"dynamics": {"v": "fast"}}', "dynamics.v: must be a number"),
+    ('{"dynamics": {"speed": 1}}', "dynamics.speed: unknown key"),
+    ('{"tisue": {}}', "tisue: unknown key"),
+    ('{"tissue": {"cells": 5000000}}', "tissue.cells: must be in [4, 4000000]"),
+    ('{"protocol": [{"for": {"steps": 10}}, {"for": {"time": 1, "strain": 1}}]}',
+     "protocol[1].for: needs exactly one of time, strain, steps"),
+    ('{"protocol": [{"for": {"steps": -5}}]}', "protocol[0].for.steps: must be in [1,"),
+    ('{"protocol": [{"set": {"shear_rate": 0}, "for": {"strain": 1}}]}',
+     "protocol[0].for.strain: the shear rate in this stage is 0"),
+    ('{"observe": {"every": -1}}', "observe.every: must be in [0,"),
+    ('{"dynamics": {"l_T1": 0.5}}', "dynamics: t1_new_length: must exceed l_T1"),
+    ('{"tissue": ', "scene: invalid JSON at line 1"),
+]
+
+
+def test_bad_scenes():
+    for text, msg in BAD:
+        rc, out, err = run(["-"], stdin=text)
+        check(rc == 2, f"{text}: exit {rc}, expected 2")
+        check(msg in err, f"{text}: stderr {err.strip()!r} lacks {msg!r}")
+        check(out == "", f"{text}: printed samples")
+
+
+def test_determinism():
+    sc = scene({"dynamics": {"v": 0.5, "shear_rate": 1e-3},
+                "protocol": [{"for": {"steps": 600}}], "observe": {"every": 50}})
+    other = json.loads(sc)
+    other["tissue"]["seed"] = 2
+    r1, out1, _ = run(["-"], stdin=sc)
+    r2, out2, _ = run(["-"], stdin=sc)
+    r3, out3, _ = run(["-"], stdin=json.dumps(other))
+    check(r1 == r2 == r3 == 0, "determinism runs succeed")
+    check(len(samples(out1)) == 13, f"13 samples (0..600 by 50), got {len(samples(out1))}")
+    check(out1 == out2, "same seed -> byte-identical stdout")
+    check(out1 != out3, "different seed -> different stdout")
+
+
+def test_sample_fields_and_boundaries():
+    sc = scene({"protocol": [{"set": {"shear_rate": 1e-3}, "for": {"steps": 250}},
+                             {"set": {"shear_rate": 2e-3}, "for": {"steps": 100}}],
+                "observe": {"every": 100}})
+    rc, out, err = run(["-"], stdin=sc)
+    check(rc == 0, f"boundary run exit {rc}: {err}")
+    s = samples(out)
+    check([x["step"] for x in s] == [0, 100, 200, 250, 300, 350],
+          f"sample steps {[x['step'] for x in s]}")
+    check([x["stage"] for x in s] == [0, 0, 0, 1, 1, 2], f"stages {[x['stage'] for x in s]}")
+    check([x["shear_rate"] for x in s] == [1e-3, 1e-3, 1e-3, 2e-3, 2e-3, 2e-3], "shear rates")
+    need = ["step", "time", "strain", "shear_rate", "v", "p0", "sxx", "sxy", "syy", "sxx_aw",
+            "sxy_aw", "syy_aw", "energy", "shape_index", "t1_count", "stage"]
+    check(all(k in x for x in s for k in need), "every sample has every field")
+    check(abs(s[-1]["strain"] - (250 * 1e-3 + 100 * 2e-3) * 0.01) < 1e-12, "final strain")
+    check("steps/s" in err and "350 steps" in err, f"summary line: {err!r}")
+    # --quiet: nothing on stderr
+    rc, out_q, err_q = run(["--quiet", "-"], stdin=sc)
+    check(rc == 0 and err_q == "" and out_q == out, "--quiet")
+    # every = 0 with stage_ends: only the stage ends are sampled
+    sc0 = json.loads(sc)
+    sc0["observe"] = {"every": 0}
+    rc, out0, _ = run(["-"], stdin=json.dumps(sc0))
+    check([x["step"] for x in samples(out0)] == [250, 350], "every 0: stage ends only")
+
+
+def test_blowup():
+    path = os.path.join(ROOT, "scenes", "blowup.json")
+    rc, out, err = run([path])
+    check(rc == 3, f"blow-up exit {rc}, expected 3")
+    check("instability" in err and "step" in err, f"blow-up message: {err!r}")
+    for bad in ("nan", "NaN", "inf", "null"):
+        check(bad not in out, f"blow-up printed {bad}")
+    for x in samples(out):
+        check(all(math.isfinite(v) for v in x.values()), "blow-up samples finite")
+
+
+def test_example_scenes():
+    d = os.path.join(ROOT, "scenes")
+    names = sorted(f for f in os.listdir(d) if f.endswith(".json"))
+    check("default.json" in names and "step_shear.json" in names, "example scenes present")
+    for f in names:
+        rc, out, err = run(["--check", os.path.join(d, f)])
+        check(rc == 0, f"scenes/{f} does not validate: {err}")
+    # default.json is exactly the built-in default scene (apart from name/description)
+    rc, builtin, _ = run(["--check"])
+    rc2, written, _ = run(["--check", os.path.join(d, "default.json")])
+    a, b = json.loads(builtin), json.loads(written)
+    for k in ("name", "description"):
+        a.pop(k, None)
+        b.pop(k, None)
+    check(a == b, "scenes/default.json equals the built-in default")
+    rc, out, err = run([os.path.join(d, "quick.json")])
+    check(rc == 0 and len(samples(out)) > 10, f"quick.json runs: {err}")
+
+
+for t in [test_usage, test_bad_scenes, test_determinism, test_sample_fields_and_boundaries,
+          test_blowup, test_example_scenes]:
+    t()
+if failures:
+    print(f"{len(failures)} failure(s)", file=sys.stderr)
+    sys.exit(1)
+print("tissued run: all checks passed")
