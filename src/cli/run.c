@@ -33,8 +33,9 @@ enum {
     RUN_INTERRUPTED = 130
 };
 
-/* Steps per protocol call at most, so an interrupt is noticed promptly. */
-#define MAX_CHUNK 10000
+/* Cell-steps per protocol call at most (about 0.1 s of work), so an
+   interrupt is noticed promptly whatever the tissue's size. */
+#define MAX_CHUNK_CELL_STEPS 10000000
 
 typedef struct {
     const char *scene_path; /* NULL: the built-in default scene; "-": stdin */
@@ -179,9 +180,11 @@ static int64_t steps_to_multiple(int64_t step, int64_t every)
 }
 
 /* Steps to the next point where the loop must stop (a sample; later a snapshot). */
-static int64_t next_stop(const td_scene *sc, int64_t step)
+static int64_t next_stop(const td_scene *sc, int64_t step, int n_cells)
 {
-    int64_t n = MAX_CHUNK;
+    int64_t n = MAX_CHUNK_CELL_STEPS / (n_cells > 0 ? n_cells : 1);
+    if (n < 1)
+        n = 1;
     if (sc->observe.every > 0) {
         int64_t k = steps_to_multiple(step, sc->observe.every);
         if (k < n)
@@ -227,7 +230,7 @@ static int run_scene(const run_options *opt, const td_scene *sc)
         td_sim_view(sim, &v);
         int64_t done = 0;
         bool changed = false;
-        st = td_protocol_advance(sim, sc->stages, sc->n_stages, &cur, next_stop(sc, v.step),
+        st = td_protocol_advance(sim, sc->stages, sc->n_stages, &cur, next_stop(sc, v.step, v.n_cells),
                                  &done, &changed, &err);
         if (st != TD_OK)
             break;
