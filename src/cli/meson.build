@@ -17,6 +17,7 @@ endif
 if is_variable('h5_dep')
   cli_deps += get_variable('h5_dep')
   cli_args += '-DTISSUED_HAVE_H5=1'
+  cli_src += files('run_h5.c')
 endif
 
 tissued_exe = executable('tissued', cli_src,
