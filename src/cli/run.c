@@ -22,6 +22,7 @@
 #include <time.h>
 
 #include "commands.h"
+#include "run_h5.h"
 #include "tissued/engine.h"
 #include "tissued/scene.h"
 
@@ -41,12 +42,14 @@ typedef struct {
     const char *scene_path; /* NULL: the built-in default scene; "-": stdin */
     bool check_only;        /* --check: validate, print the canonical scene, exit */
     bool quiet;             /* --quiet: no summary on stderr */
+    run_h5_options h5;      /* --out, --restart, --checkpoint... (run_h5.c) */
 } run_options;
 
 typedef struct {
     FILE *out;
     int64_t samples;
     int64_t last_sample_step; /* never sample the same step twice */
+    run_h5 *h5;               /* recording and checkpoints, NULL when none */
 } run_ctx;
 
 /* Signal handlers only set a flag; the loop checks it between chunks. */
@@ -74,6 +77,9 @@ static void usage(FILE *f)
             "  --quiet     no summary line on stderr\n"
             "  --params    list the parameters (name, range, doc) and exit\n"
             "  --help      this text\n"
+            "\n");
+    run_h5_usage(f);
+    fprintf(f,
             "\n"
             "exit status: 0 done, 1 internal error, 2 bad scene or usage,\n"
             "             3 numerical instability (message names step and cause),\n"
@@ -99,8 +105,14 @@ static void print_params(FILE *f)
 static int parse_args(int argc, char **argv, run_options *o)
 {
     memset(o, 0, sizeof *o);
+    run_h5_options_init(&o->h5);
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
+        int h5 = run_h5_parse_arg(&o->h5, argc, argv, &i);
+        if (h5 < 0)
+            return RUN_BAD_SCENE;
+        if (h5 > 0)
+            continue;
         if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
             usage(stdout);
             return RUN_OK;
@@ -169,6 +181,9 @@ static td_status on_sample(run_ctx *ctx, td_sim *sim, const td_protocol_cursor *
     fputs(line, ctx->out);
     fputc('\n', ctx->out);
     cJSON_free(line);
+    st = run_h5_sample(ctx->h5, sim, &obs, cur, err);
+    if (st != TD_OK)
+        return st;
     ctx->samples++;
     ctx->last_sample_step = v.step;
     return TD_OK;
@@ -209,7 +224,9 @@ static int run_scene(const run_options *opt, const td_scene *sc)
     run_ctx ctx = {.out = stdout, .samples = 0, .last_sample_step = -1};
     double t_start = now_seconds();
     int64_t t1_prep = 0;
-    td_sim *sim = td_scene_build(sc, &t1_prep, &err);
+    td_protocol_cursor cur;
+    bool restarted = false;
+    td_sim *sim = run_h5_build(&opt->h5, sc, &t1_prep, &cur, &restarted, &err);
     if (!sim) {
         fprintf(stderr, "tissued run: cannot build the tissue: %s\n", err.msg);
         return err.code == TD_ERR_INVALID ? RUN_BAD_SCENE
@@ -218,8 +235,10 @@ static int run_scene(const run_options *opt, const td_scene *sc)
     }
     double t_run = now_seconds();
 
-    td_protocol_cursor cur;
-    td_status st = td_protocol_begin(sim, sc->stages, sc->n_stages, &cur, &err);
+    td_status st = restarted ? TD_OK
+                             : td_protocol_begin(sim, sc->stages, sc->n_stages, &cur, &err);
+    if (st == TD_OK)
+        st = run_h5_open(&opt->h5, sc, sim, &ctx.h5, &err);
     td_view v;
     td_sim_view(sim, &v);
     int64_t first_step = v.step;
@@ -230,7 +249,8 @@ static int run_scene(const run_options *opt, const td_scene *sc)
         td_sim_view(sim, &v);
         int64_t done = 0;
         bool changed = false;
-        st = td_protocol_advance(sim, sc->stages, sc->n_stages, &cur, next_stop(sc, v.step, v.n_cells),
+        st = td_protocol_advance(sim, sc->stages, sc->n_stages, &cur,
+                                 run_h5_next_stop(ctx.h5, v.step, next_stop(sc, v.step, v.n_cells)),
                                  &done, &changed, &err);
         if (st != TD_OK)
             break;
@@ -240,8 +260,18 @@ static int run_scene(const run_options *opt, const td_scene *sc)
                    (changed && sc->observe.stage_ends);
         if (due)
             st = on_sample(&ctx, sim, &cur, &err);
+        if (st == TD_OK)
+            st = run_h5_after_advance(ctx.h5, sim, &cur, changed, finished, &err);
     }
     fflush(ctx.out);
+    {
+        td_error cerr = {0};
+        td_status cs = run_h5_close(ctx.h5, sim, &cur, st != TD_OK, &cerr);
+        if (st == TD_OK && cs != TD_OK) {
+            st = cs;
+            err = cerr;
+        }
+    }
 
     td_sim_view(sim, &v);
     double t_end = now_seconds();
@@ -275,18 +305,20 @@ int tissued_run_main(int argc, char **argv)
 
     td_scene sc;
     td_error err = {0};
-    td_status st = opt.scene_path ? td_scene_load_file(opt.scene_path, &sc, &err)
-                                  : td_scene_default(&sc, &err);
+    td_status st = run_h5_load_scene(&opt.h5, opt.scene_path, &sc, &err);
     if (st != TD_OK) {
-        const char *where = !opt.scene_path                  ? "default scene"
+        const char *where = opt.h5.restart_path ? opt.h5.restart_path
+                            : !opt.scene_path                  ? "default scene"
                             : strcmp(opt.scene_path, "-") == 0 ? "stdin"
                                                                : opt.scene_path;
         fprintf(stderr, "tissued run: %s: %s\n", where, err.msg);
+        run_h5_options_free(&opt.h5);
         return st == TD_ERR_INVALID ? RUN_BAD_SCENE : RUN_ERROR;
     }
     if (opt.check_only) {
         printf("%s\n", sc.json);
         td_scene_free(&sc);
+        run_h5_options_free(&opt.h5);
         return RUN_OK;
     }
 
@@ -301,5 +333,6 @@ int tissued_run_main(int argc, char **argv)
     setvbuf(stdout, outbuf, _IOFBF, sizeof outbuf);
     rc = run_scene(&opt, &sc);
     td_scene_free(&sc);
+    run_h5_options_free(&opt.h5);
     return rc;
 }
