@@ -1,0 +1,99 @@
+/*
+ * tissued serve [--scene F] [--control EP] [--stream EP] [--paused] [--log-level L] [--slice-ms MS]
+ *
+ * Starts the steering daemon (src/server). SIGINT and SIGTERM only set a
+ * flag; the loop stops at a step boundary, closes its sockets and exits 0.
+ */
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "commands.h"
+#include "server.h"
+
+static volatile sig_atomic_t stop_flag = 0;
+
+static void on_signal(int sig)
+{
+    (void)sig;
+    stop_flag = 1;
+}
+
+static void usage(FILE *out)
+{
+    fprintf(out,
+            "usage: tissued serve [--scene FILE] [--control ENDPOINT] [--stream ENDPOINT]\n"
+            "                     [--paused] [--log-level debug|info|warn|error] [--slice-ms MS]\n"
+            "  --scene FILE       scene to build (default: the built-in default scene)\n"
+            "  --control ENDPOINT JSON-RPC 2.0 commands, ROUTER (default %s)\n"
+            "  --stream ENDPOINT  stress/snapshot/event streams, XPUB (default %s)\n"
+            "                     a port of * picks a free one; the log says which\n"
+            "  --paused           start paused (resume or step to run)\n"
+            "  --slice-ms MS      stepping between polls (default 2)\n"
+            "Protocol: protocol/PROTOCOL.md. SIGINT/SIGTERM stop cleanly (exit 0).\n",
+            TD_SERVER_DEFAULT_CONTROL, TD_SERVER_DEFAULT_STREAM);
+}
+
+int tissued_serve_main(int argc, char **argv)
+{
+    td_server_config cfg = {.log_level = TD_LOG_INFO};
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        bool has_value = i + 1 < argc;
+        if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
+            usage(stdout);
+            return 0;
+        } else if (strcmp(a, "--paused") == 0) {
+            cfg.start_paused = true;
+        } else if (has_value && strcmp(a, "--scene") == 0) {
+            cfg.scene_path = argv[++i];
+        } else if (has_value && strcmp(a, "--control") == 0) {
+            cfg.control_ep = argv[++i];
+        } else if (has_value && strcmp(a, "--stream") == 0) {
+            cfg.stream_ep = argv[++i];
+        } else if (has_value && strcmp(a, "--slice-ms") == 0) {
+            char *end;
+            cfg.slice_ms = strtod(argv[++i], &end);
+            if (*end || !(cfg.slice_ms > 0 && cfg.slice_ms <= 1000)) {
+                fprintf(stderr, "tissued serve: --slice-ms needs a number in (0, 1000]\n");
+                return 2;
+            }
+        } else if (has_value && strcmp(a, "--log-level") == 0) {
+            int lv = td_log_level_parse(argv[++i]);
+            if (lv < 0) {
+                fprintf(stderr, "tissued serve: unknown log level %s\n", argv[i]);
+                return 2;
+            }
+            cfg.log_level = (td_log_level)lv;
+        } else {
+            fprintf(stderr, "tissued serve: unexpected argument %s\n", a);
+            usage(stderr);
+            return 2;
+        }
+    }
+
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigemptyset(&sa.sa_mask);
+    sa.sa_flags = 0; /* no SA_RESTART: a blocking poll returns EINTR */
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+    signal(SIGPIPE, SIG_IGN);
+
+    td_error err = {0};
+    td_server *srv = td_server_create(&cfg, &err);
+    if (!srv) {
+        fprintf(stderr, "tissued serve: %s\n", err.msg);
+        return 2;
+    }
+    if (td_server_bind(srv, &err) != TD_OK) {
+        fprintf(stderr, "tissued serve: %s\n", err.msg);
+        td_server_free(srv);
+        return 2;
+    }
+    int rc = td_server_run(srv, &stop_flag);
+    td_server_free(srv);
+    return rc;
+}

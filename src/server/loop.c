@@ -1,0 +1,217 @@
+/*
+ * Sockets and the event loop. While running: a slice of stepping, then a
+ * non-blocking poll that drains every pending request and subscription. While
+ * paused: the poll blocks (with a timeout, so that a signal arriving just
+ * before it is still seen promptly).
+ */
+#include "server_internal.h"
+
+#include <errno.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <zmq.h>
+
+#define TD_PAUSED_POLL_MS 100
+/* Requests handled per poll round before stepping again (keeps a flood from starving the sim). */
+#define TD_MAX_REQUESTS_PER_ROUND 64
+
+static td_status zfail(td_error *err, const char *what, const char *ep)
+{
+    err->code = TD_ERR_INVALID;
+    snprintf(err->msg, sizeof err->msg, "%s %s: %s", what, ep ? ep : "", zmq_strerror(zmq_errno()));
+    return TD_ERR_INVALID;
+}
+
+static void close_sockets(td_server *srv)
+{
+    if (srv->control)
+        zmq_close(srv->control);
+    if (srv->stream)
+        zmq_close(srv->stream);
+    srv->control = srv->stream = NULL;
+    if (srv->zctx)
+        zmq_ctx_term(srv->zctx);
+    srv->zctx = NULL;
+}
+
+td_status td_server_bind(td_server *srv, td_error *err)
+{
+    srv->zctx = zmq_ctx_new();
+    if (!srv->zctx)
+        return zfail(err, "zmq context", NULL);
+    srv->control = zmq_socket(srv->zctx, ZMQ_ROUTER);
+    srv->stream = zmq_socket(srv->zctx, ZMQ_XPUB);
+    if (!srv->control || !srv->stream) {
+        close_sockets(srv);
+        return zfail(err, "zmq socket", NULL);
+    }
+    int linger = TD_LINGER_MS, hwm = TD_STREAM_SNDHWM, one = 1;
+    int64_t maxmsg = TD_ZMQ_MAXMSGSIZE;
+    if (zmq_setsockopt(srv->control, ZMQ_MAXMSGSIZE, &maxmsg, sizeof maxmsg) != 0 ||
+        zmq_setsockopt(srv->control, ZMQ_LINGER, &linger, sizeof linger) != 0 ||
+        zmq_setsockopt(srv->stream, ZMQ_LINGER, &linger, sizeof linger) != 0 ||
+        zmq_setsockopt(srv->stream, ZMQ_SNDHWM, &hwm, sizeof hwm) != 0 ||
+        /* every subscribe and unsubscribe reaches us: per-topic subscriber counts */
+        zmq_setsockopt(srv->stream, ZMQ_XPUB_VERBOSER, &one, sizeof one) != 0) {
+        close_sockets(srv);
+        return zfail(err, "zmq setsockopt", NULL);
+    }
+    if (zmq_bind(srv->control, srv->control_ep_cfg) != 0) {
+        td_status s = zfail(err, "cannot bind control socket to", srv->control_ep_cfg);
+        close_sockets(srv);
+        return s;
+    }
+    if (zmq_bind(srv->stream, srv->stream_ep_cfg) != 0) {
+        td_status s = zfail(err, "cannot bind stream socket to", srv->stream_ep_cfg);
+        close_sockets(srv);
+        return s;
+    }
+    size_t len = sizeof srv->control_ep;
+    zmq_getsockopt(srv->control, ZMQ_LAST_ENDPOINT, srv->control_ep, &len);
+    len = sizeof srv->stream_ep;
+    zmq_getsockopt(srv->stream, ZMQ_LAST_ENDPOINT, srv->stream_ep, &len);
+    td_log(&srv->log, TD_LOG_INFO, "listening control=%s stream=%s", srv->control_ep, srv->stream_ep);
+    return TD_OK;
+}
+
+/* Read the rest of a multipart message and throw it away; returns the number of extra parts. */
+static int drain_parts(void *sock)
+{
+    int extra = 0, more = 1;
+    size_t sz = sizeof more;
+    while (zmq_getsockopt(sock, ZMQ_RCVMORE, &more, &sz) == 0 && more) {
+        zmq_msg_t m;
+        zmq_msg_init(&m);
+        if (zmq_msg_recv(&m, sock, 0) < 0) {
+            zmq_msg_close(&m);
+            break;
+        }
+        zmq_msg_close(&m);
+        extra++;
+    }
+    return extra;
+}
+
+static bool has_more(void *sock)
+{
+    int more = 0;
+    size_t sz = sizeof more;
+    return zmq_getsockopt(sock, ZMQ_RCVMORE, &more, &sz) == 0 && more;
+}
+
+/* One control message: [routing id] [optional empty delimiter] payload. Returns false when none. */
+static bool handle_control(td_server *srv)
+{
+    zmq_msg_t idm;
+    zmq_msg_init(&idm);
+    if (zmq_msg_recv(&idm, srv->control, ZMQ_DONTWAIT) < 0) {
+        zmq_msg_close(&idm);
+        return false;
+    }
+    td_peer peer = {.valid = true};
+    size_t idlen = zmq_msg_size(&idm);
+    if (idlen > sizeof peer.id)
+        idlen = sizeof peer.id;
+    memcpy(peer.id, zmq_msg_data(&idm), idlen);
+    peer.id_len = idlen;
+    zmq_msg_close(&idm);
+    if (!has_more(srv->control))
+        return true; /* a bare routing id: nothing to answer */
+
+    zmq_msg_t body;
+    zmq_msg_init(&body);
+    if (zmq_msg_recv(&body, srv->control, 0) < 0) {
+        zmq_msg_close(&body);
+        return true;
+    }
+    if (zmq_msg_size(&body) == 0 && has_more(srv->control)) {
+        /* REQ-style envelope: an empty delimiter, then the payload. */
+        peer.delimiter = true;
+        zmq_msg_close(&body);
+        zmq_msg_init(&body);
+        if (zmq_msg_recv(&body, srv->control, 0) < 0) {
+            zmq_msg_close(&body);
+            return true;
+        }
+    }
+    if (has_more(srv->control)) {
+        int extra = drain_parts(srv->control);
+        zmq_msg_close(&body);
+        td_log(&srv->log, TD_LOG_INFO, "multipart request (%d extra parts) rejected", extra);
+        cJSON *data = cJSON_CreateObject();
+        cJSON_AddNumberToObject(data, "extra_parts", extra);
+        td_server_send_reply(srv, &peer,
+                             jr_error(NULL, JR_INVALID_REQUEST, "a request must be a single frame", data));
+        return true;
+    }
+    char *reply = td_server_process(srv, &peer, zmq_msg_data(&body), zmq_msg_size(&body));
+    zmq_msg_close(&body);
+    if (reply) {
+        /* Send the text as is (td_server_send_reply takes a cJSON; this path avoids re-parsing). */
+        int rc = zmq_send(srv->control, peer.id, peer.id_len, ZMQ_SNDMORE | ZMQ_DONTWAIT);
+        if (rc >= 0 && peer.delimiter)
+            rc = zmq_send(srv->control, "", 0, ZMQ_SNDMORE | ZMQ_DONTWAIT);
+        if (rc >= 0)
+            rc = zmq_send(srv->control, reply, strlen(reply), ZMQ_DONTWAIT);
+        if (rc < 0)
+            td_log(&srv->log, TD_LOG_WARN, "reply not sent: %s", zmq_strerror(zmq_errno()));
+        free(reply);
+    }
+    return true;
+}
+
+static bool handle_subscription(td_server *srv)
+{
+    zmq_msg_t m;
+    zmq_msg_init(&m);
+    if (zmq_msg_recv(&m, srv->stream, ZMQ_DONTWAIT) < 0) {
+        zmq_msg_close(&m);
+        return false;
+    }
+    td_streams_subscription(srv, zmq_msg_data(&m), zmq_msg_size(&m));
+    zmq_msg_close(&m);
+    drain_parts(srv->stream);
+    return true;
+}
+
+int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
+{
+    if (!srv->control) {
+        td_log(&srv->log, TD_LOG_ERROR, "td_server_run: sockets not bound");
+        return 1;
+    }
+    zmq_pollitem_t items[2] = {
+        {srv->control, 0, ZMQ_POLLIN, 0},
+        {srv->stream, 0, ZMQ_POLLIN, 0},
+    };
+    while (!srv->stop_requested && !(stop_flag && *stop_flag)) {
+        if (srv->running)
+            td_run_slice(srv, srv->slice_s);
+        if (srv->stop_requested || (stop_flag && *stop_flag))
+            break;
+        long timeout = srv->running ? 0 : TD_PAUSED_POLL_MS;
+        int rc = zmq_poll(items, 2, timeout);
+        if (rc < 0) {
+            if (zmq_errno() == EINTR)
+                continue;
+            td_log(&srv->log, TD_LOG_ERROR, "zmq_poll: %s", zmq_strerror(zmq_errno()));
+            break;
+        }
+        for (int k = 0; k < TD_MAX_REQUESTS_PER_ROUND && !srv->stop_requested; k++)
+            if (!handle_control(srv))
+                break;
+        for (int k = 0; k < TD_MAX_REQUESTS_PER_ROUND; k++)
+            if (!handle_subscription(srv))
+                break;
+    }
+    if (stop_flag && *stop_flag)
+        td_log(&srv->log, TD_LOG_INFO, "signal received: stopping");
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    td_log(&srv->log, TD_LOG_INFO, "stopped at step %lld; closing sockets", (long long)v.step);
+    td_goal_cancel(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
+    td_stream_event(srv, "shutdown", NULL, NULL);
+    close_sockets(srv);
+    return 0;
+}

@@ -1,0 +1,17 @@
+# The ZeroMQ daemon: JSON-RPC 2.0 commands on a ROUTER socket, streams on XPUB.
+server_src = files(
+  'log.c',
+  'jsonrpc.c',
+  'server.c',
+  'commands.c',
+  'run.c',
+  'streams.c',
+  'snapshot.c',
+  'loop.c',
+)
+server_lib = static_library('tissued_server', server_src,
+  include_directories : [inc, build_inc],
+  dependencies : [scene_dep, engine_dep, cjson_dep, zmq_dep, m_dep])
+server_dep = declare_dependency(link_with : server_lib,
+  include_directories : [inc, include_directories('.')],
+  dependencies : [scene_dep, engine_dep, cjson_dep, zmq_dep, m_dep])

@@ -1,0 +1,265 @@
+/*
+ * Stream topics on the XPUB socket. Each message is multipart: the topic
+ * name, a JSON header (with the topic's sequence number), then binary frames
+ * for topics that have them. The XPUB socket reports every subscribe and
+ * unsubscribe (ZMQ_XPUB_VERBOSER), so the server knows how many subscribers
+ * each topic has and builds nothing for a topic nobody wants. Sends never
+ * block: a subscriber past its high-water mark loses messages and sees a gap
+ * in the sequence numbers.
+ */
+#include "server_internal.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <zmq.h>
+
+void td_streams_init(td_server *srv)
+{
+    static const char *names[TD_N_TOPICS] = {"stress", "snapshot", "event"};
+    for (int i = 0; i < TD_N_TOPICS; i++) {
+        td_topic *t = &srv->topics[i];
+        memset(t, 0, sizeof *t);
+        t->name = names[i];
+        t->enabled = true;
+        t->has_cadence = (i != TD_TOPIC_EVENT);
+    }
+    srv->topics[TD_TOPIC_STRESS].every_steps = 100;
+    srv->topics[TD_TOPIC_SNAPSHOT].every_steps = 1000;
+}
+
+void td_streams_free(td_server *srv)
+{
+    for (int i = 0; i < srv->n_subs; i++)
+        free(srv->subs[i].prefix);
+    free(srv->subs);
+    srv->subs = NULL;
+    srv->n_subs = 0;
+}
+
+td_topic *td_topic_find(td_server *srv, const char *name)
+{
+    for (int i = 0; i < TD_N_TOPICS; i++)
+        if (strcmp(srv->topics[i].name, name) == 0)
+            return &srv->topics[i];
+    return NULL;
+}
+
+static bool wanted(const td_server *srv, const td_topic *t)
+{
+    return srv->stream && t->enabled && t->subscribers > 0;
+}
+
+static void schedule(td_server *srv, td_topic *t)
+{
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    if (t->every_steps > 0)
+        t->next_step = (v.step / t->every_steps + 1) * t->every_steps;
+    if (t->every_time > 0)
+        t->next_time = (floor(v.time / t->every_time + 1e-9) + 1) * t->every_time;
+}
+
+void td_streams_reschedule(td_server *srv)
+{
+    for (int i = 0; i < TD_N_TOPICS; i++)
+        if (srv->topics[i].has_cadence)
+            schedule(srv, &srv->topics[i]);
+}
+
+int64_t td_streams_steps_to_due(td_server *srv)
+{
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    td_params p;
+    td_sim_get_params(srv->sim, &p);
+    int64_t best = INT64_MAX;
+    for (int i = 0; i < TD_N_TOPICS; i++) {
+        const td_topic *t = &srv->topics[i];
+        if (!t->has_cadence || !wanted(srv, t))
+            continue;
+        int64_t n = INT64_MAX;
+        if (t->every_steps > 0)
+            n = t->next_step > v.step ? t->next_step - v.step : 0;
+        else if (t->every_time > 0)
+            n = td_steps_to_time(v.time, t->next_time, p.dt);
+        if (n < best)
+            best = n;
+    }
+    return best;
+}
+
+/* Send topic + header (+ frames); never blocks. */
+static void send_message(td_server *srv, td_topic *t, cJSON *header, int n_frames, void *const *frames,
+                         const size_t *sizes)
+{
+    t->seq++;
+    cJSON_AddStringToObject(header, "topic", t->name);
+    cJSON_AddNumberToObject(header, "seq", (double)t->seq);
+    char *text = cJSON_PrintUnformatted(header);
+    cJSON_Delete(header);
+    if (!text) {
+        td_log(&srv->log, TD_LOG_ERROR, "out of memory printing a %s header", t->name);
+        return;
+    }
+    int rc = zmq_send(srv->stream, t->name, strlen(t->name), ZMQ_SNDMORE | ZMQ_DONTWAIT);
+    if (rc >= 0)
+        rc = zmq_send(srv->stream, text, strlen(text), (n_frames > 0 ? ZMQ_SNDMORE : 0) | ZMQ_DONTWAIT);
+    for (int i = 0; rc >= 0 && i < n_frames; i++)
+        rc = zmq_send(srv->stream, frames[i], sizes[i], (i + 1 < n_frames ? ZMQ_SNDMORE : 0) | ZMQ_DONTWAIT);
+    if (rc < 0)
+        td_log(&srv->log, TD_LOG_WARN, "%s message %llu not sent: %s", t->name, (unsigned long long)t->seq,
+               zmq_strerror(zmq_errno()));
+    free(text);
+}
+
+void td_stream_send(td_server *srv, td_topic *t, cJSON *header, int n_frames, void *const *frames,
+                    const size_t *sizes)
+{
+    send_message(srv, t, header, n_frames, frames, sizes);
+}
+
+static void publish_stress(td_server *srv)
+{
+    td_observables obs;
+    td_error err = {0};
+    if (td_sim_measure(srv->sim, &obs, &err) != TD_OK) {
+        td_log(&srv->log, TD_LOG_WARN, "stress not measured: %s", err.msg);
+        return;
+    }
+    bool in_protocol = srv->protocol_loaded;
+    cJSON *h = td_sample_json(srv->sim, &obs, in_protocol ? &srv->cursor : NULL);
+    if (!h)
+        return;
+    send_message(srv, &srv->topics[TD_TOPIC_STRESS], h, 0, NULL, NULL);
+}
+
+static bool due(td_server *srv, const td_topic *t)
+{
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    if (t->every_steps > 0)
+        return v.step >= t->next_step;
+    if (t->every_time > 0) {
+        td_params p;
+        td_sim_get_params(srv->sim, &p);
+        return v.time >= t->next_time - 1e-6 * p.dt;
+    }
+    return false;
+}
+
+void td_streams_publish_due(td_server *srv)
+{
+    td_topic *st = &srv->topics[TD_TOPIC_STRESS];
+    if (wanted(srv, st) && due(srv, st)) {
+        publish_stress(srv);
+        schedule(srv, st);
+    }
+    td_topic *sn = &srv->topics[TD_TOPIC_SNAPSHOT];
+    if (wanted(srv, sn) && due(srv, sn)) {
+        td_snapshot_publish(srv);
+        schedule(srv, sn);
+    }
+}
+
+void td_stream_event(td_server *srv, const char *type, const char *message, cJSON *data)
+{
+    td_topic *t = &srv->topics[TD_TOPIC_EVENT];
+    if (!wanted(srv, t)) {
+        cJSON_Delete(data);
+        return;
+    }
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    cJSON *h = cJSON_CreateObject();
+    cJSON_AddStringToObject(h, "type", type);
+    cJSON_AddNumberToObject(h, "step", (double)v.step);
+    cJSON_AddNumberToObject(h, "time", v.time);
+    cJSON_AddNumberToObject(h, "strain", v.gamma);
+    if (message)
+        cJSON_AddStringToObject(h, "message", message);
+    cJSON_AddItemToObject(h, "data", data ? data : cJSON_CreateObject());
+    send_message(srv, t, h, 0, NULL, NULL);
+}
+
+static void recount(td_server *srv)
+{
+    for (int i = 0; i < TD_N_TOPICS; i++) {
+        td_topic *t = &srv->topics[i];
+        int before = t->subscribers;
+        size_t tl = strlen(t->name);
+        t->subscribers = 0;
+        for (int k = 0; k < srv->n_subs; k++)
+            if (srv->subs[k].len <= tl && memcmp(srv->subs[k].prefix, t->name, srv->subs[k].len) == 0)
+                t->subscribers += srv->subs[k].count;
+        if (before == 0 && t->subscribers > 0 && t->has_cadence)
+            schedule(srv, t);
+        if (before != t->subscribers)
+            td_log(&srv->log, TD_LOG_INFO, "topic %s: %d subscriber(s)", t->name, t->subscribers);
+    }
+}
+
+void td_streams_subscription(td_server *srv, const unsigned char *msg, size_t len)
+{
+    if (len < 1 || (msg[0] != 0 && msg[0] != 1)) {
+        td_log(&srv->log, TD_LOG_DEBUG, "ignoring a stream-socket message of %zu bytes", len);
+        return;
+    }
+    bool subscribe = msg[0] == 1;
+    const char *prefix = (const char *)msg + 1;
+    size_t plen = len - 1;
+    int k = 0;
+    while (k < srv->n_subs && !(srv->subs[k].len == plen && memcmp(srv->subs[k].prefix, prefix, plen) == 0))
+        k++;
+    if (k == srv->n_subs) {
+        if (!subscribe)
+            return;
+        td_subscription *s = realloc(srv->subs, sizeof *s * (size_t)(srv->n_subs + 1));
+        if (!s)
+            return;
+        srv->subs = s;
+        s[k].prefix = malloc(plen + 1);
+        if (!s[k].prefix)
+            return;
+        memcpy(s[k].prefix, prefix, plen);
+        s[k].prefix[plen] = '\0';
+        s[k].len = plen;
+        s[k].count = 0;
+        srv->n_subs++;
+    }
+    srv->subs[k].count += subscribe ? 1 : -1;
+    if (srv->subs[k].count <= 0) {
+        free(srv->subs[k].prefix);
+        srv->subs[k] = srv->subs[srv->n_subs - 1];
+        srv->n_subs--;
+    }
+    recount(srv);
+}
+
+cJSON *td_topic_json(const td_topic *t)
+{
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddBoolToObject(o, "enabled", t->enabled);
+    if (t->has_cadence) {
+        if (t->every_steps > 0)
+            cJSON_AddNumberToObject(o, "every_steps", (double)t->every_steps);
+        else
+            cJSON_AddNullToObject(o, "every_steps");
+        if (t->every_time > 0)
+            cJSON_AddNumberToObject(o, "every_time", t->every_time);
+        else
+            cJSON_AddNullToObject(o, "every_time");
+    }
+    cJSON_AddNumberToObject(o, "subscribers", t->subscribers);
+    cJSON_AddNumberToObject(o, "seq", (double)t->seq);
+    return o;
+}
+
+cJSON *td_sequences_json(const td_server *srv)
+{
+    cJSON *o = cJSON_CreateObject();
+    for (int i = 0; i < TD_N_TOPICS; i++)
+        cJSON_AddNumberToObject(o, srv->topics[i].name, (double)srv->topics[i].seq);
+    return o;
+}
