@@ -160,7 +160,27 @@ def test_example_scenes():
     check(rc == 0 and len(samples(out)) > 10, f"quick.json runs: {err}")
 
 
-for t in [test_usage, test_bad_scenes, test_determinism, test_sample_fields_and_boundaries,
+def test_interrupt():
+    """SIGINT stops the run between chunks: exit 130, complete lines only, a summary."""
+    import signal
+    import time
+    p = subprocess.Popen([EXE, "run"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    try:
+        time.sleep(0.7)
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    check(p.returncode == 130, f"interrupt exit {p.returncode}, expected 130")
+    check("interrupted at step" in err, f"interrupt message: {err!r}")
+    s = samples(out)  # every line parses: no half-written sample
+    check(len(s) >= 1 and s[0]["step"] == 0, "interrupt: samples printed")
+
+
+for t in [test_usage, test_interrupt, test_bad_scenes, test_determinism, test_sample_fields_and_boundaries,
           test_blowup, test_example_scenes]:
     t()
 if failures:
