@@ -49,6 +49,7 @@ typedef struct {
     FILE *out;
     int64_t samples;
     int64_t last_sample_step; /* never sample the same step twice */
+    bool write_failed;        /* stdout failed (disk full, closed pipe): stop the run */
     run_h5 *h5;               /* recording and checkpoints, NULL when none */
 } run_ctx;
 
@@ -181,6 +182,8 @@ static td_status on_sample(run_ctx *ctx, td_sim *sim, const td_protocol_cursor *
     fputs(line, ctx->out);
     fputc('\n', ctx->out);
     cJSON_free(line);
+    if (ferror(ctx->out))
+        ctx->write_failed = true;
     st = run_h5_sample(ctx->h5, sim, &obs, cur, err);
     if (st != TD_OK)
         return st;
@@ -245,7 +248,8 @@ static int run_scene(const run_options *opt, const td_scene *sc)
     if (st == TD_OK && sc->observe.every > 0)
         st = on_sample(&ctx, sim, &cur, &err);
 
-    while (st == TD_OK && !td_protocol_done(sc->n_stages, &cur) && !interrupted) {
+    while (st == TD_OK && !td_protocol_done(sc->n_stages, &cur) && !interrupted &&
+           !ctx.write_failed) {
         td_sim_view(sim, &v);
         int64_t done = 0;
         bool changed = false;
@@ -284,6 +288,12 @@ static int run_scene(const run_options *opt, const td_scene *sc)
     } else if (interrupted) {
         status = RUN_INTERRUPTED;
         fprintf(stderr, "tissued run: interrupted at step %lld\n", (long long)v.step);
+    }
+    if (ctx.write_failed || ferror(ctx.out)) {
+        /* Samples lost (disk full, closed pipe...): the run is not a success. */
+        fprintf(stderr, "tissued run: error writing samples to stdout\n");
+        if (status == RUN_OK)
+            status = RUN_ERROR;
     }
     if (!opt->quiet)
         fprintf(stderr,

@@ -160,6 +160,17 @@ def test_example_scenes():
     check(rc == 0 and len(samples(out)) > 10, f"quick.json runs: {err}")
 
 
+def test_write_error():
+    """Samples that cannot be written make the run fail (exit 1) and stop it early."""
+    if not os.path.exists("/dev/full"):
+        return
+    with open("/dev/full", "w") as full:
+        p = subprocess.run([EXE, "run", os.path.join(ROOT, "scenes", "quick.json")],
+                           stdout=full, stderr=subprocess.PIPE, text=True, timeout=60)
+    check(p.returncode == 1 and "error writing samples" in p.stderr,
+          f"write error: exit {p.returncode}, {p.stderr!r}")
+
+
 def test_interrupt():
     """SIGINT stops the run between chunks: exit 130, complete lines only, a summary."""
     import signal
@@ -180,7 +191,7 @@ def test_interrupt():
     check(len(s) >= 1 and s[0]["step"] == 0, "interrupt: samples printed")
 
 
-for t in [test_usage, test_interrupt, test_bad_scenes, test_determinism, test_sample_fields_and_boundaries,
+for t in [test_usage, test_write_error, test_interrupt, test_bad_scenes, test_determinism, test_sample_fields_and_boundaries,
           test_blowup, test_example_scenes]:
     t()
 if failures:
