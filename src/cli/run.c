@@ -82,7 +82,7 @@ static void usage(FILE *f)
     run_h5_usage(f);
     fprintf(f,
             "\n"
-            "exit status: 0 done, 1 internal error, 2 bad scene or usage,\n"
+            "exit status: 0 done, 1 internal error or failed write, 2 bad scene or usage,\n"
             "             3 numerical instability (message names step and cause),\n"
             "             130 interrupted\n");
 }
