@@ -467,7 +467,7 @@ static td_status not_checkpoint(rd *r, hid_t f)
     }
     td_status s;
     if (fmt && strcmp(fmt, TD_REC_FORMAT) == 0)
-        s = bad(r, "%s (a run recording), not a checkpoint", "is a tissued recording");
+        s = bad(r, "%s", "is a tissued run recording, not a checkpoint");
     else
         s = bad(r, "%s", "is an HDF5 file but not a tissued checkpoint (no /checkpoint group)");
     free(fmt);

@@ -87,12 +87,17 @@ int td_h5_attr_i32(hid_t loc, const char *name, const int32_t *v, hsize_t n)
     return attr_write(loc, name, H5T_STD_I32LE, H5T_NATIVE_INT32, v, scalar_if_one(n));
 }
 
-static hid_t vlen_utf8(void)
+/* Fixed-length, NUL-terminated UTF-8 string type just large enough for value (H5MD asks for
+   fixed-length strings; they live in the checksummed object header or raw data, not in the
+   unchecksummed global heap, so a damaged file cannot make a length point anywhere). */
+static hid_t fixed_utf8(const char *value)
 {
     hid_t t = H5Tcopy(H5T_C_S1);
     if (t < 0)
         return -1;
-    if (H5Tset_size(t, H5T_VARIABLE) < 0 || H5Tset_cset(t, H5T_CSET_UTF8) < 0) {
+    size_t n = strlen(value) + 1;
+    if (H5Tset_size(t, n) < 0 || H5Tset_strpad(t, H5T_STR_NULLTERM) < 0 ||
+        H5Tset_cset(t, H5T_CSET_UTF8) < 0) {
         H5Tclose(t);
         return -1;
     }
@@ -101,24 +106,24 @@ static hid_t vlen_utf8(void)
 
 int td_h5_attr_str(hid_t loc, const char *name, const char *value)
 {
-    hid_t t = vlen_utf8();
+    const char *v = value ? value : "";
+    hid_t t = fixed_utf8(v);
     if (t < 0)
         return -1;
-    const char *v = value ? value : "";
-    int rc = attr_write(loc, name, t, t, &v, 0);
+    int rc = attr_write(loc, name, t, t, v, 0);
     H5Tclose(t);
     return rc;
 }
 
 int td_h5_write_str_dataset(hid_t loc, const char *name, const char *value)
 {
-    hid_t t = vlen_utf8();
+    const char *v = value ? value : "";
+    hid_t t = fixed_utf8(v);
     hid_t sp = H5Screate(H5S_SCALAR);
     int rc = -1;
     if (t >= 0 && sp >= 0) {
         hid_t d = H5Dcreate2(loc, name, t, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-        const char *v = value ? value : "";
-        if (d >= 0 && H5Dwrite(d, t, H5S_ALL, H5S_ALL, H5P_DEFAULT, &v) >= 0)
+        if (d >= 0 && H5Dwrite(d, t, H5S_ALL, H5S_ALL, H5P_DEFAULT, v) >= 0)
             rc = 0;
         if (d >= 0)
             H5Dclose(d);
@@ -139,22 +144,17 @@ static char *read_str(hid_t obj, bool is_attr)
     if (ft < 0 || sp < 0 || H5Tget_class(ft) != H5T_STRING ||
         H5Sget_simple_extent_type(sp) != H5S_SCALAR)
         goto done;
-    if (H5Tis_variable_str(ft) > 0) {
-        hid_t mt = vlen_utf8();
-        char *v = NULL;
-        herr_t r = is_attr ? H5Aread(obj, mt, &v) : H5Dread(obj, mt, H5S_ALL, H5S_ALL,
-                                                            H5P_DEFAULT, &v);
-        if (r >= 0 && v)
-            out = strdup(v);
-        if (r >= 0 && v)
-            H5free_memory(v);
-        H5Tclose(mt);
-    } else {
+    /* only fixed-length strings: a variable-length one lives in the global heap, whose
+       lengths are not checksummed (a damaged one can make HDF5 loop) */
+    if (H5Tis_variable_str(ft) != 0)
+        goto done;
+    {
         size_t size = H5Tget_size(ft);
         if (size == 0 || size > (1u << 26))
             goto done;
         hid_t mt = H5Tcopy(H5T_C_S1);
         H5Tset_size(mt, size + 1);
+        H5Tset_cset(mt, H5Tget_cset(ft)); /* HDF5 does not convert between charsets */
         out = calloc(size + 2, 1);
         herr_t r = -1;
         if (out)

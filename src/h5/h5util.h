@@ -31,9 +31,9 @@ int td_h5_attr_f64(hid_t loc, const char *name, const double *v, hsize_t n);
 int td_h5_attr_i64(hid_t loc, const char *name, const int64_t *v, hsize_t n);
 int td_h5_attr_u64(hid_t loc, const char *name, const uint64_t *v, hsize_t n);
 int td_h5_attr_i32(hid_t loc, const char *name, const int32_t *v, hsize_t n);
-/* Strings as datasets (scalar, variable length UTF-8). */
+/* Strings as datasets (scalar, fixed-length UTF-8, NUL-terminated). */
 int td_h5_write_str_dataset(hid_t loc, const char *name, const char *value);
-/* Read a string attribute or scalar string dataset (fixed or variable length) into a malloc'ed
+/* Read a string attribute or scalar string dataset (fixed length only) into a malloc'ed
    copy; NULL if missing or not a string. */
 char *td_h5_read_str_attr(hid_t loc, const char *name);
 char *td_h5_read_str_dataset(hid_t loc, const char *name);

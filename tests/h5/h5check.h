@@ -1,0 +1,19 @@
+/* A minimal test harness for the h5 tests: CHECK records a failure and carries on. */
+#ifndef TD_H5CHECK_H
+#define TD_H5CHECK_H
+
+#include <stdio.h>
+
+static int check_failures;
+
+#define CHECK(cond, ...)                                                                   \
+    do {                                                                                   \
+        if (!(cond)) {                                                                     \
+            check_failures++;                                                              \
+            fprintf(stderr, "%s:%d: CHECK(%s) failed: ", __FILE__, __LINE__, #cond);       \
+            fprintf(stderr, __VA_ARGS__);                                                  \
+            fputc('\n', stderr);                                                           \
+        }                                                                                  \
+    } while (0)
+
+#endif
