@@ -14,3 +14,20 @@ if python3_debian.found()
     args : [files('test_run.py'), tissued_exe, meson.project_source_root()],
     suite : 'scene', timeout : 120)
 endif
+
+# Scene-parser fuzz target: a replay driver in the suite (example scenes and
+# every prefix of each), a libFuzzer binary with clang (not built by default).
+fuzz_scene_replay = executable('fuzz_scene_replay', 'fuzz_scene.c',
+  dependencies : [scene_dep])
+test('scene_fuzz_replay', fuzz_scene_replay,
+  args : files('../../scenes/default.json', '../../scenes/step_shear.json',
+               '../../scenes/blowup.json', '../../scenes/quick.json',
+               '../../scenes/dst_high.json'),
+  suite : 'scene', timeout : 60)
+if cc.get_id() == 'clang' and cc.has_argument('-fsanitize=fuzzer-no-link')
+  executable('fuzz_scene', 'fuzz_scene.c',
+    dependencies : [scene_dep],
+    c_args : ['-DTISSUED_LIBFUZZER', '-fsanitize=fuzzer'],
+    link_args : ['-fsanitize=fuzzer'],
+    build_by_default : false)
+endif
