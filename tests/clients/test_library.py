@@ -1,0 +1,276 @@
+"""The Python client library against a real `tissued serve`."""
+import json
+import time
+
+import numpy as np
+import pytest
+import zmq
+
+import tissued_client as tc
+from tissued_client import Client, Snapshot
+
+
+def test_hello_and_help(client, server):
+    h = client.hello()
+    assert h["server"] == "tissued"
+    assert h["endpoints"]["stream"] == server.stream
+    assert client.stream_endpoint == server.stream
+    names = {c["name"] for c in client.help()["commands"]}
+    # every server command has a Client method of the same name
+    for name in names:
+        assert callable(getattr(client, name)), name
+    one = client.help(command="step")["command"]
+    assert one["name"] == "step" and any(p["name"] == "n" for p in one["params"])
+
+
+def test_status_get_set(client):
+    st = client.status()
+    assert st["state"] in ("running", "paused")
+    assert st["fixed"]["n_cells"] == 16
+    g = client.get("v", "n_cells")
+    assert set(g["params"]) == {"v"} and g["fixed"]["n_cells"] == 16
+    r = client.set(v=0.07, Dr=0.4)
+    assert r["changed"] == {"v": 0.07, "Dr": 0.4}
+    assert client.params()["v"] == 0.07
+    assert client.get("Dr")["params"]["Dr"] == 0.4
+
+
+def test_error_mapping(client):
+    with pytest.raises(tc.InvalidParams) as e:
+        client.set(bogus=1.0)
+    assert e.value.code == -32602
+    assert e.value.message == 'unknown parameter "bogus"'
+    assert e.value.data == {"param": "bogus"}
+    with pytest.raises(tc.NotLiveSettable) as e:
+        client.set(n_cells=4)
+    assert e.value.code == -32002 and "fixed by the scene" in str(e.value)
+    with pytest.raises(tc.MethodNotFound) as e:
+        client.call("no_such_command")
+    assert e.value.data == {"method": "no_such_command"}
+    with pytest.raises(tc.InvalidParams):
+        client.set(dt=-1.0)  # out of range: the engine refuses, all or nothing
+    with pytest.raises(tc.InvalidParams):
+        client.run_until(time=1.0, strain=1.0)
+    with pytest.raises(tc.SceneError):
+        client.reset(scene={"tissue": {"cells": 50}})
+    # all of them are TissuedError with the server's code
+    with pytest.raises(tc.TissuedError):
+        client.help(command="nope")
+    with pytest.raises(TypeError):
+        client.set()
+
+
+def test_pause_resume_step_run_until(client):
+    p = client.pause()
+    assert p["state"] == "paused"
+    s0 = client.status()["step"]
+    time.sleep(0.05)
+    assert client.status()["step"] == s0
+    r = client.step(n=250, wait=True)
+    assert r["reached"] and r["step"] == s0 + 250
+    st = client.status()
+    assert st["state"] == "paused" and st["step"] == s0 + 250
+    r = client.run_until(steps=s0 + 400, wait=True)
+    assert r["step"] == s0 + 400
+    rs = client.resume()
+    assert rs["state"] == "running" and rs["changed"] is True
+    assert client.resume()["changed"] is False
+
+
+def test_protocol(client):
+    client.protocol_clear()
+    stages = [{"set": {"shear_rate": 2e-3}, "for": {"steps": 100}},
+              {"set": {"shear_rate": 1e-3}, "for": {"steps": 10**8}}]
+    r = client.protocol_load(stages)
+    assert r["protocol"]["n_stages"] == 2
+    g = client.protocol_get()
+    assert g["loaded"] and len(g["stages"]) == 2
+    with pytest.raises(tc.Busy):
+        client.protocol_load(stages)
+    client.protocol_load(stages, replace=True)
+    assert client.protocol_clear()["cleared"] is True
+
+
+def test_snapshot_object(client):
+    client.pause()
+    s = client.snapshot()
+    assert isinstance(s, Snapshot) and s.source == "reply"
+    assert s.n_cells == 16 and s.n_vertices == 32 and s.positions.shape == (32, 2)
+    assert np.all((s.x >= 0) & (s.x < s.Lx)) and np.all((s.y >= 0) & (s.y < s.Ly))
+    polys = s.polygons()
+    assert len(polys) == 16
+    # unwrapped polygons: no edge longer than half the box, shoelace area = the server's area
+    for i, p in enumerate(polys):
+        d = np.diff(np.vstack([p, p[:1]]), axis=0)
+        assert np.all(np.hypot(d[:, 0], d[:, 1]) < 0.5 * min(s.Lx, s.Ly))
+        a = 0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])
+        assert a == pytest.approx(s.area[i], rel=1e-9)
+        c = p.mean(axis=0)
+        assert 0 <= c[0] < s.Lx and 0 <= c[1] < s.Ly
+    assert sum(s.area) == pytest.approx(s.Lx * s.Ly, rel=1e-9)
+    pairs, cells, tension = s.edges()
+    assert len(pairs) == 48 and np.all(cells >= 0)  # E = 3N on a torus, 2 cells per edge
+    assert np.allclose(tension, s.tension[cells[:, 0]] + s.tension[cells[:, 1]])
+    assert np.allclose(s.shape_index, s.perimeter / np.sqrt(s.area))
+    head = client.snapshot(arrays=False)
+    assert "x" not in head and head["n_cells"] == 16
+    client.resume()
+
+
+def test_reset(client):
+    r = client.reset(seed=11)
+    assert r["fixed"]["seed"] == 11 and r["step"] == 0
+    client.resume()
+
+
+def test_stream_config(client):
+    r = client.stream(topic="stress", every_steps=20)
+    assert r["topics"]["stress"]["every_steps"] == 20
+    assert "event" in client.stream()["topics"]
+    with pytest.raises(tc.InvalidParams):
+        client.stream(topic="event", every_steps=5)
+
+
+def test_timeout_and_late_reply():
+    # A ROUTER that reads requests but answers late: the client times out, then
+    # the late reply must not be taken for the answer to the next request.
+    ctx = zmq.Context()
+    router = ctx.socket(zmq.ROUTER)
+    port = router.bind_to_random_port("tcp://127.0.0.1")
+    c = Client("tcp://127.0.0.1:%d" % port, timeout=0.2)
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(tc.Timeout) as e:
+            c.status()
+        assert 0.15 < time.monotonic() - t0 < 2.0 and e.value.code is None
+        ident, body = router.recv_multipart()
+        first = json.loads(body)
+        router.send_multipart([ident, json.dumps(
+            {"jsonrpc": "2.0", "id": first["id"], "result": {"late": True}}).encode()])
+        c.timeout = 2.0
+        import threading
+
+        def answer():
+            ident2, body2 = router.recv_multipart()
+            req = json.loads(body2)
+            router.send_multipart([ident2, json.dumps(
+                {"jsonrpc": "2.0", "id": req["id"], "result": {"fresh": req["method"]}}).encode()])
+        th = threading.Thread(target=answer)
+        th.start()
+        assert c.hello() == {"fresh": "hello"}
+        th.join()
+    finally:
+        c.close()
+        router.close(0)
+        ctx.term()
+
+
+def test_context_manager_closes(server):
+    with Client(server.control, timeout=5) as c:
+        sub = c.subscribe("stress", timeout=2)
+        assert c.status()["state"]
+    assert c.closed and sub.closed
+    with pytest.raises(ValueError):
+        c.status()
+
+
+def test_batch(client):
+    out = client.batch([("get", {"names": ["v"]}), ("nope", None), ("status", None)])
+    assert "v" in out[0]["params"]
+    assert isinstance(out[1], tc.MethodNotFound)
+    assert out[2]["fixed"]["n_cells"] == 16
+
+
+def test_subscribe_stress_and_event(client):
+    client.stream(topic="stress", every_steps=10)
+    client.resume()
+    with client.subscribe("stress", timeout=3) as sub:
+        msgs = [next(sub) for _ in range(20)]
+    assert all(m["topic"] == "stress" for m in msgs)
+    seqs = [m["seq"] for m in msgs]
+    assert seqs == list(range(seqs[0], seqs[0] + 20)) and sub.gaps == []
+    steps = [m["step"] for m in msgs]
+    assert all(b - a == 10 for a, b in zip(steps, steps[1:]))
+    for key in ("strain", "sxy", "sxx", "syy", "t1_count", "shear_rate"):
+        assert key in msgs[0]
+    with client.subscribe("event", timeout=3) as ev:
+        client.set(v=0.11)
+        e = ev.next(3)
+    assert e["type"] == "params_changed" and e["data"]["changed"] == {"v": 0.11}
+    # iteration stops after the timeout without messages
+    client.pause()
+    with client.subscribe("stress", timeout=0.3) as quiet:
+        assert list(quiet) == []
+    client.resume()
+
+
+def test_subscribe_snapshot(client):
+    client.stream(topic="snapshot", every_steps=200)
+    client.resume()
+    with client.subscribe("snapshot", timeout=5) as sub:
+        s = sub.next(5)
+    assert isinstance(s, Snapshot) and s.source == "stream" and s.seq >= 1
+    assert s.n_cells == 16 and len(s.polygons()) == 16
+    assert s.area.sum() == pytest.approx(s.Lx * s.Ly, rel=1e-9)
+    assert s.step % 200 == 0
+
+
+def test_gap_detection_real(client):
+    """A subscriber that does not read while the server publishes fast loses messages."""
+    client.stream(topic="stress", every_steps=1)
+    client.resume()
+    sub = client.subscribe("stress", timeout=2, rcvhwm=10)
+    try:
+        sub.next(2)
+        time.sleep(1.0)
+        t0 = time.time()
+        while time.time() - t0 < 1.0 and not sub.gaps:
+            sub.next(2)
+        assert sub.gaps, "no gap after a second of not reading at every step"
+        g = sub.gaps[0]
+        assert g.lost == g.got - g.expected > 0 and sub.lost >= g.lost
+    finally:
+        sub.close()
+        client.stream(topic="stress", every_steps=10)
+
+
+def test_gap_raise_mode(client):
+    client.stream(topic="stress", every_steps=1)
+    client.resume()
+    sub = client.subscribe("stress", timeout=2, rcvhwm=10, on_gap="raise")
+    try:
+        sub.next(2)
+        time.sleep(1.0)
+        with pytest.raises(tc.SequenceGap) as e:
+            t0 = time.time()
+            while time.time() - t0 < 2.0:
+                sub.next(2)
+        assert e.value.lost > 0 and e.value.topic == "stress"
+        m = sub.next(2)  # the message after the gap is still delivered
+        assert m["seq"] == e.value.got
+    finally:
+        sub.close()
+        client.stream(topic="stress", every_steps=10)
+
+
+def test_gap_logic_unit():
+    from tissued_client.stream import Subscription
+    s = Subscription.__new__(Subscription)
+    s.gaps, s.lost, s.last_seq = [], 0, {}
+    for q in (5, 6, 7, 10, 11):
+        s._track("stress", q)
+    s._track("event", 1)
+    s._track("event", 2)
+    assert [(g.expected, g.got, g.lost) for g in s.gaps] == [(8, 10, 2)] and s.lost == 2
+
+
+def test_shutdown():
+    from tdserver import Server
+    with Server(cells=16) as srv:
+        with Client(srv.control, timeout=5) as c:
+            assert c.shutdown()["stopping"] is True
+        srv.proc.wait(10)
+        assert srv.proc.returncode == 0
+        with Client(srv.control, timeout=0.3) as c2:
+            with pytest.raises(tc.Timeout):
+                c2.status()
