@@ -91,14 +91,22 @@ static void print_params(FILE *f)
 {
     int n;
     const td_param_info *tab = td_param_table(&n);
+    td_params def;
+    td_params_default(&def);
+    fprintf(f, "%-20s %-9s %-15s %-10s %s\n", "name", "section", "range", "default", "meaning");
     for (int i = 0; i < n; i++) {
         const td_param_info *p = &tab[i];
-        if (p->type == TD_PTYPE_INTEGRATOR)
-            fprintf(f, "%-20s %-8s euler|heun          %s\n", p->name, p->section, p->doc);
-        else
-            fprintf(f, "%-20s %-8s %s%g, %g%s %*s%s\n", p->name, p->section,
-                    p->min_open ? "(" : "[", p->min, p->max, p->max_open ? ")" : "]", 4, "",
-                    p->doc);
+        char range[48], value[32];
+        if (p->type == TD_PTYPE_INTEGRATOR) {
+            snprintf(range, sizeof range, "euler|heun");
+            snprintf(value, sizeof value, "%s",
+                     def.integrator == TD_INTEGRATOR_HEUN ? "heun" : "euler");
+        } else {
+            snprintf(range, sizeof range, "%s%g, %g%s", p->min_open ? "(" : "[", p->min, p->max,
+                     p->max_open ? ")" : "]");
+            snprintf(value, sizeof value, "%.6g", td_param_get(p, &def));
+        }
+        fprintf(f, "%-20s %-9s %-15s %-10s %s\n", p->name, p->section, range, value, p->doc);
     }
 }
 
