@@ -174,18 +174,24 @@ def test_write_error():
 def test_interrupt():
     """SIGINT stops the run between chunks: exit 130, complete lines only, a summary."""
     import signal
+    import tempfile
     import time
-    p = subprocess.Popen([EXE, "run"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
-    try:
-        time.sleep(0.7)
-        p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=30)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
-    check(p.returncode == 130, f"interrupt exit {p.returncode}, expected 130")
+    with tempfile.TemporaryFile(mode="w+") as errf:
+        p = subprocess.Popen([EXE, "run"], stdout=subprocess.PIPE, stderr=errf, text=True)
+        try:
+            # The first line of output means the handlers are installed and the loop runs.
+            out = p.stdout.readline()
+            time.sleep(0.1)
+            p.send_signal(signal.SIGINT)
+            out += p.stdout.read()
+            p.wait(timeout=30)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        errf.seek(0)
+        err = errf.read()
+    check(p.returncode == 130, f"interrupt exit {p.returncode}, expected 130: {err!r}")
     check("interrupted at step" in err, f"interrupt message: {err!r}")
     s = samples(out)  # every line parses: no half-written sample
     check(len(s) >= 1 and s[0]["step"] == 0, "interrupt: samples printed")
