@@ -1,0 +1,199 @@
+"""Flow curves, yield stress and the DST signature.
+
+Steady-state stress: mean of sxy (plain mean over cells, the paper's) over the
+strain after a transient, block-averaged; runs report sxy versus strain from 0.
+"""
+import math
+
+import vlib
+
+
+def _samples_every(rate, dt=0.01, ds=0.01):
+    return max(1, int(round(ds / (rate * dt))))
+
+
+def flow_scene(p0, v, rate, strain, seed=1, cells=100, ds=0.01, mws=None, name=None):
+    dyn = {"max_substeps": 10}
+    if mws is not None:
+        dyn["motility_weight_sum"] = mws
+    return vlib.scene(cells=cells, p0=p0, v=v, shear_rate=rate, seed=seed,
+                      every=_samples_every(rate, ds=ds), dynamics=dyn,
+                      stages=[{"for": {"strain": strain}}],
+                      name=name or "flow p0=%g v=%g rate=%g S=%g s=%d%s" % (
+                          p0, v, rate, strain, seed, "" if mws is None else " mws=%g" % mws))
+
+
+def steady(r, skip):
+    ss = vlib.steady_samples(r, skip)
+    return vlib.block_mean([s["sxy"] for s in ss])
+
+
+def short(checks):
+    """(b) yield stress at v = 0 versus a flowing active tissue, p0 = 3.65, N = 64."""
+    strain, skip = 1.2, 0.6
+    pas3 = vlib.run_scene(flow_scene(3.65, 0.0, 1e-3, strain, cells=64))
+    pas4 = vlib.run_scene(flow_scene(3.65, 0.0, 1e-4, strain, cells=64))
+    act4 = vlib.run_scene(flow_scene(3.65, 1.0, 1e-4, strain, cells=64))
+    rs = {"passive 1e-3": pas3, "passive 1e-4": pas4, "active v=1 1e-4": act4}
+    for k, r in rs.items():
+        checks.check("yield %s runs" % k, r.rc == 0 and not r.has_nonfinite(), "rc=%s" % r.rc)
+    if any(r.rc != 0 for r in rs.values()):
+        return {}
+    s3, s4, a4 = steady(pas3, skip)[0], steady(pas4, skip)[0], steady(act4, skip)[0]
+    checks.check("yield stress plateau at v=0", s3 > 0.05 and s4 > 0.05 and 0.5 < s4 / s3 < 2.0,
+                 "mean sxy over strain %g..%g: rate 1e-3 %.4f, rate 1e-4 %.4f (ratio %.2f; "
+                 "Newtonian would give 0.1)" % (skip, strain, s3, s4, s4 / s3))
+    checks.check("active tissue flows at low rate", a4 < 0.5 * s4,
+                 "v=1.0 rate 1e-4: %.4f < 0.5 x passive %.4f" % (a4, s4))
+    return {"passive_1e-3": s3, "passive_1e-4": s4, "active_1e-4": a4}
+
+
+# ---------------------------------------------------------------- flow curves
+
+FLOW_SETS = [
+    # (p0, v, rates, strain per run, transient to discard)
+    (3.65, 0.0, [1e-1, 1e-2, 1e-3, 1e-4], 3.0, 1.0),
+    (3.65, 0.3, [1e-1, 1e-2, 1e-3, 1e-4], 3.0, 1.0),
+    (3.65, 1.0, [1e-1, 1e-2, 1e-3, 1e-4], 3.0, 1.0),
+    (3.9, 0.0, [1e-1, 1e-2, 1e-3, 1e-4], 3.0, 1.0),
+    (3.9, 0.04, [1e-1, 1e-2, 1e-3, 1e-4], 3.0, 1.0),
+    (3.9, 0.12, [1e-1, 1e-2, 1e-3, 1e-4], 3.0, 1.0),
+    (3.9, 0.4, [1e-1, 1e-2, 1e-3, 1e-4], 3.0, 1.0),
+]
+
+
+def full_flow(sets=None, seeds=(1,), strain_override=None):
+    out = []
+    for p0, v, rates, strain, skip in (sets or FLOW_SETS):
+        if strain_override:
+            strain = strain_override
+        for rate in rates:
+            res = vlib.run_many([flow_scene(p0, v, rate, strain, seed=s) for s in seeds])
+            ok = [r for r in res if r.rc == 0 and r.samples]
+            st = vlib.mean_err_over_seeds([steady(r, skip) for r in ok]) if ok else (
+                float("nan"), float("nan"))
+            out.append({"p0": p0, "v": v, "rate": rate, "sxy": st[0], "err": st[1],
+                        "n": len(ok), "rcs": [r.rc for r in res], "strain": strain,
+                        "skip": skip, "wall": sum(r.wall for r in res)})
+    return out
+
+
+def slopes(points):
+    """G = dlog sxy / dlog rate between neighbouring rates of one (p0, v) curve."""
+    pts = sorted((p["rate"], p["sxy"]) for p in points if p["sxy"] > 0)
+    return [(math.sqrt(a[0] * b[0]), math.log(b[1] / a[1]) / math.log(b[0] / a[0]))
+            for a, b in zip(pts, pts[1:])]
+
+
+def figure_flow(flow, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(8, 3.2))
+    for i, p0 in enumerate([3.65, 3.9]):
+        vs = sorted({f["v"] for f in flow if f["p0"] == p0})
+        for v in vs:
+            pts = sorted([f for f in flow if f["p0"] == p0 and f["v"] == v],
+                         key=lambda f: f["rate"])
+            ax[i].errorbar([f["rate"] for f in pts], [max(f["sxy"], 1e-6) for f in pts],
+                           yerr=[f["err"] for f in pts], fmt="o-", ms=3, label="v=%g" % v)
+        ax[i].set_xscale("log")
+        ax[i].set_yscale("log")
+        ax[i].set_xlabel("shear rate")
+        ax[i].set_ylabel("steady sxy")
+        ax[i].set_title("p0 = %g" % p0, fontsize=9)
+        ax[i].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def table_flow(flow):
+    L = ["| p0 | v | shear rate | strain run (discarded) | steady sxy ± se | eta = sxy/rate | "
+         "G to next rate | exit codes | wall s |", "|---|---|---|---|---|---|---|---|---|"]
+    groups = {}
+    for f in flow:
+        groups.setdefault((f["p0"], f["v"]), []).append(f)
+    for (p0, v), pts in groups.items():
+        g = dict(slopes(pts))
+        pts = sorted(pts, key=lambda f: f["rate"])
+        gl = [s for _, s in sorted(g.items())]
+        for i, f in enumerate(pts):
+            L.append("| %g | %g | %g | %g (%g) | %s ± %s | %s | %s | %s | %.0f |" % (
+                p0, v, f["rate"], f["strain"], f["skip"], vlib.fmt(f["sxy"]),
+                vlib.fmt(f["err"]), vlib.fmt(f["sxy"] / f["rate"]),
+                "%.2f" % gl[i] if i < len(gl) else "", f["rcs"], f["wall"]))
+    return "\n".join(L)
+
+
+# ---------------------------------------------------------------- DST
+
+DST_RATES = [5.14e-5, 7.36e-5, 1.1e-4]
+
+
+def full_dst(strain=3.0, mws=None, seed=1):
+    out = []
+    for rate in DST_RATES:
+        r = vlib.run_scene(flow_scene(3.9, 0.12, rate, strain, seed=seed, mws=mws, ds=0.005),
+                           timeout=3600)
+        out.append({"rate": rate, "res": r, "mws": mws})
+    return out
+
+
+def dst_stats(d, skip=0.5):
+    rows = []
+    for x in d:
+        r = x["res"]
+        if r.rc != 0 or not r.samples:
+            rows.append({"rate": x["rate"], "ok": False, "rc": r.rc})
+            continue
+        ss = vlib.steady_samples(r, skip)
+        sx = [s["sxy"] for s in ss]
+        m, e = vlib.block_mean(sx)
+        pos = [s for s in sx if s > 0]
+        logs = [math.log10(s) for s in pos]
+        lm = sum(logs) / len(logs) if logs else float("nan")
+        lsd = math.sqrt(sum((l - lm) ** 2 for l in logs) / len(logs)) if logs else float("nan")
+        rows.append({"rate": x["rate"], "ok": True, "mean": m, "err": e,
+                     "min": min(sx), "max": max(sx), "frac_neg": 1 - len(pos) / len(sx),
+                     "log_mean": lm, "log_sd": lsd, "strain": r.last["strain"],
+                     "wall": r.wall, "t1": r.last["t1_count"], "mws": x["mws"]})
+    return rows
+
+
+def figure_dst(d, path, title):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(8, 3.2))
+    for x, col in zip(d, ["C0", "C3", "C2"]):
+        r = x["res"]
+        if r.rc != 0 or not r.samples:
+            continue
+        ax[0].plot(r.col("strain"), r.col("sxy"), color=col, lw=0.6, label="%.3g" % x["rate"])
+        pos = [s for s in r.col("sxy")[len(r.samples) // 6:] if s > 0]
+        if pos:
+            import numpy as np
+            ax[1].hist(np.log10(pos), bins=30, histtype="step", color=col, density=True)
+    ax[0].set_xlabel("strain")
+    ax[0].set_ylabel("sxy")
+    ax[0].legend(fontsize=7, title="shear rate", title_fontsize=7)
+    ax[1].set_xlabel("log10 sxy (after transient)")
+    ax[1].set_ylabel("density")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def table_dst(rows, label):
+    L = ["| convention | shear rate | strain run | mean sxy ± se (after strain 0.5) | min .. max | "
+         "log10 sxy mean (sd) | T1s | wall s |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if not r["ok"]:
+            L.append("| %s | %g | failed rc=%s | | | | | |" % (label, r["rate"], r["rc"]))
+            continue
+        L.append("| %s | %g | %.2f | %.4f ± %.4f | %.4f .. %.4f | %.2f (%.2f) | %d | %.0f |" % (
+            label, r["rate"], r["strain"], r["mean"], r["err"], r["min"], r["max"],
+            r["log_mean"], r["log_sd"], r["t1"], r["wall"]))
+    return "\n".join(L)

@@ -1,0 +1,10 @@
+# Validation suite (issue 6): the asserted short mode of tests/validation/run_all.py
+# (rigidity transition, yield stress, dt convergence, extremes and the regression
+# scenes in regress/). About 30 s on an idle core; the full report is not a test
+# (see docs/VALIDATION.md for the command that regenerates it).
+python3_debian_val = find_program('/usr/bin/python3', required : false)
+if python3_debian_val.found() and is_variable('tissued_exe')
+  test('validation-short', python3_debian_val,
+    args : [files('run_all.py'), '--short', '--quiet', '--tissued', tissued_exe],
+    suite : ['validation', 'slow'], timeout : 300)
+endif

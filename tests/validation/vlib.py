@@ -1,0 +1,241 @@
+"""Shared machinery of the validation suite: run scenes through `tissued run`,
+cache the results, average them.
+
+Every simulation goes through run_scene(), which pipes a scene (a dict, in the
+format of docs/SCENE.md) into `tissued run -` and parses the JSON lines. The
+result is cached on disk keyed by the scene and the binary's content, so the
+report can be regenerated without rerunning what has not changed.
+"""
+import hashlib
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(os.path.dirname(HERE))
+
+# Paper's Table I (MODEL.md); every scene starts from this and overrides.
+TABLE_I = {"dt": 0.01, "Dr": 0.5, "l_T1": 0.07}
+
+
+class Config:
+    """Run-wide settings, filled by the driver."""
+    tissued = None
+    cache_dir = None
+    jobs = 1
+    nice = 10
+    verbose = True
+    total_sim_wall = 0.0  # seconds spent in simulations (not cache hits)
+    n_runs = 0
+    n_cached = 0
+
+
+def find_tissued(explicit=None):
+    cands = [explicit, os.environ.get("TISSUED")]
+    for d in ("build-val", "build"):
+        cands.append(os.path.join(REPO, d, "src", "cli", "tissued"))
+    for c in cands:
+        if c and os.path.isfile(c) and os.access(c, os.X_OK):
+            return os.path.abspath(c)
+    raise SystemExit("tissued executable not found: pass --tissued PATH or set TISSUED")
+
+
+def _binary_digest(path, _memo={}):
+    if path not in _memo:
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            h.update(f.read())
+        _memo[path] = h.hexdigest()[:16]
+    return _memo[path]
+
+
+class Result:
+    def __init__(self, rc, samples, stderr, wall, scene):
+        self.rc = rc
+        self.samples = samples
+        self.stderr = stderr
+        self.wall = wall
+        self.scene = scene
+
+    def col(self, key):
+        return [s[key] for s in self.samples]
+
+    @property
+    def last(self):
+        return self.samples[-1] if self.samples else None
+
+    def has_nonfinite(self):
+        for s in self.samples:
+            for v in s.values():
+                if isinstance(v, float) and not math.isfinite(v):
+                    return True
+        return False
+
+    def to_json(self):
+        return {"rc": self.rc, "samples": self.samples, "stderr": self.stderr,
+                "wall": self.wall}
+
+
+def scene(cells=100, p0=3.65, seed=1, v=0.0, shear_rate=0.0, dt=0.01, stages=None,
+          every=100, prepare=None, dynamics=None, name="validation"):
+    """A scene dict: Table I dynamics, the paper's preparation (at dt = 0.01 unless
+    prepare/dynamics override it) and the given stages."""
+    dyn = dict(TABLE_I)
+    dyn.update({"v": v, "shear_rate": shear_rate, "dt": dt})
+    if dynamics:
+        dyn.update(dynamics)
+    tis = {"cells": cells, "p0": p0, "seed": seed}
+    if prepare is not None:
+        tis["prepare"] = prepare
+    sc = {"name": name, "tissue": tis, "dynamics": dyn,
+          "protocol": stages or [{"for": {"strain": 1.0}}],
+          "observe": {"every": every}}
+    return sc
+
+
+def _key(sc):
+    blob = json.dumps(sc, sort_keys=True) + "|" + _binary_digest(Config.tissued)
+    return hashlib.sha256(blob.encode()).hexdigest()[:24]
+
+
+def run_scene(sc, timeout=1800, use_cache=True):
+    """Run one scene; returns a Result (rc, samples, stderr, wall seconds)."""
+    key = _key(sc)
+    path = os.path.join(Config.cache_dir, key + ".json") if Config.cache_dir else None
+    if use_cache and path and os.path.exists(path):
+        with open(path) as f:
+            d = json.load(f)
+        Config.n_cached += 1
+        return Result(d["rc"], d["samples"], d["stderr"], d["wall"], sc)
+    cmd = [Config.tissued, "run", "-"]
+    if Config.nice:
+        cmd = ["nice", "-n", str(Config.nice)] + cmd
+    t0 = time.monotonic()
+    try:
+        p = subprocess.run(cmd, input=json.dumps(sc), capture_output=True, text=True,
+                           timeout=timeout)
+        rc, out, err = p.returncode, p.stdout, p.stderr
+    except subprocess.TimeoutExpired as e:
+        rc, out, err = "timeout", (e.stdout or b""), "timeout after %ss" % timeout
+        if isinstance(out, bytes):
+            out = out.decode(errors="replace")
+    wall = time.monotonic() - t0
+    samples = []
+    bad_lines = 0
+    for line in out.splitlines():
+        line = line.strip()
+        if not line:
+            continue
+        try:
+            # json accepts NaN/Infinity tokens; the finiteness check sees them.
+            samples.append(json.loads(line))
+        except ValueError:
+            bad_lines += 1
+    if bad_lines:
+        err += "\n[validation] %d unparsable stdout lines" % bad_lines
+    res = Result(rc, samples, err, wall, sc)
+    Config.total_sim_wall += wall
+    Config.n_runs += 1
+    if Config.verbose:
+        print("  [run] %-40s rc=%s %6.1fs %d samples" % (sc.get("name", "")[:40], rc, wall,
+                                                          len(samples)), flush=True)
+    if path and rc != "timeout":
+        os.makedirs(Config.cache_dir, exist_ok=True)
+        tmp = path + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(res.to_json(), f)
+        os.replace(tmp, path)
+    return res
+
+
+def run_many(scenes, timeout=1800):
+    """Run scenes, Config.jobs at a time (each is its own process); keeps order."""
+    if Config.jobs <= 1:
+        return [run_scene(s, timeout) for s in scenes]
+    with ThreadPoolExecutor(max_workers=Config.jobs) as ex:
+        return list(ex.map(lambda s: run_scene(s, timeout), scenes))
+
+
+def steady_samples(res, skip_strain):
+    """Samples after a strain transient (strain stage only: stage index 0)."""
+    return [s for s in res.samples if s["strain"] >= skip_strain and s["stage"] == 0]
+
+
+def block_mean(xs, nblocks=8):
+    """Mean and its standard error from nblocks contiguous block averages."""
+    n = len(xs)
+    if n == 0:
+        return float("nan"), float("nan")
+    m = sum(xs) / n
+    nb = min(nblocks, n)
+    if nb < 2:
+        return m, float("nan")
+    size = n // nb
+    blocks = [sum(xs[i * size:(i + 1) * size]) / size for i in range(nb)]
+    bm = sum(blocks) / nb
+    var = sum((b - bm) ** 2 for b in blocks) / (nb - 1)
+    return m, math.sqrt(var / nb)
+
+
+def mean_err_over_seeds(values_errs):
+    """Combine per-seed (mean, err): mean of means, error = sd/sqrt(n) over seeds
+    (or the propagated block error if that is larger or there is one seed)."""
+    ms = [m for m, _ in values_errs]
+    n = len(ms)
+    m = sum(ms) / n
+    prop = math.sqrt(sum((e if math.isfinite(e) else 0.0) ** 2 for _, e in values_errs)) / n
+    if n > 1:
+        sd = math.sqrt(sum((x - m) ** 2 for x in ms) / (n - 1)) / math.sqrt(n)
+        return m, max(sd, prop)
+    return m, prop
+
+
+class Checks:
+    """Collects asserted qualitative results of the short mode."""
+
+    def __init__(self):
+        self.items = []
+
+    def check(self, name, ok, detail):
+        self.items.append((name, bool(ok), detail))
+        print("  %s %s: %s" % ("PASS" if ok else "FAIL", name, detail), flush=True)
+
+    @property
+    def ok(self):
+        return all(ok for _, ok, _ in self.items)
+
+
+def fmt(x, nd=3):
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "n/a"
+    if x == 0:
+        return "0"
+    if abs(x) >= 1e4 or abs(x) < 1e-3:
+        return "%.*e" % (nd - 1, x)
+    return "%.*g" % (nd, x)
+
+
+def replace_auto(path, name, content):
+    """Replace the text between <!-- BEGIN AUTO:name --> and <!-- END AUTO:name -->
+    (inclusive markers kept); append the block if the markers are missing."""
+    begin = "<!-- BEGIN AUTO:%s -->" % name
+    end = "<!-- END AUTO:%s -->" % name
+    text = open(path).read() if os.path.exists(path) else ""
+    block = begin + "\n" + content.rstrip() + "\n" + end
+    i = text.find(begin)
+    j = text.find(end)
+    if i >= 0 and j > i:
+        text = text[:i] + block + text[j + len(end):]
+    else:
+        text = text.rstrip() + "\n\n" + block + "\n"
+    with open(path, "w") as f:
+        f.write(text)
+
+
+def log(msg):
+    print(msg, flush=True)
+    sys.stdout.flush()
