@@ -6,3 +6,20 @@ test_ckpt = executable('test_h5_ckpt', 'test_ckpt.c', dependencies : [h5_dep])
 foreach t : ['roundtrip', 'restart', 'errors']
   test('h5-ckpt-' + t, test_ckpt, args : [t], suite : 'h5', timeout : 60)
 endforeach
+
+# End to end through `tissued run` (a Debian python: /usr/bin/python3 sees h5py).
+python3_debian_h5 = find_program('/usr/bin/python3', required : false)
+if python3_debian_h5.found() and is_variable('tissued_exe')
+  test('h5-restart-cli', python3_debian_h5,
+    args : [files('test_restart_cli.py'), tissued_exe],
+    suite : 'h5', timeout : 120)
+  test('h5-restart-errors', python3_debian_h5,
+    args : [files('test_restart_errors.py'), tissued_exe],
+    suite : 'h5', timeout : 60)
+  test('h5-swmr-kill', python3_debian_h5,
+    args : [files('test_swmr_kill.py'), tissued_exe, meson.project_source_root()],
+    suite : 'h5', timeout : 90)
+  test('h5-layout-doc', python3_debian_h5,
+    args : [files('test_layout_doc.py'), tissued_exe, meson.project_source_root()],
+    suite : 'h5', timeout : 60)
+endif
