@@ -43,10 +43,19 @@ void td_stage_apply_set(const td_stage *st, td_params *p)
 static const char *const stage_keys[] = {"set", "for", NULL};
 static const char *const for_keys[] = {"time", "strain", "steps", NULL};
 
-static const char *set_hint(const char *key)
+/* "unknown parameter" with a likely intended name, else a pointer to the list. */
+static td_status unknown_param(const char *key, const char *path, td_error *err)
 {
-    (void)key;
-    return "not a parameter; see `tissued run --help` or docs/SCENE.md";
+    const char *names[40];
+    int n;
+    const td_param_info *tab = td_param_table(&n);
+    for (int i = 0; i < n && i < 39; i++)
+        names[i] = tab[i].name;
+    names[n < 39 ? n : 39] = NULL;
+    const char *close = sj_suggest(key, names);
+    if (close)
+        return sj_fail(err, path, "unknown parameter (did you mean %s?)", close);
+    return sj_fail(err, path, "unknown parameter (see `tissued run --params`)");
 }
 
 static td_status parse_set(const cJSON *set, const char *path, td_stage *st, td_error *err)
@@ -63,7 +72,7 @@ static td_status parse_set(const cJSON *set, const char *path, td_stage *st, td_
         sj_join(sub, path, it->string);
         const td_param_info *info = td_param_find(it->string);
         if (!info)
-            return sj_fail(err, sub, "unknown parameter (%s)", set_hint(it->string));
+            return unknown_param(it->string, sub, err);
         if (!info->live)
             return sj_fail(err, sub, "cannot be changed during a run");
         uint32_t bit = 1u << (unsigned)(info - tab);

@@ -5,6 +5,7 @@
 #include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
+#include <strings.h>
 
 td_status sj_fail(td_error *err, const char *path, const char *fmt, ...)
 {
@@ -56,6 +57,45 @@ void sj_index(char *out, const char *parent, int index)
     snprintf(out, SJ_PATH_MAX, "%s[%d]", parent ? parent : "", index);
 }
 
+/* Levenshtein distance of two short strings (keys are under 64 characters). */
+static int edit_distance(const char *a, const char *b)
+{
+    size_t la = strlen(a), lb = strlen(b);
+    if (la > 63 || lb > 63)
+        return 99;
+    int row[64];
+    for (size_t j = 0; j <= lb; j++)
+        row[j] = (int)j;
+    for (size_t i = 1; i <= la; i++) {
+        int diag = row[0];
+        row[0] = (int)i;
+        for (size_t j = 1; j <= lb; j++) {
+            int up = row[j];
+            int sub = diag + (a[i - 1] != b[j - 1]);
+            int del = row[j] + 1, ins = row[j - 1] + 1;
+            row[j] = sub < del ? (sub < ins ? sub : ins) : (del < ins ? del : ins);
+            diag = up;
+        }
+    }
+    return row[lb];
+}
+
+const char *sj_suggest(const char *key, const char *const *candidates)
+{
+    const char *best = NULL;
+    int best_d = 3;
+    for (int i = 0; candidates[i]; i++) {
+        if (strcasecmp(key, candidates[i]) == 0)
+            return candidates[i]; /* only the case differs: "DR" for "Dr" */
+        int d = edit_distance(key, candidates[i]);
+        if (d < best_d && 2 * d < (int)strlen(key)) {
+            best = candidates[i];
+            best_d = d;
+        }
+    }
+    return best;
+}
+
 td_status sj_check_object(const cJSON *obj, const char *path, const char *const *allowed,
                           const char *(*hint)(const char *key), td_error *err)
 {
@@ -80,6 +120,9 @@ td_status sj_check_object(const cJSON *obj, const char *path, const char *const 
                                         allowed[i]);
             if (extra)
                 return sj_fail(err, sub, "unknown key (%s)", extra);
+            const char *close = sj_suggest(it->string, allowed);
+            if (close)
+                return sj_fail(err, sub, "unknown key (did you mean %s?)", close);
             return sj_fail(err, sub, "unknown key (known: %s)", list);
         }
         for (const cJSON *prev = obj->child; prev != it; prev = prev->next)

@@ -33,6 +33,10 @@ void sj_index(char *out, const char *parent, int index);
 td_status sj_check_object(const cJSON *obj, const char *path, const char *const *allowed,
                           const char *(*hint)(const char *key), td_error *err);
 
+/* The closest of the candidates to key (a likely typo: edit distance <= 2 and
+   less than half the key's length), or NULL. */
+const char *sj_suggest(const char *key, const char *const *candidates);
+
 /* A finite number. */
 td_status sj_number(const cJSON *item, const char *path, double *out, td_error *err);
 /* A finite number within [min, max] (open ends if min_open/max_open). */
