@@ -11,13 +11,16 @@
  * For motility, l_i = |e_{i-1}| + |e_i| is the summed length of the cell's two
  * edges at vertex i; the vertex accumulates l_i n_cell and l_i.
  */
+#include "fastmath.h"
 #include "sim_internal.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 typedef struct {
     double ex[TD_MAX_CELL_SIDES], ey[TD_MAX_CELL_SIDES], len[TD_MAX_CELL_SIDES];
+    double ux[TD_MAX_CELL_SIDES], uy[TD_MAX_CELL_SIDES]; /* unit vectors */
 } cell_edges;
 
 /* Edge vectors of cell c; returns the area and sets the perimeter. */
@@ -32,9 +35,12 @@ static double cell_edges_at(const td_sim *s, int c, const double *x, const doubl
         double dx = x[b] - x[a], dy = y[b] - y[a];
         td_min_image(box, &dx, &dy);
         double l = sqrt(dx * dx + dy * dy);
+        double inv = 1.0 / l;
         e->ex[i] = dx;
         e->ey[i] = dy;
         e->len[i] = l;
+        e->ux[i] = dx * inv;
+        e->uy[i] = dy * inv;
         twiceA += X * dy - Y * dx;
         X += dx;
         Y += dy;
@@ -51,8 +57,36 @@ void td_cell_geometry(const td_sim *s, int c, double *area, double *perim)
     *area = cell_edges_at(s, c, s->x, s->y, &box, &e, perim);
 }
 
+double td_near_threshold(const td_sim *s)
+{
+    /* In one step each vertex moves at most max_move_fraction*l_T1 besides
+       the affine flow (larger moves are refused), and the affine flow changes
+       an edge's length by at most |shear_rate| dt times the length. */
+    double r = fabs(s->p.shear_rate) * s->p.dt;
+    if (r >= 0.5)
+        return INFINITY;
+    double limit = s->p.max_move_fraction * s->p.l_T1;
+    return (s->p.l_T1 + 2.0 * limit) / (1.0 - r) * (1.0 + 1e-9) + 1e-12;
+}
+
+/* Record edge a-b as near a T1; returns false if the list cannot grow. */
+static bool near_push(td_forces *f, int a, int b)
+{
+    if (f->n_near == f->near_cap) {
+        int *grown = realloc(f->near, 4 * (size_t)f->near_cap * sizeof(int));
+        if (!grown)
+            return false;
+        f->near = grown;
+        f->near_cap *= 2;
+    }
+    f->near[2 * f->n_near] = a;
+    f->near[2 * f->n_near + 1] = b;
+    f->n_near++;
+    return true;
+}
+
 int td_compute_forces(const td_sim *s, const double *x, const double *y, const td_box *box,
-                      const td_forces *f, double *area, double *perim)
+                      td_forces *f, double *area, double *perim, double near_threshold)
 {
     size_t V = (size_t)s->n_vertices;
     bool motile = s->p.v != 0.0;
@@ -64,6 +98,9 @@ int td_compute_forces(const td_sim *s, const double *x, const double *y, const t
         memset(f->lsum, 0, V * sizeof(double));
     }
     const double kA = s->p.kA, kP = s->p.kP;
+    bool collect = near_threshold >= 0.0;
+    f->n_near = 0;
+    f->near_complete = collect;
     int bad = -1;
     cell_edges e;
     for (int c = 0; c < s->n_cells; c++) {
@@ -82,16 +119,21 @@ int td_compute_forces(const td_sim *s, const double *x, const double *y, const t
         double tp = kP * (P - s->P0[c]); /* T */
         double nx = 0, ny = 0;
         if (motile) {
-            nx = cos(s->theta[c]);
-            ny = sin(s->theta[c]);
+            td_sincos(s->theta[c], &ny, &nx);
         }
         int ip = m - 1;
-        double uxp = e.ex[ip] / e.len[ip], uyp = e.ey[ip] / e.len[ip];
+        double uxp = e.ux[ip], uyp = e.uy[ip];
         for (int i = 0; i < m; i++) {
-            double ux = e.ex[i] / e.len[i], uy = e.ey[i] / e.len[i];
+            double ux = e.ux[i], uy = e.uy[i];
             double dAx = 0.5 * (e.ey[ip] + e.ey[i]);
             double dAy = -0.5 * (e.ex[ip] + e.ex[i]);
             int v = cv[i];
+            /* each edge once: from the cell that walks it from lower to higher index */
+            if (collect && e.len[i] < near_threshold) {
+                int w = cv[i + 1 < m ? i + 1 : 0];
+                if (v < w && !near_push(f, v, w))
+                    f->near_complete = false;
+            }
             f->fx[v] -= pa * dAx + tp * (uxp - ux);
             f->fy[v] -= pa * dAy + tp * (uyp - uy);
             if (motile) {
@@ -122,9 +164,9 @@ double td_sim_energy(td_sim *s)
 
 void td_sim_elastic_forces(td_sim *s, double *fx, double *fy)
 {
-    td_forces f = s->fpred;
+    td_forces *f = &s->fpred;
     td_box box = td_sim_box(s);
-    td_compute_forces(s, s->x, s->y, &box, &f, s->area_new, s->perim_new);
-    memcpy(fx, f.fx, (size_t)s->n_vertices * sizeof(double));
-    memcpy(fy, f.fy, (size_t)s->n_vertices * sizeof(double));
+    td_compute_forces(s, s->x, s->y, &box, f, s->area_new, s->perim_new, -1.0);
+    memcpy(fx, f->fx, (size_t)s->n_vertices * sizeof(double));
+    memcpy(fy, f->fy, (size_t)s->n_vertices * sizeof(double));
 }

@@ -2,6 +2,7 @@
 
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
 
 void td_params_default(td_params *p)
 {
@@ -99,11 +100,14 @@ td_status td_sim_set_params(td_sim *s, const td_params *p, td_error *err)
     if (st)
         return st;
     bool targets = p->p0 != s->p.p0;
-    bool elastic = targets || p->kA != s->p.kA || p->kP != s->p.kP;
+    bool changed = memcmp(p, &s->p, sizeof *p) != 0;
     s->p = *p;
     if (targets)
         td_update_targets(s);
-    if (elastic)
+    /* Cached forces depend on kA, kP, p0 and (motility sums) on whether v is
+       zero; the near-T1 edge list on l_T1, dt, the shear rate and the move
+       limit. Re-evaluating once per change is cheap and always right. */
+    if (changed)
         s->forces_valid = false;
     return TD_OK;
 }

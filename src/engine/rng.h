@@ -23,7 +23,22 @@ uint64_t td_rng_next(td_rng *r);
 double td_rng_uniform(td_rng *r);
 /* Uniform integer in [0, n), unbiased (Lemire's method). */
 uint64_t td_rng_below(td_rng *r, uint64_t n);
-/* Standard normal deviate. */
+/* Standard normal deviate (polar method; kept for callers without tables). */
 double td_rng_normal(td_rng *r);
+
+/*
+ * Ziggurat tables (Marsaglia & Tsang 2000, 256 layers) for fast normal
+ * deviates: most draws cost one 64-bit number, a table look-up and a compare.
+ * The layer index and the value take separate bits of the draw (Doornik's
+ * fix for the original's correlation). Computed once per simulation; they
+ * are constants, not state, so checkpoints need not hold them.
+ */
+typedef struct {
+    uint32_t k[256];
+    double w[256], f[256];
+} td_ziggurat;
+
+void td_ziggurat_init(td_ziggurat *z);
+double td_rng_normal_zig(td_rng *r, const td_ziggurat *z);
 
 #endif

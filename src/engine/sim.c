@@ -12,6 +12,7 @@ static void forces_free(td_forces *f)
     free(f->mx);
     free(f->my);
     free(f->lsum);
+    free(f->near);
 }
 
 static bool forces_alloc(td_forces *f, int nv)
@@ -22,7 +23,11 @@ static bool forces_alloc(td_forces *f, int nv)
     f->mx = calloc(n, sizeof(double));
     f->my = calloc(n, sizeof(double));
     f->lsum = calloc(n, sizeof(double));
-    return f->fx && f->fy && f->mx && f->my && f->lsum;
+    f->near_cap = 64;
+    f->n_near = 0;
+    f->near_complete = false;
+    f->near = malloc(2 * (size_t)f->near_cap * sizeof(int));
+    return f->fx && f->fy && f->mx && f->my && f->lsum && f->near;
 }
 
 static void topo_backup_free(td_topo_backup *b)
@@ -114,6 +119,7 @@ td_sim *td_sim_alloc(int n_cells, int stride, td_error *err)
     s->theta = s->thbuf[0];
     s->fcur = 0;
     s->forces_valid = false;
+    td_ziggurat_init(&s->zig);
     return s;
 }
 

@@ -9,6 +9,7 @@
 #include <stdarg.h>
 
 #define TD_TWO_PI 6.283185307179586476925286766559
+#define TD_PI 3.141592653589793238462643383280
 /* Largest cell a T1 may create; keeps per-cell scratch on the stack. */
 #define TD_MAX_CELL_SIDES 64
 
@@ -17,6 +18,12 @@ typedef struct {
     double *fx, *fy;   /* elastic force */
     double *mx, *my;   /* sum over the vertex's cells of l_i * n_i */
     double *lsum;      /* sum over the vertex's cells of l_i (= 2 L_T) */
+    /* Edges (a < b pairs) shorter than the near-T1 threshold when these
+       forces were evaluated: the only edges that can fall below l_T1 during
+       the next move (see td_near_threshold). */
+    int *near;
+    int n_near, near_cap;
+    bool near_complete;  /* false if the list could not grow: scan all edges */
 } td_forces;
 
 /* Copy of the topology taken before the first T1 of a step, for rollback. */
@@ -62,6 +69,7 @@ struct td_sim {
     int64_t step, t1_count;
     td_params p;
     td_rng rng;
+    td_ziggurat zig;
     double bidispersity;
     uint64_t seed;
 
@@ -95,12 +103,16 @@ td_status td_topology_build(td_sim *s, td_error *err);
    Returns -1 if every cell has a positive finite area, else the first bad
    cell's index. */
 int td_compute_forces(const td_sim *s, const double *x, const double *y, const td_box *box,
-                      const td_forces *f, double *area, double *perim);
+                      td_forces *f, double *area, double *perim, double near_threshold);
+/* Length below which an edge may become shorter than l_T1 within one step
+   (negative: collect nothing). */
+double td_near_threshold(const td_sim *s);
 /* area and perimeter of one cell at the current positions */
 void td_cell_geometry(const td_sim *s, int c, double *area, double *perim);
 
-/* t1.c: one T1 pass over all edges; returns the number performed */
-int td_t1_pass(td_sim *s);
+/* t1.c: one T1 pass over the edges that forces `near` found close to l_T1
+   (all edges if near is NULL or incomplete); returns the number performed */
+int td_t1_pass(td_sim *s, const td_forces *near);
 void td_topo_backup_take(td_sim *s);
 void td_topo_backup_restore(td_sim *s);
 

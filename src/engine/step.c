@@ -69,8 +69,12 @@ static inline void velocity(const td_sim *s, const td_forces *f, int i, double *
         fx += scale * f->mx[i];
         fy += scale * f->my[i];
     }
-    *ux = fx / s->p.zeta;
-    *uy = fy / s->p.zeta;
+    if (s->p.zeta != 1.0) {
+        fx /= s->p.zeta;
+        fy /= s->p.zeta;
+    }
+    *ux = fx;
+    *uy = fy;
 }
 
 /*
@@ -125,7 +129,7 @@ static move_report move_heun(td_sim *s, double h, const td_box *box_new, double 
         }
     }
     /* positions slightly outside the box are fine: forces use minimum images */
-    td_compute_forces(s, s->xp, s->yp, box_new, &s->fpred, s->area_new, s->perim_new);
+    td_compute_forces(s, s->xp, s->yp, box_new, &s->fpred, s->area_new, s->perim_new, -1.0);
     double max2 = 0.0;
     for (int i = 0; i < s->n_vertices; i++) {
         double ux, uy, vx, vy;
@@ -157,7 +161,8 @@ static td_status ensure_forces(td_sim *s, td_error *err)
     if (s->forces_valid)
         return TD_OK;
     td_box box = td_sim_box(s);
-    int bad = td_compute_forces(s, s->x, s->y, &box, &s->fbuf[s->fcur], s->area, s->perim);
+    int bad = td_compute_forces(s, s->x, s->y, &box, &s->fbuf[s->fcur], s->area, s->perim,
+                                td_near_threshold(s));
     if (bad >= 0)
         return td_fail(err, TD_ERR_UNSTABLE,
                        "step %lld: cell %d has non-positive or non-finite area %g in the "
@@ -193,8 +198,13 @@ static td_status advance(td_sim *s, double h, int64_t stepno, bool *too_far, dou
     if (noise) {
         double *th_new = s->theta == s->thbuf[0] ? s->thbuf[1] : s->thbuf[0];
         double amp = sqrt(2.0 * s->p.Dr * h);
-        for (int c = 0; c < s->n_cells; c++)
-            th_new[c] = s->theta[c] + amp * td_rng_normal(&s->rng);
+        for (int c = 0; c < s->n_cells; c++) {
+            /* keep the angle in [-pi, pi): cheap argument reduction for sin/cos */
+            double t = s->theta[c] + amp * td_rng_normal_zig(&s->rng, &s->zig);
+            if (t >= TD_PI || t < -TD_PI)
+                t -= TD_TWO_PI * floor((t + TD_PI) / TD_TWO_PI);
+            th_new[c] = t;
+        }
         s->theta = th_new;
     }
     s->cur = other;
@@ -205,11 +215,12 @@ static td_status advance(td_sim *s, double h, int64_t stepno, bool *too_far, dou
     s->time += h;
 
     s->topo_backup.valid = false;
-    td_t1_pass(s);
+    td_t1_pass(s, &s->fbuf[s->fcur]);
 
     td_box box = td_sim_box(s);
     int fnext = 1 - s->fcur;
-    int bad = td_compute_forces(s, s->x, s->y, &box, &s->fbuf[fnext], s->area_new, s->perim_new);
+    int bad = td_compute_forces(s, s->x, s->y, &box, &s->fbuf[fnext], s->area_new, s->perim_new,
+                                td_near_threshold(s));
     if (bad >= 0) {
         td_status st = fail_area(s, err, stepno, bad);
         td_topo_backup_restore(s);

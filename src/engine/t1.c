@@ -196,31 +196,43 @@ static int pair_cmp(const void *p, const void *q)
     return (a[1] > b[1]) - (a[1] < b[1]);
 }
 
-int td_t1_pass(td_sim *s)
+/* Append edge i-j to the candidates if it is shorter than l_T1. */
+static bool consider(td_sim *s, const td_box *box, double l2, int i, int j, int *n)
+{
+    double dx = s->x[j] - s->x[i], dy = s->y[j] - s->y[i];
+    td_min_image(box, &dx, &dy);
+    if (dx * dx + dy * dy >= l2)
+        return true;
+    if (*n == s->t1_cap) {
+        int *grown = realloc(s->t1_pairs, 4 * (size_t)s->t1_cap * sizeof(int));
+        if (!grown)
+            return false; /* handle those found so far; the rest next step */
+        s->t1_pairs = grown;
+        s->t1_cap *= 2;
+    }
+    s->t1_pairs[2 * *n] = i;
+    s->t1_pairs[2 * *n + 1] = j;
+    (*n)++;
+    return true;
+}
+
+int td_t1_pass(td_sim *s, const td_forces *near)
 {
     td_box box = td_sim_box(s);
     double l2 = s->p.l_T1 * s->p.l_T1;
     int n = 0;
-    for (int i = 0; i < s->n_vertices; i++) {
-        for (int k = 0; k < 3; k++) {
-            int j = s->vnbr[3 * i + k];
-            if (j <= i)
-                continue;
-            double dx = s->x[j] - s->x[i], dy = s->y[j] - s->y[i];
-            td_min_image(&box, &dx, &dy);
-            if (dx * dx + dy * dy >= l2)
-                continue;
-            if (n == s->t1_cap) {
-                int *grown = realloc(s->t1_pairs, 4 * (size_t)s->t1_cap * sizeof(int));
-                if (!grown)
-                    goto process; /* handle those found so far; the rest next step */
-                s->t1_pairs = grown;
-                s->t1_cap *= 2;
+    if (near && near->near_complete) {
+        /* only edges that were near l_T1 before the move can be below it now */
+        for (int k = 0; k < near->n_near; k++)
+            if (!consider(s, &box, l2, near->near[2 * k], near->near[2 * k + 1], &n))
+                break;
+    } else {
+        for (int i = 0; i < s->n_vertices; i++)
+            for (int k = 0; k < 3; k++) {
+                int j = s->vnbr[3 * i + k];
+                if (j > i && !consider(s, &box, l2, i, j, &n))
+                    goto process;
             }
-            s->t1_pairs[2 * n] = i;
-            s->t1_pairs[2 * n + 1] = j;
-            n++;
-        }
     }
 process:
     if (n == 0)

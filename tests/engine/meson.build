@@ -4,3 +4,10 @@ foreach t : ['hexagon', 'forces_fd', 'sheared_active_run', 'stress', 'lees_edwar
              'determinism', 'state_roundtrip', 'blowup', 'params', 'prepare', 'heun']
   test('engine-' + t, test_engine, args : [t], suite : 'engine', timeout : 120)
 endforeach
+
+test_internal = executable('test_engine_internal', 'test_internal.c',
+  dependencies : [engine_dep],
+  c_args : ['-Wno-pedantic'])
+foreach t : ['t1_near_list', 'sincos', 'ziggurat']
+  test('engine-' + t, test_internal, args : [t], suite : 'engine', timeout : 120)
+endforeach

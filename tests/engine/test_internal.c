@@ -1,0 +1,97 @@
+/* White-box tests of engine shortcuts: each must give exactly what the plain
+   method gives. */
+#include "check.h"
+#include "../../src/engine/fastmath.h"
+#include "../../src/engine/rng.h"
+#include "../../src/engine/sim_internal.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* The near-T1 edge list must find every T1 the full edge scan finds. */
+static void test_t1_near_list(void)
+{
+    td_params p;
+    td_params_default(&p);
+    p.v = 1.5;
+    p.shear_rate = 0.1;
+    p.p0 = 3.8;
+    td_lattice lat = {8, 8, 1.4, 3};
+    td_error err;
+    td_sim *a = td_sim_create(&lat, &p, &err), *b = td_sim_create(&lat, &p, &err);
+    for (int k = 0; k < 3000; k++) {
+        CHECK(td_sim_step(a, 1, &err) == TD_OK, "%s", err.msg);
+        if (b->forces_valid)
+            b->fbuf[b->fcur].near_complete = false; /* force the full scan */
+        CHECK(td_sim_step(b, 1, &err) == TD_OK, "%s", err.msg);
+    }
+    CHECK(a->t1_count > 20, "need T1s to compare (got %lld)", (long long)a->t1_count);
+    CHECK(a->t1_count == b->t1_count, "T1 counts %lld vs %lld", (long long)a->t1_count,
+          (long long)b->t1_count);
+    CHECK(memcmp(a->x, b->x, a->n_vertices * sizeof(double)) == 0 &&
+              memcmp(a->y, b->y, a->n_vertices * sizeof(double)) == 0,
+          "positions differ between near-list and full-scan T1 detection");
+    td_sim_free(a);
+    td_sim_free(b);
+}
+
+static void test_sincos(void)
+{
+    double worst = 0;
+    uint64_t st = 1;
+    for (int i = 0; i < 2000000; i++) {
+        st = st * 6364136223846793005ULL + 1442695040888963407ULL;
+        double u = (double)(st >> 11) * 0x1.0p-53;
+        double x = i < 1000000 ? (u - 0.5) * 2 * 3.2 : (u - 0.5) * 2e4;
+        double s, c;
+        td_sincos(x, &s, &c);
+        worst = fmax(worst, fmax(fabs(s - sin(x)), fabs(c - cos(x))));
+    }
+    CHECK(worst < 1e-15, "td_sincos differs from libm by %g", worst);
+    double s, c;
+    td_sincos(0.0, &s, &c);
+    CHECK(s == 0.0 && c == 1.0, "sincos(0) = %g, %g", s, c);
+}
+
+static void test_ziggurat(void)
+{
+    td_rng r;
+    td_rng_seed(&r, 12345);
+    td_ziggurat z;
+    td_ziggurat_init(&z);
+    const int n = 4000000;
+    double m1 = 0, m2 = 0, m4 = 0;
+    long tail3 = 0, tail4 = 0;
+    for (int i = 0; i < n; i++) {
+        double x = td_rng_normal_zig(&r, &z);
+        m1 += x;
+        m2 += x * x;
+        m4 += x * x * x * x;
+        tail3 += fabs(x) > 3.0;
+        tail4 += fabs(x) > 3.9;
+    }
+    m1 /= n;
+    m2 /= n;
+    m4 /= n;
+    CHECK(fabs(m1) < 5 * sqrt(1.0 / n), "mean %g", m1);
+    CHECK(fabs(m2 - 1) < 5 * sqrt(2.0 / n), "variance %g", m2);
+    CHECK(fabs(m4 - 3) < 5 * sqrt(96.0 / n), "fourth moment %g", m4);
+    double p3 = 0.0026997960632601866, p4 = 9.6193e-05; /* P(|x| > 3), P(|x| > 3.9) */
+    CHECK(fabs(tail3 - p3 * n) < 5 * sqrt(p3 * n), "P(|x|>3): %ld vs %g", tail3, p3 * n);
+    CHECK(fabs(tail4 - p4 * n) < 5 * sqrt(p4 * n), "P(|x|>3.9) (the table's tail): %ld vs %g",
+          tail4, p4 * n);
+}
+
+int main(int argc, char **argv)
+{
+    const char *only = argc > 1 ? argv[1] : NULL;
+    if (!only || !strcmp(only, "t1_near_list"))
+        test_t1_near_list();
+    if (!only || !strcmp(only, "sincos"))
+        test_sincos();
+    if (!only || !strcmp(only, "ziggurat"))
+        test_ziggurat();
+    printf("%s\n", check_failures ? "FAIL" : "ok");
+    return check_failures ? 1 : 0;
+}
