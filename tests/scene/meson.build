@@ -31,3 +31,8 @@ if cc.get_id() == 'clang' and cc.has_argument('-fsanitize=fuzzer-no-link')
     link_args : ['-fsanitize=fuzzer'],
     build_by_default : false)
 endif
+if python3_debian.found()
+  test('scene_docs', python3_debian,
+    args : [files('test_docs.py'), tissued_exe, meson.project_source_root()],
+    suite : 'scene', timeout : 30)
+endif
