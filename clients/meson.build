@@ -18,3 +18,11 @@ tissued_client_py = files(
 if py.found()
   py.install_sources(tissued_client_py, subdir : 'tissued_client', pure : true)
 endif
+
+# tissuectl: the command-line client (C17, libzmq + cJSON).
+tissuectl_exe = executable('tissuectl',
+  files('tissuectl/main.c', 'tissuectl/rpc.c', 'tissuectl/commands.c', 'tissuectl/watch.c',
+        'tissuectl/print.c'),
+  include_directories : [build_inc],
+  dependencies : [cjson_dep, zmq_dep, m_dep],
+  install : true)
