@@ -78,9 +78,10 @@ static void bench_size(int k, double min_time)
     s->p = pv; /* with motility sums */
     TIME_LOOP(min_time / 2, t_mot, td_compute_forces(s, s->x, s->y, &box, f, s->area_new, s->perim_new, -1.0));
     t_mot -= t_geom;
-    /* the T1 scan (an edge short enough is rare; this is the check's cost) */
+    /* the T1 check over the near-T1 edge list (a T1 itself is rare); l_T1 is made tiny so
+       that the timed loop performs none */
     s->p.l_T1 = 1e-9;
-    TIME_LOOP(min_time / 2, t_t1, td_t1_pass(s, NULL));
+    TIME_LOOP(min_time / 2, t_t1, td_t1_pass(s, &s->fbuf[s->fcur]));
     s->p = pv;
     TIME_LOOP(min_time / 2, t_stress, td_sim_measure(s, &o, &err));
 
