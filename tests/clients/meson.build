@@ -15,6 +15,7 @@ if clients_py.found() and is_variable('tissued_exe')
   endif
   clients_tests = [
     ['library', 'test_library.py', 60],
+    ['tissuectl', 'test_tissuectl.py', 60],
   ]
   foreach t : clients_tests
     test(t[0], clients_py,

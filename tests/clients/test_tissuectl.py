@@ -1,0 +1,204 @@
+"""tissuectl against a real server: every subcommand, --json, exit codes, --help."""
+import json
+import os
+import subprocess
+
+import pytest
+
+from tdserver import ROOT
+
+TISSUECTL = os.environ.get("TISSUECTL") or os.path.join(ROOT, "build-clients", "clients", "tissuectl")
+
+SUBCOMMANDS = ["status", "get", "set", "pause", "resume", "step", "run-until", "protocol", "snapshot",
+               "checkpoint", "reset", "stream", "watch", "hello", "server-help", "call", "shutdown"]
+
+
+def ctl(server, *args, timeout=20, json_out=False, endpoint=None):
+    cmd = [TISSUECTL, "--endpoint", endpoint or server.control]
+    if json_out:
+        cmd.append("--json")
+    cmd += list(args)
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    return p
+
+
+def jrun(server, *args, **kw):
+    p = ctl(server, *args, json_out=True, **kw)
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout)
+
+
+def test_help_for_every_subcommand():
+    p = subprocess.run([TISSUECTL, "--help"], capture_output=True, text=True)
+    assert p.returncode == 0
+    for name in SUBCOMMANDS:
+        assert name in p.stdout
+        h = subprocess.run([TISSUECTL, name, "--help"], capture_output=True, text=True)
+        assert h.returncode == 0 and h.stdout.startswith("usage: tissuectl [OPTIONS] " + name), name
+        h2 = subprocess.run([TISSUECTL, "help", name], capture_output=True, text=True)
+        assert h2.returncode == 0 and h2.stdout == h.stdout
+
+
+def test_usage_errors_exit_2():
+    for args in (["nonsense"], ["set"], ["set", "v"], ["step", "x"], ["run-until", "time=1", "strain=2"],
+                 ["protocol"], ["protocol", "frob"], ["watch"], ["watch", "nothing"], ["--timeout", "-1", "status"],
+                 ["--bogus"], []):
+        p = subprocess.run([TISSUECTL] + args, capture_output=True, text=True)
+        assert p.returncode == 2, (args, p.stdout, p.stderr)
+        assert p.stderr
+
+
+def test_no_server_exit_3(tmp_path):
+    p = subprocess.run([TISSUECTL, "--endpoint", "tcp://127.0.0.1:9", "--timeout", "0.3", "status"],
+                       capture_output=True, text=True, timeout=10)
+    assert p.returncode == 3 and "no reply" in p.stderr
+
+
+def test_status_get_set(server):
+    p = ctl(server, "status")
+    assert p.returncode == 0 and "state" in p.stdout and "16 cells" in p.stdout
+    st = jrun(server, "status")
+    assert st["fixed"]["n_cells"] == 16
+    r = jrun(server, "set", "shear_rate=2e-3", "v=0.09", "integrator=heun")
+    assert r["changed"] == {"shear_rate": 0.002, "v": 0.09, "integrator": "heun"}
+    g = jrun(server, "get", "shear_rate", "v", "integrator", "n_cells")
+    assert g["params"] == {"shear_rate": 0.002, "v": 0.09, "integrator": "heun"}
+    assert g["fixed"] == {"n_cells": 16}
+    p = ctl(server, "get", "v")
+    assert p.returncode == 0 and p.stdout.split() == ["v", "0.09"]
+    p = ctl(server, "set", "integrator=euler", "v=0.1")
+    assert p.returncode == 0 and "v: 0.09 -> 0.1" in p.stdout
+
+
+def test_server_errors_as_worded(server):
+    p = ctl(server, "set", "bogus=1")
+    assert p.returncode == 1
+    assert 'unknown parameter "bogus"' in p.stderr and "-32602" in p.stderr
+    p = ctl(server, "set", "n_cells=4")
+    assert p.returncode == 1
+    assert "n_cells is fixed by the scene and cannot change live; use reset" in p.stderr
+    # --json: the error object on stdout, still exit 1
+    p = ctl(server, "set", "dt=-1", json_out=True)
+    assert p.returncode == 1
+    e = json.loads(p.stdout)["error"]
+    assert e["code"] == -32602 and "dt" in e["message"]
+    p = ctl(server, "call", "no_such")
+    assert p.returncode == 1 and "method not found" in p.stderr
+
+
+def test_pause_resume_step_run_until(server):
+    r = jrun(server, "pause")
+    assert r["state"] == "paused"
+    s0 = r["step"]
+    r = jrun(server, "step", "300", "--wait")
+    assert r["reached"] is True and r["step"] == s0 + 300
+    st = jrun(server, "status")
+    assert st["state"] == "paused" and st["step"] == s0 + 300
+    r = jrun(server, "run-until", "steps=%d" % (s0 + 500), "--wait")
+    assert r["step"] == s0 + 500
+    p = ctl(server, "step", "5")
+    assert p.returncode == 0
+    r = jrun(server, "resume")
+    assert r["state"] == "running"
+
+
+def test_protocol(server, tmp_path):
+    jrun(server, "protocol", "clear")
+    f = tmp_path / "p.json"
+    f.write_text(json.dumps([{"set": {"shear_rate": 1e-3}, "for": {"steps": 50}},
+                             {"for": {"steps": 10**8}}]))
+    r = jrun(server, "protocol", "load", str(f))
+    assert r["protocol"]["n_stages"] == 2
+    p = ctl(server, "protocol", "load", str(f))
+    assert p.returncode == 1 and "a protocol is running" in p.stderr
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps({"protocol": [{"for": {"steps": 10**8}}]}))
+    r = jrun(server, "protocol", "load", str(scene), "--replace")
+    assert r["protocol"]["n_stages"] == 1
+    p = ctl(server, "protocol", "get")
+    assert p.returncode == 0 and "1 stage(s)" in p.stdout
+    bad = tmp_path / "bad.json"
+    bad.write_text("[{")
+    assert ctl(server, "protocol", "load", str(bad)).returncode == 4
+    assert ctl(server, "protocol", "load", str(tmp_path / "missing.json")).returncode == 4
+    bad.write_text(json.dumps([{"for": {"steps": 0}}]))
+    p = ctl(server, "protocol", "load", str(bad), "--replace")
+    assert p.returncode == 1 and "protocol[0]" in p.stderr
+    assert jrun(server, "protocol", "clear")["cleared"] is True
+
+
+def test_snapshot_to_file(server, tmp_path):
+    out = tmp_path / "snap.json"
+    p = ctl(server, "snapshot", "-o", str(out))
+    assert p.returncode == 0 and "16 cells" in p.stdout
+    s = json.loads(out.read_text())
+    assert s["n_cells"] == 16 and len(s["x"]) == 32 and len(s["cell_offsets"]) == 17
+    # readable by the Python library into a Snapshot
+    from tissued_client import Snapshot
+    snap = Snapshot.from_reply(s)
+    assert len(snap.polygons()) == 16
+    assert ctl(server, "snapshot", "-o", str(tmp_path / "no" / "dir.json")).returncode == 4
+    head = jrun(server, "snapshot", "--no-arrays")
+    assert "x" not in head and head["n_vertices"] == 32
+
+
+def test_checkpoint(server):
+    p = ctl(server, "checkpoint", "t.ckpt")
+    # Servers without the HDF5 checkpoint command say so (exit 1 with the server's words);
+    # with it, a checkpoint is written.
+    assert p.returncode in (0, 1)
+    if p.returncode == 1:
+        assert "method not found" in p.stderr or "checkpoint" in p.stderr
+    assert ctl(server, "checkpoint").returncode == 2
+
+
+def test_reset_and_stream(server, tmp_path):
+    r = jrun(server, "reset", "--seed", "5")
+    assert r["fixed"]["seed"] == 5 and r["step"] == 0
+    sc = tmp_path / "s.json"
+    sc.write_text(json.dumps({"tissue": {"cells": 36, "prepare": {"time": 0, "relax_time": 0}}}))
+    r = jrun(server, "reset", "--scene", str(sc))
+    assert r["fixed"]["n_cells"] == 36
+    sc.write_text(json.dumps({"tissue": {"cells": 50}}))
+    p = ctl(server, "reset", "--scene", str(sc))
+    assert p.returncode == 1 and "tissue.cells" in p.stderr
+    r = jrun(server, "reset", "--scene", server.scene_path)
+    assert r["fixed"]["n_cells"] == 16
+    r = jrun(server, "stream", "stress", "every_steps=20")
+    assert r["topics"]["stress"]["every_steps"] == 20
+    p = ctl(server, "stream")
+    assert p.returncode == 0 and "every 20 steps" in p.stdout
+    jrun(server, "stream", "stress", "every_steps=10")
+    jrun(server, "resume")
+
+
+def test_watch_stress(server):
+    jrun(server, "resume")
+    p = ctl(server, "watch", "stress", "--count", "30", "--seconds", "10", "--interval", "0.05")
+    assert p.returncode == 0, p.stderr
+    lines = [l for l in p.stdout.splitlines() if l.startswith("step ")]
+    assert lines and "sxy" in lines[-1] and "steps/s" in lines[-1]
+    # the sparkline: one block character per sample in the window
+    spark = lines[-1].split("| ")[-1]
+    assert 2 <= len(spark) <= 60 and set(spark) <= set("\u2581\u2582\u2583\u2584\u2585\u2586\u2587\u2588")
+    p = ctl(server, "watch", "stress", "--count", "5", "--seconds", "10", json_out=True)
+    msgs = [json.loads(l) for l in p.stdout.splitlines()]
+    assert p.returncode == 0 and len(msgs) == 5
+    seqs = [m["seq"] for m in msgs]
+    assert seqs == list(range(seqs[0], seqs[0] + 5))
+
+
+def test_watch_nothing_exit_3(server):
+    jrun(server, "pause")
+    p = ctl(server, "watch", "stress", "--seconds", "0.5")
+    assert p.returncode == 3 and "no stress message" in p.stderr
+    jrun(server, "resume")
+
+
+def test_shutdown():
+    from tdserver import Server
+    with Server(cells=16) as srv:
+        p = ctl(srv, "shutdown")
+        assert p.returncode == 0
+        srv.proc.wait(10)
+        assert srv.proc.returncode == 0
