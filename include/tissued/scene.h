@@ -176,6 +176,13 @@ td_status td_scene_default(td_scene *out, td_error *err);
 /* Parse a JSON text. "{}" is valid. On error *out is zeroed and needs no free. */
 td_status td_scene_parse(const char *json_text, td_scene *out, td_error *err);
 td_status td_scene_from_cjson(const cJSON *root, td_scene *out, td_error *err);
+/*
+ * The text of a scene file ("-": stdin), NUL-terminated, in *text (free()).
+ * Refuses a directory, a file over 64 MiB, a NUL byte and an empty or
+ * all-blank text, with messages starting "PATH: " ("stdin: " for "-").
+ * For callers that edit the JSON before td_scene_from_cjson.
+ */
+td_status td_scene_read_text(const char *path, char **text, td_error *err);
 /* Load from a file; path "-" reads stdin. */
 td_status td_scene_load_file(const char *path, td_scene *out, td_error *err);
 void td_scene_free(td_scene *s);

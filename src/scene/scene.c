@@ -10,6 +10,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #include "scene_json.h"
 
@@ -422,17 +423,38 @@ static td_status read_all(FILE *f, const char *path, char **text, td_error *err)
     return TD_OK;
 }
 
-td_status td_scene_load_file(const char *path, td_scene *out, td_error *err)
+td_status td_scene_read_text(const char *path, char **text, td_error *err)
 {
-    memset(out, 0, sizeof *out);
+    *text = NULL;
     bool is_stdin = strcmp(path, "-") == 0;
+    const char *name = is_stdin ? "stdin" : path;
     FILE *f = is_stdin ? stdin : fopen(path, "rb");
     if (!f)
         return sj_fail(err, path, "cannot open: %s", strerror(errno));
-    char *text = NULL;
-    td_status s = read_all(f, is_stdin ? "stdin" : path, &text, err);
+    struct stat sb;
+    if (!is_stdin && fstat(fileno(f), &sb) == 0 && S_ISDIR(sb.st_mode)) {
+        fclose(f);
+        return sj_fail(err, path, "is a directory, not a scene file");
+    }
+    char *buf = NULL;
+    td_status s = read_all(f, name, &buf, err);
     if (!is_stdin)
         fclose(f);
+    if (s != TD_OK)
+        return s;
+    if (strspn(buf, " \t\r\n") == strlen(buf)) {
+        free(buf);
+        return sj_fail(err, name, "empty (the scene with every default is {})");
+    }
+    *text = buf;
+    return TD_OK;
+}
+
+td_status td_scene_load_file(const char *path, td_scene *out, td_error *err)
+{
+    memset(out, 0, sizeof *out);
+    char *text = NULL;
+    td_status s = td_scene_read_text(path, &text, err);
     if (s != TD_OK)
         return s;
     s = td_scene_parse(text, out, err);

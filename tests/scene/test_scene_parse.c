@@ -211,6 +211,8 @@ static void test_load_file(void)
     td_error err = {0};
     CHECK(td_scene_load_file("/nonexistent/scene.json", &s, &err) == TD_ERR_INVALID);
     CHECK(strncmp(err.msg, "/nonexistent/scene.json: cannot open", 36) == 0);
+    CHECK(td_scene_load_file("/tmp", &s, &err) == TD_ERR_INVALID);
+    CHECK(strcmp(err.msg, "/tmp: is a directory, not a scene file") == 0);
     char path[] = "/tmp/tissued_scene_test_XXXXXX";
     FILE *f = NULL;
     int fd = mkstemp(path);
@@ -219,6 +221,10 @@ static void test_load_file(void)
     CHECK(f != NULL);
     if (!f)
         return;
+    fputs(" \n", f);
+    fflush(f);
+    CHECK(td_scene_load_file(path, &s, &err) == TD_ERR_INVALID);
+    CHECK(strstr(err.msg, ": empty (the scene with every default is {})") != NULL);
     fputs("{\"tissue\": {\"cells\": 16},\n \"dynamics\": {\"dt\": \n -3}}\n", f);
     fclose(f);
     CHECK(td_scene_load_file(path, &s, &err) == TD_ERR_INVALID);
