@@ -23,16 +23,23 @@ static double now(void)
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
-/* Repeat fn until at least min_time has passed; return seconds per call. */
+/* Time body repeatedly in 7 windows of min_time/7 each and keep the fastest
+   window's seconds per call: on a shared machine, the minimum is the figure
+   least disturbed by other work. */
 #define TIME_LOOP(min_time, out, body)                                                     \
     do {                                                                                   \
-        long reps_ = 0;                                                                    \
-        double t0_ = now(), t_;                                                            \
-        do {                                                                               \
-            body;                                                                          \
-            reps_++;                                                                       \
-        } while ((t_ = now() - t0_) < (min_time));                                         \
-        (out) = t_ / reps_;                                                                \
+        double best_ = INFINITY;                                                           \
+        for (int w_ = 0; w_ < 7; w_++) {                                                   \
+            long reps_ = 0;                                                                \
+            double t0_ = now(), t_;                                                        \
+            do {                                                                           \
+                body;                                                                      \
+                reps_++;                                                                   \
+            } while ((t_ = now() - t0_) < (min_time) / 7);                                 \
+            if (t_ / reps_ < best_)                                                        \
+                best_ = t_ / reps_;                                                        \
+        }                                                                                  \
+        (out) = best_;                                                                     \
     } while (0)
 
 static void bench_size(int k, double min_time)
@@ -91,6 +98,61 @@ static void bench_size(int k, double min_time)
     td_sim_free(s);
 }
 
+/* Cost of one scene variant: microseconds per step at N = k*k. */
+static double variant_cost(int k, double v, double rate, int sample_every, double min_time)
+{
+    td_params p;
+    td_params_default(&p);
+    td_lattice lat = {k, k, 1.4, 1};
+    td_error err;
+    td_sim *s = td_sim_create(&lat, &p, &err);
+    td_prepare prep;
+    td_prepare_default(&prep);
+    prep.time = 2.0;
+    prep.relax_time = 1.0;
+    if (!s || td_sim_prepare(s, &prep, NULL, &err)) {
+        fprintf(stderr, "%s\n", err.msg);
+        exit(1);
+    }
+    p.v = v;
+    p.shear_rate = rate;
+    td_sim_set_params(s, &p, &err);
+    td_observables o;
+    double per;
+    TIME_LOOP(min_time, per, {
+        if (td_sim_step(s, sample_every, &err)) {
+            fprintf(stderr, "%s\n", err.msg);
+            exit(1);
+        }
+        td_sim_measure(s, &o, &err);
+    });
+    td_sim_free(s);
+    return per / sample_every * 1e6;
+}
+
+static void bench_variants(int k, double min_time)
+{
+    printf("\nWhat a scene does not ask for costs nothing (N = %d, us/step):\n\n", k * k);
+    printf("| variant | us/step | ratio to full |\n|---|---|---|\n");
+    double full = variant_cost(k, 0.12, 7.36e-5, 100, min_time);
+    struct {
+        const char *name;
+        double v, rate;
+        int every;
+    } rows[] = {
+        {"v = 0 (no motility, no random numbers)", 0.0, 7.36e-5, 100},
+        {"shear rate 0 (no affine flow, offset fixed)", 0.12, 0.0, 100},
+        {"v = 0 and shear rate 0", 0.0, 0.0, 100},
+        {"stress sampled every step", 0.12, 7.36e-5, 1},
+        {"stress sampled every 1000 steps", 0.12, 7.36e-5, 1000},
+    };
+    printf("| full (v = 0.12, shear 7.36e-5, stress every 100) | %.3f | 1.00 |\n", full);
+    for (size_t i = 0; i < sizeof rows / sizeof rows[0]; i++) {
+        double c = variant_cost(k, rows[i].v, rows[i].rate, rows[i].every, min_time);
+        printf("| %s | %.3f | %.2f |\n", rows[i].name, c, c / full);
+    }
+}
+
 int main(int argc, char **argv)
 {
     double min_time = 1.0;
@@ -121,5 +183,6 @@ int main(int argc, char **argv)
            "----------|-------------|\n");
     for (int i = 0; i < nsizes; i++)
         bench_size(sizes[i], min_time);
+    bench_variants(32, min_time);
     return 0;
 }
