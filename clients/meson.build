@@ -12,6 +12,7 @@ tissued_client_py = files(
   'python/tissued_client/__init__.py',
   'python/tissued_client/client.py',
   'python/tissued_client/errors.py',
+  'python/tissued_client/h5.py',
   'python/tissued_client/snapshot.py',
   'python/tissued_client/stream.py',
 )
