@@ -3,7 +3,9 @@
 Steady-state stress: mean of sxy (plain mean over cells, the paper's) over the
 strain after a transient, block-averaged; runs report sxy versus strain from 0.
 """
+import json
 import math
+import os
 
 import vlib
 
@@ -132,11 +134,21 @@ DST_RATES = [5.14e-5, 7.36e-5, 1.1e-4]
 
 
 def full_dst(strain=3.0, mws=None, seed=1):
+    """Stress versus strain at the three DST rates; a checkpoint at the end of each
+    run (the HDF5 layer's scene key) gives the snapshot pictures."""
     out = []
     for rate in DST_RATES:
-        r = vlib.run_scene(flow_scene(3.9, 0.12, rate, strain, seed=seed, mws=mws, ds=0.005),
-                           timeout=3600)
-        out.append({"rate": rate, "res": r, "mws": mws})
+        sc = flow_scene(3.9, 0.12, rate, strain, seed=seed, mws=mws, ds=0.005)
+        ck = None
+        if vlib.Config.cache_dir and vlib.has_h5():
+            ck = os.path.join(vlib.Config.cache_dir, "ck-dst-%g-%s-%g-%d.h5" % (
+                rate, mws, strain, seed))
+            sc["checkpoint"] = {"file": ck}
+            if not vlib.is_cached(sc) and os.path.exists(ck):
+                os.unlink(ck)
+        r = vlib.run_scene(sc, timeout=3600)
+        out.append({"rate": rate, "res": r, "mws": mws,
+                    "ck": ck if ck and os.path.exists(ck) else None})
     return out
 
 
@@ -165,7 +177,19 @@ def figure_dst(d, path, title):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(1, 2, figsize=(8, 3.2))
+    snaps = [x for x in d if x.get("ck")]
+    if snaps:
+        fig = plt.figure(figsize=(8, 6.2))
+        ax = [fig.add_subplot(2, 2, 1), fig.add_subplot(2, 2, 2)]
+        for k, x in enumerate([snaps[0], snaps[-1]]):
+            a = fig.add_subplot(2, 2, 3 + k)
+            try:
+                draw_snapshot(x["ck"], a, "end of run, rate %.3g: edge width ~ tension"
+                              % x["rate"])
+            except Exception as e:  # keep the figure if a snapshot cannot be read
+                a.set_title("snapshot unreadable: %s" % e, fontsize=6)
+    else:
+        fig, ax = plt.subplots(1, 2, figsize=(8, 3.2))
     for x, col in zip(d, ["C0", "C3", "C2"]):
         r = x["res"]
         if r.rc != 0 or not r.samples:
@@ -197,3 +221,65 @@ def table_dst(rows, label):
             label, r["rate"], r["strain"], r["mean"], r["err"], r["min"], r["max"],
             r["log_mean"], r["log_sd"], r["t1"], r["wall"]))
     return "\n".join(L)
+
+
+def draw_snapshot(ck_path, ax, title):
+    """Draw the tissue of a checkpoint: edge width proportional to its tension
+    T_a + T_b (T = kP (P - P0), tensile > 0), compressive edges thin grey."""
+    import h5py
+    import numpy as np
+    with h5py.File(ck_path, "r") as f:
+        st = f["checkpoint/state"]
+        a = st.attrs
+        Lx, Ly, gamma = float(a["Lx"]), float(a["Ly"]), float(a["gamma"])
+        n = int(a["n_cells"])
+        x, y = st["x"][()], st["y"][()]
+        off, idx = st["cell_offsets"][()], st["cell_indices"][()]
+        A0 = st["A0"][()]
+        scene = json.loads(f["checkpoint/protocol/scene_json"][()])
+    p0 = scene.get("tissue", {}).get("p0", 3.9)
+    kP = scene.get("tissue", {}).get("kP", 1.0)
+    delta = math.fmod(gamma * Ly, Lx)
+    polys, tension = [], np.zeros(n)
+    for c in range(n):
+        vs = idx[off[c]:off[c + 1]]
+        px, py = [x[vs[0]]], [y[vs[0]]]
+        for i in range(len(vs) - 1):
+            a_, b_ = vs[i], vs[i + 1]
+            dx, dy = x[b_] - x[a_], y[b_] - y[a_]
+            if dy > Ly / 2:
+                dy -= Ly
+                dx -= delta
+            elif dy < -Ly / 2:
+                dy += Ly
+                dx += delta
+            dx -= Lx * math.floor(dx / Lx + 0.5)
+            px.append(px[-1] + dx)
+            py.append(py[-1] + dy)
+        P = sum(math.hypot(px[(i + 1) % len(px)] - px[i], py[(i + 1) % len(py)] - py[i])
+                for i in range(len(px)))
+        tension[c] = kP * (P - p0 * math.sqrt(A0[c]))
+        polys.append((px, py, vs))
+    # edge -> the two cells it separates
+    edge_cells = {}
+    for c, (_, _, vs) in enumerate(polys):
+        for i in range(len(vs)):
+            e = tuple(sorted((int(vs[i]), int(vs[(i + 1) % len(vs)]))))
+            edge_cells.setdefault(e, []).append(c)
+    tmax = max(1e-12, max(sum(tension[c] for c in cs) for cs in edge_cells.values()))
+    for c, (px, py, vs) in enumerate(polys):
+        for i in range(len(vs)):
+            e = tuple(sorted((int(vs[i]), int(vs[(i + 1) % len(vs)]))))
+            t = sum(tension[k] for k in edge_cells[e])
+            j = (i + 1) % len(vs)
+            xs, ys = [px[i], px[j]], [py[i], py[j]]
+            if t > 0:
+                ax.plot(xs, ys, "k-", lw=0.2 + 3.0 * t / tmax, solid_capstyle="round")
+            else:
+                ax.plot(xs, ys, "-", color="0.7", lw=0.3)
+    ax.set_aspect("equal")
+    ax.set_xlim(-1, Lx + 1)
+    ax.set_ylim(-1, Ly + 1)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.set_title(title, fontsize=8)

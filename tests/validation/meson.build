@@ -6,5 +6,5 @@ python3_debian_val = find_program('/usr/bin/python3', required : false)
 if python3_debian_val.found() and is_variable('tissued_exe')
   test('validation-short', python3_debian_val,
     args : [files('run_all.py'), '--short', '--quiet', '--tissued', tissued_exe],
-    suite : ['validation', 'slow'], timeout : 300)
+    suite : 'validation', timeout : 300)
 endif

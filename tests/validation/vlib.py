@@ -102,6 +102,24 @@ def _key(sc):
     return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 
+def is_cached(sc):
+    return bool(Config.cache_dir) and os.path.exists(
+        os.path.join(Config.cache_dir, _key(sc) + ".json"))
+
+
+def has_h5(_memo={}):
+    """Whether the binary has the HDF5 layer (checkpoints) and h5py is importable."""
+    if "v" not in _memo:
+        p = subprocess.run([Config.tissued, "run", "--help"], capture_output=True, text=True)
+        ok = "--checkpoint" in (p.stdout + p.stderr)
+        try:
+            import h5py  # noqa: F401
+        except ImportError:
+            ok = False
+        _memo["v"] = ok
+    return _memo["v"]
+
+
 def run_scene(sc, timeout=1800, use_cache=True):
     """Run one scene; returns a Result (rc, samples, stderr, wall seconds)."""
     key = _key(sc)
