@@ -6,6 +6,10 @@ test_ckpt = executable('test_h5_ckpt', 'test_ckpt.c', dependencies : [h5_dep])
 foreach t : ['roundtrip', 'restart', 'errors']
   test('h5-ckpt-' + t, test_ckpt, args : [t], suite : 'h5', timeout : 60)
 endforeach
+# Byte flips: HDF5 1.10.8 leaks inside H5Fopen on a damaged object header (not our code);
+# under AddressSanitizer only those leaks, in libhdf5, are suppressed.
+test('h5-ckpt-flips', test_ckpt, args : ['flips'], suite : 'h5', timeout : 120,
+  env : ['LSAN_OPTIONS=suppressions=' + meson.current_source_dir() / 'lsan-hdf5.supp'])
 
 # End to end through `tissued run` (a Debian python: /usr/bin/python3 sees h5py).
 python3_debian_h5 = find_program('/usr/bin/python3', required : false)

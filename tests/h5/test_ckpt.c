@@ -1,7 +1,7 @@
 /*
  * Checkpoints: round trip bit for bit, exact restart in process, atomic
  * replacement, and every kind of bad file refused with a message.
- *   test_ckpt roundtrip | restart | errors | recorder
+ *   test_ckpt roundtrip | restart | errors | flips
  */
 #include <fcntl.h>
 #include <hdf5.h>
@@ -192,6 +192,18 @@ static unsigned char *read_bytes(const char *p, size_t *n)
     return b;
 }
 
+/* No HDF5 object may stay open after a call, refused or not. */
+static void no_open_ids(const char *label)
+{
+    ssize_t n = H5Fget_obj_count(H5F_OBJ_ALL, H5F_OBJ_ALL);
+    CHECK(n == 0, "%s: %zd HDF5 objects left open", label, n);
+    hsize_t spaces = 0, types = 0;
+    H5Inmembers(H5I_DATASPACE, &spaces);
+    H5Inmembers(H5I_DATATYPE, &types);
+    CHECK(spaces == 0, "%s: %llu dataspaces left open", label, (unsigned long long)spaces);
+    CHECK(types == 0, "%s: %llu datatypes left open", label, (unsigned long long)types);
+}
+
 static void expect_refused(const char *p, const char *why, const char *label)
 {
     td_state st;
@@ -204,6 +216,7 @@ static void expect_refused(const char *p, const char *why, const char *label)
     fprintf(stderr, "%-22s -> %s\n", label, err.msg);
     td_sim *sim = td_ckpt_load_sim(p, &meta, &err);
     CHECK(sim == NULL, "%s: load_sim accepted", label);
+    no_open_ids(label);
 }
 
 /* Find the offset of a byte pattern (the x array) to corrupt the data, not the metadata. */
@@ -254,35 +267,6 @@ static int test_errors(void)
         expect_refused(path_in("flip_data.h5"), "checksum mismatch", "flipped data byte");
         free(bad);
     }
-    /* damage the file one byte at a time, every 31st byte: HDF5's metadata checksums or
-       our checks must refuse it, or the flip hit unused space and the content is intact */
-    int caught = 0, tried = 0;
-    size_t stride = getenv("TD_FLIP_STRIDE") ? (size_t)atoi(getenv("TD_FLIP_STRIDE")) : 31;
-    for (size_t off = 0; off < n; off += stride ? stride : 31) {
-        unsigned char *bad = malloc(n);
-        memcpy(bad, good, n);
-        bad[off] ^= 0xff;
-        write_bytes(path_in("flip_meta.h5"), bad, n);
-        free(bad);
-        td_state s2;
-        td_ckpt_meta m2;
-        td_error e2;
-        tried++;
-        if (getenv("TD_TEST_VERBOSE"))
-            fprintf(stderr, "flip %zu\n", off);
-        if (td_ckpt_read(path_in("flip_meta.h5"), &s2, &m2, &e2) != TD_OK) {
-            caught++;
-        } else {
-            /* a flip in padding or unused space is harmless: the content must then be intact */
-            CHECK(states_equal(&s2, &st), "byte %zu flipped: accepted with a different state",
-                  off);
-            td_state_free(&s2);
-            td_ckpt_meta_free(&m2);
-        }
-    }
-    fprintf(stderr, "metadata flips: %d of %d refused, the rest harmless\n", caught, tried);
-    CHECK(caught > 0, "no metadata flip was caught");
-
     /* foreign HDF5 files: one with unrelated content, one a tissued recording */
     hid_t f = H5Fcreate(path_in("foreign.h5"), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
     hsize_t d = 3;
@@ -345,10 +329,72 @@ static int test_errors(void)
     return 0;
 }
 
+/*
+ * Damage a checkpoint one byte at a time (every 31st byte; TD_FLIP_STRIDE, TD_FLIP_FROM and
+ * TD_FLIP_TO choose others): HDF5's metadata checksums or our checks must refuse each, or
+ * the flip hit unused space and the content read is identical. (HDF5 1.10.8 itself leaks
+ * about 424 bytes when H5Fopen meets a damaged root object header; meson.build gives this
+ * test an LSan suppression for libhdf5 only.)
+ */
+static int test_flips(void)
+{
+    td_error err;
+    td_sim *sim = make_sim(5);
+    step(sim, 100);
+    td_state st;
+    td_sim_export_state(sim, &st, &err);
+    td_protocol_cursor cur = {0, 0, 0, 0};
+    CHECK(td_ckpt_write(path_in("good.h5"), &st, "{}", &cur, &err) == TD_OK, "write: %s",
+          err.msg);
+    size_t n = 0;
+    unsigned char *good = read_bytes(path_in("good.h5"), &n);
+    CHECK(good && n > 1000, "read back %zu bytes", n);
+    if (!good)
+        return 1;
+    /* damage the file one byte at a time, every 31st byte: HDF5's metadata checksums or
+       our checks must refuse it, or the flip hit unused space and the content is intact */
+    int caught = 0, tried = 0;
+    size_t stride = getenv("TD_FLIP_STRIDE") ? (size_t)atoi(getenv("TD_FLIP_STRIDE")) : 31;
+    size_t from = getenv("TD_FLIP_FROM") ? (size_t)atol(getenv("TD_FLIP_FROM")) : 0;
+    size_t to = getenv("TD_FLIP_TO") ? (size_t)atol(getenv("TD_FLIP_TO")) : n;
+    for (size_t off = from; off < n && off < to; off += stride ? stride : 31) {
+        unsigned char *bad = malloc(n);
+        memcpy(bad, good, n);
+        bad[off] ^= 0xff;
+        write_bytes(path_in("flip_meta.h5"), bad, n);
+        free(bad);
+        td_state s2;
+        td_ckpt_meta m2;
+        td_error e2;
+        tried++;
+        if (getenv("TD_TEST_VERBOSE"))
+            fprintf(stderr, "flip %zu\n", off);
+        char label[64];
+        snprintf(label, sizeof label, "flip at %zu", off);
+        if (td_ckpt_read(path_in("flip_meta.h5"), &s2, &m2, &e2) != TD_OK) {
+            caught++;
+            no_open_ids(label);
+        } else {
+            /* a flip in padding or unused space is harmless: the content must then be intact */
+            CHECK(states_equal(&s2, &st), "byte %zu flipped: accepted with a different state",
+                  off);
+            td_state_free(&s2);
+            td_ckpt_meta_free(&m2);
+        }
+    }
+    fprintf(stderr, "metadata flips: %d of %d refused, the rest harmless\n", caught, tried);
+    CHECK(caught > 0, "no metadata flip was caught");
+
+    free(good);
+    td_state_free(&st);
+    td_sim_free(sim);
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     if (argc != 2) {
-        fprintf(stderr, "usage: test_ckpt roundtrip|restart|errors\n");
+        fprintf(stderr, "usage: test_ckpt roundtrip|restart|errors|flips\n");
         return 2;
     }
     snprintf(dir, sizeof dir, "/tmp/td_h5_ckpt_XXXXXX");
@@ -363,6 +409,8 @@ int main(int argc, char **argv)
         rc = test_restart();
     else if (strcmp(argv[1], "errors") == 0)
         rc = test_errors();
+    else if (strcmp(argv[1], "flips") == 0)
+        rc = test_flips();
     else
         fprintf(stderr, "unknown test '%s'\n", argv[1]);
     char cmd[128];
