@@ -11,6 +11,9 @@ endif
 tissued_client_py = files(
   'python/tissued_client/__init__.py',
   'python/tissued_client/client.py',
+  'python/tissued_client/analysis.py',
+  'python/tissued_client/draw.py',
+  'python/tissued_client/local.py',
   'python/tissued_client/errors.py',
   'python/tissued_client/h5.py',
   'python/tissued_client/snapshot.py',
