@@ -290,9 +290,10 @@ void td_run_slice(td_server *srv, double budget_s)
             on_failure(srv, st, &err);
             break;
         }
+        /* Publish what is due at this step before the stage event reschedules the cadences. */
+        td_streams_publish_due(srv);
         if (stage_changed)
             stage_event(srv);
-        td_streams_publish_due(srv);
         if (td_goal_check(srv))
             break;
     }

@@ -6,6 +6,9 @@ python3_debian_srv = find_program('/usr/bin/python3', required : false)
 server_tests = [
   ['server_commands', 'test_commands.py', 60],
   ['server_bad_input', 'test_bad_input.py', 60],
+  ['server_streams', 'test_streams.py', 60],
+  ['server_physics', 'test_physics.py', 60],
+  ['server_lifecycle', 'test_lifecycle.py', 60],
 ]
 if python3_debian_srv.found() and is_variable('tissued_exe')
   foreach t : server_tests

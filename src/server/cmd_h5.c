@@ -1,0 +1,461 @@
+/*
+ * Server commands of the HDF5 layer:
+ *   record      {"action": "start", "file", "every", "snapshot_every", "overwrite"}
+ *               {"action": "stop"} | {"action": "status"}
+ *   checkpoint  {"file", "overwrite"}: the sim, the scene and the server's protocol
+ *               with its cursor, written atomically
+ *   restore     {"file"}: replace the tissue by a checkpoint's (bit-for-bit continuation)
+ * File names are relative to the data directory (--data-dir); see td_h5_safe_path.
+ */
+/* realpath is XSI */
+#define _XOPEN_SOURCE 700
+#include "cmd_h5.h"
+
+#include <inttypes.h>
+#include <limits.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "tissued/h5.h"
+
+struct td_h5_server {
+    char *data_dir;
+    td_rec *rec;
+    char rec_name[256];   /* as the client gave it */
+    int64_t every, snapshot_every;
+    int64_t last_sample_step, last_snapshot_step;
+};
+
+td_status td_h5_server_init(td_server *srv, const char *data_dir, td_error *err)
+{
+    const char *d = data_dir && data_dir[0] ? data_dir : ".";
+    char real[PATH_MAX];
+    if (!realpath(d, real)) {
+        err->code = TD_ERR_INVALID;
+        snprintf(err->msg, sizeof err->msg, "data directory '%.200s' does not exist", d);
+        return TD_ERR_INVALID;
+    }
+    srv->h5 = calloc(1, sizeof *srv->h5);
+    if (!srv->h5 || !(srv->h5->data_dir = strdup(real))) {
+        free(srv->h5);
+        srv->h5 = NULL;
+        err->code = TD_ERR_NOMEM;
+        snprintf(err->msg, sizeof err->msg, "out of memory");
+        return TD_ERR_NOMEM;
+    }
+    td_log(&srv->log, TD_LOG_INFO, "data directory %s", real);
+    return TD_OK;
+}
+
+static void stop_recording(td_server *srv, cJSON *reply)
+{
+    td_h5_server *h = srv->h5;
+    if (!h || !h->rec)
+        return;
+    td_error e = {0};
+    int64_t ns = td_rec_n_samples(h->rec), nf = td_rec_n_snapshots(h->rec);
+    td_status s = td_rec_close(h->rec, &e);
+    h->rec = NULL;
+    if (s != TD_OK)
+        td_log(&srv->log, TD_LOG_ERROR, "closing the recording %s: %s", h->rec_name, e.msg);
+    if (reply) {
+        cJSON_AddStringToObject(reply, "file", h->rec_name);
+        cJSON_AddNumberToObject(reply, "samples", (double)ns);
+        cJSON_AddNumberToObject(reply, "snapshots", (double)nf);
+        cJSON_AddBoolToObject(reply, "closed_cleanly", s == TD_OK);
+    }
+    td_log(&srv->log, TD_LOG_INFO, "recording %s stopped (%" PRId64 " samples, %" PRId64
+           " snapshots)", h->rec_name, ns, nf);
+}
+
+void td_h5_server_free(td_server *srv)
+{
+    if (!srv->h5)
+        return;
+    stop_recording(srv, NULL);
+    free(srv->h5->data_dir);
+    free(srv->h5);
+    srv->h5 = NULL;
+}
+
+/* Resolve a client's file name; on refusal fill err (invalid params) and return false. */
+static bool resolve(td_server *srv, const cJSON *params, bool must_exist, char *out,
+                    size_t n, td_rpc_error *err)
+{
+    const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "file");
+    bool overwrite = cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(params, "overwrite"));
+    if (!cJSON_IsString(file)) {
+        td_rpc_error_set(err, JR_INVALID_PARAMS, "\"file\" (a name in the data directory) is required");
+        return false;
+    }
+    td_error e = {0};
+    if (td_h5_safe_path(srv->h5->data_dir, file->valuestring, must_exist, overwrite, out, n, &e) !=
+        TD_OK) {
+        char clean[320];
+        jr_sanitize(e.msg, clean, sizeof clean, 300);
+        td_rpc_error_set(err, JR_INVALID_PARAMS, "%s", clean);
+        return false;
+    }
+    return true;
+}
+
+static void add_state(cJSON *o, const td_server *srv)
+{
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    cJSON_AddNumberToObject(o, "step", (double)v.step);
+    cJSON_AddNumberToObject(o, "time", v.time);
+    cJSON_AddNumberToObject(o, "strain", v.gamma);
+}
+
+/* ---- record ---- */
+
+static int record_start(td_server *srv, const cJSON *params, cJSON **result, td_rpc_error *err)
+{
+    td_h5_server *h = srv->h5;
+    if (h->rec) {
+        td_rpc_error_set(err, TD_RPC_BUSY, "already recording to %s; stop it first", h->rec_name);
+        return -1;
+    }
+    char path[PATH_MAX];
+    if (!resolve(srv, params, false, path, sizeof path, err))
+        return -1;
+    const cJSON *ev = cJSON_GetObjectItemCaseSensitive(params, "every");
+    const cJSON *sn = cJSON_GetObjectItemCaseSensitive(params, "snapshot_every");
+    int64_t every = ev ? (int64_t)ev->valuedouble
+                       : (srv->scene.observe.every > 0 ? srv->scene.observe.every : 100);
+    int64_t snap = sn ? (int64_t)sn->valuedouble : srv->scene.observe.snapshot_every;
+    td_rec_options o;
+    td_rec_options_default(&o);
+    o.scene_json = srv->scene.json;
+    o.overwrite = cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(params, "overwrite"));
+    td_error e = {0};
+    h->rec = td_rec_create(path, srv->sim, &o, &e);
+    if (!h->rec) {
+        td_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
+        return -1;
+    }
+    const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "file");
+    snprintf(h->rec_name, sizeof h->rec_name, "%s", file->valuestring);
+    h->every = every;
+    h->snapshot_every = snap;
+    h->last_sample_step = h->last_snapshot_step = -1;
+    /* the first sample and frame are written now, whatever the cadence */
+    td_status s = td_rec_sample(h->rec, srv->sim, NULL,
+                                srv->protocol_loaded ? srv->cursor.stage : -1, &e);
+    if (s == TD_OK && h->snapshot_every > 0)
+        s = td_rec_snapshot(h->rec, srv->sim, &e);
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    h->last_sample_step = h->last_snapshot_step = v.step;
+    if (s != TD_OK) {
+        stop_recording(srv, NULL);
+        td_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
+        return -1;
+    }
+    cJSON *r = cJSON_CreateObject();
+    cJSON_AddBoolToObject(r, "recording", true);
+    cJSON_AddStringToObject(r, "file", h->rec_name);
+    cJSON_AddNumberToObject(r, "every", (double)every);
+    cJSON_AddNumberToObject(r, "snapshot_every", (double)snap);
+    add_state(r, srv);
+    cJSON *d = cJSON_Duplicate(r, 1);
+    td_stream_event(srv, "record_started", NULL, d);
+    td_log(&srv->log, TD_LOG_INFO, "recording to %s", path);
+    *result = r;
+    return 0;
+}
+
+int td_cmd_record(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
+                  td_rpc_error *err)
+{
+    const cJSON *action = cJSON_GetObjectItemCaseSensitive(params, "action");
+    const char *a = cJSON_IsString(action) ? action->valuestring : "status";
+    td_h5_server *h = srv->h5;
+    if (strcmp(a, "start") == 0)
+        return record_start(srv, params, result, err);
+    if (strcmp(a, "stop") == 0) {
+        if (!h->rec) {
+            td_rpc_error_set(err, TD_RPC_BUSY, "not recording");
+            return -1;
+        }
+        cJSON *r = cJSON_CreateObject();
+        cJSON_AddBoolToObject(r, "recording", false);
+        stop_recording(srv, r);
+        add_state(r, srv);
+        td_stream_event(srv, "record_stopped", NULL, cJSON_Duplicate(r, 1));
+        *result = r;
+        return 0;
+    }
+    if (strcmp(a, "status") == 0) {
+        cJSON *r = cJSON_CreateObject();
+        cJSON_AddBoolToObject(r, "recording", h->rec != NULL);
+        cJSON_AddStringToObject(r, "data_dir", h->data_dir);
+        if (h->rec) {
+            cJSON_AddStringToObject(r, "file", h->rec_name);
+            cJSON_AddNumberToObject(r, "every", (double)h->every);
+            cJSON_AddNumberToObject(r, "snapshot_every", (double)h->snapshot_every);
+            cJSON_AddNumberToObject(r, "samples", (double)td_rec_n_samples(h->rec));
+            cJSON_AddNumberToObject(r, "snapshots", (double)td_rec_n_snapshots(h->rec));
+        }
+        *result = r;
+        return 0;
+    }
+    char clean[64];
+    jr_sanitize(a, clean, sizeof clean, 48);
+    td_rpc_error_set(err, JR_INVALID_PARAMS, "action must be start, stop or status (got \"%s\")",
+                     clean);
+    return -1;
+}
+
+/* ---- stepping hooks ---- */
+
+static int64_t to_multiple(int64_t step, int64_t every)
+{
+    return every - step % every;
+}
+
+int64_t td_h5_steps_to_due(td_server *srv)
+{
+    td_h5_server *h = srv->h5;
+    if (!h || !h->rec)
+        return INT64_MAX;
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    int64_t n = INT64_MAX;
+    if (h->every > 0)
+        n = to_multiple(v.step, h->every);
+    if (h->snapshot_every > 0) {
+        int64_t k = to_multiple(v.step, h->snapshot_every);
+        if (k < n)
+            n = k;
+    }
+    return n;
+}
+
+static void record_failed(td_server *srv, const td_error *e)
+{
+    td_log(&srv->log, TD_LOG_ERROR, "recording %s failed, stopped: %s", srv->h5->rec_name, e->msg);
+    td_stream_event(srv, "record_error", e->msg, NULL);
+    stop_recording(srv, NULL);
+}
+
+void td_h5_after_steps(td_server *srv, bool stage_changed)
+{
+    td_h5_server *h = srv->h5;
+    if (!h || !h->rec)
+        return;
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    td_error e = {0};
+    td_status s = TD_OK;
+    if (stage_changed) {
+        char src[48];
+        snprintf(src, sizeof src, td_protocol_done(srv->n_stages, &srv->cursor) ? "protocol finished"
+                                                                              : "stage %d",
+                 srv->cursor.stage);
+        s = td_rec_log_params(h->rec, srv->sim, src, &e);
+    }
+    if (s == TD_OK && h->every > 0 && v.step % h->every == 0 && v.step != h->last_sample_step) {
+        s = td_rec_sample(h->rec, srv->sim, NULL, srv->protocol_loaded ? srv->cursor.stage : -1, &e);
+        h->last_sample_step = v.step;
+    }
+    if (s == TD_OK && h->snapshot_every > 0 && v.step % h->snapshot_every == 0 &&
+        v.step != h->last_snapshot_step) {
+        s = td_rec_snapshot(h->rec, srv->sim, &e);
+        h->last_snapshot_step = v.step;
+    }
+    if (s != TD_OK)
+        record_failed(srv, &e);
+}
+
+void td_h5_params_changed(td_server *srv, const char *source)
+{
+    td_h5_server *h = srv->h5;
+    if (!h || !h->rec)
+        return;
+    td_error e = {0};
+    if (td_rec_log_params(h->rec, srv->sim, source, &e) != TD_OK)
+        record_failed(srv, &e);
+}
+
+/* ---- checkpoint ---- */
+
+/* The scene JSON to store: the server's scene with its protocol replaced by the server's
+   current one (which a protocol command may have changed). */
+static char *scene_for_checkpoint(td_server *srv, td_protocol_cursor *cur)
+{
+    cJSON *root = cJSON_Parse(srv->scene.json);
+    if (!root)
+        return NULL;
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    if (srv->protocol_loaded && srv->n_stages > 0) {
+        cJSON_ReplaceItemInObjectCaseSensitive(root, "protocol",
+                                               td_protocol_to_json(srv->stages, srv->n_stages));
+        *cur = srv->cursor;
+    } else {
+        /* no protocol running: store the scene's, finished */
+        cur->stage = srv->scene.n_stages;
+        cur->stage_start_step = v.step;
+        cur->stage_start_time = v.time;
+        cur->stage_start_gamma = v.gamma;
+    }
+    char *s = cJSON_PrintUnformatted(root);
+    cJSON_Delete(root);
+    return s;
+}
+
+int td_cmd_checkpoint(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
+                      td_rpc_error *err)
+{
+    char path[PATH_MAX];
+    if (!resolve(srv, params, false, path, sizeof path, err))
+        return -1;
+    td_protocol_cursor cur;
+    char *scene = scene_for_checkpoint(srv, &cur);
+    if (!scene) {
+        td_rpc_error_set(err, JR_INTERNAL_ERROR, "out of memory");
+        return -1;
+    }
+    td_error e = {0};
+    td_status s = td_ckpt_write_sim(path, srv->sim, scene, &cur, &e);
+    cJSON_free(scene);
+    if (s != TD_OK) {
+        td_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
+        return -1;
+    }
+    cJSON *r = cJSON_CreateObject();
+    const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "file");
+    cJSON_AddStringToObject(r, "file", file->valuestring);
+    add_state(r, srv);
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    cJSON_AddNumberToObject(r, "t1_count", (double)v.t1_count);
+    cJSON_AddNumberToObject(r, "stage", cur.stage);
+    td_stream_event(srv, "checkpoint_written", NULL, cJSON_Duplicate(r, 1));
+    td_log(&srv->log, TD_LOG_INFO, "checkpoint %s at step %" PRId64, path, v.step);
+    *result = r;
+    return 0;
+}
+
+/* ---- restore ---- */
+
+/* Parse a stored scene (its "checkpoint" section, which only `tissued run` uses, removed). */
+static td_status parse_stored_scene(const char *json, td_scene *sc, td_error *e)
+{
+    if (!json || !json[0])
+        return td_scene_default(sc, e);
+    cJSON *root = cJSON_Parse(json);
+    if (!root)
+        return td_scene_parse(json, sc, e);
+    cJSON_DeleteItemFromObjectCaseSensitive(root, "checkpoint");
+    td_status s = td_scene_from_cjson(root, sc, e);
+    cJSON_Delete(root);
+    return s;
+}
+
+int td_cmd_restore(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
+                   td_rpc_error *err)
+{
+    char path[PATH_MAX];
+    if (!resolve(srv, params, true, path, sizeof path, err))
+        return -1;
+    td_state st;
+    td_ckpt_meta meta;
+    td_error e = {0};
+    if (td_ckpt_read(path, &st, &meta, &e) != TD_OK) {
+        char clean[320];
+        jr_sanitize(e.msg, clean, sizeof clean, 300);
+        td_rpc_error_set(err, JR_INVALID_PARAMS, "%s", clean);
+        return -1;
+    }
+    td_scene sc;
+    td_sim *sim = NULL;
+    td_status s = parse_stored_scene(meta.scene_json, &sc, &e);
+    if (s == TD_OK) {
+        if (meta.cursor.stage > sc.n_stages) {
+            td_scene_free(&sc);
+            s = TD_ERR_STATE;
+            snprintf(e.msg, sizeof e.msg, "protocol stage %d beyond the stored protocol (%d stages)",
+                     meta.cursor.stage, sc.n_stages);
+        } else if (!(sim = td_sim_from_state(&st, &e))) {
+            td_scene_free(&sc);
+            s = TD_ERR_STATE;
+        }
+    }
+    td_state_free(&st);
+    if (s != TD_OK) {
+        td_ckpt_meta_free(&meta);
+        char clean[320];
+        jr_sanitize(e.msg, clean, sizeof clean, 280);
+        td_rpc_error_set(err, TD_RPC_SCENE, "checkpoint %s: %s", "refused", clean);
+        return -1;
+    }
+    td_stage *stages = NULL;
+    if (sc.n_stages > 0 && !(stages = malloc(sizeof *stages * (size_t)sc.n_stages))) {
+        td_sim_free(sim);
+        td_scene_free(&sc);
+        td_ckpt_meta_free(&meta);
+        td_rpc_error_set(err, JR_INTERNAL_ERROR, "out of memory");
+        return -1;
+    }
+    if (stages)
+        memcpy(stages, sc.stages, sizeof *stages * (size_t)sc.n_stages);
+    /* The checkpoint replaces the tissue only once it is fully loaded. */
+    cJSON *r = cJSON_CreateObject();
+    bool was_recording = srv->h5->rec != NULL;
+    if (was_recording) {
+        cJSON *rec = cJSON_AddObjectToObject(r, "recording_stopped");
+        stop_recording(srv, rec);
+    }
+    td_goal_cancel(srv, TD_RPC_CANCELLED, "the tissue was restored from a checkpoint");
+    td_protocol_clear(srv);
+    td_sim_free(srv->sim);
+    td_scene_free(&srv->scene);
+    srv->sim = sim;
+    srv->scene = sc;
+    srv->unstable = false;
+    srv->last_error[0] = '\0';
+    srv->stages = stages;
+    srv->n_stages = sc.n_stages;
+    srv->cursor = meta.cursor;
+    srv->protocol_loaded = sc.n_stages > 0;
+    td_ckpt_meta_free(&meta);
+    td_streams_reschedule(srv);
+    const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "file");
+    cJSON_AddStringToObject(r, "file", file->valuestring);
+    add_state(r, srv);
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    cJSON_AddNumberToObject(r, "t1_count", (double)v.t1_count);
+    cJSON_AddNumberToObject(r, "n_cells", v.n_cells);
+    cJSON_AddNumberToObject(r, "stage", srv->cursor.stage);
+    cJSON_AddNumberToObject(r, "n_stages", srv->n_stages);
+    cJSON_AddStringToObject(r, "state", srv->running ? "running" : "paused");
+    td_stream_event(srv, "restored", NULL, cJSON_Duplicate(r, 1));
+    td_log(&srv->log, TD_LOG_INFO, "restored %s at step %" PRId64, path, v.step);
+    *result = r;
+    return 0;
+}
+
+#define NO_RANGE 1, 0
+const td_arg td_record_args[] = {
+    {"action", TD_ARG_STRING, true, NO_RANGE, "start, stop or status"},
+    {"file", TD_ARG_STRING, false, NO_RANGE, "start: file name inside the data directory"},
+    {"every", TD_ARG_INT, false, 1, 1e12, "start: observables every this many steps (default: the scene's)"},
+    {"snapshot_every", TD_ARG_INT, false, 0, 1e12,
+     "start: snapshot every this many steps, 0 = none (default: the scene's)"},
+    {"overwrite", TD_ARG_BOOL, false, NO_RANGE, "start: replace an existing file (default false)"},
+    {NULL, 0, false, 0, 0, NULL},
+};
+const td_arg td_checkpoint_args[] = {
+    {"file", TD_ARG_STRING, true, NO_RANGE, "file name inside the data directory"},
+    {"overwrite", TD_ARG_BOOL, false, NO_RANGE, "replace an existing file (default false)"},
+    {NULL, 0, false, 0, 0, NULL},
+};
+const td_arg td_restore_args[] = {
+    {"file", TD_ARG_STRING, true, NO_RANGE, "checkpoint file name inside the data directory"},
+    {NULL, 0, false, 0, 0, NULL},
+};

@@ -1,0 +1,213 @@
+"""Streams: cadences, sequence numbers, binary snapshots, events, subscriber
+counts, two clients at once, and a slow subscriber that must not stall the sim."""
+import json
+import os
+import sys
+import threading
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import tdharness as h  # noqa: E402
+
+
+def drain(sub, timeout=0.3, limit=100000):
+    out = []
+    while len(out) < limit:
+        try:
+            out.append(sub.recv(timeout))
+        except TimeoutError:
+            return out
+    raise AssertionError("the stream did not stop")
+
+
+def test_stress_cadence():
+    with h.Server() as s:
+        c = s.client()
+        c.ok("pause")
+        st = c.ok("status")
+        assert st["subscribers"]["stress"] == 0
+        time.sleep(0.05)
+        sub = s.subscriber("stress")
+        h.wait_subscribed(c, "stress")
+        c.ok("stream", {"topic": "stress", "every_steps": 50})
+        start = c.ok("status")["step"]
+        c.ok("step", {"n": 500, "wait": True})
+        msgs = drain(sub)
+        steps = [m[1]["step"] for m in msgs]
+        first = (start // 50 + 1) * 50
+        assert steps == list(range(first, start + 501, 50)), steps
+        seqs = [m[1]["seq"] for m in msgs]
+        assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+        assert all(m[2] == [] for m in msgs)  # stress has no binary frames
+        # every_time: dt = 0.01, every 0.25 time units = 25 steps
+        c.ok("stream", {"topic": "stress", "every_time": 0.25})
+        t0 = c.ok("status")["time"]
+        c.ok("run_until", {"time": t0 + 2.0, "wait": True})
+        msgs = drain(sub)
+        times = [m[1]["time"] for m in msgs]
+        assert len(times) == 8, times
+        for t in times:
+            assert abs(t / 0.25 - round(t / 0.25)) < 1e-6
+        assert msgs[0][1]["seq"] == seqs[-1] + 1  # one sequence per topic, no gap
+        snap = c.ok("snapshot", {"arrays": False})
+        assert snap["sequences"]["stress"] == msgs[-1][1]["seq"]
+
+
+def test_nothing_published_without_subscribers():
+    with h.Server() as s:
+        c = s.client()
+        c.ok("stream", {"topic": "stress", "every_steps": 1})
+        time.sleep(0.3)
+        st = c.ok("status")
+        assert st["step"] > 1000 and st["sequences"] == {"stress": 0, "snapshot": 0, "event": 0}
+        sub = s.subscriber("stress")
+        h.wait_subscribed(c, "stress")
+        sub.recv()
+        assert c.ok("status")["sequences"]["snapshot"] == 0
+        sub.close()
+        deadline = time.time() + 5
+        while c.ok("status")["subscribers"]["stress"] != 0:
+            assert time.time() < deadline, "unsubscription not seen"
+            time.sleep(0.02)
+        a = c.ok("status")["sequences"]["stress"]
+        time.sleep(0.1)
+        assert c.ok("status")["sequences"]["stress"] == a
+
+
+def test_snapshot_stream_binary():
+    with h.Server() as s:
+        c = s.client()
+        c.ok("pause")
+        sub = s.subscriber("snapshot")
+        h.wait_subscribed(c, "snapshot")
+        c.ok("stream", {"topic": "snapshot", "every_steps": 10})
+        st = c.ok("status")
+        c.ok("step", {"n": 10 - st["step"] % 10, "wait": True})
+        topic, hdr, frames = sub.recv()
+        ref = c.ok("snapshot")
+        assert hdr["step"] == ref["step"] and hdr["strain"] == ref["strain"] and hdr["offset"] == ref["offset"]
+        assert hdr["box"] == ref["box"]
+        assert len(frames) == len(hdr["frames"]) == 11
+        arr = {}
+        for desc, data in zip(hdr["frames"], frames):
+            a = np.frombuffer(data, dtype=np.dtype(desc["dtype"]))
+            assert a.size == int(np.prod(desc["shape"])), desc
+            arr[desc["name"]] = a.reshape(desc["shape"])
+        # JSON numbers carry ~15 significant digits (cJSON); the binary frames are exact
+        close = lambda a, b: np.allclose(a, b, rtol=1e-14, atol=1e-14)  # noqa: E731
+        assert close(arr["positions"][:, 0], ref["x"]) and close(arr["positions"][:, 1], ref["y"])
+        assert np.array_equal(arr["cell_offsets"], ref["cell_offsets"])
+        assert np.array_equal(arr["cell_indices"], ref["cell_indices"])
+        assert np.array_equal(arr["cell_type"], ref["cell_type"])
+        for k in ("area", "perimeter", "A0", "P0", "tension", "pressure", "polarity"):
+            assert close(arr[k], ref[k]), k
+        assert ref["sequences"]["snapshot"] == hdr["seq"]
+        # cell vertex lists are counter-clockwise: shoelace areas (minimum image) match
+        Lx, Ly, d = hdr["box"]["Lx"], hdr["box"]["Ly"], hdr["offset"]
+        pos = arr["positions"]
+        off, idx = arr["cell_offsets"], arr["cell_indices"]
+        for cell in range(hdr["n_cells"]):
+            vs = idx[off[cell]:off[cell + 1]]
+            p = [pos[vs[0]].copy()]
+            for a, b in zip(vs, list(vs[1:]) + [vs[0]]):
+                dx, dy = pos[b] - pos[a]
+                if dy > Ly / 2:
+                    dy -= Ly; dx -= d
+                elif dy < -Ly / 2:
+                    dy += Ly; dx += d
+                dx -= Lx * np.floor(dx / Lx + 0.5)
+                p.append(p[-1] + (dx, dy))
+            p = np.array(p[:-1])
+            area = 0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])
+            assert abs(area - arr["area"][cell]) < 1e-9, (cell, area, arr["area"][cell])
+
+
+def test_events():
+    with h.Server() as s:
+        c = s.client()
+        sub = s.subscriber("event")
+        h.wait_subscribed(c, "event")
+        r = c.ok("set", {"v": 0.2})
+        _, ev, _ = sub.recv_until(lambda t, hd, f: hd["type"] == "params_changed")
+        assert ev["data"]["applied_at_step"] == r["applied_at_step"] and ev["data"]["changed"] == {"v": 0.2}
+        c.ok("pause")
+        _, ev, _ = sub.recv_until(lambda t, hd, f: hd["type"] == "paused")
+        assert ev["data"]["reason"] == "user"
+        r = c.ok("run_until", {"steps": c.ok("status")["step"] + 20})
+        _, ev, _ = sub.recv_until(lambda t, hd, f: hd["type"] == "run_until_reached")
+        assert ev["step"] == r["goal"]["target"] and ev["data"]["origin"] == "run_until"
+        c.ok("protocol", {"action": "replace", "stages": [{"set": {"v": 0.0}, "for": {"steps": 5}}]})
+        _, ev, _ = sub.recv_until(lambda t, hd, f: hd["type"] == "stage_entered")
+        assert ev["data"]["stage"] == 0 and ev["data"]["params"]["v"] == 0.0
+        c.ok("resume")
+        _, ev2, _ = sub.recv_until(lambda t, hd, f: hd["type"] == "protocol_finished")
+        assert ev2["step"] == ev["step"] + 5
+        c.ok("reset")
+        sub.recv_until(lambda t, hd, f: hd["type"] == "reset")
+        c.ok("shutdown")
+        sub.recv_until(lambda t, hd, f: hd["type"] == "shutdown")
+        assert s.wait(5) == 0
+
+
+def test_two_clients():
+    with h.Server() as s:
+        results = {}
+
+        def worker(name):
+            c = s.client()
+            ok = 0
+            for i in range(150):
+                rep = c.call("status" if i % 2 else "get")
+                assert "result" in rep
+                ok += 1
+            results[name] = ok
+
+        threads = [threading.Thread(target=worker, args=(n,)) for n in ("a", "b")]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(30)
+        assert results == {"a": 150, "b": 150}
+        # a client that never reads its replies does not block the others
+        lazy = s.client()
+        for i in range(200):
+            lazy.send_raw(json.dumps(lazy.request("snapshot")))
+        c = s.client()
+        t0 = time.time()
+        c.ok("status")
+        assert time.time() - t0 < 1.0
+
+
+def test_slow_subscriber():
+    with h.Server() as s:
+        c = s.client()
+        c.ok("stream", {"topic": "stress", "every_steps": 1})
+        slow = s.subscriber("stress", rcvhwm=10)
+        h.wait_subscribed(c, "stress")
+        a = c.ok("status")
+        lat = []
+        for _ in range(20):
+            t0 = time.time()
+            c.ok("status")
+            lat.append(time.time() - t0)
+            time.sleep(0.05)
+        b = c.ok("pause")
+        b = c.ok("status")
+        assert b["step"] - a["step"] > 2000, "the sim stalled behind a slow subscriber"
+        assert max(lat) < 0.25, lat
+        assert b["sequences"]["stress"] - a["sequences"]["stress"] > 2000
+        msgs = drain(slow, 0.2)
+        seqs = [m[1]["seq"] for m in msgs]
+        assert len(msgs) < b["sequences"]["stress"] - a["sequences"]["stress"]
+        assert seqs == sorted(seqs)
+        # the messages past the high-water mark were dropped: the next one shows the gap
+        c.ok("resume")
+        _, nxt, _ = slow.recv()
+        assert nxt["seq"] > seqs[-1] + 1, (seqs[-1], nxt["seq"])
+
+
+if __name__ == "__main__":
+    h.run_tests([test_stress_cadence, test_nothing_published_without_subscribers, test_snapshot_stream_binary,
+                 test_events, test_two_clients, test_slow_subscriber])
