@@ -366,9 +366,14 @@ int td_cmd_restore(td_server *srv, const cJSON *params, const td_call *call, cJS
     td_ckpt_meta meta;
     td_error e = {0};
     if (td_ckpt_read(path, &st, &meta, &e) != TD_OK) {
+        /* name the file as the client did, not by the server's absolute path */
+        const char *why = strstr(e.msg, "': ");
+        const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "file");
         char clean[320];
-        jr_sanitize(e.msg, clean, sizeof clean, 300);
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "%s", clean);
+        jr_sanitize(why ? why + 3 : e.msg, clean, sizeof clean, 240);
+        char name[64];
+        jr_sanitize(file->valuestring, name, sizeof name, 48);
+        td_rpc_error_set(err, JR_INVALID_PARAMS, "checkpoint '%s': %s", name, clean);
         return -1;
     }
     td_scene sc;

@@ -27,3 +27,10 @@ if python3_debian_h5.found() and is_variable('tissued_exe')
     args : [files('test_layout_doc.py'), tissued_exe, meson.project_source_root()],
     suite : 'h5', timeout : 60)
 endif
+
+# The server's record / checkpoint / restore, in process (needs the server library).
+if is_variable('server_dep')
+  test_server_h5 = executable('test_h5_server', 'test_server_h5.c',
+    dependencies : [get_variable('server_dep'), h5_dep])
+  test('h5-server', test_server_h5, suite : 'h5', timeout : 60)
+endif
