@@ -31,6 +31,7 @@ static void usage(FILE *out)
             "                     a port of * picks a free one; the log says which\n"
             "  --paused           start paused (resume or step to run)\n"
             "  --slice-ms MS      stepping between polls (default 2)\n"
+            "  --data-dir DIR     where record/checkpoint/restore files live (default: .)\n"
             "Protocol: protocol/PROTOCOL.md. SIGINT/SIGTERM stop cleanly (exit 0).\n",
             TD_SERVER_DEFAULT_CONTROL, TD_SERVER_DEFAULT_STREAM);
 }
@@ -48,6 +49,8 @@ int tissued_serve_main(int argc, char **argv)
             cfg.start_paused = true;
         } else if (has_value && strcmp(a, "--scene") == 0) {
             cfg.scene_path = argv[++i];
+        } else if (has_value && strcmp(a, "--data-dir") == 0) {
+            cfg.data_dir = argv[++i];
         } else if (has_value && strcmp(a, "--control") == 0) {
             cfg.control_ep = argv[++i];
         } else if (has_value && strcmp(a, "--stream") == 0) {

@@ -10,6 +10,7 @@
  * schema in protocol/schemas/.
  */
 #include "server_internal.h"
+#include "cmd_h5.h"
 
 #include <inttypes.h>
 #include <math.h>
@@ -386,6 +387,7 @@ static int cmd_set(td_server *srv, const cJSON *params, const td_call *call, cJS
     cJSON_AddItemToObject(d, "changed", cJSON_Duplicate(changed, 1));
     cJSON_AddStringToObject(d, "source", "set");
     td_stream_event(srv, "params_changed", NULL, d);
+    td_h5_params_changed(srv, "set");
     *result = r;
     return 0;
 }
@@ -781,6 +783,13 @@ static const td_command commands[] = {
     {"reset", cmd_reset, reset_args, false, true, "build a new tissue from a scene"},
     {"shutdown", cmd_shutdown, NULL, false, true, "stop at the step boundary, close the sockets, exit 0"},
     {"stream", cmd_stream, stream_args, false, true, "what each topic publishes and how often"},
+    /* the HDF5 layer's commands (cmd_h5.c) */
+    {"record", td_cmd_record, td_record_args, false, true,
+     "record observables and snapshots to an HDF5 file in the data directory: start, stop, status"},
+    {"checkpoint", td_cmd_checkpoint, td_checkpoint_args, false, false,
+     "write the full state (exact restart) to an HDF5 file in the data directory"},
+    {"restore", td_cmd_restore, td_restore_args, false, true,
+     "replace the tissue by a checkpoint's; it continues bit for bit"},
 };
 
 const td_command *td_command_table(int *n)

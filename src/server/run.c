@@ -5,6 +5,7 @@
  * happens at a step boundary and the poll loop stays responsive.
  */
 #include "server_internal.h"
+#include "cmd_h5.h"
 
 #include <inttypes.h>
 #include <math.h>
@@ -264,6 +265,9 @@ void td_run_slice(td_server *srv, double budget_s)
         int64_t g = goal_steps_left(srv);
         if (g < limit)
             limit = g;
+        int64_t rec = td_h5_steps_to_due(srv);
+        if (rec < limit)
+            limit = rec;
         if (limit < 1)
             limit = 1;
         double want = remain * 1e9 / (srv->ns_per_step > 1 ? srv->ns_per_step : 1);
@@ -294,6 +298,7 @@ void td_run_slice(td_server *srv, double budget_s)
         td_streams_publish_due(srv);
         if (stage_changed)
             stage_event(srv);
+        td_h5_after_steps(srv, stage_changed);
         if (td_goal_check(srv))
             break;
     }

@@ -3,6 +3,7 @@
  * reply out, per JSON-RPC 2.0 (batches included). Sockets live in loop.c.
  */
 #include "server_internal.h"
+#include "cmd_h5.h"
 
 #include <inttypes.h>
 #include <math.h>
@@ -63,7 +64,8 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
         td_server_free(srv);
         return NULL;
     }
-    if (load_scene(cfg, &srv->scene, err) != TD_OK) {
+    if (load_scene(cfg, &srv->scene, err) != TD_OK ||
+        td_h5_server_init(srv, cfg->data_dir, err) != TD_OK) {
         td_server_free(srv);
         return NULL;
     }
@@ -108,6 +110,7 @@ void td_server_free(td_server *srv)
     if (!srv)
         return;
     td_goal_cancel(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
+    td_h5_server_free(srv);
     td_protocol_clear(srv);
     td_streams_free(srv);
     td_sim_free(srv->sim);

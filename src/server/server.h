@@ -28,6 +28,7 @@ typedef struct {
     td_log_level log_level;
     bool start_paused;
     double slice_ms;         /* stepping time between polls; <= 0: 2 ms */
+    const char *data_dir;    /* record/checkpoint/restore files live here (NULL: working dir) */
 } td_server_config;
 
 typedef struct td_server td_server;

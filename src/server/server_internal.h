@@ -142,6 +142,8 @@ struct td_server {
 
     td_goal goal;
 
+    struct td_h5_server *h5; /* data directory and recording (cmd_h5.c, the HDF5 layer) */
+
     td_topic topics[TD_N_TOPICS];
     td_subscription *subs;
     int n_subs;
