@@ -16,6 +16,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #include "tissued_build.h"
 
@@ -606,6 +607,16 @@ static int cmd_reset(td_server *srv, const cJSON *params, const td_call *call, c
         td_rpc_error_set(err, JR_INVALID_PARAMS, "give scene or scene_file, not both");
         return -1;
     }
+    if (file) {
+        /* Only regular files: never stdin ("-"), a FIFO or a device that could block the loop. */
+        struct stat sb;
+        if (strcmp(file->valuestring, "-") == 0 || stat(file->valuestring, &sb) != 0 || !S_ISREG(sb.st_mode)) {
+            char name[160];
+            jr_sanitize(file->valuestring, name, sizeof name, 150);
+            td_rpc_error_set(err, TD_RPC_SCENE, "%s: not a readable regular file", name);
+            return -1;
+        }
+    }
     td_scene sc;
     td_error e = {0};
     td_status st;
@@ -621,6 +632,12 @@ static int cmd_reset(td_server *srv, const cJSON *params, const td_call *call, c
     }
     if (seed)
         sc.lattice.seed = (uint64_t)seed->valuedouble;
+    if ((int64_t)sc.lattice.cols * sc.lattice.rows > srv->max_reset_cells) {
+        td_rpc_error_set(err, TD_RPC_SCENE, "the scene has %lld cells; this server builds at most %d",
+                         (long long)sc.lattice.cols * sc.lattice.rows, srv->max_reset_cells);
+        td_scene_free(&sc);
+        return -1;
+    }
     int64_t t1 = 0;
     td_sim *sim = td_scene_build(&sc, &t1, &e);
     if (!sim) {

@@ -7,6 +7,7 @@
 #include "server_internal.h"
 
 #include <errno.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -187,7 +188,7 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
     };
     while (!srv->stop_requested && !(stop_flag && *stop_flag)) {
         if (srv->running)
-            td_run_slice(srv, srv->slice_s);
+            td_run_slice(srv, srv->slice_s, INT64_MAX);
         if (srv->stop_requested || (stop_flag && *stop_flag))
             break;
         long timeout = srv->running ? 0 : TD_PAUSED_POLL_MS;

@@ -250,10 +250,11 @@ static void account_rate(td_server *srv, int64_t steps, double seconds)
     }
 }
 
-void td_run_slice(td_server *srv, double budget_s)
+void td_run_slice(td_server *srv, double budget_s, int64_t max_steps)
 {
     double deadline = td_now() + budget_s;
-    while (srv->running && !srv->stop_requested) {
+    int64_t taken = 0;
+    while (srv->running && !srv->stop_requested && taken < max_steps) {
         /* Anything due at the present state goes first (a new subscriber, a goal already met). */
         td_streams_publish_due(srv);
         if (td_goal_check(srv) || !srv->running)
@@ -274,6 +275,8 @@ void td_run_slice(td_server *srv, double budget_s)
         int64_t chunk = want < 1 ? 1 : (want > TD_MAX_CHUNK ? TD_MAX_CHUNK : (int64_t)want);
         if (chunk > limit)
             chunk = limit;
+        if (chunk > max_steps - taken)
+            chunk = max_steps - taken;
 
         td_view v;
         td_sim_view(srv->sim, &v);
@@ -290,6 +293,7 @@ void td_run_slice(td_server *srv, double budget_s)
         double c1 = td_now();
         td_sim_view(srv->sim, &v);
         account_rate(srv, v.step - before, c1 - c0);
+        taken += v.step - before;
         if (st != TD_OK) {
             on_failure(srv, st, &err);
             break;

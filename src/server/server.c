@@ -54,6 +54,7 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
     srv->control_ep_cfg = dup_or_null(cfg->control_ep ? cfg->control_ep : TD_SERVER_DEFAULT_CONTROL);
     srv->stream_ep_cfg = dup_or_null(cfg->stream_ep ? cfg->stream_ep : TD_SERVER_DEFAULT_STREAM);
     srv->slice_s = (cfg->slice_ms > 0 ? cfg->slice_ms : 2.0) * 1e-3;
+    srv->max_reset_cells = cfg->max_reset_cells > 0 ? cfg->max_reset_cells : TD_SCENE_MAX_CELLS;
     srv->ns_per_step = 1e4;
     srv->started_at = td_now();
     srv->rate_window_start = srv->started_at;
@@ -358,8 +359,8 @@ char *td_server_handle_frame(td_server *srv, const void *data, size_t len)
     return td_server_process(srv, &anon, (const char *)data, len);
 }
 
-void td_server_advance(td_server *srv, double budget_s)
+void td_server_advance(td_server *srv, int64_t max_steps)
 {
     if (srv->running && !srv->stop_requested)
-        td_run_slice(srv, budget_s);
+        td_run_slice(srv, 1e9, max_steps);
 }

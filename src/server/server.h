@@ -12,6 +12,7 @@
 #include <signal.h>
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
 
 #include "log.h"
 #include "tissued/engine.h"
@@ -28,6 +29,7 @@ typedef struct {
     td_log_level log_level;
     bool start_paused;
     double slice_ms;         /* stepping time between polls; <= 0: 2 ms */
+    int max_reset_cells;     /* largest tissue `reset` may build; <= 0: TD_SCENE_MAX_CELLS */
     const char *data_dir;    /* record/checkpoint/restore files live here (NULL: working dir) */
 } td_server_config;
 
@@ -52,8 +54,8 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag);
  * the reply text (free() it) or NULL when none is due (notifications).
  */
 char *td_server_handle_frame(td_server *srv, const void *data, size_t len);
-/* In-process: advance the simulation for up to budget_s seconds of stepping. */
-void td_server_advance(td_server *srv, double budget_s);
+/* In-process: advance the running simulation by up to max_steps steps (deterministic). */
+void td_server_advance(td_server *srv, int64_t max_steps);
 bool td_server_stop_requested(const td_server *srv);
 
 #endif

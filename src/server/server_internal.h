@@ -123,6 +123,7 @@ struct td_server {
     char *control_ep_cfg, *stream_ep_cfg;
     char control_ep[256], stream_ep[256]; /* as bound */
     double slice_s;
+    int max_reset_cells;
 
     td_scene scene;     /* the scene the current sim was built from */
     td_sim *sim;
@@ -167,7 +168,8 @@ void td_server_send_reply(struct td_server *srv, const td_peer *peer, cJSON *rep
 char *td_server_process(struct td_server *srv, const td_peer *peer, const char *buf, size_t len);
 
 /* run.c */
-void td_run_slice(struct td_server *srv, double budget_s);
+/* Step for up to budget_s seconds and at most max_steps steps, stopping at every boundary. */
+void td_run_slice(struct td_server *srv, double budget_s, int64_t max_steps);
 void td_goal_cancel(struct td_server *srv, int code, const char *why);
 void td_goal_add_waiter(struct td_server *srv, const td_call *call);
 /* true when the goal is already met by the current state (then it completes at once). */

@@ -19,3 +19,19 @@ if python3_debian_srv.found() and is_variable('tissued_exe')
       suite : 'server', timeout : t[2])
   endforeach
 endif
+
+# The request fuzz target as a replay driver (every prefix of each corpus file),
+# and the short libFuzzer run (clang; skips with a message when it is missing).
+fuzz_server_replay = executable('fuzz_server_replay', 'fuzz_server.c',
+  dependencies : [server_dep])
+test('server_fuzz_replay', fuzz_server_replay,
+  args : files(
+    'fuzz_corpus/status.json', 'fuzz_corpus/set.json', 'fuzz_corpus/step.json',
+    'fuzz_corpus/run_until.json', 'fuzz_corpus/protocol.json', 'fuzz_corpus/stream.json',
+    'fuzz_corpus/batch.json', 'fuzz_corpus/snapshot.json', 'fuzz_corpus/reset.json',
+    'fuzz_corpus/help.json', 'fuzz_corpus/hello.json', 'fuzz_corpus/shutdown.json',
+    'fuzz_corpus/unstable.json'),
+  suite : 'server', timeout : 60)
+test('server_fuzz_short', find_program('fuzz_short.sh'),
+  env : ['FUZZ_SECONDS=15'],
+  suite : ['server', 'fuzz'], timeout : 300)
