@@ -16,6 +16,8 @@ if clients_py.found() and is_variable('tissued_exe')
   clients_tests = [
     ['library', 'test_library.py', 60],
     ['tissuectl', 'test_tissuectl.py', 60],
+    ['h5', 'test_h5.py', 60],
+    ['scripts', 'test_scripts.py', 120],
   ]
   foreach t : clients_tests
     test(t[0], clients_py,
