@@ -476,12 +476,80 @@ static int cmd_snapshot(ctl *c, int argc, char **argv)
 static int cmd_checkpoint(ctl *c, int argc, char **argv)
 {
     const ctl_command *me = self("checkpoint");
-    if (argc != 2)
-        return ctl_usage_error(me, "needs exactly one NAME");
+    const char *file = NULL;
+    bool overwrite = false;
+    for (int i = 1; i < argc; i++) {
+        if (strcmp(argv[i], "--overwrite") == 0)
+            overwrite = true;
+        else if (!file)
+            file = argv[i];
+        else
+            return ctl_usage_error(me, "unexpected argument \"%s\"", argv[i]);
+    }
+    if (!file)
+        return ctl_usage_error(me, "needs a FILE name (inside the server's data directory)");
     cJSON *params = cJSON_CreateObject();
-    cJSON_AddStringToObject(params, "name", argv[1]);
+    cJSON_AddStringToObject(params, "file", file);
+    if (overwrite)
+        cJSON_AddBoolToObject(params, "overwrite", true);
     cJSON *r;
     int rc = ctl_call(c, "checkpoint", params, -1, &r);
+    return rc ? rc : finish(c, r, NULL);
+}
+
+static int cmd_restore(ctl *c, int argc, char **argv)
+{
+    const ctl_command *me = self("restore");
+    if (argc != 2)
+        return ctl_usage_error(me, "needs exactly one FILE");
+    cJSON *params = cJSON_CreateObject();
+    cJSON_AddStringToObject(params, "file", argv[1]);
+    cJSON *r;
+    int rc = ctl_call(c, "restore", params, -1, &r);
+    return rc ? rc : finish(c, r, NULL);
+}
+
+static int cmd_record(ctl *c, int argc, char **argv)
+{
+    const ctl_command *me = self("record");
+    if (argc < 2)
+        return ctl_usage_error(me, "needs start FILE, stop or status");
+    const char *action = argv[1];
+    cJSON *params = cJSON_CreateObject();
+    cJSON_AddStringToObject(params, "action", action);
+    if (strcmp(action, "start") == 0) {
+        const char *file = NULL;
+        for (int i = 2; i < argc; i++) {
+            double v;
+            if (strcmp(argv[i], "--overwrite") == 0) {
+                cJSON_AddBoolToObject(params, "overwrite", true);
+            } else if (strncmp(argv[i], "every=", 6) == 0 && parse_int(argv[i] + 6, &v)) {
+                cJSON_AddNumberToObject(params, "every", v);
+            } else if (strncmp(argv[i], "snapshot_every=", 15) == 0 && parse_int(argv[i] + 15, &v)) {
+                cJSON_AddNumberToObject(params, "snapshot_every", v);
+            } else if (!file && argv[i][0] != '-' && !strchr(argv[i], '=')) {
+                file = argv[i];
+            } else {
+                cJSON_Delete(params);
+                return ctl_usage_error(me, "unexpected argument \"%s\"", argv[i]);
+            }
+        }
+        if (!file) {
+            cJSON_Delete(params);
+            return ctl_usage_error(me, "start needs a FILE name");
+        }
+        cJSON_AddStringToObject(params, "file", file);
+    } else if (strcmp(action, "stop") == 0 || strcmp(action, "status") == 0) {
+        if (argc > 2) {
+            cJSON_Delete(params);
+            return ctl_usage_error(me, "%s takes no arguments", action);
+        }
+    } else {
+        cJSON_Delete(params);
+        return ctl_usage_error(me, "unknown action \"%s\" (start, stop, status)", action);
+    }
+    cJSON *r;
+    int rc = ctl_call(c, "record", params, -1, &r);
     return rc ? rc : finish(c, r, NULL);
 }
 
@@ -619,8 +687,15 @@ static const ctl_command commands[] = {
      "               to FILE (\"-\": stdout); render it with clients/render --snapshot FILE\n"
      "  --no-arrays  header only (step, box, counts, params)\n"
      "Without -o prints the header.\n"},
-    {"checkpoint", cmd_checkpoint, "checkpoint NAME", "Write a checkpoint NAME in the server's data directory.",
-     "Needs a server with the HDF5 checkpoint command; older servers answer \"method not found\".\n"},
+    {"checkpoint", cmd_checkpoint, "checkpoint FILE [--overwrite]",
+     "Write the full state (exact restart) to FILE in the server's data directory.",
+     "FILE is relative to the server's --data-dir; an existing file is kept unless --overwrite.\n"
+     "Continue from it later with: tissuectl restore FILE (or tissued run --restart).\n"},
+    {"restore", cmd_restore, "restore FILE", "Replace the tissue by the one in checkpoint FILE.",
+     "It continues bit for bit from where the checkpoint was written.\n"},
+    {"record", cmd_record, "record start FILE [every=N] [snapshot_every=N] [--overwrite] | record stop | record status",
+     "Record observables and snapshots to an HDF5 file in the server's data directory.",
+     "Layout: docs/HDF5_LAYOUT.md; read it with tissued_client.h5 or clients/render --h5 FILE.\n"},
     {"reset", cmd_reset, "reset [--scene FILE | --scene-file SERVER_PATH] [--seed N]",
      "Build a new tissue (default: the current scene again).",
      "  --scene FILE         send the scene in FILE (docs/SCENE.md)\n"

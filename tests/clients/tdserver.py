@@ -10,6 +10,7 @@ log. The process is killed in __exit__ whatever happened.
 import json
 import os
 import re
+import shutil
 import subprocess
 import tempfile
 import time
@@ -56,7 +57,8 @@ class Server:
         self.log_path = os.path.join(self.dir, "server.log")
         self._log = open(self.log_path, "w")
         args = [self.tissued, "serve", "--scene", self.scene_path,
-                "--control", "tcp://127.0.0.1:*", "--stream", "tcp://127.0.0.1:*"]
+                "--control", "tcp://127.0.0.1:*", "--stream", "tcp://127.0.0.1:*",
+                "--data-dir", self.dir]
         if self.paused:
             args.append("--paused")
         args += self.extra_args
@@ -93,6 +95,8 @@ class Server:
         if getattr(self, "_log", None):
             self._log.close()
             self._log = None
+        if self.dir and os.path.isdir(self.dir):
+            shutil.rmtree(self.dir, ignore_errors=True)
 
     def __enter__(self):
         return self.start()

@@ -117,6 +117,41 @@ def test_snapshot_object(client):
     client.resume()
 
 
+def test_checkpoint_restore_record(client, server):
+    import os
+    from tissued_client.h5 import Recording, read_checkpoint
+    client.pause()
+    before = client.snapshot()
+    r = client.checkpoint("lib.ckpt.h5")
+    path = os.path.join(server.dir, "lib.ckpt.h5")
+    assert os.path.exists(path)
+    ck = read_checkpoint(path)
+    # JSON replies carry 15-17 significant digits (cJSON), the checkpoint the exact doubles
+    assert ck.step == before.step and np.allclose(ck.positions, before.positions, rtol=1e-14, atol=1e-13)
+    with pytest.raises(tc.TissuedError) as e:
+        client.checkpoint("lib.ckpt.h5")  # exists, no overwrite
+    assert e.value.code is not None
+    client.checkpoint("lib.ckpt.h5", overwrite=True)
+    client.step(n=300, wait=True)
+    client.restore("lib.ckpt.h5")
+    after = client.snapshot()
+    assert after.step == before.step and np.allclose(after.positions, before.positions, rtol=1e-14, atol=1e-13)
+    client.checkpoint("lib2.ckpt.h5")  # bit for bit: the restored state is the checkpointed one
+    ck2 = read_checkpoint(os.path.join(server.dir, "lib2.ckpt.h5"))
+    assert np.array_equal(ck2.positions, ck.positions) and np.array_equal(ck2.polarity, ck.polarity)
+    client.record_start("lib.rec.h5", every=10, snapshot_every=100)
+    assert client.record_status()
+    client.step(n=300, wait=True)
+    client.record_stop()
+    with Recording(os.path.join(server.dir, "lib.rec.h5")) as rec:
+        obs = rec.observables()
+        assert len(obs["step"]) >= 30 and rec.n_frames >= 3
+        assert rec.snapshot(-1).n_cells == 16
+    with pytest.raises(tc.TissuedError):
+        client.restore("../etc/passwd")
+    client.resume()
+
+
 def test_reset(client):
     r = client.reset(seed=11)
     assert r["fixed"]["seed"] == 11 and r["step"] == 0

@@ -10,7 +10,7 @@ from tdserver import ROOT
 TISSUECTL = os.environ.get("TISSUECTL") or os.path.join(ROOT, "build-clients", "clients", "tissuectl")
 
 SUBCOMMANDS = ["status", "get", "set", "pause", "resume", "step", "run-until", "protocol", "snapshot",
-               "checkpoint", "reset", "stream", "watch", "hello", "server-help", "call", "shutdown"]
+               "checkpoint", "restore", "record", "reset", "stream", "watch", "hello", "server-help", "call", "shutdown"]
 
 
 def ctl(server, *args, timeout=20, json_out=False, endpoint=None):
@@ -142,14 +142,30 @@ def test_snapshot_to_file(server, tmp_path):
     assert "x" not in head and head["n_vertices"] == 32
 
 
-def test_checkpoint(server):
-    p = ctl(server, "checkpoint", "t.ckpt")
-    # Servers without the HDF5 checkpoint command say so (exit 1 with the server's words);
-    # with it, a checkpoint is written.
-    assert p.returncode in (0, 1)
-    if p.returncode == 1:
-        assert "method not found" in p.stderr or "checkpoint" in p.stderr
+def test_checkpoint_restore_record(server):
+    st = jrun(server, "pause")
+    p = ctl(server, "checkpoint", "ctl.ckpt.h5")
+    assert p.returncode == 0, p.stderr
+    assert os.path.exists(os.path.join(server.dir, "ctl.ckpt.h5"))
+    p = ctl(server, "checkpoint", "ctl.ckpt.h5")
+    assert p.returncode == 1 and p.stderr  # exists: refused, in the server's words
+    assert ctl(server, "checkpoint", "ctl.ckpt.h5", "--overwrite").returncode == 0
+    p = ctl(server, "checkpoint", "../outside.h5")
+    assert p.returncode == 1 and ".." in p.stderr
+    jrun(server, "step", "100", "--wait")
+    r = jrun(server, "restore", "ctl.ckpt.h5")
+    assert jrun(server, "status")["step"] == st["step"]
+    assert ctl(server, "restore", "missing.h5").returncode == 1
+    r = jrun(server, "record", "start", "ctl.rec.h5", "every=10", "snapshot_every=50")
+    jrun(server, "step", "200", "--wait")
+    assert ctl(server, "record", "status").returncode == 0
+    jrun(server, "record", "stop")
+    from tissued_client.h5 import Recording
+    with Recording(os.path.join(server.dir, "ctl.rec.h5")) as rec:
+        assert rec.n_frames >= 4 and len(rec.observables()["step"]) >= 20
     assert ctl(server, "checkpoint").returncode == 2
+    assert ctl(server, "record", "frob").returncode == 2
+    jrun(server, "resume")
 
 
 def test_reset_and_stream(server, tmp_path):

@@ -288,19 +288,37 @@ class Client:
                                            every_time=every_time, enabled=enabled) or None,
                          timeout=timeout)
 
-    # Commands the HDF5 layer adds to the server (absent from older servers: MethodNotFound).
+    # The HDF5 layer's commands (file names are relative to the server's --data-dir).
 
-    def checkpoint(self, name, timeout="default", **extra):
-        """Write a checkpoint file NAME in the server's data directory."""
-        return self.call("checkpoint", dict(name=name, **extra), timeout=timeout)
+    def checkpoint(self, file, overwrite=None, timeout="default"):
+        """Write the full state (exact restart: sim, scene, protocol and its cursor) to an
+        HDF5 checkpoint FILE in the server's data directory (overwrite=True replaces one)."""
+        return self.call("checkpoint", _params(file=file, overwrite=overwrite), timeout=timeout)
 
-    def restore(self, name, timeout="default", **extra):
-        """Replace the tissue with the one in checkpoint NAME."""
-        return self.call("restore", dict(name=name, **extra), timeout=timeout)
+    def restore(self, file, timeout="default"):
+        """Replace the tissue by the one in checkpoint FILE; it continues bit for bit."""
+        return self.call("restore", {"file": file}, timeout=timeout)
 
-    def record(self, timeout="default", **params):
-        """Start or stop an HDF5 recording on the server (see the server's help)."""
-        return self.call("record", params or None, timeout=timeout)
+    def record(self, action, file=None, every=None, snapshot_every=None, overwrite=None, timeout="default"):
+        """HDF5 recording on the server: action "start" (file, every, snapshot_every,
+        overwrite), "stop" or "status". The file follows docs/HDF5_LAYOUT.md; read it with
+        tissued_client.h5.Recording."""
+        return self.call("record", _params(action=action, file=file, every=every,
+                                           snapshot_every=snapshot_every, overwrite=overwrite),
+                         timeout=timeout)
+
+    def record_start(self, file, every=None, snapshot_every=None, overwrite=None, timeout="default"):
+        """Start recording observables (every N steps) and snapshots to FILE."""
+        return self.record("start", file=file, every=every, snapshot_every=snapshot_every,
+                           overwrite=overwrite, timeout=timeout)
+
+    def record_stop(self, timeout="default"):
+        """Stop the recording (the file is flushed and closed)."""
+        return self.record("stop", timeout=timeout)
+
+    def record_status(self, timeout="default"):
+        """Whether a recording runs, its file and counts."""
+        return self.record("status", timeout=timeout)
 
     # ---- streams ----
 
