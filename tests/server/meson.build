@@ -9,6 +9,7 @@ server_tests = [
   ['server_streams', 'test_streams.py', 60],
   ['server_physics', 'test_physics.py', 60],
   ['server_lifecycle', 'test_lifecycle.py', 60],
+  ['server_protocol_doc', 'test_protocol_doc.py', 60],
 ]
 if python3_debian_srv.found() and is_variable('tissued_exe')
   foreach t : server_tests
