@@ -708,9 +708,10 @@ static const ctl_command commands[] = {
     {"watch", ctl_watch, "watch stress|event|snapshot [--window N] [--count N] [--seconds S] [--interval S]",
      "Live terminal view of a stream topic.",
      "stress: current step, strain, stresses, parameters, the rates (samples/s, steps/s, strain/s,\n"
-     "T1/s), a sparkline of sxy over the last window of samples, and lost messages (sequence gaps).\n"
+     "T1/s), a sparkline of sxy over the last window (one column per refresh: the mean of the\n"
+     "samples that arrived since the previous one), and lost messages (sequence gaps).\n"
      "event and snapshot: one line per message. Ctrl-C stops (exit 0).\n"
-     "  --window N    samples in the sparkline (default 60)\n"
+     "  --window N    columns in the sparkline (default 60)\n"
      "  --count N     stop after N messages\n"
      "  --seconds S   stop after S seconds\n"
      "  --interval S  refresh the view every S seconds (default 0.2)\n"

@@ -33,8 +33,12 @@ static double now_s(void)
 
 typedef struct {
     int window;
-    double *sxy;   /* ring of the last `window` sxy values */
+    double *sxy;   /* ring of the last `window` sparkline columns */
     int n, head;
+    /* A column is the mean sxy of the samples received between two refreshes (one
+       sample per column when they come slower than the refresh). */
+    double col_sum;
+    int col_n;
     /* Rates are measured from a reference sample 2-4 s old: every 2 s the
        reference moves up to the sample taken 2 s before (`next`). */
     double ref_wall, ref_step, ref_strain, ref_t1, ref_count;
@@ -45,6 +49,18 @@ typedef struct {
     int gaps;
     cJSON *last;   /* newest message */
 } view;
+
+static void push_column(view *w)
+{
+    if (w->col_n == 0)
+        return;
+    w->sxy[w->head] = w->col_sum / w->col_n;
+    w->head = (w->head + 1) % w->window;
+    if (w->n < w->window)
+        w->n++;
+    w->col_sum = 0;
+    w->col_n = 0;
+}
 
 static double get(const cJSON *o, const char *k)
 {
@@ -113,7 +129,7 @@ static void draw_stress(const view *w, bool tty, double wall, const char *ep)
         printf("  rate  %.1f samples/s   %.0f steps/s   strain %.4g /s   T1 %.3g /s\n", rate_msg, rate_step,
                rate_strain, rate_t1);
         printf("  lost  %.0f message(s) in %d gap(s)   received %.0f\n\n", w->lost, w->gaps, w->count);
-        printf("  sxy, last %d samples: [%+.4g, %+.4g]\n  %s\n", w->n, lo, hi, spark);
+        printf("  sxy over the last %d refreshes (mean per refresh): [%+.4g, %+.4g]\n  %s\n", w->n, lo, hi, spark);
     } else {
         printf("step %.0f strain %.6g sxy %+.6g sxx %+.6g syy %+.6g t1 %.0f | %.1f samples/s %.0f steps/s | "
                "lost %.0f | %s\n",
@@ -279,10 +295,8 @@ int ctl_watch(ctl *c, int argc, char **argv)
                 line_for(topic, h);
             }
             if (stress_view) {
-                w.sxy[w.head] = get(h, "sxy");
-                w.head = (w.head + 1) % w.window;
-                if (w.n < w.window)
-                    w.n++;
+                w.col_sum += get(h, "sxy");
+                w.col_n++;
                 if (!w.last) {
                     w.ref_wall = w.nxt_wall = wall;
                     w.ref_step = w.nxt_step = get(h, "step");
@@ -306,13 +320,16 @@ int ctl_watch(ctl *c, int argc, char **argv)
         }
         t = now_s();
         if (stress_view && (t - last_draw >= interval) && (dirty || tty)) {
+            push_column(&w);
             draw_stress(&w, tty, t, ep);
             last_draw = t;
             dirty = false;
         }
     }
-    if (stress_view && w.last)
+    if (stress_view && w.last && w.col_n > 0) {
+        push_column(&w);
         draw_stress(&w, tty, now_s(), ep);
+    }
     if (w.count == 0 && !interrupted) {
         fprintf(stderr, "tissuectl: watch: no %s message from %s%s\n", topic, ep,
                 seconds > 0 ? " in the time given" : "");

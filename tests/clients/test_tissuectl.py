@@ -190,13 +190,16 @@ def test_reset_and_stream(server, tmp_path):
 
 def test_watch_stress(server):
     jrun(server, "resume")
-    p = ctl(server, "watch", "stress", "--count", "30", "--seconds", "10", "--interval", "0.05")
+    p = ctl(server, "watch", "stress", "--seconds", "1.5", "--interval", "0.1", "--window", "8")
     assert p.returncode == 0, p.stderr
     lines = [l for l in p.stdout.splitlines() if l.startswith("step ")]
-    assert lines and "sxy" in lines[-1] and "steps/s" in lines[-1]
-    # the sparkline: one block character per sample in the window
-    spark = lines[-1].split("| ")[-1]
-    assert 2 <= len(spark) <= 60 and set(spark) <= set("\u2581\u2582\u2583\u2584\u2585\u2586\u2587\u2588")
+    assert len(lines) >= 5 and "sxy" in lines[-1] and "steps/s" in lines[-1]
+    # the sparkline: one block character per refresh, at most --window of them
+    sparks = [l.split("| ")[-1] for l in lines]
+    assert [len(x) for x in sparks[:3]] == [1, 2, 3] and len(sparks[-1]) == 8
+    assert set(sparks[-1]) <= set("\u2581\u2582\u2583\u2584\u2585\u2586\u2587\u2588")
+    p = ctl(server, "watch", "stress", "--count", "30", "--seconds", "10")
+    assert p.returncode == 0 and "step " in p.stdout
     p = ctl(server, "watch", "stress", "--count", "5", "--seconds", "10", json_out=True)
     msgs = [json.loads(l) for l in p.stdout.splitlines()]
     assert p.returncode == 0 and len(msgs) == 5
