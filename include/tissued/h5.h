@@ -6,12 +6,13 @@
  * Recording (td_rec): an H5MD-like file written with SWMR so that a reader
  * (h5py with swmr=True) can follow it while the run goes on. Every object is
  * created when the file is created; afterwards only chunked datasets grow.
- * The file is flushed (H5Fflush) after every snapshot, after every
- * `flush_every` observable samples, after every parameter change, when
- * `flush_seconds` of wall time have passed at a sample, and on close. A
- * writer killed with kill -9 leaves every sample up to the last flush
- * readable; the superblock still says "open for writing", so plain readers
- * need `h5clear -s FILE` first (tools/td_h5open.py does it).
+ * Samples are buffered in memory and appended (one call per dataset) at each
+ * flush (H5Fflush): after every snapshot, after every `flush_every`
+ * observable samples, after every parameter change, when `flush_seconds` of
+ * wall time have passed at a sample, and on close. A writer killed with
+ * kill -9 leaves every sample up to the last flush readable; the superblock
+ * still says "open for writing", so plain readers need `h5clear -s FILE`
+ * first (tools/td_h5open.py does it).
  *
  * Checkpoints (td_ckpt_*): one small HDF5 file holding a td_state (engine.h:
  * the exact-restart contract), the scene JSON and the protocol cursor.
@@ -65,8 +66,8 @@ td_status td_h5_safe_path(const char *data_dir, const char *name, bool must_exis
 typedef struct {
     const char *scene_json;  /* provenance: the canonical scene JSON ("" if NULL) */
     const char *author;      /* /h5md/author name; NULL: $USER, else "unknown" */
-    int flush_every;         /* flush after this many observable samples (default 10) */
-    double flush_seconds;    /* flush at a sample when this much wall time has passed (default 5) */
+    int flush_every;         /* flush after this many observable samples (default 100) */
+    double flush_seconds;    /* flush at a sample when this much wall time has passed (default 1) */
     int deflate;             /* gzip level 0-9 for snapshot datasets (default 4) */
     bool overwrite;          /* replace an existing file (default false: refuse) */
 } td_rec_options;

@@ -53,7 +53,11 @@ typedef struct {
     hsize_t n;        /* current length of the first dimension */
 } td_h5_ext;
 
-/* deflate < 0: no compression; else gzip level with the shuffle filter. */
+/* Chunks smaller than this are never compressed (see td_h5_ext_create). */
+#define TD_H5_MIN_DEFLATE_CHUNK 16384
+
+/* deflate < 0: no compression; else gzip level with the shuffle filter, for chunks of at
+   least TD_H5_MIN_DEFLATE_CHUNK bytes. */
 int td_h5_ext_create(td_h5_ext *e, hid_t loc, const char *name, hid_t filetype, hid_t memtype,
                      int rank, const hsize_t *inner, hsize_t chunk_rows, int deflate);
 int td_h5_ext_append(td_h5_ext *e, const void *buf, hsize_t nrows);

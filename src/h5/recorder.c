@@ -35,8 +35,14 @@ struct td_rec {
     int flush_every;
     double flush_seconds;
     int64_t n_samples, n_snapshots;
-    int since_flush;
     double last_flush_wall;
+
+    /* Observable samples not yet in the file: written with one append per dataset at the
+       next flush (a SWMR reader sees data only after a flush anyway). */
+    int n_pend, cap_pend;
+    int64_t *pend_step, *pend_t1;
+    double *pend_time, *pend_vals[OBS_N_DOUBLE];
+    int32_t *pend_stage;
 
     td_h5_ext obs_step, obs_time, obs[OBS_N_DOUBLE], obs_t1, obs_stage;
 
@@ -61,8 +67,8 @@ void td_rec_options_default(td_rec_options *o)
     memset(o, 0, sizeof *o);
     o->scene_json = NULL;
     o->author = NULL;
-    o->flush_every = 10;
-    o->flush_seconds = 5.0;
+    o->flush_every = 100;
+    o->flush_seconds = 1.0;
     o->deflate = 4;
     o->overwrite = false;
 }
@@ -133,6 +139,12 @@ static void rec_free(td_rec *r)
     free(r->edge_v);
     free(r->edge_c);
     free(r->edge_t);
+    free(r->pend_step);
+    free(r->pend_t1);
+    free(r->pend_time);
+    free(r->pend_stage);
+    for (int i = 0; i < OBS_N_DOUBLE; i++)
+        free(r->pend_vals[i]);
     free(r);
 }
 
@@ -345,7 +357,17 @@ static int alloc_buffers(td_rec *r)
     r->edge_v = malloc(sizeof(int) * 2 * (size_t)r->max_edges);
     r->edge_c = malloc(sizeof(int) * 2 * (size_t)r->max_edges);
     r->edge_t = malloc(sizeof(double) * (size_t)r->max_edges);
-    if (!r->xy || !r->offsets || !r->indices || !r->edge_v || !r->edge_c || !r->edge_t)
+    size_t cap = (size_t)r->flush_every;
+    r->cap_pend = r->flush_every;
+    r->pend_step = malloc(sizeof(int64_t) * cap);
+    r->pend_t1 = malloc(sizeof(int64_t) * cap);
+    r->pend_time = malloc(sizeof(double) * cap);
+    r->pend_stage = malloc(sizeof(int32_t) * cap);
+    for (int i = 0; i < OBS_N_DOUBLE; i++)
+        if (!(r->pend_vals[i] = malloc(sizeof(double) * cap)))
+            return -1;
+    if (!r->xy || !r->offsets || !r->indices || !r->edge_v || !r->edge_c || !r->edge_t ||
+        !r->pend_step || !r->pend_t1 || !r->pend_time || !r->pend_stage)
         return -1;
     for (int i = 0; i < CF_N_DOUBLE; i++)
         if (!r->fields[i])
@@ -366,6 +388,8 @@ td_rec *td_rec_create(const char *path, const td_sim *sim, const td_rec_options 
         o = *opt;
     if (o.flush_every < 1)
         o.flush_every = 1;
+    if (o.flush_every > 100000)
+        o.flush_every = 100000;
     if (o.deflate > 9)
         o.deflate = 9;
     const char *author = o.author ? o.author : getenv("USER");
@@ -450,8 +474,28 @@ fail_after:
     return NULL;
 }
 
+/* Append the buffered samples, one call per dataset. */
+static int write_pending(td_rec *r)
+{
+    if (r->n_pend == 0)
+        return 0;
+    hsize_t n = (hsize_t)r->n_pend;
+    int rc = td_h5_ext_append(&r->obs_step, r->pend_step, n) |
+             td_h5_ext_append(&r->obs_time, r->pend_time, n) |
+             td_h5_ext_append(&r->obs_t1, r->pend_t1, n) |
+             td_h5_ext_append(&r->obs_stage, r->pend_stage, n);
+    for (int i = 0; i < OBS_N_DOUBLE; i++)
+        rc |= td_h5_ext_append(&r->obs[i], r->pend_vals[i], n);
+    r->n_pend = 0;
+    return rc;
+}
+
 static td_status do_flush(td_rec *r, td_error *err)
 {
+    if (write_pending(r) != 0) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: writing samples to '%s' failed", r->path);
+        return TD_ERR_INVALID;
+    }
     char now[32] = {0};
     utc_now(now, sizeof now);
     hid_t t = H5Tcopy(H5T_C_S1);
@@ -462,7 +506,6 @@ static td_status do_flush(td_rec *r, td_error *err)
         td_h5_fail(err, TD_ERR_INVALID, "record: flush of '%s' failed", r->path);
         return TD_ERR_INVALID;
     }
-    r->since_flush = 0;
     r->last_flush_wall = wall_now();
     return TD_OK;
 }
@@ -501,27 +544,23 @@ td_status td_rec_sample(td_rec *r, td_sim *sim, const td_observables *obs_in, in
     td_sim_get_params(sim, &p);
     double vals[OBS_N_DOUBLE] = {o.sxx, o.sxy, o.syy, o.sxx_aw, o.sxy_aw, o.syy_aw, o.energy,
                                  o.shape_index, o.min_area, o.area_sum, v.gamma, p.shear_rate};
-    int32_t st32 = stage;
-    td_h5_quiet q;
-    td_h5_quiet_begin(&q);
-    int rc = td_h5_ext_append(&r->obs_step, &v.step, 1) |
-             td_h5_ext_append(&r->obs_time, &v.time, 1);
+    int k = r->n_pend;
+    r->pend_step[k] = v.step;
+    r->pend_time[k] = v.time;
+    r->pend_t1[k] = v.t1_count;
+    r->pend_stage[k] = stage;
     for (int i = 0; i < OBS_N_DOUBLE; i++)
-        rc |= td_h5_ext_append(&r->obs[i], &vals[i], 1);
-    rc |= td_h5_ext_append(&r->obs_t1, &v.t1_count, 1);
-    rc |= td_h5_ext_append(&r->obs_stage, &st32, 1);
+        r->pend_vals[i][k] = vals[i];
+    r->n_pend++;
+    r->n_samples++;
     td_status s = TD_OK;
-    if (rc) {
-        td_h5_fail(err, TD_ERR_INVALID, "record: writing a sample to '%s' failed", r->path);
-        s = TD_ERR_INVALID;
-    } else {
-        r->n_samples++;
-        r->since_flush++;
-        if (r->since_flush >= r->flush_every ||
-            (r->flush_seconds > 0 && wall_now() - r->last_flush_wall >= r->flush_seconds))
-            s = do_flush(r, err);
+    if (r->n_pend >= r->cap_pend ||
+        (r->flush_seconds > 0 && wall_now() - r->last_flush_wall >= r->flush_seconds)) {
+        td_h5_quiet q;
+        td_h5_quiet_begin(&q);
+        s = do_flush(r, err);
+        td_h5_quiet_end(&q);
     }
-    td_h5_quiet_end(&q);
     return s;
 }
 
@@ -605,7 +644,7 @@ td_status td_rec_snapshot(td_rec *r, td_sim *sim, td_error *err)
 
     td_h5_quiet q;
     td_h5_quiet_begin(&q);
-    int rc = td_h5_ext_append(&r->snap_step, &v.step, 1) |
+    int rc = write_pending(r) | td_h5_ext_append(&r->snap_step, &v.step, 1) |
              td_h5_ext_append(&r->snap_time, &v.time, 1) |
              td_h5_ext_append(&r->position, r->xy, 1) |
              td_h5_ext_append(&r->cell_type, v.cell_type, 1) |
