@@ -15,12 +15,17 @@ def _samples_every(rate, dt=0.01, ds=0.01):
 
 
 def flow_scene(p0, v, rate, strain, seed=1, cells=100, ds=0.01, mws=None, name=None):
+    """A steady-shear run. mws (motility_weight_sum) is set when the shear stage starts,
+    so the preparation stays the paper's at the default 1/6: with a sum of 1 the
+    preparation at v = 4 inverts a cell (negative area) within 40 steps at dt = 0.01,
+    even with sub-steps."""
     dyn = {"max_substeps": 10}
+    stage = {"for": {"strain": strain}}
     if mws is not None:
-        dyn["motility_weight_sum"] = mws
+        stage["set"] = {"motility_weight_sum": mws}
     return vlib.scene(cells=cells, p0=p0, v=v, shear_rate=rate, seed=seed,
                       every=_samples_every(rate, ds=ds), dynamics=dyn,
-                      stages=[{"for": {"strain": strain}}],
+                      stages=[stage],
                       name=name or "flow p0=%g v=%g rate=%g S=%g s=%d%s" % (
                           p0, v, rate, strain, seed, "" if mws is None else " mws=%g" % mws))
 
@@ -152,7 +157,7 @@ def full_dst(strain=3.0, mws=None, seed=1):
     return out
 
 
-def dst_stats(d, skip=0.5):
+def dst_stats(d, skip=1.0):
     rows = []
     for x in d:
         r = x["res"]
@@ -195,14 +200,14 @@ def figure_dst(d, path, title):
         if r.rc != 0 or not r.samples:
             continue
         ax[0].plot(r.col("strain"), r.col("sxy"), color=col, lw=0.6, label="%.3g" % x["rate"])
-        pos = [s for s in r.col("sxy")[len(r.samples) // 6:] if s > 0]
+        pos = [s["sxy"] for s in r.samples if s["strain"] >= 1.0 and s["sxy"] > 0]
         if pos:
             import numpy as np
             ax[1].hist(np.log10(pos), bins=30, histtype="step", color=col, density=True)
     ax[0].set_xlabel("strain")
     ax[0].set_ylabel("sxy")
     ax[0].legend(fontsize=7, title="shear rate", title_fontsize=7)
-    ax[1].set_xlabel("log10 sxy (after transient)")
+    ax[1].set_xlabel("log10 sxy (strain > 1)")
     ax[1].set_ylabel("density")
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
@@ -211,7 +216,7 @@ def figure_dst(d, path, title):
 
 
 def table_dst(rows, label):
-    L = ["| convention | shear rate | strain run | mean sxy ± se (after strain 0.5) | min .. max | "
+    L = ["| convention | shear rate | strain run | mean sxy ± se (after strain 1) | min .. max | "
          "log10 sxy mean (sd) | T1s | wall s |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if not r["ok"]:
@@ -283,3 +288,71 @@ def draw_snapshot(ck_path, ax, title):
     ax.set_xticks([])
     ax.set_yticks([])
     ax.set_title(title, fontsize=8)
+
+
+# ---------------------------------------------------------------- DST window vs convention
+
+WINDOW_EXTRA = {None: [1.5e-5, 3e-5, 3e-4, 1e-3], 1.0: [2e-4, 5e-4, 1e-3, 3e-3]}
+
+
+def full_window(dst_strain=3.0, extra_strain=2.0):
+    """Flow curve at p0 = 3.9, v = 0.12 under both motility_weight_sum conventions:
+    the three DST runs (reused from the dst parts) plus extra rates."""
+    out = {}
+    for mws in (None, 1.0):
+        pts = []
+        for x in dst_stats(full_dst(strain=dst_strain, mws=mws)):
+            if x["ok"]:
+                pts.append({"rate": x["rate"], "sxy": x["mean"], "err": x["err"],
+                            "strain": x["strain"], "log_sd": x["log_sd"]})
+        for rate in WINDOW_EXTRA[mws]:
+            r = vlib.run_scene(flow_scene(3.9, 0.12, rate, extra_strain, mws=mws, ds=0.005),
+                               timeout=3600)
+            if r.rc == 0 and r.samples:
+                m, e = steady(r, 1.0)
+                pos = [s["sxy"] for s in vlib.steady_samples(r, 1.0) if s["sxy"] > 0]
+                logs = [math.log10(s) for s in pos]
+                lm = sum(logs) / len(logs) if logs else float("nan")
+                lsd = math.sqrt(sum((l - lm) ** 2 for l in logs) / len(logs)) if logs else \
+                    float("nan")
+                pts.append({"rate": rate, "sxy": m, "err": e, "strain": r.last["strain"],
+                            "log_sd": lsd})
+        out[mws] = sorted(pts, key=lambda p: p["rate"])
+    return out
+
+
+def figure_window(w, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(4.5, 3.2))
+    for mws, m in [(None, "o-"), (1.0, "s-")]:
+        pts = w[mws]
+        ax.errorbar([p["rate"] for p in pts], [max(p["sxy"], 1e-6) for p in pts],
+                    yerr=[p["err"] for p in pts], fmt=m, ms=3,
+                    label="weights sum %s" % ("1/6" if mws is None else "1"))
+    for r in DST_RATES:
+        ax.axvline(r, color="gray", lw=0.5, ls=":")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("shear rate")
+    ax.set_ylabel("steady sxy (strain > 1)")
+    ax.set_title("p0=3.9, v=0.12, N=100 (dotted: paper's DST rates)", fontsize=8)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def table_window(w):
+    L = ["| weights sum | shear rate | strain run | steady sxy ± se (strain > 1) | eta | "
+         "log10 sxy sd | G to next rate |", "|---|---|---|---|---|---|---|"]
+    for mws in (None, 1.0):
+        pts = w[mws]
+        g = slopes([{"rate": p["rate"], "sxy": p["sxy"]} for p in pts])
+        for i, p in enumerate(pts):
+            L.append("| %s | %.3g | %.1f | %s ± %s | %s | %.2f | %s |" % (
+                "1/6" if mws is None else "1", p["rate"], p["strain"], vlib.fmt(p["sxy"]),
+                vlib.fmt(p["err"]), vlib.fmt(p["sxy"] / p["rate"]), p["log_sd"],
+                "%.2f" % g[i][1] if i < len(g) else ""))
+    return "\n".join(L)

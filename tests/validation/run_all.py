@@ -6,7 +6,7 @@ the limits of stability (issue 6).
   tests/validation/run_all.py [--jobs 2]         # everything; regenerates docs/VALIDATION.md
   tests/validation/run_all.py --only rigidity,accuracy   # some parts (others keep their text)
 
-Parts: rigidity, accuracy, stability, flow, dst, dst_mws1.
+Parts: rigidity, accuracy, stability, flow, dst, dst_mws1, window, longrun.
 Results are cached under --cache (default build-val/vcache), keyed by the scene and the
 tissued binary, so a rerun only simulates what changed. The full run writes the tables
 between the AUTO markers of docs/VALIDATION.md (the prose around them is kept), the
@@ -25,7 +25,8 @@ import rigidity  # noqa: E402
 import stability  # noqa: E402
 import vlib  # noqa: E402
 
-ALL_PARTS = ["rigidity", "accuracy", "stability", "flow", "dst", "dst_mws1"]
+ALL_PARTS = ["rigidity", "accuracy", "stability", "flow", "dst", "dst_mws1", "window",
+             "longrun"]
 DOC = os.path.join(vlib.REPO, "docs", "VALIDATION.md")
 BENCH = os.path.join(vlib.REPO, "docs", "BENCHMARKS.md")
 FIGDIR = os.path.join(vlib.REPO, "docs", "validation")
@@ -89,9 +90,12 @@ def run_full(parts, args):
             vlib.replace_auto(DOC, "accuracy", text)
             bench_section(text)
         elif part == "stability":
-            rows = stability.full_sweep(cells=args.stab_cells, steps=args.stab_steps)
-            vlib.replace_auto(DOC, "stability",
-                              stability.table_sweep(rows, args.stab_cells, args.stab_steps))
+            texts = []
+            for ms in (1, 10):
+                rows = stability.full_sweep(cells=args.stab_cells, steps=args.stab_steps,
+                                            substeps=ms)
+                texts.append(stability.table_sweep(rows, args.stab_cells, args.stab_steps, ms))
+            vlib.replace_auto(DOC, "stability", "\n\n".join(texts))
         elif part == "flow":
             fl = flow.full_flow()
             flow.figure_flow(fl, os.path.join(FIGDIR, "flow_curves.png"))
@@ -103,6 +107,12 @@ def run_full(parts, args):
             flow.figure_dst(d, os.path.join(FIGDIR, "%s.png" % part),
                             "p0=3.9, v=0.12, N=100, %s" % label)
             vlib.replace_auto(DOC, part, flow.table_dst(flow.dst_stats(d), label))
+        elif part == "window":
+            w = flow.full_window(dst_strain=args.dst_strain)
+            flow.figure_window(w, os.path.join(FIGDIR, "dst_window.png"))
+            vlib.replace_auto(DOC, "window", flow.table_window(w))
+        elif part == "longrun":
+            vlib.replace_auto(DOC, "longrun", stability.long_run(args.long_steps))
         timings[part] = (time.monotonic() - t0, vlib.Config.total_sim_wall - w0)
     lines = ["| part | wall s (this invocation) | simulation s (not cached) |", "|---|---|---|"]
     for p, (w, s) in timings.items():
@@ -129,6 +139,8 @@ def main():
     ap.add_argument("--skip-act", action="store_true", help="skip the active accuracy case")
     ap.add_argument("--stab-cells", type=int, default=16)
     ap.add_argument("--stab-steps", type=int, default=3000)
+    ap.add_argument("--long-steps", type=int, default=10_000_000,
+                    help="steps of the long default-scene run (issue: 1e8)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args()
     vlib.Config.tissued = vlib.find_tissued(args.tissued)

@@ -114,6 +114,7 @@ def run_checked(sc, timeout=120):
     wall = time.monotonic() - t0
     nan = False
     nlines = 0
+    last_t1 = 0
     for line in out.splitlines():
         if not line.strip():
             continue
@@ -125,6 +126,7 @@ def run_checked(sc, timeout=120):
                 d = json.loads(line)
                 if any(isinstance(v, float) and not math.isfinite(v) for v in d.values()):
                     nan = True
+                last_t1 = d.get("t1_count", last_t1)
             except ValueError:
                 nan = True
     tissue = None
@@ -153,24 +155,29 @@ def run_checked(sc, timeout=120):
     if nan:
         kind += "+NaN"
     return {"rc": rc, "ok": ok, "kind": kind, "nan": nan, "msg": msg[:300],
-            "tissue": tissue, "wall": wall, "lines": nlines}
+            "tissue": tissue, "wall": wall, "lines": nlines, "last_t1": last_t1}
 
 
-def sweep_scene(dt, v, p0, rate, cells=16, steps=3000, seed=1):
-    """Preparation at the paper's dt = 0.01 (default guard); the extreme parameters
-    are set when the stage starts."""
-    st = {"set": {"dt": dt, "v": v, "shear_rate": rate}, "for": {"steps": steps}}
+def sweep_scene(dt, v, p0, rate, cells=16, steps=3000, seed=1, substeps=1, prep_substeps=10):
+    """Preparation at the paper's dt = 0.01, with sub-steps allowed (else the paper's
+    preparation itself stops at p0 >= ~4.05, see regress/); the extreme parameters and
+    the stage's max_substeps are set when the stage starts."""
+    st = {"set": {"dt": dt, "v": v, "shear_rate": rate, "max_substeps": substeps},
+          "for": {"steps": steps}}
     return vlib.scene(cells=cells, p0=p0, seed=seed, v=0.0, shear_rate=0.0, dt=0.01,
-                      stages=[st], every=100,
-                      name="stab dt=%g v=%g p0=%g rate=%g N=%d" % (dt, v, p0, rate, cells))
+                      stages=[st], every=100, dynamics={"max_substeps": prep_substeps},
+                      name="stab dt=%g v=%g p0=%g rate=%g N=%d ms=%d" % (
+                          dt, v, p0, rate, cells, substeps))
 
 
 SHORT_EXTREMES = [
     ("dt 0.2, v 10", sweep_scene(0.2, 10, 3.9, 0.0)),
-    ("p0 5.5", sweep_scene(0.01, 0.12, 5.5, 0.0)),
+    ("p0 5.5", sweep_scene(0.01, 0.12, 5.5, 0.0, prep_substeps=1)),
     ("shear rate 1", sweep_scene(0.01, 0.12, 3.9, 1.0)),
     ("N 16 default", vlib.scene(cells=16, p0=3.9, v=0.12, shear_rate=7.36e-5,
                                 stages=[{"for": {"steps": 3000}}], name="N16")),
+    ("p0 5.5, sub-steps", sweep_scene(0.01, 0.12, 5.5, 0.0, substeps=10)),
+    ("shear rate 1, v 4 (negative area)", sweep_scene(0.01, 4, 3.9, 1.0)),
     ("prep at dt 0.2", vlib.scene(cells=16, p0=3.9, v=0.12, dt=0.2,
                                   stages=[{"for": {"steps": 500}}], name="prep dt0.2")),
 ]
@@ -198,27 +205,38 @@ def short(checks):
     for name, sc, exp in regress_scenes():
         r = run_checked(sc)
         ok = r["ok"] and r["rc"] == exp["rc"]
+        if "max_t1_count" in exp and r["rc"] == 0:
+            # a known silent-wrong-result bug: reported, not asserted (see expected.json)
+            t1 = r.get("last_t1", 0)
+            still = t1 <= exp["max_t1_count"]
+            print("  %s regress %s: %s (t1_count %d)" % (
+                "XFAIL" if still else "XPASS", name, exp["why"], t1), flush=True)
+            if not still:
+                print("       the bug looks fixed: update regress/expected.json", flush=True)
+            continue
         checks.check("regress %s" % name, ok, "rc=%s (expected %s: %s) kind=%s %s" % (
             r["rc"], exp["rc"], exp["why"], r["kind"], r["msg"][:100]))
 
 
-def full_sweep(cells=16, steps=3000):
+def full_sweep(cells=16, steps=3000, substeps=1):
     rows = []
     for dt in SWEEP_DT:
         for v in SWEEP_V:
             for p0 in SWEEP_P0:
                 for rate in SWEEP_RATE:
-                    r = run_checked(sweep_scene(dt, v, p0, rate, cells, steps))
+                    r = run_checked(sweep_scene(dt, v, p0, rate, cells, steps,
+                                                substeps=substeps))
                     r.update({"dt": dt, "v": v, "p0": p0, "rate": rate})
                     rows.append(r)
     return rows
 
 
-def table_sweep(rows, cells, steps):
-    L = ["Each cell: outcome for shear rate 0 / 0.1 / 1 (N = %d, prepared at dt 0.01, then %d "
-         "steps with the given dt, v, shear rate). ok = finished, valid tissue; U = exit 3 with "
+def table_sweep(rows, cells, steps, substeps=1):
+    L = ["Each cell: outcome for shear rate 0 / 0.1 / 1 (N = %d, prepared at dt 0.01 with "
+         "sub-steps allowed, then %d steps with the given dt, v, shear rate and max_substeps = "
+         "%d). ok = finished, valid tissue (checked from the final checkpoint); U = exit 3 with "
          "the instability message; P = exit 3 in preparation; anything else is a failure."
-         % (cells, steps), "", "| dt | v | p0=3.0 | p0=3.9 | p0=4.5 | p0=5.5 |",
+         % (cells, steps, substeps), "", "| dt | v | p0=3.0 | p0=3.9 | p0=4.5 | p0=5.5 |",
          "|---|---|---|---|---|---|"]
     abbrev = {"ok": "ok", "unstable": "U", "unstable-prep": "P"}
     for dt in SWEEP_DT:
@@ -252,3 +270,17 @@ def table_sweep(rows, cells, steps):
             L.append("- dt=%g v=%g p0=%g rate=%g: `%s`" % (r["dt"], r["v"], r["p0"], r["rate"],
                                                           r["msg"][:240]))
     return "\n".join(L)
+
+
+def long_run(steps):
+    """The default scene (the paper's DST point) for many steps: must finish with
+    finite output and a valid tissue."""
+    sc = vlib.scene(cells=100, p0=3.9, v=0.12, shear_rate=7.36e-5,
+                    stages=[{"for": {"steps": steps}}], every=max(1, steps // 200),
+                    dynamics={}, name="long run %d steps" % steps)
+    r = run_checked(sc, timeout=3600)
+    t = r["tissue"][1] if r["tissue"] else "not checked (no HDF5)"
+    return ("Default scene (N = 100, p0 = 3.9, v = 0.12, shear rate 7.36e-5, dt = 0.01) for "
+            "%d steps: exit %s, outcome **%s**, %d samples, NaN: %s, final tissue: %s, wall "
+            "%.0f s (%.0f steps/s), T1s %d." % (steps, r["rc"], r["kind"], r["lines"], r["nan"],
+                                                t, r["wall"], steps / r["wall"], r["last_t1"]))
