@@ -9,6 +9,8 @@
    steps), alternately, `--repeat` times each; the ratio of the median wall
    times (both runs print their JSON samples to /dev/null, so the ratio is the
    HDF5 cost alone).
+   With --ops, the per-operation costs (h5_bench_ops) and the overhead they
+   predict: steadier than whole-run times on a busy machine.
 2. Bytes per snapshot at N = 100 and N = 10 000: a recording with 21 frames;
    on-disk (compressed) bytes of every per-frame dataset divided by the frames,
    beside the raw (uncompressed) bytes.
@@ -74,6 +76,9 @@ def main():
     ap.add_argument("--steps", type=int, default=100000)
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--cells", type=int, default=100)
+    ap.add_argument("--ops", default=None,
+                    help="the h5_bench_ops executable (per-operation costs), e.g. "
+                         "build/tests/h5/h5_bench_ops")
     a = ap.parse_args()
     exe = os.path.abspath(a.tissued)
     with tempfile.TemporaryDirectory() as d:
@@ -95,6 +100,11 @@ def main():
         mp, mr = (min(x[0] for x in v) for v in (plain, rec))
         print("  ratio with/without: CPU %.3f (medians), %.3f (fastest runs), wall %.3f (medians); "
               "file %d bytes" % (cr / cp, mr / mp, wr / wp, size))
+        if a.ops:
+            for cells in (100, 10000):
+                r = subprocess.run([os.path.abspath(a.ops), str(cells), "ops%d.h5" % cells],
+                                   cwd=d, capture_output=True, text=True)
+                print(r.stdout.rstrip())
         for cells in (100, 10000):
             name = "snap%d.json" % cells
             with open(os.path.join(d, name), "w") as f:

@@ -34,3 +34,6 @@ if is_variable('server_dep')
     dependencies : [get_variable('server_dep'), h5_dep])
   test('h5-server', test_server_h5, suite : 'h5', timeout : 60)
 endif
+
+# Not a test: per-operation recording costs for tools/h5_bench.py.
+h5_bench_ops = executable('h5_bench_ops', 'bench_ops.c', dependencies : [h5_dep])
