@@ -307,6 +307,64 @@ static int cmd_run_until(ctl *c, int argc, char **argv)
     return rc ? rc : finish(c, r, print_state_line);
 }
 
+/* run-for: run-until with the target computed from the status now (steps: the step command). */
+static int cmd_run_for(ctl *c, int argc, char **argv)
+{
+    const ctl_command *me = self("run-for");
+    bool wait = false;
+    const char *key = NULL;
+    double amount = 0;
+    for (int i = 1; i < argc; i++) {
+        if (strcmp(argv[i], "--wait") == 0 || strcmp(argv[i], "-w") == 0) {
+            wait = true;
+            continue;
+        }
+        const char *eq = strchr(argv[i], '=');
+        char *end = NULL;
+        double v = eq ? strtod(eq + 1, &end) : 0;
+        size_t kl = eq ? (size_t)(eq - argv[i]) : 0;
+        const char *k = NULL;
+        if (eq && end != eq + 1 && !*end && isfinite(v) && v > 0) {
+            if (kl == 4 && strncmp(argv[i], "time", 4) == 0)
+                k = "time";
+            else if (kl == 6 && strncmp(argv[i], "strain", 6) == 0)
+                k = "strain";
+            else if (kl == 5 && strncmp(argv[i], "steps", 5) == 0 && v == floor(v))
+                k = "steps";
+        }
+        if (!k || key)
+            return ctl_usage_error(me, key ? "give exactly one of time=T, strain=S, steps=N"
+                                           : "\"%s\" is not time=T, strain=S or steps=N (> 0)", argv[i]);
+        key = k;
+        amount = v;
+    }
+    if (!key)
+        return ctl_usage_error(me, "give one of time=T, strain=S, steps=N");
+    cJSON *params = cJSON_CreateObject();
+    const char *method = "run_until";
+    if (strcmp(key, "steps") == 0) {
+        method = "step";
+        cJSON_AddNumberToObject(params, "n", amount);
+    } else {
+        cJSON *st;
+        int rc = ctl_call(c, "status", NULL, -1, &st);
+        if (rc) {
+            cJSON_Delete(params);
+            return rc;
+        }
+        double now = cJSON_GetNumberValue(cJSON_GetObjectItemCaseSensitive(st, strcmp(key, "time") == 0 ? "time" : "strain"));
+        double rate = cJSON_GetNumberValue(cJSON_GetObjectItemCaseSensitive(cJSON_GetObjectItemCaseSensitive(st, "params"), "shear_rate"));
+        cJSON_Delete(st);
+        double target = now + ((strcmp(key, "strain") == 0 && rate < 0) ? -amount : amount);
+        cJSON_AddNumberToObject(params, key, target);
+    }
+    if (wait)
+        cJSON_AddBoolToObject(params, "wait", true);
+    cJSON *r;
+    int rc = ctl_call(c, method, params, wait_timeout(c, wait), &r);
+    return rc ? rc : finish(c, r, print_state_line);
+}
+
 /* ---- protocol ---- */
 
 static void print_protocol(const cJSON *r)
@@ -677,6 +735,11 @@ static const ctl_command commands[] = {
     {"run-until", cmd_run_until, "run-until time=T|strain=S|steps=N [--wait]",
      "Run until the time, the strain or the step counter reaches a target, then pause.",
      "  --wait, -w  return when the target is reached (no timeout unless --timeout is given)\n"},
+    {"run-for", cmd_run_for, "run-for time=T|strain=S|steps=N [--wait]",
+     "Run for a time, a strain or a number of steps from now, then pause.",
+     "strain accumulates in the direction of the present shear rate.\n"
+     "  --wait, -w  return when done (no timeout unless --timeout is given)\n"
+     "Example: tissuectl run-for strain=0.5 --wait\n"},
     {"protocol", cmd_protocol, "protocol load FILE [--replace] [--pause-at-end] | protocol get | protocol clear",
      "Load, show or clear the server-side protocol (stages as in docs/SCENE.md).",
      "FILE holds a JSON list of stages, {\"stages\": [...]}, or a whole scene (its \"protocol\");\n"

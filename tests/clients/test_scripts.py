@@ -91,7 +91,8 @@ def test_render_from_files(server, tmp_path):
     assert p.returncode == 0, p.stderr
     info = json.loads(p.stdout)
     assert info["n_polygons"] == 16 and info["n_drawn"] == 16 * 9
-    assert png_shape(out)[:2] == (800, 800)
+    # default size: 800 wide, as high as the (non-square) box needs
+    assert png_shape(out)[:2] == (800, info["height"]) and 600 < info["height"] < 800
     # an HDF5 recording
     scene = tmp_path / "s.json"
     scene.write_text(json.dumps({"tissue": {"cells": 36, "prepare": {"time": 0.5, "relax_time": 0}},
@@ -175,6 +176,19 @@ def test_flow_curve_headless(tmp_path):
     assert len(c["G"]) == 2 and set(c["onsets"]) >= {"rate_thick", "rate_thin", "G_max"}
     assert "headless" in j["settings"]["engine"]
     assert png_shape(str(prefix) + ".png")[:2] == (700, 750)
+
+
+def test_run_for(server):
+    with Client(server.control, timeout=5) as c:
+        c.pause()
+        st = c.status()
+        r = c.run_for(strain=0.01, wait=True)
+        assert r["reached"] and r["strain"] == pytest.approx(st["strain"] + 0.01, abs=2e-5)
+        r = c.run_for(steps=7, wait=True)
+        assert r["step"] == c.status()["step"]
+        with pytest.raises(TypeError):
+            c.run_for(time=1, steps=2)
+        c.resume()
 
 
 def test_flow_curve_server_mode(server, tmp_path):

@@ -9,7 +9,7 @@ from tdserver import ROOT
 
 TISSUECTL = os.environ.get("TISSUECTL") or os.path.join(ROOT, "build-clients", "clients", "tissuectl")
 
-SUBCOMMANDS = ["status", "get", "set", "pause", "resume", "step", "run-until", "protocol", "snapshot",
+SUBCOMMANDS = ["status", "get", "set", "pause", "resume", "step", "run-until", "run-for", "protocol", "snapshot",
                "checkpoint", "restore", "record", "reset", "stream", "watch", "hello", "server-help", "call", "shutdown"]
 
 
@@ -96,6 +96,12 @@ def test_pause_resume_step_run_until(server):
     assert st["state"] == "paused" and st["step"] == s0 + 300
     r = jrun(server, "run-until", "steps=%d" % (s0 + 500), "--wait")
     assert r["step"] == s0 + 500
+    st = jrun(server, "status")
+    r = jrun(server, "run-for", "strain=0.005", "--wait")
+    assert r["strain"] == pytest.approx(st["strain"] + 0.005, abs=2e-5)
+    r = jrun(server, "run-for", "steps=40", "--wait")
+    assert r["step"] == jrun(server, "status")["step"]
+    assert ctl(server, "run-for", "strain=-1").returncode == 2
     p = ctl(server, "step", "5")
     assert p.returncode == 0
     r = jrun(server, "resume")

@@ -243,6 +243,24 @@ class Client:
                          _params(time=time, strain=strain, steps=steps, wait=True if wait else None),
                          timeout=timeout)
 
+    def run_for(self, time=None, strain=None, steps=None, wait=False, timeout="default"):
+        """Run for an amount from now (give exactly one): a time, a strain (accumulated in
+        the direction of the present shear rate) or a number of steps, then pause.
+
+        Built from status + run_until (steps: step); while the tissue runs, "now" is the
+        moment of the status reply."""
+        given = [k for k, v in (("time", time), ("strain", strain), ("steps", steps)) if v is not None]
+        if len(given) != 1:
+            raise TypeError("run_for needs exactly one of time, strain, steps")
+        if steps is not None:
+            return self.step(n=int(steps), wait=wait, timeout=timeout)
+        st = self.status(timeout=timeout)
+        if time is not None:
+            return self.run_until(time=st["time"] + float(time), wait=wait, timeout=timeout)
+        rate = st["params"]["shear_rate"]
+        sign = -1.0 if rate < 0 else 1.0
+        return self.run_until(strain=st["strain"] + sign * abs(float(strain)), wait=wait, timeout=timeout)
+
     def protocol(self, action, stages=None, pause_at_end=None, timeout="default"):
         """The server-side protocol: action "load" (refused while one runs), "replace",
         "get" or "clear"; stages in the scene format, e.g.
