@@ -23,6 +23,11 @@ if python3_debian_h5.found() and is_variable('tissued_exe')
   test('h5-swmr-kill', python3_debian_h5,
     args : [files('test_swmr_kill.py'), tissued_exe, meson.project_source_root()],
     suite : 'h5', timeout : 90)
+  test('h5-server-restart', python3_debian_h5,
+    args : [files('test_server_restart.py')],
+    env : ['TISSUED=' + tissued_exe.full_path()],
+    depends : tissued_exe,
+    suite : 'h5', timeout : 90)
   test('h5-layout-doc', python3_debian_h5,
     args : [files('test_layout_doc.py'), tissued_exe, meson.project_source_root()],
     suite : 'h5', timeout : 60)
