@@ -9,6 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "h5util.h"
 #include "tissued/h5.h"
@@ -432,10 +433,13 @@ td_rec *td_rec_create(const char *path, const td_sim *sim, const td_rec_options 
         td_h5_fail(err, TD_ERR_INVALID, "record: cannot set up HDF5 file access");
         goto fail;
     }
+    if (!o.overwrite && access(path, F_OK) == 0) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: '%s' exists; refusing to overwrite it", path);
+        goto fail;
+    }
     r->file = H5Fcreate(path, o.overwrite ? H5F_ACC_TRUNC : H5F_ACC_EXCL, H5P_DEFAULT, fapl);
     if (r->file < 0) {
-        td_h5_fail(err, TD_ERR_INVALID, "record: cannot create '%s'%s", path,
-                   o.overwrite ? "" : " (it may exist already; refusing to overwrite)");
+        td_h5_fail(err, TD_ERR_INVALID, "record: cannot create '%s'", path);
         goto fail;
     }
     if (td_h5_write_h5md(r->file, author) < 0 || write_parameters(r->file, sim, &st) < 0 ||

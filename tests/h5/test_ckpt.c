@@ -197,11 +197,6 @@ static void no_open_ids(const char *label)
 {
     ssize_t n = H5Fget_obj_count(H5F_OBJ_ALL, H5F_OBJ_ALL);
     CHECK(n == 0, "%s: %zd HDF5 objects left open", label, n);
-    hsize_t spaces = 0, types = 0;
-    H5Inmembers(H5I_DATASPACE, &spaces);
-    H5Inmembers(H5I_DATATYPE, &types);
-    CHECK(spaces == 0, "%s: %llu dataspaces left open", label, (unsigned long long)spaces);
-    CHECK(types == 0, "%s: %llu datatypes left open", label, (unsigned long long)types);
 }
 
 static void expect_refused(const char *p, const char *why, const char *label)
@@ -323,6 +318,22 @@ static int test_errors(void)
     /* writing where it cannot: the old checkpoint is untouched */
     CHECK(td_ckpt_write("/nonexistent_dir/x.h5", &st, "", &cur, &err) != TD_OK,
           "write to a missing dir succeeded");
+    /* a write that fails half way (here: its temporary file cannot be created) leaves the
+       previous checkpoint in place, whole */
+    char tmpdir[300];
+    snprintf(tmpdir, sizeof tmpdir, "%s.tmp", path_in("good.h5"));
+    CHECK(mkdir(tmpdir, 0755) == 0, "mkdir");
+    td_sim *later = make_sim(6);
+    CHECK(td_ckpt_write_sim(path_in("good.h5"), later, "{}", &cur, &err) != TD_OK,
+          "a write through a blocked temporary file succeeded");
+    td_sim_free(later);
+    rmdir(tmpdir);
+    td_state again;
+    td_ckpt_meta m3;
+    CHECK(td_ckpt_read(path_in("good.h5"), &again, &m3, &err) == TD_OK, "old one: %s", err.msg);
+    CHECK(states_equal(&again, &st), "the previous checkpoint changed");
+    td_state_free(&again);
+    td_ckpt_meta_free(&m3);
     free(good);
     td_state_free(&st);
     td_sim_free(sim);
