@@ -25,6 +25,8 @@ struct td_h5_server {
     char rec_name[256];   /* as the client gave it */
     int64_t every, snapshot_every;
     int64_t last_sample_step, last_snapshot_step;
+    const td_sim *rec_sim; /* the tissue being recorded: a reset replaces it */
+    int rec_cells;
 };
 
 td_status td_h5_server_init(td_server *srv, const char *data_dir, td_error *err)
@@ -67,6 +69,21 @@ static void stop_recording(td_server *srv, cJSON *reply)
     }
     td_log(&srv->log, TD_LOG_INFO, "recording %s stopped (%" PRId64 " samples, %" PRId64
            " snapshots)", h->rec_name, ns, nf);
+}
+
+/* A reset built a new tissue: its samples do not belong in this file. */
+static bool tissue_replaced(td_server *srv)
+{
+    td_h5_server *h = srv->h5;
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    /* a new sim may reuse the old one's address: a step going back or a new size tells too */
+    if (h->rec_sim == srv->sim && v.step >= h->last_sample_step && v.n_cells == h->rec_cells)
+        return false;
+    td_log(&srv->log, TD_LOG_WARN, "the tissue was replaced: recording %s stopped", h->rec_name);
+    td_stream_event(srv, "record_stopped", "the tissue was replaced (reset)", NULL);
+    stop_recording(srv, NULL);
+    return true;
 }
 
 void td_h5_server_free(td_server *srv)
@@ -141,6 +158,10 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, td_
     h->every = every;
     h->snapshot_every = snap;
     h->last_sample_step = h->last_snapshot_step = -1;
+    h->rec_sim = srv->sim;
+    td_view v0;
+    td_sim_view(srv->sim, &v0);
+    h->rec_cells = v0.n_cells;
     /* the first sample and frame are written now, whatever the cadence */
     td_status s = td_rec_sample(h->rec, srv->sim, NULL,
                                 srv->protocol_loaded ? srv->cursor.stage : -1, &e);
@@ -176,6 +197,8 @@ int td_cmd_record(td_server *srv, const cJSON *params, const td_call *call, cJSO
     if (strcmp(a, "start") == 0)
         return record_start(srv, params, result, err);
     if (strcmp(a, "stop") == 0) {
+        if (h->rec)
+            tissue_replaced(srv);
         if (!h->rec) {
             td_rpc_error_set(err, TD_RPC_BUSY, "not recording");
             return -1;
@@ -189,6 +212,8 @@ int td_cmd_record(td_server *srv, const cJSON *params, const td_call *call, cJSO
         return 0;
     }
     if (strcmp(a, "status") == 0) {
+        if (h->rec)
+            tissue_replaced(srv);
         cJSON *r = cJSON_CreateObject();
         cJSON_AddBoolToObject(r, "recording", h->rec != NULL);
         cJSON_AddStringToObject(r, "data_dir", h->data_dir);
@@ -244,7 +269,7 @@ static void record_failed(td_server *srv, const td_error *e)
 void td_h5_after_steps(td_server *srv, bool stage_changed)
 {
     td_h5_server *h = srv->h5;
-    if (!h || !h->rec)
+    if (!h || !h->rec || tissue_replaced(srv))
         return;
     td_view v;
     td_sim_view(srv->sim, &v);
@@ -273,7 +298,7 @@ void td_h5_after_steps(td_server *srv, bool stage_changed)
 void td_h5_params_changed(td_server *srv, const char *source)
 {
     td_h5_server *h = srv->h5;
-    if (!h || !h->rec)
+    if (!h || !h->rec || tissue_replaced(srv))
         return;
     td_error e = {0};
     if (td_rec_log_params(h->rec, srv->sim, source, &e) != TD_OK)

@@ -224,6 +224,21 @@ int main(void)
     expect_ok(b, "record", "{\"action\": \"status\"}");
     CHECK(access("/tmp/evil.h5", F_OK) != 0, "a hostile file was created");
 
+    /* a reset replaces the tissue: the recording stops instead of mixing two tissues */
+    expect_ok(b, "record", "{\"action\": \"start\", \"file\": \"c.h5\", \"every\": 10}");
+    run_steps(b, 30);
+    expect_ok(b, "reset", "{}");
+    run_steps(b, 20);
+    r = call(b, "record", "{\"action\": \"status\"}");
+    res = cJSON_GetObjectItem(r, "result");
+    CHECK(res && cJSON_IsFalse(cJSON_GetObjectItem(res, "recording")),
+          "still recording after a reset");
+    cJSON_Delete(r);
+    f = H5Fopen(in_dir("c.h5"), H5F_ACC_RDONLY, H5P_DEFAULT);
+    CHECK(f >= 0, "the recording stopped by the reset does not open plainly");
+    if (f >= 0)
+        H5Fclose(f);
+
     td_server_free(a);
     td_server_free(b);
     char cmd[128];
