@@ -228,6 +228,15 @@ td_status td_ckpt_write(const char *path, const td_state *st, const char *scene_
     td_protocol_cursor none = {0, st->step, st->time, st->gamma};
     const td_protocol_cursor *cur = cursor ? cursor : &none;
     const char *scene = scene_json ? scene_json : "";
+    /* rename() replaces whatever has the name: never a device, a directory or a link
+       (a checkpoint aimed at /dev/null would otherwise replace the device itself) */
+    struct stat sb;
+    if (lstat(path, &sb) == 0 && !S_ISREG(sb.st_mode)) {
+        td_h5_fail(err, TD_ERR_INVALID,
+                   "checkpoint: '%s' exists and is not a regular file; refusing to replace it",
+                   path);
+        return TD_ERR_INVALID;
+    }
     char tmp[PATH_MAX];
     if ((size_t)snprintf(tmp, sizeof tmp, "%s.tmp", path) >= sizeof tmp) {
         td_h5_fail(err, TD_ERR_INVALID, "checkpoint: file name too long");

@@ -9,6 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include "h5util.h"
@@ -431,6 +432,11 @@ td_rec *td_rec_create(const char *path, const td_sim *sim, const td_rec_options 
     fapl = H5Pcreate(H5P_FILE_ACCESS);
     if (fapl < 0 || H5Pset_libver_bounds(fapl, H5F_LIBVER_LATEST, H5F_LIBVER_LATEST) < 0) {
         td_h5_fail(err, TD_ERR_INVALID, "record: cannot set up HDF5 file access");
+        goto fail;
+    }
+    struct stat sb;
+    if (lstat(path, &sb) == 0 && !S_ISREG(sb.st_mode)) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: '%s' exists and is not a regular file", path);
         goto fail;
     }
     if (!o.overwrite && access(path, F_OK) == 0) {

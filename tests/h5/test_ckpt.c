@@ -315,6 +315,27 @@ static int test_errors(void)
     td_sim_free(bs);
     td_state_free(&broken);
 
+    /* never replace something that is not a regular file: a device (a FIFO stands in for
+       /dev/null here, so that a regression cannot break the machine), a directory, a link */
+    const char *fifo = path_in("fifo.h5");
+    CHECK(mkfifo(fifo, 0644) == 0, "mkfifo");
+    CHECK(td_ckpt_write(fifo, &st, "", &cur, &err) != TD_OK &&
+              strstr(err.msg, "not a regular file"),
+          "a checkpoint replaced a FIFO: %s", err.msg);
+    struct stat dn;
+    CHECK(lstat(fifo, &dn) == 0 && S_ISFIFO(dn.st_mode), "the FIFO was replaced");
+    CHECK(access(path_in("fifo.h5.tmp"), F_OK) != 0, "a temporary file was made");
+    CHECK(td_ckpt_write(dir, &st, "", &cur, &err) != TD_OK, "a checkpoint replaced a directory");
+    char link[300];
+    snprintf(link, sizeof link, "%s", path_in("link.h5"));
+    CHECK(symlink(path_in("good.h5"), link) == 0, "symlink");
+    CHECK(td_ckpt_write(link, &st, "", &cur, &err) != TD_OK, "a checkpoint replaced a symlink");
+    td_rec_options ro2;
+    td_rec_options_default(&ro2);
+    ro2.overwrite = true;
+    td_rec *rdev = td_rec_create(fifo, sim, &ro2, &err);
+    CHECK(rdev == NULL && strstr(err.msg, "not a regular file"), "recording onto a FIFO");
+    td_rec_close(rdev, NULL);
     /* writing where it cannot: the old checkpoint is untouched */
     CHECK(td_ckpt_write("/nonexistent_dir/x.h5", &st, "", &cur, &err) != TD_OK,
           "write to a missing dir succeeded");
