@@ -282,17 +282,22 @@ static int create_snapshots(td_rec *r, const td_state *st, int deflate)
         td_h5_ext_create(&r->position, f, "particles/vertices/position/value", H5T_IEEE_F64LE,
                          H5T_NATIVE_DOUBLE, 3, inner2, 1, deflate) < 0)
         return -1;
-    /* H5MD box: fixed edges; the Lees-Edwards strain/offset are time series in /tissue. */
-    hid_t box = td_h5_group(f, "particles/vertices/box");
-    if (box < 0)
-        return -1;
-    int32_t dim = 2;
-    double edges[2] = {st->Lx, st->Ly};
-    int rc = td_h5_attr_i32(box, "dimension", &dim, 1) | td_h5_attr_f64(box, "edges", edges, 2) |
-             td_h5_attr_str(box, "boundary", "lees-edwards periodic");
-    H5Gclose(box);
-    if (rc)
-        return -1;
+    /* H5MD box (every particle group has one): fixed edges; the Lees-Edwards strain and
+       offset are time series in /tissue. */
+    const char *boxes[] = {"particles/vertices/box", "particles/cells/box"};
+    for (int b = 0; b < 2; b++) {
+        hid_t box = td_h5_group(f, boxes[b]);
+        if (box < 0)
+            return -1;
+        int32_t dim = 2;
+        double edges[2] = {st->Lx, st->Ly};
+        int rc = td_h5_attr_i32(box, "dimension", &dim, 1) |
+                 td_h5_attr_f64(box, "edges", edges, 2) |
+                 td_h5_attr_str(box, "boundary", "lees-edwards periodic");
+        H5Gclose(box);
+        if (rc)
+            return -1;
+    }
     if (link_hard(f, "particles/vertices/position/step", "tissue/step") < 0 ||
         link_hard(f, "particles/vertices/position/time", "tissue/time") < 0)
         return -1;
