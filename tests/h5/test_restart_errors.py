@@ -63,6 +63,40 @@ with tempfile.TemporaryDirectory() as d:
         g["data"] = np.arange(10)
     os.mkdir(os.path.join(d, "adir.h5"))
 
+    # well-formed HDF5 with our tag but doctored content (h5py edits copies of the good one)
+    def doctored(name, edit):
+        with open(os.path.join(d, name), "wb") as f:
+            f.write(good)
+        with h5py.File(os.path.join(d, name), "r+") as g:
+            edit(g["checkpoint/state"])
+
+    def short_x(s):
+        x = s["x"][()]
+        del s["x"]
+        s["x"] = x[:-1]
+
+    def int_x(s):
+        x = s["x"][()]
+        del s["x"]
+        s["x"] = x.astype(np.int64)
+
+    def huge(s):
+        s.attrs["n_cells"] = np.int64(10**12)
+
+    def no_theta(s):
+        del s["theta"]
+
+    def moved(s):
+        x = s["x"][()]
+        x[0] += 1e-9
+        s["x"][...] = x
+
+    doctored("short.h5", short_x)
+    doctored("inttype.h5", int_x)
+    doctored("huge.h5", huge)
+    doctored("notheta.h5", no_theta)
+    doctored("moved.h5", moved)
+
     cases = [
         (["--restart", "missing.h5"], "No such file"),
         (["--restart", "empty.h5"], "empty file"),
@@ -72,6 +106,11 @@ with tempfile.TemporaryDirectory() as d:
         (["--restart", "rec.h5"], "recording, not a checkpoint"),
         (["--restart", "other.h5"], "not a tissued checkpoint"),
         (["--restart", "adir.h5"], "not a regular file"),
+        (["--restart", "short.h5"], "does not have the size its counts say"),
+        (["--restart", "inttype.h5"], "wrong element type"),
+        (["--restart", "huge.h5"], "out of range"),
+        (["--restart", "notheta.h5"], "missing dataset 'theta'"),
+        (["--restart", "moved.h5"], "checksum mismatch"),
         (["--restart", "good.h5", "s.json"], "do not also give a scene"),
         (["--restart"], "needs a value"),
     ]
