@@ -243,7 +243,7 @@ static void account_rate(td_server *srv, int64_t steps, double seconds)
     srv->rate_window_steps += steps;
     double now = td_now();
     double span = now - srv->rate_window_start;
-    if (span >= 1.0) {
+    if (span >= 0.5) {
         srv->steps_per_second = (double)srv->rate_window_steps / span;
         srv->rate_window_start = now;
         srv->rate_window_steps = 0;

@@ -27,6 +27,8 @@
 /* Stream messages queued per subscriber before the newest are dropped. */
 #define TD_STREAM_SNDHWM 1000
 #define TD_LINGER_MS 200
+/* Distinct XPUB subscription prefixes tracked (the topics need 3). */
+#define TD_MAX_SUBSCRIPTIONS 1024
 
 /* Who asked: the ROUTER routing id and whether a REQ-style empty delimiter came with it. */
 typedef struct {

@@ -215,6 +215,12 @@ void td_streams_subscription(td_server *srv, const unsigned char *msg, size_t le
     if (k == srv->n_subs) {
         if (!subscribe)
             return;
+        if (srv->n_subs >= TD_MAX_SUBSCRIPTIONS) {
+            /* Only a client subscribing to thousands of odd prefixes gets here. */
+            td_log(&srv->log, TD_LOG_WARN, "more than %d distinct subscription prefixes: ignoring one",
+                   TD_MAX_SUBSCRIPTIONS);
+            return;
+        }
         td_subscription *s = realloc(srv->subs, sizeof *s * (size_t)(srv->n_subs + 1));
         if (!s)
             return;

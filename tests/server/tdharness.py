@@ -149,9 +149,14 @@ class Server:
         return self.proc.wait(timeout)
 
     def kill(self):
+        """SIGTERM (a clean exit, so leak checkers can report), then SIGKILL if it lingers."""
         if self.proc is not None and self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait(5)
+            self.proc.terminate()
+            try:
+                self.proc.wait(3)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
         if self in _live:
             _live.remove(self)
         self.ctx.destroy(linger=0)

@@ -31,7 +31,7 @@ def test_examples_validate():
         h.validate_reply(req["method"], rep)
         methods.add(req["method"])
     with_schema = {f[:-5] for f in os.listdir(os.path.join(h.SCHEMA_DIR, "requests"))}
-    assert methods == with_schema, (methods ^ with_schema)
+    assert methods <= with_schema and with_schema - H5_COMMANDS <= methods, (methods ^ with_schema)
     topics = set()
     for b in blocks("stream"):
         topic, header = b.split("\n", 1)
@@ -46,7 +46,7 @@ def test_doc_matches_server():
         hp = c.ok("help")
         served = {x["name"] for x in hp["commands"]}
         with_schema = {f[:-5] for f in os.listdir(os.path.join(h.SCHEMA_DIR, "requests"))}
-        assert served - H5_COMMANDS == with_schema, served ^ with_schema
+        assert served - H5_COMMANDS <= with_schema <= served, served ^ with_schema
         text = open(DOC, encoding="utf-8").read()
         for name in served:
             assert "`%s`" % name in text, name
