@@ -20,6 +20,9 @@ if python3_debian_h5.found() and is_variable('tissued_exe')
   test('h5-restart-errors', python3_debian_h5,
     args : [files('test_restart_errors.py'), tissued_exe],
     suite : 'h5', timeout : 60)
+  test('h5-periodic', python3_debian_h5,
+    args : [files('test_periodic.py'), tissued_exe],
+    suite : 'h5', timeout : 90)
   test('h5-swmr-kill', python3_debian_h5,
     args : [files('test_swmr_kill.py'), tissued_exe, meson.project_source_root()],
     suite : 'h5', timeout : 90)

@@ -1,0 +1,104 @@
+"""Periodic checkpoints by wall time, and the checkpoint written on an interrupt.
+
+    test_periodic.py TISSUED
+
+1. --checkpoint 'p_{step}.h5' --checkpoint-minutes 0.002 (0.12 s) on a run of
+   about a second: several checkpoints at different steps, each a valid one.
+2. A scene's "checkpoint" section with "every": steps at multiples only.
+3. SIGTERM mid-run: exit 130 and a final checkpoint at the step where it stopped,
+   from which --restart continues.
+"""
+import glob
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import h5py
+
+tissued = os.path.abspath(sys.argv[1])
+failures = 0
+
+
+def check(cond, msg):
+    global failures
+    if not cond:
+        failures += 1
+        print("FAIL:", msg, file=sys.stderr)
+
+
+def ckpt_step(path):
+    with h5py.File(path, "r") as f:
+        check(f["checkpoint"].attrs["format"] == b"tissued-checkpoint", "%s: format" % path)
+        return int(f["checkpoint/state"].attrs["step"])
+
+
+def scene(steps, **extra):
+    s = {"tissue": {"cells": 36, "seed": 2, "prepare": {"time": 0.2, "relax_time": 0.0}},
+         "dynamics": {"v": 0.5, "shear_rate": 0.01},
+         "protocol": [{"for": {"steps": steps}}], "observe": {"every": 1000}}
+    s.update(extra)
+    return s
+
+
+with tempfile.TemporaryDirectory() as d:
+    # measure the speed, to size a run of about a second
+    with open(os.path.join(d, "probe.json"), "w") as f:
+        json.dump(scene(20000), f)
+    t0 = time.time()
+    subprocess.run([tissued, "run", "-q", "probe.json"], cwd=d, stdout=subprocess.DEVNULL, check=True)
+    rate = 20000 / max(time.time() - t0, 1e-3)
+    steps = int(min(max(rate * 1.0, 20000), 2000000)) // 1000 * 1000
+
+    with open(os.path.join(d, "wall.json"), "w") as f:
+        json.dump(scene(steps), f)
+    r = subprocess.run([tissued, "run", "-q", "wall.json", "--checkpoint", "p_{step}.h5",
+                        "--checkpoint-minutes", "0.002"], cwd=d, capture_output=True, text=True)
+    check(r.returncode == 0, "wall-clock run: %s" % r.stderr)
+    files = sorted(glob.glob(os.path.join(d, "p_*.h5")))
+    got = sorted(ckpt_step(p) for p in files)
+    print("time-based checkpoints at steps", got)
+    check(len(got) >= 3, "expected several time-based checkpoints, got %s" % got)
+    check(got[-1] == steps, "no final checkpoint at the end (%s)" % got)
+    check(len(set(got)) == len(got), "duplicate steps")
+
+    with open(os.path.join(d, "every.json"), "w") as f:
+        json.dump(scene(5000, checkpoint={"file": "e_{step}.h5", "every": 2000}), f)
+    r = subprocess.run([tissued, "run", "-q", "every.json"], cwd=d, capture_output=True, text=True)
+    check(r.returncode == 0, "every run: %s" % r.stderr)
+    got = sorted(ckpt_step(p) for p in glob.glob(os.path.join(d, "e_*.h5")))
+    check(got == [2000, 4000, 5000], "step-based checkpoints at %s, want [2000, 4000, 5000]" % got)
+
+    # an interrupt writes a final checkpoint
+    with open(os.path.join(d, "long.json"), "w") as f:
+        json.dump(scene(100000000), f)
+    p = subprocess.Popen([tissued, "run", "long.json", "--checkpoint", "int.h5"], cwd=d,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(0.8)
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=30)
+    check(p.returncode == 130, "interrupted run exit %s: %s" % (p.returncode, err))
+    m = re.search(r"interrupted at step (\d+)", err)
+    check(m is not None, "no 'interrupted at step' in %r" % err)
+    if m and os.path.exists(os.path.join(d, "int.h5")):
+        s = ckpt_step(os.path.join(d, "int.h5"))
+        check(s == int(m.group(1)) and s > 0, "interrupt checkpoint at %d, stopped at %s" % (s, m.group(1)))
+        # the protocol is endless: run the restart a moment, interrupt it, and check it
+        # started where the checkpoint was
+        q = subprocess.Popen([tissued, "run", "-q", "--restart", "int.h5"], cwd=d,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(0.5)
+        q.send_signal(signal.SIGTERM)
+        qout, qerr = q.communicate(timeout=30)
+        check(q.returncode == 130, "restart exit %s: %s" % (q.returncode, qerr))
+        first = json.loads(qout.splitlines()[0]) if qout.strip() else {}
+        check(first.get("step") == s, "restart began at %s, checkpoint at %d" % (first.get("step"), s))
+    else:
+        check(False, "no checkpoint after the interrupt")
+
+print("failures:", failures)
+sys.exit(1 if failures else 0)
