@@ -216,7 +216,6 @@ int td_cmd_record(td_server *srv, const cJSON *params, const td_call *call, cJSO
             tissue_replaced(srv);
         cJSON *r = cJSON_CreateObject();
         cJSON_AddBoolToObject(r, "recording", h->rec != NULL);
-        cJSON_AddStringToObject(r, "data_dir", h->data_dir);
         if (h->rec) {
             cJSON_AddStringToObject(r, "file", h->rec_name);
             cJSON_AddNumberToObject(r, "every", (double)h->every);

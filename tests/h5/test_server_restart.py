@@ -74,7 +74,12 @@ with tempfile.TemporaryDirectory() as d:
     other = dict(tdharness.SMALL_SCENE)
     with tdharness.Server(scene=other, args=["--data-dir", d, "--paused"]) as b:
         c = b.client()
+        sub = b.subscriber("event")
+        time.sleep(0.3)  # let the subscription reach the server
         r = c.ok("restore", {"file": "mid.h5"})
+        # the event validates against protocol/schemas/streams/event.json (the harness checks)
+        _, ev, _ = sub.recv_until(lambda t, h, f: h["type"] == "restored", timeout=10)
+        check(ev["data"]["file"] == "mid.h5" and ev["step"] == r["step"], "restored event %s" % ev)
         check(r["step"] == start + 1000 and r["n_cells"] == 36, "restore: %s" % r)
         c.ok("step", {"n": 1000, "wait": True}, timeout=30)
         end_b = c.ok("checkpoint", {"file": "end_b.h5"})
