@@ -260,6 +260,8 @@ static int cmd_status(td_server *srv, const cJSON *params, const td_call *call, 
     cJSON_AddNumberToObject(r, "offset", v.delta);
     cJSON_AddNumberToObject(r, "t1_count", (double)v.t1_count);
     cJSON_AddNumberToObject(r, "steps_per_second", srv->running ? srv->steps_per_second : 0.0);
+    double smax = srv->slice_max_last > srv->slice_max_window ? srv->slice_max_last : srv->slice_max_window;
+    cJSON_AddNumberToObject(r, "slice_max_ms", 1e3 * smax);
     cJSON_AddNumberToObject(r, "uptime_s", td_now() - srv->started_at);
     cJSON_AddBoolToObject(r, "unstable", srv->unstable);
     if (srv->last_error[0])

@@ -245,14 +245,24 @@ static void account_rate(td_server *srv, int64_t steps, double seconds)
     double span = now - srv->rate_window_start;
     if (span >= 0.5) {
         srv->steps_per_second = (double)srv->rate_window_steps / span;
+        srv->slice_max_last = srv->slice_max_window;
+        srv->slice_max_window = 0;
         srv->rate_window_start = now;
         srv->rate_window_steps = 0;
     }
 }
 
+static void slice_done(td_server *srv, double started)
+{
+    double took = td_now() - started;
+    if (took > srv->slice_max_window)
+        srv->slice_max_window = took;
+}
+
 void td_run_slice(td_server *srv, double budget_s, int64_t max_steps)
 {
-    double deadline = td_now() + budget_s;
+    double started = td_now();
+    double deadline = started + budget_s;
     int64_t taken = 0;
     while (srv->running && !srv->stop_requested && taken < max_steps) {
         /* Anything due at the present state goes first (a new subscriber, a goal already met). */
@@ -306,4 +316,5 @@ void td_run_slice(td_server *srv, double budget_s, int64_t max_steps)
         if (td_goal_check(srv))
             break;
     }
+    slice_done(srv, started);
 }

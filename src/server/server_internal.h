@@ -159,6 +159,9 @@ struct td_server {
     double rate_window_start; /* monotonic seconds */
     int64_t rate_window_steps;
     double steps_per_second;
+    /* Longest stepping slice (wall seconds) in the current and the last completed window:
+       how long a request can wait for the loop to poll, the server's share of the latency. */
+    double slice_max_window, slice_max_last;
     double started_at;
     int64_t total_steps;
 };
