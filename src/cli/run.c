@@ -245,6 +245,7 @@ static int run_scene(const run_options *opt, const td_scene *sc)
                                              : RUN_ERROR;
     }
     double t_run = now_seconds();
+    bool write_failed = false;
 
     td_status st = restarted ? TD_OK
                              : td_protocol_begin(sim, sc->stages, sc->n_stages, &cur, &err);
@@ -272,8 +273,10 @@ static int run_scene(const run_options *opt, const td_scene *sc)
                    (changed && sc->observe.stage_ends);
         if (due)
             st = on_sample(&ctx, sim, &cur, &err);
-        if (st == TD_OK)
+        if (st == TD_OK) {
             st = run_h5_after_advance(ctx.h5, sim, &cur, changed, finished, &err);
+            write_failed = st != TD_OK;
+        }
     }
     fflush(ctx.out);
     {
@@ -282,6 +285,7 @@ static int run_scene(const run_options *opt, const td_scene *sc)
         if (st == TD_OK && cs != TD_OK) {
             st = cs;
             err = cerr;
+            write_failed = true;
         }
     }
 
@@ -289,10 +293,15 @@ static int run_scene(const run_options *opt, const td_scene *sc)
     double t_end = now_seconds();
     int64_t steps = v.step - first_step;
     double secs = t_end - t_run;
-    int status = exit_for(st);
+    /* a recording or checkpoint that cannot be written mid-run is a failed
+       write (exit 1), not a bad scene, whatever status the HDF5 layer used */
+    int status = write_failed ? RUN_ERROR : exit_for(st);
     if (st != TD_OK) {
         fprintf(stderr, "tissued run: %s: %s\n",
-                st == TD_ERR_UNSTABLE ? "numerical instability" : td_status_name(st), err.msg);
+                st == TD_ERR_UNSTABLE ? "numerical instability"
+                : write_failed        ? "write failed"
+                                      : td_status_name(st),
+                err.msg);
     } else if (interrupted) {
         status = RUN_INTERRUPTED;
         fprintf(stderr, "tissued run: interrupted at step %lld\n", (long long)v.step);
