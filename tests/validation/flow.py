@@ -211,7 +211,7 @@ def figure_dst(d, path, title):
     ax[1].set_ylabel("density")
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    fig.savefig(path, dpi=64)
     plt.close(fig)
 
 

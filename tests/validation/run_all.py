@@ -6,7 +6,7 @@ the limits of stability (issue 6).
   tests/validation/run_all.py [--jobs 2]         # everything; regenerates docs/VALIDATION.md
   tests/validation/run_all.py --only rigidity,accuracy   # some parts (others keep their text)
 
-Parts: rigidity, accuracy, stability, flow, dst, dst_mws1, window, longrun.
+Parts: rigidity, accuracy, stability, flow, dst, dst_mws1, dst_mws1_3, window, longrun.
 Results are cached under --cache (default build-val/vcache), keyed by the scene and the
 tissued binary, so a rerun only simulates what changed. The full run writes the tables
 between the AUTO markers of docs/VALIDATION.md (the prose around them is kept), the
@@ -25,8 +25,10 @@ import rigidity  # noqa: E402
 import stability  # noqa: E402
 import vlib  # noqa: E402
 
-ALL_PARTS = ["rigidity", "accuracy", "stability", "flow", "dst", "dst_mws1", "window",
-             "longrun"]
+ALL_PARTS = ["rigidity", "accuracy", "stability", "flow", "dst", "dst_mws1", "dst_mws1_3",
+             "window", "longrun"]
+# DST parts: the motility_weight_sum each one uses (None: the default 1/6)
+DST_PARTS = {"dst": None, "dst_mws1": 1.0, "dst_mws1_3": 1.0 / 3.0}
 DOC = os.path.join(vlib.REPO, "docs", "VALIDATION.md")
 BENCH = os.path.join(vlib.REPO, "docs", "BENCHMARKS.md")
 FIGDIR = os.path.join(vlib.REPO, "docs", "validation")
@@ -100,9 +102,10 @@ def run_full(parts, args):
             fl = flow.full_flow()
             flow.figure_flow(fl, os.path.join(FIGDIR, "flow_curves.png"))
             vlib.replace_auto(DOC, "flow", flow.table_flow(fl))
-        elif part in ("dst", "dst_mws1"):
-            mws = None if part == "dst" else 1.0
-            label = "weights sum 1/6 (default)" if mws is None else "weights sum 1"
+        elif part in DST_PARTS:
+            mws = DST_PARTS[part]
+            label = {None: "weights sum 1/6 (default)", 1.0: "weights sum 1"}.get(
+                mws, "weights sum %.3g" % (mws or 0))
             d = flow.full_dst(strain=args.dst_strain, mws=mws)
             flow.figure_dst(d, os.path.join(FIGDIR, "%s.png" % part),
                             "p0=3.9, v=0.12, N=100, %s" % label)

@@ -94,8 +94,26 @@ def tissue_check(path):
     return not problems, "; ".join(problems) or "valid (min area %.3g)" % min(areas)
 
 
-def run_checked(sc, timeout=120):
-    """Run a scene directly (not cached) and classify the outcome."""
+def run_checked(sc, timeout=120, use_cache=True):
+    """Run a scene and classify the outcome (cached like vlib.run_scene, keyed by
+    the scene and the binary; the short mode runs with no cache)."""
+    cpath = None
+    if use_cache and vlib.Config.cache_dir:
+        cpath = os.path.join(vlib.Config.cache_dir, vlib._key(sc) + "-checked.json")
+        if os.path.exists(cpath):
+            with open(cpath) as f:
+                vlib.Config.n_cached += 1
+                return json.load(f)
+    out = _run_checked(sc, timeout)
+    if cpath and out["rc"] != "hang":
+        os.makedirs(vlib.Config.cache_dir, exist_ok=True)
+        with open(cpath + ".tmp", "w") as f:
+            json.dump(out, f)
+        os.replace(cpath + ".tmp", cpath)
+    return out
+
+
+def _run_checked(sc, timeout):
     cmd = ["nice", "-n", str(vlib.Config.nice), vlib.Config.tissued, "run"]
     ck = None
     if _has_checkpoint():
@@ -154,6 +172,8 @@ def run_checked(sc, timeout=120):
         ok, kind = False, "CRASH rc=%s" % rc
     if nan:
         kind += "+NaN"
+    vlib.Config.total_sim_wall += wall
+    vlib.Config.n_runs += 1
     return {"rc": rc, "ok": ok, "kind": kind, "nan": nan, "msg": msg[:300],
             "tissue": tissue, "wall": wall, "lines": nlines, "last_t1": last_t1}
 
