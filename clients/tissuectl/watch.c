@@ -251,8 +251,14 @@ int ctl_watch(ctl *c, int argc, char **argv)
         int n = zmq_poll(&it, 1, ms < 0 ? 0 : ms);
         if (n < 0 && zmq_errno() != EINTR)
             break;
-        /* Read everything that is ready (and no more than --count). */
-        while (n > 0 && !(max_count > 0 && w.count >= max_count)) {
+        /* Read what is ready, but no more than --count, and only until the next refresh is
+           due: a stream faster than we can read must not freeze the view (the server then
+           drops messages for us, which shows as lost). */
+        double drain_until = last_draw + interval;
+        if (seconds > 0 && t0 + seconds < drain_until)
+            drain_until = t0 + seconds;
+        while (n > 0 && !interrupted && !(max_count > 0 && w.count >= max_count) &&
+               (w.count == 0 || now_s() < drain_until)) {
             zmq_msg_t parts[2];
             zmq_msg_init(&parts[0]);
             zmq_msg_init(&parts[1]);
