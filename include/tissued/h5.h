@@ -133,4 +133,10 @@ void td_ckpt_meta_free(td_ckpt_meta *meta);
 /* 64-bit FNV-1a checksum of a state (every field in a fixed order), as stored in a checkpoint. */
 uint64_t td_state_checksum(const td_state *st);
 
+/* Process-wide HDF5 life cycle for executables: td_h5_process_begin() first
+   thing in main, td_h5_process_end() before returning (see h5util.c: works
+   around HDF5's exit-time crash after a failed write). */
+void td_h5_process_begin(void);
+void td_h5_process_end(void);
+
 #endif

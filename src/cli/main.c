@@ -9,6 +9,9 @@
 #include "commands.h"
 #include "tissued/engine.h"
 #include "tissued_build.h"
+#ifdef TISSUED_HAVE_H5
+#include "tissued/h5.h"
+#endif
 
 typedef struct {
     const char *name;
@@ -50,8 +53,16 @@ int main(int argc, char **argv)
         return 0;
     }
     for (size_t i = 0; i < N_COMMANDS; i++)
-        if (strcmp(commands[i].name, name) == 0)
-            return commands[i].handler(argc - 1, argv + 1);
+        if (strcmp(commands[i].name, name) == 0) {
+#ifdef TISSUED_HAVE_H5
+            td_h5_process_begin();
+#endif
+            int rc = commands[i].handler(argc - 1, argv + 1);
+#ifdef TISSUED_HAVE_H5
+            td_h5_process_end();
+#endif
+            return rc;
+        }
     fprintf(stderr, "tissued: unknown command '%s'\n\n", name);
     usage(stderr);
     return 2;

@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "tissued/h5.h"
 #include "tissued_build.h"
 
 void td_h5_quiet_begin(td_h5_quiet *q)
@@ -312,3 +313,21 @@ int td_h5_write_h5md(hid_t f, const char *author)
     return rc;
 }
 
+
+/*
+ * HDF5 1.10.8 crashes in its own atexit handler (H5F__close_cb) when a file
+ * could not be closed because its last flush failed (disk full, file-size
+ * limit). Executables therefore turn that handler off and end the library
+ * themselves, skipping the shutdown when a file is still open: the run has
+ * already reported the failed write, and the OS reclaims the rest.
+ */
+void td_h5_process_begin(void)
+{
+    H5dont_atexit();
+}
+
+void td_h5_process_end(void)
+{
+    if (H5Fget_obj_count(H5F_OBJ_ALL, H5F_OBJ_FILE) == 0)
+        H5close();
+}
