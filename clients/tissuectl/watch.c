@@ -244,7 +244,7 @@ int ctl_watch(ctl *c, int argc, char **argv)
         if (max_count > 0 && w.count >= max_count)
             break;
         zmq_pollitem_t it = {sub, 0, ZMQ_POLLIN, 0};
-        double until_draw = interval - (t - last_draw);
+        double until_draw = stress_view ? interval - (t - last_draw) : interval;
         long ms = (long)(1000 * (until_draw > 0 ? until_draw : 0));
         if (seconds > 0 && (t0 + seconds - t) * 1000 < ms)
             ms = (long)((t0 + seconds - t) * 1000);
@@ -254,11 +254,13 @@ int ctl_watch(ctl *c, int argc, char **argv)
         /* Read what is ready, but no more than --count, and only until the next refresh is
            due: a stream faster than we can read must not freeze the view (the server then
            drops messages for us, which shows as lost). */
-        double drain_until = last_draw + interval;
+        double drain_until = (stress_view ? last_draw : now_s()) + interval;
         if (seconds > 0 && t0 + seconds < drain_until)
             drain_until = t0 + seconds;
+        bool first = true; /* at least one message per round */
         while (n > 0 && !interrupted && !(max_count > 0 && w.count >= max_count) &&
-               (w.count == 0 || now_s() < drain_until)) {
+               (first || now_s() < drain_until)) {
+            first = false;
             zmq_msg_t parts[2];
             zmq_msg_init(&parts[0]);
             zmq_msg_init(&parts[1]);
