@@ -25,20 +25,19 @@ threads_dep = dependency('threads')
 
 inc = include_directories('include')
 
-git = find_program('git', required : false)
-git_hash = 'unknown'
-if git.found()
-  r = run_command(git, '-C', meson.project_source_root(), 'rev-parse', '--short=12', 'HEAD',
-                  check : false)
-  if r.returncode() == 0
-    git_hash = r.stdout().strip()
-  endif
-endif
+# tissued_build.h: the version, and the git commit of the build, regenerated at
+# every build (vcs_tag) so that files and --version never name a stale commit.
+# Targets that include it depend on build_info_dep.
 conf = configuration_data()
 conf.set_quoted('TISSUED_VERSION', meson.project_version())
-conf.set_quoted('TISSUED_GIT_HASH', git_hash)
-configure_file(output : 'tissued_build.h', configuration : conf)
+conf.set('GIT_HASH', '@GIT_HASH@') # left for vcs_tag
+build_h_in = configure_file(input : 'src/tissued_build.h.in', output : 'tissued_build.h.in',
+  configuration : conf)
+build_h = vcs_tag(input : build_h_in, output : 'tissued_build.h',
+  command : ['git', '-C', meson.project_source_root(), 'rev-parse', '--short=12', 'HEAD'],
+  fallback : 'unknown', replace_string : '@GIT_HASH@')
 build_inc = include_directories('.')
+build_info_dep = declare_dependency(sources : build_h, include_directories : build_inc)
 
 subdir('src/engine')   # engine_dep: the physics library, no I/O
 subdir('src/scene')    # scene_dep: scene JSON, protocol stages, sampling

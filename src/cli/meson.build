@@ -4,7 +4,7 @@
 fs = import('fs')
 
 cli_src = files('main.c', 'run.c')
-cli_deps = [scene_dep, engine_dep, cjson_dep, m_dep]
+cli_deps = [scene_dep, engine_dep, cjson_dep, m_dep, build_info_dep]
 cli_args = []
 if fs.exists('serve.c')
   cli_src += files('serve.c')

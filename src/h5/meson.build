@@ -9,7 +9,7 @@ h5_src = files(
 )
 h5_lib = static_library('tissued_h5', h5_src,
   include_directories : [inc, build_inc],
-  dependencies : [engine_dep, hdf5_dep, cjson_dep])
+  dependencies : [engine_dep, hdf5_dep, cjson_dep, build_info_dep])
 h5_dep = declare_dependency(link_with : h5_lib,
   include_directories : [inc, build_inc],
   dependencies : [engine_dep, hdf5_dep, cjson_dep])

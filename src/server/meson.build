@@ -12,7 +12,7 @@ server_src = files(
 )
 server_lib = static_library('tissued_server', server_src,
   include_directories : [inc, build_inc],
-  dependencies : [scene_dep, engine_dep, h5_dep, cjson_dep, zmq_dep, m_dep])
+  dependencies : [scene_dep, engine_dep, h5_dep, cjson_dep, zmq_dep, m_dep, build_info_dep])
 server_dep = declare_dependency(link_with : server_lib,
   include_directories : [inc, include_directories('.')],
   dependencies : [scene_dep, engine_dep, h5_dep, cjson_dep, zmq_dep, m_dep])
