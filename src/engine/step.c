@@ -46,7 +46,9 @@ static td_status fail_move(td_sim *s, td_error *err, int64_t stepno, const move_
     double mot = s->p.v * s->p.motility_weight_sum;
     double limit = s->p.max_move_fraction * s->p.l_T1;
     const char *cause = mot > F ? "motility" : "elastic forces";
-    double safe = limit * s->p.zeta / (F + mot);
+    /* half the dt at which this vertex would just reach the limit: a margin
+       for the neighbours whose forces grow as it moves */
+    double safe = 0.5 * limit * s->p.zeta / (F + mot);
     if (!isfinite(r->move))
         return td_fail(err, TD_ERR_UNSTABLE,
                        "step %lld: vertex %d would move to a non-finite position; likely cause: "
@@ -117,16 +119,30 @@ static move_report move_heun(td_sim *s, double h, const td_box *box_new, double 
     move_report r = {0, 0.0};
     double rate = s->p.shear_rate, half = 0.5 * s->Ly;
     const td_forces *f = &s->fbuf[s->fcur];
+    double pred2 = 0.0;
     for (int i = 0; i < s->n_vertices; i++) {
         double ux, uy;
         velocity(s, f, i, &ux, &uy);
         s->xp[i] = s->x[i] + h * ux + h * rate * (s->y[i] - half);
         s->yp[i] = s->y[i] + h * uy;
+        double d2 = h * h * (ux * ux + uy * uy);
         if (!isfinite(s->xp[i]) || !isfinite(s->yp[i])) {
             r.vertex = i;
             r.move = NAN;
             return r;
         }
+        if (d2 > pred2) {
+            pred2 = d2;
+            r.vertex = i;
+        }
+    }
+    /* The predictor is an Euler step: when it moves too far, Heun's average of
+       two overshooting velocities can look small while being wrong (seen at
+       dt = 0.1: the stress climbed with no T1s), so the same guard applies. */
+    double limit = s->p.max_move_fraction * s->p.l_T1;
+    if (!(sqrt(pred2) <= limit)) {
+        r.move = sqrt(pred2);
+        return r;
     }
     /* positions slightly outside the box are fine: forces use minimum images */
     td_compute_forces(s, s->xp, s->yp, box_new, &s->fpred, s->area_new, s->perim_new, -1.0);

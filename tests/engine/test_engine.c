@@ -511,6 +511,21 @@ static void test_heun(void)
     }
     double e_euler = fabs(res[1] - res[0]), e_heun = fabs(res[2] - res[0]);
     CHECK(e_heun < e_euler, "Heun error %g should be below Euler error %g", e_heun, e_euler);
+
+    /* the predictor is an Euler step and is held to the same move guard */
+    td_params p;
+    td_params_default(&p);
+    p.integrator = TD_INTEGRATOR_HEUN;
+    p.dt = 0.5;
+    p.v = 0;
+    td_sim *s = make(4, 4, 1.4, 8, &p);
+    uint64_t rs = 7;
+    disorder(s, &rs, 0.3);
+    td_error err;
+    td_status st = td_sim_step(s, 20, &err);
+    CHECK(st == TD_ERR_UNSTABLE && strstr(err.msg, "would move"),
+          "Heun with a too-large predictor move must be refused: %d %s", st, err.msg);
+    td_sim_free(s);
 }
 
 typedef struct {
