@@ -19,6 +19,7 @@ def test_hello_and_help(client, server):
     # every server command has a Client method of the same name
     for name in names:
         assert callable(getattr(client, name)), name
+    assert client.check_protocol()["protocol_version"].startswith("1.")
     one = client.help(command="step")["command"]
     assert one["name"] == "step" and any(p["name"] == "n" for p in one["params"])
 

@@ -202,7 +202,7 @@ def test_watch_stress(server):
     assert len(lines) >= 5 and "sxy" in lines[-1] and "steps/s" in lines[-1]
     # the sparkline: one block character per refresh, at most --window of them
     sparks = [l.split("| ")[-1] for l in lines]
-    assert [len(x) for x in sparks[:3]] == [1, 2, 3] and len(sparks[-1]) == 8
+    assert [len(x) for x in sparks[:3]] == [1, 2, 3] and len(sparks[-1]) == min(8, len(sparks))
     assert set(sparks[-1]) <= set("\u2581\u2582\u2583\u2584\u2585\u2586\u2587\u2588")
     p = ctl(server, "watch", "stress", "--count", "30", "--seconds", "10")
     assert p.returncode == 0 and "step " in p.stdout

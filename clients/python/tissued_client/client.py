@@ -192,6 +192,16 @@ class Client:
         """Server and protocol version, endpoints, topics, command names, capabilities."""
         return self.call("hello", timeout=timeout)
 
+    def check_protocol(self, timeout="default"):
+        """hello, and raise ProtocolError unless the server speaks protocol major version 1
+        (the one this client implements). Returns the hello result."""
+        h = self.hello(timeout=timeout)
+        v = str(h.get("protocol_version", ""))
+        if v.split(".")[0] != "1":
+            raise ProtocolError("server %s speaks protocol %r; this client speaks 1.x" % (self.endpoint, v),
+                                {"protocol_version": v})
+        return h
+
     def help(self, command=None, timeout="default"):
         """The commands with their params, the live parameters with ranges, the topics and
         the error codes; with command=NAME, only that command."""
@@ -283,7 +293,10 @@ class Client:
 
     def snapshot(self, arrays=True, raw=False, timeout="default"):
         """The full configuration now: a Snapshot (numpy arrays, polygons), or with
-        arrays=False / raw=True the reply dict (header, params, sequences)."""
+        arrays=False / raw=True the reply dict (header, params, sequences).
+
+        JSON numbers carry about 15 significant digits; the binary snapshots of the
+        "snapshot" stream (subscribe("snapshot")) and checkpoints are exact."""
         r = self.call("snapshot", {"arrays": bool(arrays)}, timeout=timeout)
         if raw or not arrays:
             return r
