@@ -210,6 +210,16 @@ def test_context_manager_closes(server):
         c.status()
 
 
+def test_notify(client):
+    client.notify("set", {"v": 0.123})     # no reply comes, but the server acts on it
+    client.notify("no_such_method")        # errors of notifications are not answered either
+    t0 = time.time()
+    while client.params()["v"] != 0.123 and time.time() - t0 < 5:
+        time.sleep(0.01)
+    assert client.params()["v"] == 0.123
+    assert client.status()["state"] in ("running", "paused")  # the next reply is ours
+
+
 def test_batch(client):
     out = client.batch([("get", {"names": ["v"]}), ("nope", None), ("status", None)])
     assert "v" in out[0]["params"]

@@ -63,7 +63,8 @@ def draw_tissue(ax, snap, color_by="type", tension=True, tile=False, max_width=4
     def widths(t):
         if tmax <= 0:
             return np.full(len(t), min_width)
-        return min_width + (max_width - min_width) * np.clip(t, 0, None) / tmax
+        # proportional to the tension; the floor only keeps compressed edges visible
+        return np.maximum(min_width, max_width * np.clip(t, 0, None) / tmax)
 
     clip = None
     if tile:
