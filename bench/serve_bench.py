@@ -21,6 +21,7 @@ import json
 import os
 import random
 import re
+import resource
 import statistics
 import subprocess
 import sys
@@ -43,9 +44,13 @@ def headless(exe, cells, steps, every, tmp):
     path = os.path.join(tmp, "headless.json")
     with open(path, "w") as f:
         json.dump(sc, f)
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run([exe, "run", "--quiet", path], stdout=subprocess.DEVNULL, check=True)
-    return steps / (time.perf_counter() - t0)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return steps / wall, 1e6 * cpu / steps
 
 
 class Server:
@@ -87,6 +92,12 @@ class Server:
             raise RuntimeError(rep)
         return rep["result"]
 
+    def cpu_seconds(self):
+        """User + system CPU time of the server process (all its threads) so far."""
+        with open("/proc/%d/stat" % self.proc.pid) as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
     def subscribe(self, topic):
         s = self.ctx.socket(zmq.SUB)
         s.connect(self.stream)
@@ -102,6 +113,7 @@ class Server:
         """Steps per wall second while running, the subscribers reading everything."""
         self.call("resume")
         a = self.call("status")
+        c0 = self.cpu_seconds()
         t0 = time.perf_counter()
         got = {id(s): 0 for s in subs}
         poller = zmq.Poller()
@@ -115,11 +127,13 @@ class Server:
                 got[id(s)] += 1
         b = self.call("status")
         dt = time.perf_counter() - t0
+        cpu = self.cpu_seconds() - c0
         self.call("pause")
         for s in subs:  # drain
             while s.poll(0):
                 s.recv_multipart()
-        return (b["step"] - a["step"]) / dt, list(got.values())
+        steps = b["step"] - a["step"]
+        return (steps / dt, 1e6 * cpu / steps), list(got.values())
 
     def close(self):
         try:
@@ -152,7 +166,7 @@ def main():
     print("machine: %d CPUs, load average %.2f %.2f %.2f at start" % ((os.cpu_count(),) + os.getloadavg()))
 
     # size the headless runs to about the same wall time as a server run
-    rate0 = headless(exe, args.cells, 20000, 0, tmp)
+    rate0 = headless(exe, args.cells, 20000, 0, tmp)[0]
     steps = max(20000, int(rate0 * args.seconds))
 
     srv = Server(exe, args.cells, tmp, args.slice_ms)
@@ -176,17 +190,22 @@ def main():
             st.close(0)
             sn.close(0)
             time.sleep(0.2)
-        med = {k: statistics.median(v) for k, v in runs.items()}
-        base = med["headless"]
-        print("\nthroughput (steps/s, median; overhead vs headless without samples)")
+        rate = {k: statistics.median(x[0] for x in v) for k, v in runs.items()}
+        cpu = {k: statistics.median(x[1] for x in v) for k, v in runs.items()}
+        best = {k: min(x[1] for x in v) for k, v in runs.items()}
+        print("\nthroughput: steps per wall second (median) and CPU microseconds per step, all threads of the")
+        print("process (median and best of the runs: on a shared machine, load only ever adds time, so the")
+        print("best is the closest to the intrinsic cost); overhead = best CPU per step vs headless, no samples")
+        print("  %-48s %10s %9s %9s %9s" % ("", "steps/s", "us/step", "best", "overhead"))
         labels = {"headless": "headless `tissued run`, no samples",
                   "headless_samples": "headless `tissued run`, sample every 100 steps",
                   "serve": "serve, no subscriber",
                   "serve_stress": "serve, stress every 100 steps",
                   "serve_stress_snap": "serve, stress /100 + snapshot /1000"}
         for k, label in labels.items():
-            print("  %-48s %10.0f   %+6.1f%%   (runs: %s)" % (label, med[k], 100 * (med[k] / base - 1),
-                                                           ", ".join("%.0f" % x for x in runs[k])))
+            print("  %-48s %10.0f %9.2f %9.2f %+8.1f%%   (us/step runs: %s)"
+                  % (label, rate[k], cpu[k], best[k], 100 * (best[k] / best["headless"] - 1),
+                     ", ".join("%.2f" % x[1] for x in runs[k])))
         print("  messages received in the last run: stress %s, stress+snapshot %s"
               % (msgs.get("serve_stress"), msgs.get("serve_stress_snap")))
 

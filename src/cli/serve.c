@@ -30,7 +30,7 @@ static void usage(FILE *out)
             "  --stream ENDPOINT  stress/snapshot/event streams, XPUB (default %s)\n"
             "                     a port of * picks a free one; the log says which\n"
             "  --paused           start paused (resume or step to run)\n"
-            "  --slice-ms MS      stepping between polls (default 2)\n"
+            "  --slice-ms MS      stepping between polls (default 1)\n"
             "  --data-dir DIR     where record/checkpoint/restore files live (default: .)\n"
             "Protocol: protocol/PROTOCOL.md. SIGINT/SIGTERM stop cleanly (exit 0).\n",
             TD_SERVER_DEFAULT_CONTROL, TD_SERVER_DEFAULT_STREAM);

@@ -53,7 +53,7 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
     srv->log.min_level = cfg->log_level;
     srv->control_ep_cfg = dup_or_null(cfg->control_ep ? cfg->control_ep : TD_SERVER_DEFAULT_CONTROL);
     srv->stream_ep_cfg = dup_or_null(cfg->stream_ep ? cfg->stream_ep : TD_SERVER_DEFAULT_STREAM);
-    srv->slice_s = (cfg->slice_ms > 0 ? cfg->slice_ms : 2.0) * 1e-3;
+    srv->slice_s = (cfg->slice_ms > 0 ? cfg->slice_ms : 1.0) * 1e-3;
     srv->max_reset_cells = cfg->max_reset_cells > 0 ? cfg->max_reset_cells : TD_SCENE_MAX_CELLS;
     srv->ns_per_step = 1e4;
     srv->started_at = td_now();

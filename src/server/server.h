@@ -28,7 +28,7 @@ typedef struct {
     const char *stream_ep;   /* NULL: TD_SERVER_DEFAULT_STREAM */
     td_log_level log_level;
     bool start_paused;
-    double slice_ms;         /* stepping time between polls; <= 0: 2 ms */
+    double slice_ms;         /* stepping time between polls; <= 0: 1 ms */
     int max_reset_cells;     /* largest tissue `reset` may build; <= 0: TD_SCENE_MAX_CELLS */
     const char *data_dir;    /* record/checkpoint/restore files live here (NULL: working dir) */
 } td_server_config;
