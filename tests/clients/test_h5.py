@@ -1,6 +1,5 @@
 """HDF5 reading (tissued_client.h5) against files written by the real `tissued run`."""
 import json
-import os
 import subprocess
 
 import numpy as np

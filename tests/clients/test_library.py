@@ -124,6 +124,7 @@ def test_checkpoint_restore_record(client, server):
     client.pause()
     before = client.snapshot()
     r = client.checkpoint("lib.ckpt.h5")
+    assert r["file"] == "lib.ckpt.h5" and r["step"] == before.step
     path = os.path.join(server.dir, "lib.ckpt.h5")
     assert os.path.exists(path)
     ck = read_checkpoint(path)

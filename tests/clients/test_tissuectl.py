@@ -163,6 +163,7 @@ def test_checkpoint_restore_record(server):
     assert jrun(server, "status")["step"] == st["step"]
     assert ctl(server, "restore", "missing.h5").returncode == 1
     r = jrun(server, "record", "start", "ctl.rec.h5", "every=10", "snapshot_every=50")
+    assert r["recording"] is True and r["file"] == "ctl.rec.h5"
     jrun(server, "step", "200", "--wait")
     assert ctl(server, "record", "status").returncode == 0
     jrun(server, "record", "stop")
