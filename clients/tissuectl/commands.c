@@ -779,7 +779,8 @@ static const ctl_command commands[] = {
      "  --seconds S   stop after S seconds\n"
      "  --interval S  refresh the view every S seconds (default 0.2)\n"
      "  --json        print each message as one JSON line instead\n"
-     "Not a terminal: prints a plain line per refresh instead of redrawing.\n"},
+     "Not a terminal: prints a plain line per refresh instead of redrawing.\n"
+     "Exit status 3 when no message arrived (server paused, topic off, wrong endpoint).\n"},
     {"hello", cmd_hello, "hello", "Server version, endpoints, topics and capabilities.", ""},
     {"server-help", cmd_server_help, "server-help [COMMAND]",
      "The server's own description of its commands and parameters.", ""},
