@@ -251,6 +251,23 @@ def test_subscribe_stress_and_event(client):
     client.resume()
 
 
+def test_collect_and_arrays(client):
+    client.stream(topic="stress", every_steps=10)
+    client.resume()
+    with client.subscribe("stress", timeout=3) as sub:
+        msgs = sub.collect(n=25)
+        t0 = time.monotonic()
+        more = sub.collect(seconds=0.3)
+        assert 0.25 < time.monotonic() - t0 < 1.5 and len(more) > 0
+    assert len(msgs) == 25
+    a = tc.to_arrays(msgs)
+    assert a["sxy"].shape == (25,) and np.all(np.diff(a["step"]) == 10) and np.all(np.diff(a["seq"]) == 1)
+    client.pause()
+    with client.subscribe("stress", timeout=0.2) as quiet:
+        assert quiet.collect(n=3) == []
+    client.resume()
+
+
 def test_subscribe_snapshot(client):
     client.stream(topic="snapshot", every_steps=200)
     client.resume()

@@ -15,12 +15,12 @@ from .errors import (Busy, Cancelled, InternalError, InvalidParams, InvalidReque
                      MethodNotFound, NotLiveSettable, ParseError, ProtocolError, SceneError,
                      SequenceGap, ShuttingDown, Timeout, TissuedError, TooLarge, Unstable)
 from .snapshot import Snapshot
-from .stream import TOPICS, Gap, Subscription, decode
+from .stream import TOPICS, Gap, Subscription, decode, to_arrays
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "Client", "Snapshot", "Subscription", "Gap", "decode", "TOPICS",
+    "Client", "Snapshot", "Subscription", "Gap", "decode", "to_arrays", "TOPICS",
     "DEFAULT_ENDPOINT", "DEFAULT_STREAM_ENDPOINT",
     "TissuedError", "ParseError", "InvalidRequest", "MethodNotFound", "InvalidParams",
     "InternalError", "Unstable", "Busy", "NotLiveSettable", "Cancelled", "SceneError",

@@ -168,9 +168,41 @@ class Subscription:
         self.lost += gap.lost
         return gap
 
+    def collect(self, n=None, seconds=None):
+        """Messages until n have arrived or `seconds` have passed (at least one limit),
+        as a list; stops early, without error, when the subscription's timeout passes
+        with no message."""
+        if n is None and seconds is None:
+            raise ValueError("collect needs n or seconds")
+        out = []
+        t_end = None if seconds is None else time.monotonic() + seconds
+        while n is None or len(out) < n:
+            wait = self.timeout
+            if t_end is not None:
+                left = t_end - time.monotonic()
+                if left <= 0:
+                    break
+                wait = left if wait is None else min(wait, left)
+            try:
+                out.append(self.next(wait))
+            except Timeout:  # the subscription's timeout passed quietly, or the time is up
+                break
+        return out
+
     def drain(self, max_messages=None):
         """All messages ready now (without waiting), as a list."""
         out = []
         while (max_messages is None or len(out) < max_messages) and self.poll(0):
             out.append(self.next(0))
         return out
+
+
+def to_arrays(messages, keys=None):
+    """A list of stress (or event) dicts as a dict of numpy arrays, one per key
+    (default: the keys of the first message with numeric values)."""
+    import numpy as np
+    if not messages:
+        return {}
+    if keys is None:
+        keys = [k for k, v in messages[0].items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    return {k: np.array([m.get(k, np.nan) for m in messages], dtype=np.float64) for k in keys}
