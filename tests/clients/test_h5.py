@@ -1,5 +1,6 @@
 """HDF5 reading (tissued_client.h5) against files written by the real `tissued run`."""
 import json
+import os
 import subprocess
 
 import numpy as np
@@ -98,3 +99,28 @@ def test_wrong_files_refused(files, tmp_path):
     bad.write_text("hello")
     with pytest.raises(OSError):
         Recording(str(bad))
+
+
+def test_follow_a_live_server_recording(tmp_path):
+    """A recording the server is still writing opens (SWMR) and grows after refresh()."""
+    import time
+    from tdserver import Server
+    from tissued_client import Client
+    with Server(cells=16, every=10) as srv, Client(srv.control, timeout=5) as c:
+        c.pause()
+        c.record_start("live.h5", every=10, snapshot_every=100)
+        c.step(n=300, wait=True)
+        path = os.path.join(srv.dir, "live.h5")
+        with Recording(path) as rec:
+            n0, f0 = len(rec.observables()["step"]), rec.n_frames
+            assert n0 >= 1 and f0 >= 1
+            c.step(n=2000, wait=True)
+            t_end = time.time() + 10
+            while time.time() < t_end:  # the writer flushes every 100 samples or 1 s
+                rec.refresh()
+                if rec.n_frames > f0 and len(rec.observables()["step"]) > n0:
+                    break
+                time.sleep(0.2)
+            assert rec.n_frames > f0 and len(rec.observables()["step"]) > n0
+            assert rec.snapshot(-1).n_cells == 16
+        c.record_stop()
