@@ -24,7 +24,7 @@ static td_status zfail(td_error *err, const char *what, const char *ep)
     return TD_ERR_INVALID;
 }
 
-static void close_sockets(td_server *srv)
+void td_server_close_sockets(td_server *srv)
 {
     if (srv->control)
         zmq_close(srv->control);
@@ -44,7 +44,7 @@ td_status td_server_bind(td_server *srv, td_error *err)
     srv->control = zmq_socket(srv->zctx, ZMQ_ROUTER);
     srv->stream = zmq_socket(srv->zctx, ZMQ_XPUB);
     if (!srv->control || !srv->stream) {
-        close_sockets(srv);
+        td_server_close_sockets(srv);
         return zfail(err, "zmq socket", NULL);
     }
     int linger = TD_LINGER_MS, hwm = TD_STREAM_SNDHWM, one = 1;
@@ -55,17 +55,17 @@ td_status td_server_bind(td_server *srv, td_error *err)
         zmq_setsockopt(srv->stream, ZMQ_SNDHWM, &hwm, sizeof hwm) != 0 ||
         /* every subscribe and unsubscribe reaches us: per-topic subscriber counts */
         zmq_setsockopt(srv->stream, ZMQ_XPUB_VERBOSER, &one, sizeof one) != 0) {
-        close_sockets(srv);
+        td_server_close_sockets(srv);
         return zfail(err, "zmq setsockopt", NULL);
     }
     if (zmq_bind(srv->control, srv->control_ep_cfg) != 0) {
         td_status s = zfail(err, "cannot bind control socket to", srv->control_ep_cfg);
-        close_sockets(srv);
+        td_server_close_sockets(srv);
         return s;
     }
     if (zmq_bind(srv->stream, srv->stream_ep_cfg) != 0) {
         td_status s = zfail(err, "cannot bind stream socket to", srv->stream_ep_cfg);
-        close_sockets(srv);
+        td_server_close_sockets(srv);
         return s;
     }
     size_t len = sizeof srv->control_ep;
@@ -213,6 +213,6 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
     td_log(&srv->log, TD_LOG_INFO, "stopped at step %lld; closing sockets", (long long)v.step);
     td_goal_cancel(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
     td_stream_event(srv, "shutdown", NULL, NULL);
-    close_sockets(srv);
+    td_server_close_sockets(srv);
     return 0;
 }

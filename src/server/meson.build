@@ -2,6 +2,7 @@
 server_src = files(
   'log.c',
   'jsonrpc.c',
+  'jsonprint.c',
   'server.c',
   'commands.c',
   'run.c',

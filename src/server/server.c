@@ -134,7 +134,7 @@ void td_server_send_reply(td_server *srv, const td_peer *peer, cJSON *reply)
         cJSON_Delete(reply);
         return;
     }
-    char *text = cJSON_PrintUnformatted(reply);
+    char *text = td_json_print(reply, true);
     cJSON_Delete(reply);
     if (!text) {
         td_log(&srv->log, TD_LOG_ERROR, "out of memory printing a reply");
@@ -293,7 +293,7 @@ static char *print_and_free(cJSON *reply)
 {
     if (!reply)
         return NULL;
-    char *text = cJSON_PrintUnformatted(reply);
+    char *text = td_json_print(reply, true);
     cJSON_Delete(reply);
     return text;
 }

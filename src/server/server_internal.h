@@ -15,6 +15,7 @@
 
 #include <cjson/cJSON.h>
 
+#include "jsonprint.h"
 #include "jsonrpc.h"
 #include "log.h"
 #include "server.h"
@@ -171,6 +172,9 @@ double td_now(void);
 /* Send (socket) or keep (in process) a reply object; takes it over. */
 void td_server_send_reply(struct td_server *srv, const td_peer *peer, cJSON *reply);
 char *td_server_process(struct td_server *srv, const td_peer *peer, const char *buf, size_t len);
+
+/* loop.c: close both sockets and the context (idempotent). */
+void td_server_close_sockets(struct td_server *srv);
 
 /* run.c */
 /* Step for up to budget_s seconds and at most max_steps steps, stopping at every boundary. */

@@ -97,7 +97,7 @@ static void send_message(td_server *srv, td_topic *t, cJSON *header, int n_frame
     t->seq++;
     cJSON_AddStringToObject(header, "topic", t->name);
     cJSON_AddNumberToObject(header, "seq", (double)t->seq);
-    char *text = cJSON_PrintUnformatted(header);
+    char *text = td_json_print(header, false);
     cJSON_Delete(header);
     if (!text) {
         td_log(&srv->log, TD_LOG_ERROR, "out of memory printing a %s header", t->name);

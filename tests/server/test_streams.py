@@ -95,8 +95,8 @@ def test_snapshot_stream_binary():
             a = np.frombuffer(data, dtype=np.dtype(desc["dtype"]))
             assert a.size == int(np.prod(desc["shape"])), desc
             arr[desc["name"]] = a.reshape(desc["shape"])
-        # JSON numbers carry ~15 significant digits (cJSON); the binary frames are exact
-        close = lambda a, b: np.allclose(a, b, rtol=1e-14, atol=1e-14)  # noqa: E731
+        # JSON replies carry every double exactly (shortest round-trip form), as do the binary frames
+        close = np.array_equal
         assert close(arr["positions"][:, 0], ref["x"]) and close(arr["positions"][:, 1], ref["y"])
         assert np.array_equal(arr["cell_offsets"], ref["cell_offsets"])
         assert np.array_equal(arr["cell_indices"], ref["cell_indices"])
