@@ -70,6 +70,11 @@ def short(checks):
                  "Heun dt=%g rc=%s" % (ref_dt, ref.rc))
     if ref.rc != 0:
         return {}
+    # Compare the smooth part only: up to the first T1 of the reference or of the
+    # run (a T1 is a jump whose strain shifts with dt, so it hides the order).
+    def first_t1(r):
+        return min([s["strain"] for s in r.samples if s["stage"] == 0 and s["t1_count"] > 0]
+                   + [float("inf")])
     refc = _curve(ref)
     out = {}
     for integ in INTEGRATORS:
@@ -81,12 +86,19 @@ def short(checks):
                              "rc=%s %s" % (r.rc, r.stderr[-200:]))
                 errs.append(float("nan"))
                 continue
-            errs.append(curve_errors(refc, _curve(r))[0])
+            cut = min(first_t1(ref), first_t1(r)) - 2 * ds
+            smooth = [(x, y) for x, y in refc if x < cut]
+            if len(smooth) < 20:
+                checks.check("dt-convergence %s dt=%g smooth part" % (integ, dt), False,
+                             "a T1 at strain %.3f leaves too little smooth curve" % cut)
+                errs.append(float("nan"))
+                continue
+            errs.append(curve_errors(smooth, _curve(r))[0])
         out[integ] = errs
         if any(not math.isfinite(e) for e in errs):
             continue
         sl = _slope(dts, errs)
-        detail = "max rel. error " + ", ".join("dt=%g: %.1e" % (d, e) for d, e in zip(dts, errs))
+        detail = "max rel. error before the first T1 " + ", ".join("dt=%g: %.1e" % (d, e) for d, e in zip(dts, errs))
         detail += "; log-log slope %.2f" % sl
         if integ == "euler":
             checks.check("dt-convergence Euler ~ first order",
