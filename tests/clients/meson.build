@@ -8,6 +8,9 @@ if clients_py.found() and is_variable('tissued_exe')
   clients_env.set('TISSUED', tissued_exe.full_path())
   clients_env.set('PYTHONDONTWRITEBYTECODE', '1')
   clients_env.set('MPLBACKEND', 'Agg')
+  # a writable matplotlib cache that persists between runs (an unwritable HOME would make
+  # every script invocation rebuild the font cache)
+  clients_env.set('MPLCONFIGDIR', meson.current_build_dir() / 'mplconfig')
   clients_test_deps = [tissued_exe]
   if is_variable('tissuectl_exe')
     clients_env.set('TISSUECTL', tissuectl_exe.full_path())
