@@ -6,7 +6,7 @@ the limits of stability (issue 6).
   tests/validation/run_all.py [--jobs 2]         # everything; regenerates docs/VALIDATION.md
   tests/validation/run_all.py --only rigidity,accuracy   # some parts (others keep their text)
 
-Parts: rigidity, accuracy, stability, flow, dst, dst_mws1, dst_mws1_3, window, longrun.
+Parts: rigidity, accuracy, stability, flow, dst, dst_mws1, dst_mws1_3, dst_mws1_4, window, longrun.
 Results are cached under --cache (default build-val/vcache), keyed by the scene and the
 tissued binary, so a rerun only simulates what changed. The full run writes the tables
 between the AUTO markers of docs/VALIDATION.md (the prose around them is kept), the
@@ -26,9 +26,10 @@ import stability  # noqa: E402
 import vlib  # noqa: E402
 
 ALL_PARTS = ["rigidity", "accuracy", "stability", "flow", "dst", "dst_mws1", "dst_mws1_3",
+             "dst_mws1_4",
              "window", "longrun"]
 # DST parts: the motility_weight_sum each one uses (None: the default 1/6)
-DST_PARTS = {"dst": None, "dst_mws1": 1.0, "dst_mws1_3": 1.0 / 3.0}
+DST_PARTS = {"dst": None, "dst_mws1": 1.0, "dst_mws1_3": 1.0 / 3.0, "dst_mws1_4": 0.25}
 DOC = os.path.join(vlib.REPO, "docs", "VALIDATION.md")
 BENCH = os.path.join(vlib.REPO, "docs", "BENCHMARKS.md")
 FIGDIR = os.path.join(vlib.REPO, "docs", "validation")
