@@ -154,9 +154,17 @@ def test_checkpoint_restore_record(client, server):
     client.resume()
 
 
-def test_reset(client):
+def test_reset(client, server):
     r = client.reset(seed=11)
     assert r["fixed"]["seed"] == 11 and r["step"] == 0
+    r = client.reset(scene={"tissue": {"cells": 36, "prepare": {"time": 0, "relax_time": 0}}})
+    assert r["fixed"]["n_cells"] == 36 and client.snapshot().n_cells == 36
+    r = client.reset(scene_file=server.scene_path)
+    assert r["fixed"]["n_cells"] == 16 and r["name"] == "client-test"
+    with pytest.raises(tc.TissuedError):
+        client.reset(scene_file=server.scene_path + ".missing")
+    with pytest.raises(tc.InvalidParams):
+        client.reset(scene={}, scene_file=server.scene_path)
     client.resume()
 
 
