@@ -205,6 +205,13 @@ def test_reset_command():
         e = c.error("reset", {"scene": {"tissue": {"cells": 50}}}, code=-32004)
         assert "tissue.cells" in e["message"]
         c.error("reset", {"scene_file": "/nonexistent/scene.json"}, code=-32004)
+        for bad in ("-", "/dev/zero", "/tmp"):  # never stdin, a device or a directory
+            c.error("reset", {"scene_file": bad}, code=-32004)
+        path = os.path.join(s.tmp, "other.json")
+        with open(path, "w") as f:
+            json.dump(dict(h.SMALL_SCENE, name="from_file"), f)
+        assert c.ok("reset", {"scene_file": path})["name"] == "from_file"
+        c.ok("reset", {"scene": scene})
         c.error("reset", {"scene": {}, "scene_file": "x"}, code=-32602)
         assert c.ok("status")["fixed"]["n_cells"] == 36  # a failed reset keeps the tissue
 

@@ -89,6 +89,19 @@ def test_shutdown_under_load():
         assert hd["step"] >= r["step"]
 
 
+def test_shutdown_answers_waiters():
+    with h.Server() as s:
+        waiter = s.client()
+        req = waiter.request("run_until", {"time": 1e9, "wait": True})
+        waiter.send_raw(json.dumps(req))
+        time.sleep(0.1)
+        s.client().ok("shutdown")
+        rep = waiter.recv_json()
+        h.validate_reply("run_until", rep)
+        assert rep["id"] == req["id"] and rep["error"]["code"] == -32006
+        assert s.wait(5) == 0
+
+
 def test_instability_pauses():
     with h.Server(scene=BLOWUP, args=["--paused"]) as s:
         c = s.client()
@@ -120,4 +133,4 @@ def test_instability_pauses():
 
 if __name__ == "__main__":
     h.run_tests([test_sigterm_under_load, test_sigint_under_load, test_sigint_while_paused,
-                 test_shutdown_under_load, test_instability_pauses])
+                 test_shutdown_under_load, test_shutdown_answers_waiters, test_instability_pauses])
