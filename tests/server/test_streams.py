@@ -181,31 +181,38 @@ def test_two_clients():
 
 
 def test_slow_subscriber():
+    """A subscriber that never reads: snapshots every step (a few kB each) overflow its
+    queues within seconds; the sim and the command socket must not notice."""
     with h.Server() as s:
         c = s.client()
-        c.ok("stream", {"topic": "stress", "every_steps": 1})
-        slow = s.subscriber("stress", rcvhwm=10)
-        h.wait_subscribed(c, "stress")
+        c.ok("stream", {"topic": "snapshot", "every_steps": 1})
+        slow = s.subscriber("snapshot", rcvhwm=10)
+        h.wait_subscribed(c, "snapshot")
         a = c.ok("status")
         lat = []
-        for _ in range(20):
+        deadline = time.time() + 15
+        while True:
             t0 = time.time()
-            c.ok("status")
+            b = c.ok("status")
             lat.append(time.time() - t0)
+            published = b["sequences"]["snapshot"] - a["sequences"]["snapshot"]
+            # far more than the socket queues (1000 + 10 messages) and TCP buffers can hold
+            if published > 20000 and len(lat) >= 20:
+                break
+            assert time.time() < deadline, "only %d snapshots published: the sim stalled" % published
             time.sleep(0.05)
-        b = c.ok("pause")
-        b = c.ok("status")
-        assert b["step"] - a["step"] > 2000, "the sim stalled behind a slow subscriber"
-        assert max(lat) < 0.25, lat
-        assert b["sequences"]["stress"] - a["sequences"]["stress"] > 2000
-        msgs = drain(slow, 0.2)
+        c.ok("pause")
+        assert b["step"] - a["step"] >= published
+        assert sorted(lat)[len(lat) // 2] < 0.1, lat
+        msgs = drain(slow, 0.3)
         seqs = [m[1]["seq"] for m in msgs]
-        assert len(msgs) < b["sequences"]["stress"] - a["sequences"]["stress"]
+        assert 0 < len(msgs) < published, (len(msgs), published)
         assert seqs == sorted(seqs)
         # the messages past the high-water mark were dropped: the next one shows the gap
         c.ok("resume")
-        _, nxt, _ = slow.recv()
+        _, nxt, frames = slow.recv()
         assert nxt["seq"] > seqs[-1] + 1, (seqs[-1], nxt["seq"])
+        assert len(frames) == 11
 
 
 if __name__ == "__main__":
