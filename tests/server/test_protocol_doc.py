@@ -40,6 +40,20 @@ def test_examples_validate():
     assert topics == {"stress", "snapshot", "event"}
 
 
+def test_event_types():
+    """Every event type the server's sources publish is in the schema and in this document."""
+    enum = set(h.SCHEMAS.by_name["streams/event.json"]["properties"]["type"]["enum"])
+    src = os.path.join(h.ROOT, "src", "server")
+    published = set()
+    for f in os.listdir(src):
+        if f.endswith(".c"):
+            published |= set(re.findall(r'td_stream_event\(srv, "(\w+)"', open(os.path.join(src, f)).read()))
+    assert published and published <= enum, published - enum
+    text = open(DOC, encoding="utf-8").read()
+    for t in enum:
+        assert "`%s`" % t in text, t
+
+
 def test_doc_matches_server():
     with h.Server(args=["--paused"]) as s:
         c = s.client()
@@ -59,4 +73,4 @@ def test_doc_matches_server():
 
 
 if __name__ == "__main__":
-    h.run_tests([test_examples_validate, test_doc_matches_server])
+    h.run_tests([test_examples_validate, test_event_types, test_doc_matches_server])

@@ -49,7 +49,7 @@ def test_stress_cadence():
         times = [m[1]["time"] for m in msgs]
         assert len(times) == 8, times
         for t in times:
-            assert abs(t / 0.25 - round(t / 0.25)) < 1e-6
+            assert abs(t / 0.25 - round(t / 0.25)) < 1e-6, times
         assert msgs[0][1]["seq"] == seqs[-1] + 1  # one sequence per topic, no gap
         snap = c.ok("snapshot", {"arrays": False})
         assert snap["sequences"]["stress"] == msgs[-1][1]["seq"]
