@@ -1,6 +1,31 @@
 /* The sample object: one line of `tissued run` output, one message of the server's stream. */
 #include "tissued/scene.h"
 
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+/*
+ * Add a number printed with the fewest digits that read back as exactly the
+ * same double. cJSON's own printing stops at 15 digits when that is merely
+ * close (0.0016681021210511197 became 0.00166810212105112), which loses the
+ * last bits of every sample.
+ */
+static void add_exact(cJSON *o, const char *name, double v)
+{
+    if (!isfinite(v)) { /* JSON has no NaN/inf; the engine never hands them out */
+        cJSON_AddNullToObject(o, name);
+        return;
+    }
+    char buf[40];
+    for (int digits = 15; digits <= 17; digits++) {
+        snprintf(buf, sizeof buf, "%.*g", digits, v);
+        if (strtod(buf, NULL) == v)
+            break;
+    }
+    cJSON_AddRawToObject(o, name, buf);
+}
+
 cJSON *td_sample_json(const td_sim *sim, const td_observables *obs,
                       const td_protocol_cursor *cur)
 {
@@ -12,24 +37,24 @@ cJSON *td_sample_json(const td_sim *sim, const td_observables *obs,
     if (!o)
         return NULL;
     /* Fixed key order so that the output of a run is byte-for-byte reproducible. */
-    cJSON_AddNumberToObject(o, "step", (double)v.step);
-    cJSON_AddNumberToObject(o, "time", v.time);
-    cJSON_AddNumberToObject(o, "strain", v.gamma);
+    add_exact(o, "step", (double)v.step);
+    add_exact(o, "time", v.time);
+    add_exact(o, "strain", v.gamma);
     if (cur)
-        cJSON_AddNumberToObject(o, "stage", cur->stage);
-    cJSON_AddNumberToObject(o, "shear_rate", p.shear_rate);
-    cJSON_AddNumberToObject(o, "v", p.v);
-    cJSON_AddNumberToObject(o, "p0", p.p0);
+        add_exact(o, "stage", cur->stage);
+    add_exact(o, "shear_rate", p.shear_rate);
+    add_exact(o, "v", p.v);
+    add_exact(o, "p0", p.p0);
     if (obs) {
-        cJSON_AddNumberToObject(o, "sxx", obs->sxx);
-        cJSON_AddNumberToObject(o, "sxy", obs->sxy);
-        cJSON_AddNumberToObject(o, "syy", obs->syy);
-        cJSON_AddNumberToObject(o, "sxx_aw", obs->sxx_aw);
-        cJSON_AddNumberToObject(o, "sxy_aw", obs->sxy_aw);
-        cJSON_AddNumberToObject(o, "syy_aw", obs->syy_aw);
-        cJSON_AddNumberToObject(o, "energy", obs->energy);
-        cJSON_AddNumberToObject(o, "shape_index", obs->shape_index);
+        add_exact(o, "sxx", obs->sxx);
+        add_exact(o, "sxy", obs->sxy);
+        add_exact(o, "syy", obs->syy);
+        add_exact(o, "sxx_aw", obs->sxx_aw);
+        add_exact(o, "sxy_aw", obs->sxy_aw);
+        add_exact(o, "syy_aw", obs->syy_aw);
+        add_exact(o, "energy", obs->energy);
+        add_exact(o, "shape_index", obs->shape_index);
     }
-    cJSON_AddNumberToObject(o, "t1_count", (double)v.t1_count);
+    add_exact(o, "t1_count", (double)v.t1_count);
     return o;
 }

@@ -31,6 +31,9 @@ if python3_debian_h5.found() and is_variable('tissued_exe')
     env : ['TISSUED=' + tissued_exe.full_path()],
     depends : tissued_exe,
     suite : 'h5', timeout : 90)
+  test('h5-json-exact', python3_debian_h5,
+    args : [files('test_json_exact.py'), tissued_exe],
+    suite : 'h5', timeout : 60)
   test('h5-write-failure', find_program('bash'),
     args : [files('test_write_failure.sh'), tissued_exe],
     suite : 'h5', timeout : 60)
