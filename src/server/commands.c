@@ -314,10 +314,9 @@ static int cmd_get(td_server *srv, const cJSON *params, const td_call *call, cJS
             cJSON_Delete(fixed);
             return -1;
         }
-        if (val)
-            cJSON_AddItemToObject(sel, n->valuestring, cJSON_Duplicate(val, 1));
-        else
-            cJSON_AddItemToObject(selfixed, n->valuestring, cJSON_Duplicate(fval, 1));
+        cJSON *dest = val ? sel : selfixed;
+        if (!cJSON_GetObjectItemCaseSensitive(dest, n->valuestring)) /* a name asked twice is listed once */
+            cJSON_AddItemToObject(dest, n->valuestring, cJSON_Duplicate(val ? val : fval, 1));
     }
     cJSON_Delete(all);
     cJSON_Delete(fixed);

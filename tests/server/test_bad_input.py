@@ -138,5 +138,23 @@ def test_bad_input():
         assert s.alive()
 
 
+def test_flood():
+    """A client flooding requests (and never reading) neither starves the sim nor blocks others."""
+    with h.Server() as s:
+        c = s.client()
+        flood = s.client()
+        a = c.ok("status")
+        garbage = [b"x" * 100, json.dumps(flood.request("status")).encode(), b"[" + b"1," * 1000 + b"1]"]
+        t0 = time.time()
+        for i in range(6000):
+            flood.sock.send(garbage[i % 3])
+        b = c.ok("status")
+        time.sleep(0.2)
+        d = c.ok("status")
+        assert d["step"] > b["step"] > a["step"], (a["step"], b["step"], d["step"])
+        assert time.time() - t0 < 20
+        assert s.alive()
+
+
 if __name__ == "__main__":
-    h.run_tests([test_bad_input])
+    h.run_tests([test_bad_input, test_flood])

@@ -43,6 +43,10 @@ def test_status_get_set():
         g = c.ok("get", {"names": ["v", "n_cells"]})
         assert g["params"] == {"v": 0.1} and g["fixed"] == {"n_cells": 16}
         c.error("get", {"names": ["bogus"]}, code=-32602)
+        c.error("get", {"names": [3]}, code=-32602)
+        c.send_raw(json.dumps(c.request("get", {"names": ["v", "v"]})))
+        raw = c.sock.recv()
+        assert raw.count(b'"v":') == 1, raw  # no duplicate keys in a reply
         r = c.ok("set", {"shear_rate": 2e-3, "v": 0.05})
         assert r["changed"] == {"shear_rate": 2e-3, "v": 0.05}
         assert r["previous"] == {"shear_rate": 1e-3, "v": 0.1}
