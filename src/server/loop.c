@@ -26,6 +26,11 @@ static td_status zfail(td_error *err, const char *what, const char *ep)
 
 void td_server_close_sockets(td_server *srv)
 {
+    if (srv->monitor) {
+        zmq_socket_monitor(srv->control, NULL, 0); /* stop monitoring first */
+        zmq_close(srv->monitor);
+    }
+    srv->monitor = NULL;
     if (srv->control)
         zmq_close(srv->control);
     if (srv->stream)
@@ -67,6 +72,19 @@ td_status td_server_bind(td_server *srv, td_error *err)
         td_status s = zfail(err, "cannot bind stream socket to", srv->stream_ep_cfg);
         td_server_close_sockets(srv);
         return s;
+    }
+    /* Connection events of the control socket, so that what ZeroMQ drops without a reply (a
+       message over ZMQ_MAXMSGSIZE closes its connection) still leaves a line in the log. */
+    if (zmq_socket_monitor(srv->control, "inproc://tissued-control-monitor",
+                           ZMQ_EVENT_ACCEPTED | ZMQ_EVENT_DISCONNECTED) == 0) {
+        srv->monitor = zmq_socket(srv->zctx, ZMQ_PAIR);
+        int zero = 0;
+        if (srv->monitor)
+            zmq_setsockopt(srv->monitor, ZMQ_LINGER, &zero, sizeof zero);
+        if (srv->monitor && zmq_connect(srv->monitor, "inproc://tissued-control-monitor") != 0) {
+            zmq_close(srv->monitor);
+            srv->monitor = NULL;
+        }
     }
     size_t len = sizeof srv->control_ep;
     zmq_getsockopt(srv->control, ZMQ_LAST_ENDPOINT, srv->control_ep, &len);
@@ -162,6 +180,27 @@ static bool handle_control(td_server *srv)
     return true;
 }
 
+/* One monitor event: frame 1 = uint16 event + uint32 value, frame 2 = the endpoint. */
+static bool handle_monitor(td_server *srv)
+{
+    unsigned char ev[6];
+    if (!srv->monitor || zmq_recv(srv->monitor, ev, sizeof ev, ZMQ_DONTWAIT) < 0)
+        return false;
+    char addr[256] = "";
+    int n = zmq_recv(srv->monitor, addr, sizeof addr - 1, 0);
+    if (n > 0)
+        addr[n < (int)sizeof addr - 1 ? n : (int)sizeof addr - 1] = '\0';
+    uint16_t event;
+    memcpy(&event, ev, sizeof event);
+    if (event == ZMQ_EVENT_DISCONNECTED)
+        td_log(&srv->log, TD_LOG_INFO,
+               "a control connection closed (client gone, or it sent a message over %d bytes)",
+               TD_ZMQ_MAXMSGSIZE);
+    else
+        td_log(&srv->log, TD_LOG_DEBUG, "control connection accepted on %s", addr);
+    return true;
+}
+
 static bool handle_subscription(td_server *srv)
 {
     zmq_msg_t m;
@@ -182,17 +221,19 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
         td_log(&srv->log, TD_LOG_ERROR, "td_server_run: sockets not bound");
         return 1;
     }
-    zmq_pollitem_t items[2] = {
+    zmq_pollitem_t items[3] = {
         {srv->control, 0, ZMQ_POLLIN, 0},
         {srv->stream, 0, ZMQ_POLLIN, 0},
+        {srv->monitor, 0, ZMQ_POLLIN, 0},
     };
+    int n_items = srv->monitor ? 3 : 2;
     while (!srv->stop_requested && !(stop_flag && *stop_flag)) {
         if (srv->running)
             td_run_slice(srv, srv->slice_s, INT64_MAX);
         if (srv->stop_requested || (stop_flag && *stop_flag))
             break;
         long timeout = srv->running ? 0 : TD_PAUSED_POLL_MS;
-        int rc = zmq_poll(items, 2, timeout);
+        int rc = zmq_poll(items, n_items, timeout);
         if (rc < 0) {
             if (zmq_errno() == EINTR)
                 continue;
@@ -205,6 +246,8 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
         for (int k = 0; k < TD_MAX_REQUESTS_PER_ROUND; k++)
             if (!handle_subscription(srv))
                 break;
+        while (handle_monitor(srv))
+            ;
     }
     if (stop_flag && *stop_flag)
         td_log(&srv->log, TD_LOG_INFO, "signal received: stopping");

@@ -154,6 +154,7 @@ struct td_server {
 
     /* Sockets (NULL in process). */
     void *zctx, *control, *stream;
+    void *monitor; /* PAIR receiving the control socket's connection events (logged) */
 
     /* Throughput: steps and stepping seconds over the current window. */
     double ns_per_step;       /* moving estimate, sizes the step chunks */

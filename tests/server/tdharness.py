@@ -8,6 +8,7 @@ import atexit
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -105,6 +106,7 @@ class Server:
         self.tmp = tempfile.mkdtemp(prefix="tdserver-")
         self.log_path = os.path.join(self.tmp, "server.log")
         self.ctx = zmq.Context()
+        self.log_file = None
         self.control = self.stream = None
         if start:
             self.start()
@@ -160,6 +162,10 @@ class Server:
         if self in _live:
             _live.remove(self)
         self.ctx.destroy(linger=0)
+        if self.log_file:
+            self.log_file.close()
+            self.log_file = None
+        shutil.rmtree(self.tmp, ignore_errors=True)
 
     def __enter__(self):
         return self

@@ -113,6 +113,10 @@ def test_bad_input():
         huge = c.request("status")
         c.send_raw(json.dumps(dict(huge, params={"pad": "y" * (20 << 20)})))
         assert c.no_reply(0.5)
+        deadline = time.time() + 5
+        while "a control connection closed" not in s.log():  # dropped, and logged
+            assert time.time() < deadline, "the dropped connection was not logged"
+            time.sleep(0.05)
 
         # multipart where one frame was expected
         c2 = s.client()
