@@ -95,7 +95,8 @@ td_sim *td_sim_create(const td_lattice *lat, const td_params *params, td_error *
 void td_sim_free(td_sim *sim);
 
 /*
- * Run the preparation protocol with T1s on and no shear, then restore the
+ * Run the preparation protocol with T1s on and no shear (sub-stepping, up to
+ * 64 sub-steps, any step whose move exceeds the guard), then restore the
  * sim's own parameters and reset step, time, strain and the T1 count to 0
  * (the preparation's T1 count is returned in *t1_during_prepare if non-NULL).
  */

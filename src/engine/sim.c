@@ -149,6 +149,12 @@ td_status td_sim_prepare(td_sim *s, const td_prepare *prep, int64_t *t1_prep, td
     phase.shear_rate = 0.0;
     phase.v = prep->v;
     phase.Dr = prep->Dr;
+    /* The preparation only has to produce a random relaxed tissue, and its
+       first steps from the regular lattice move fastest (at p0 >= 4.05 they
+       exceed the default move guard): let it sub-step where needed. Steps
+       that need none are computed exactly as without. */
+    if (phase.max_substeps < TD_PREPARE_SUBSTEPS)
+        phase.max_substeps = TD_PREPARE_SUBSTEPS;
     td_status st = td_sim_set_params(s, &phase, err);
     if (st)
         return st;

@@ -10,6 +10,8 @@
 
 #define TD_TWO_PI 6.283185307179586476925286766559
 #define TD_PI 3.141592653589793238462643383280
+/* Sub-steps the preparation may take for a step whose move is too large. */
+#define TD_PREPARE_SUBSTEPS 64
 /* Largest cell a T1 may create; keeps per-cell scratch on the stack. */
 #define TD_MAX_CELL_SIDES 64
 

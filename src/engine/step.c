@@ -26,9 +26,35 @@ typedef struct {
     double move;  /* its move length (NaN if non-finite) */
 } move_report;
 
+/* Sum of the cell's minimum-image edge vectors (zero for a well-formed cell). */
+static double closure_error(const td_sim *s, int c)
+{
+    td_box box = td_sim_box(s);
+    const int *cv = s->cell_v + (size_t)c * (size_t)s->stride;
+    int m = s->cell_nv[c];
+    double sx = 0, sy = 0;
+    for (int i = 0; i < m; i++) {
+        int a = cv[i], b = cv[(i + 1) % m];
+        double dx = s->x[b] - s->x[a], dy = s->y[b] - s->y[a];
+        td_min_image(&box, &dx, &dy);
+        sx += dx;
+        sy += dy;
+    }
+    return hypot(sx, sy);
+}
+
 static td_status fail_area(td_sim *s, td_error *err, int64_t stepno, int cell)
 {
     double A = s->area_new[cell];
+    if (isfinite(A) && closure_error(s, cell) > 1e-6)
+        /* Not a time-step problem: the cell has grown past half the box, where
+           minimum images stop describing it (small tissues, large strain). */
+        return td_fail(err, TD_ERR_UNSTABLE,
+                       "step %lld: cell %d now spans more than half the box (%.3g x %.3g), "
+                       "so its minimum-image geometry breaks (area reads %g); likely cause: the "
+                       "tissue is too small for this deformation (v = %g, shear rate %g): "
+                       "use more cells",
+                       (long long)stepno, cell, s->Lx, s->Ly, A, s->p.v, s->p.shear_rate);
     return td_fail(err, TD_ERR_UNSTABLE,
                    "step %lld: cell %d has %s area %g after the step; likely cause: dt = %g too "
                    "large for v = %g, shear rate %g, kA = %g, kP = %g (try a smaller dt, or "

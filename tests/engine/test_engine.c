@@ -414,6 +414,17 @@ static void test_blowup(void)
     CHECK(td_sim_step(s, 200, &err) == TD_OK, "after fixing dt: %s", err.msg);
     td_sim_free(s);
 
+    /* a cell sheared past half the box is named as such (not a dt problem) */
+    td_params_default(&p);
+    p.v = 0;
+    p.shear_rate = 100; /* strain 1 per step */
+    p.max_move_fraction = 100;
+    s = make(4, 4, 1.4, 1, &p);
+    st = td_sim_step(s, 100, &err);
+    CHECK(st == TD_ERR_UNSTABLE && strstr(err.msg, "half the box"), "%d: %s", st, err.msg);
+    CHECK(td_sim_check_topology(s, &err) == TD_OK, "last good state kept: %s", err.msg);
+    td_sim_free(s);
+
     /* sub-stepping rescues a step that is too large, and costs more steps */
     td_params_default(&p);
     p.dt = 0.2;
