@@ -50,11 +50,37 @@ td_status td_h5_server_init(td_server *srv, const char *data_dir, td_error *err)
     return TD_OK;
 }
 
+/* The recording's last step gets its sample and frame too (HDF5_LAYOUT.md: frames at the
+   recording's first and last step), unless the tissue it recorded is gone. */
+static void record_final(td_server *srv)
+{
+    td_h5_server *h = srv->h5;
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    if (h->rec_sim != srv->sim || v.n_cells != h->rec_cells || v.step < h->last_sample_step)
+        return;
+    td_error e = {0};
+    td_status s = TD_OK;
+    if (h->every > 0 && v.step != h->last_sample_step) {
+        s = td_rec_sample(h->rec, srv->sim, NULL, srv->protocol_loaded ? srv->cursor.stage : -1,
+                          &e);
+        h->last_sample_step = v.step;
+    }
+    if (s == TD_OK && h->snapshot_every > 0 && v.step != h->last_snapshot_step) {
+        s = td_rec_snapshot(h->rec, srv->sim, &e);
+        h->last_snapshot_step = v.step;
+    }
+    if (s != TD_OK)
+        td_log(&srv->log, TD_LOG_ERROR, "recording %s: final frame: %s", h->rec_name, e.msg);
+}
+
 static void stop_recording(td_server *srv, cJSON *reply)
 {
     td_h5_server *h = srv->h5;
     if (!h || !h->rec)
         return;
+    if (srv->sim)
+        record_final(srv);
     td_error e = {0};
     int64_t ns = td_rec_n_samples(h->rec), nf = td_rec_n_snapshots(h->rec);
     td_status s = td_rec_close(h->rec, &e);
@@ -262,6 +288,7 @@ static void record_failed(td_server *srv, const td_error *e)
 {
     td_log(&srv->log, TD_LOG_ERROR, "recording %s failed, stopped: %s", srv->h5->rec_name, e->msg);
     td_stream_event(srv, "record_error", e->msg, NULL);
+    srv->h5->every = srv->h5->snapshot_every = 0; /* no final frame into a failed file */
     stop_recording(srv, NULL);
 }
 

@@ -660,7 +660,7 @@ static int cmd_reset(td_server *srv, const cJSON *params, const td_call *call, c
         if (copy) {
             memcpy(copy, sc.stages, sizeof(td_stage) * (size_t)sc.n_stages);
             if (td_protocol_install(srv, copy, sc.n_stages, &e) != TD_OK)
-                td_log(&srv->log, TD_LOG_WARN, "scene protocol not started: %s", e.msg);
+                td_warn(srv, "scene protocol not started: %s", e.msg);
         }
     }
     td_streams_reschedule(srv);

@@ -199,6 +199,12 @@ void td_streams_reschedule(struct td_server *srv);
 int64_t td_streams_steps_to_due(struct td_server *srv);
 /* Publish whatever is due at the current state. */
 void td_streams_publish_due(struct td_server *srv);
+/* Log a warning and publish it as an event of type "warning". */
+void td_warn(struct td_server *srv, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
 /* An event (type, message may be NULL, data taken over, may be NULL). */
 void td_stream_event(struct td_server *srv, const char *type, const char *message, cJSON *data);
 /* Publish one message on topic t: header (taken over; topic and seq are added) + binary frames. */

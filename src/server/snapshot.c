@@ -151,7 +151,7 @@ void td_snapshot_publish(td_server *srv)
     td_error err = {0};
     cell_data c;
     if (cell_data_get(srv->sim, &c, &err) != TD_OK) {
-        td_log(&srv->log, TD_LOG_WARN, "snapshot not published: %s", err.msg);
+        td_warn(srv, "snapshot not published: %s", err.msg);
         return;
     }
     td_view v;
@@ -208,7 +208,7 @@ void td_snapshot_publish(td_server *srv)
         add_frame_desc(frames, "cell_type", "|u1", c.n_cells, 1);
         td_stream_send(srv, &srv->topics[TD_TOPIC_SNAPSHOT], h, F_COUNT, buf, size);
     } else {
-        td_log(&srv->log, TD_LOG_WARN, "snapshot not published: out of memory");
+        td_warn(srv, "snapshot not published: out of memory");
     }
     for (int k = 0; k < F_COUNT; k++)
         free(buf[k]);

@@ -10,6 +10,8 @@
 #include "server_internal.h"
 
 #include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -125,7 +127,7 @@ static void publish_stress(td_server *srv)
     td_observables obs;
     td_error err = {0};
     if (td_sim_measure(srv->sim, &obs, &err) != TD_OK) {
-        td_log(&srv->log, TD_LOG_WARN, "stress not measured: %s", err.msg);
+        td_warn(srv, "stress not measured: %s", err.msg);
         return;
     }
     bool in_protocol = srv->protocol_loaded;
@@ -183,6 +185,17 @@ void td_stream_event(td_server *srv, const char *type, const char *message, cJSO
     send_message(srv, t, h, 0, NULL, NULL);
 }
 
+void td_warn(td_server *srv, const char *fmt, ...)
+{
+    char msg[400];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    td_log(&srv->log, TD_LOG_WARN, "%s", msg);
+    td_stream_event(srv, "warning", msg, NULL);
+}
+
 static void recount(td_server *srv)
 {
     for (int i = 0; i < TD_N_TOPICS; i++) {
@@ -217,8 +230,7 @@ void td_streams_subscription(td_server *srv, const unsigned char *msg, size_t le
             return;
         if (srv->n_subs >= TD_MAX_SUBSCRIPTIONS) {
             /* Only a client subscribing to thousands of odd prefixes gets here. */
-            td_log(&srv->log, TD_LOG_WARN, "more than %d distinct subscription prefixes: ignoring one",
-                   TD_MAX_SUBSCRIPTIONS);
+            td_warn(srv, "more than %d distinct subscription prefixes: ignoring one", TD_MAX_SUBSCRIPTIONS);
             return;
         }
         td_subscription *s = realloc(srv->subs, sizeof *s * (size_t)(srv->n_subs + 1));

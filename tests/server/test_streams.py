@@ -146,6 +146,14 @@ def test_events():
         assert ev2["step"] == ev["step"] + 5
         c.ok("reset")
         sub.recv_until(lambda t, hd, f: hd["type"] == "reset")
+        # a subscriber with thousands of odd prefixes: the server caps them and warns
+        # (two sockets: a SUB socket queues at most 1000 subscriptions before it connects)
+        junk = [s.subscriber(*["zz%d_%04d" % (k, i) for i in range(600)]) for k in range(2)]
+        _, w, _ = sub.recv_until(lambda t, hd, f: hd["type"] == "warning")
+        assert "subscription prefixes" in w["message"]
+        for j in junk:
+            j.close()
+        assert c.ok("status")["subscribers"]["event"] == 1
         c.ok("shutdown")
         sub.recv_until(lambda t, hd, f: hd["type"] == "shutdown")
         assert s.wait(5) == 0
