@@ -239,6 +239,37 @@ int main(void)
     if (f >= 0)
         H5Fclose(f);
 
+    /* stopping a recording between cadences still records its last step: sample and frame */
+    expect_ok(a, "record", "{\"action\": \"start\", \"file\": \"d.h5\", \"every\": 10, "
+                           "\"snapshot_every\": 100}");
+    int64_t d0 = step_of(a);
+    run_steps(a, 255);
+    expect_ok(a, "record", "{\"action\": \"stop\"}");
+    f = H5Fopen(in_dir("d.h5"), H5F_ACC_RDONLY, H5P_DEFAULT);
+    CHECK(f >= 0, "d.h5 does not open");
+    if (f >= 0) {
+        hid_t d = H5Dopen2(f, "/tissue/step", H5P_DEFAULT);
+        hid_t sp = H5Dget_space(d);
+        hsize_t n = 0;
+        H5Sget_simple_extent_dims(sp, &n, NULL);
+        int64_t steps[16] = {0};
+        if (n <= 16)
+            H5Dread(d, H5T_NATIVE_INT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, steps);
+        CHECK(n == 4 && steps[0] == d0 && steps[3] == d0 + 255,
+              "frames %llu, first %lld, last %lld (want 4: start, +100, +200, stop at +255)",
+              (unsigned long long)n, (long long)steps[0], (long long)(n ? steps[n - 1] : -1));
+        H5Sclose(sp);
+        H5Dclose(d);
+        d = H5Dopen2(f, "/observables/stress_xy/step", H5P_DEFAULT);
+        sp = H5Dget_space(d);
+        H5Sget_simple_extent_dims(sp, &n, NULL);
+        CHECK(n == 27, "samples %llu (want every 10 over 255 steps plus the stop = 27)",
+              (unsigned long long)n);
+        H5Sclose(sp);
+        H5Dclose(d);
+        H5Fclose(f);
+    }
+
     td_server_free(a);
     td_server_free(b);
     char cmd[128];
