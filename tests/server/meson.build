@@ -21,6 +21,10 @@ if python3_debian_srv.found() and is_variable('tissued_exe')
   endforeach
 endif
 
+# Envelope checks and the JSON printer, in C.
+test_jsonrpc = executable('test_jsonrpc', 'test_jsonrpc.c', dependencies : [server_dep])
+test('server_jsonrpc', test_jsonrpc, suite : 'server', timeout : 30)
+
 # The request fuzz target as a replay driver (every prefix of each corpus file),
 # and the short libFuzzer run (clang; skips with a message when it is missing).
 fuzz_server_replay = executable('fuzz_server_replay', 'fuzz_server.c',

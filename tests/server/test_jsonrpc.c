@@ -1,0 +1,163 @@
+/*
+ * Unit tests of the server's JSON-RPC envelope checks (jsonrpc.c) and its
+ * JSON printer (jsonprint.c): UTF-8 validation, request validation, and that
+ * every printed number reads back bit for bit.
+ */
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cjson/cJSON.h>
+
+#include "jsonprint.h"
+#include "jsonrpc.h"
+
+static int failures = 0;
+#define CHECK(cond)                                                         \
+    do {                                                                    \
+        if (!(cond)) {                                                      \
+            fprintf(stderr, "%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond); \
+            failures++;                                                     \
+        }                                                                   \
+    } while (0)
+
+static void test_utf8(void)
+{
+    CHECK(jr_utf8_valid("", 0));
+    CHECK(jr_utf8_valid("plain ascii", 11));
+    CHECK(jr_utf8_valid("\xc3\xa9", 2));                 /* é */
+    CHECK(jr_utf8_valid("\xe2\x82\xac", 3));             /* € */
+    CHECK(jr_utf8_valid("\xf0\x9f\x98\x80", 4));         /* emoji */
+    CHECK(!jr_utf8_valid("\xc3", 1));                    /* truncated */
+    CHECK(!jr_utf8_valid("\xe2\x82", 2));
+    CHECK(!jr_utf8_valid("\x80", 1));                    /* lone continuation */
+    CHECK(!jr_utf8_valid("\xc0\xaf", 2));                /* overlong '/' */
+    CHECK(!jr_utf8_valid("\xe0\x80\xaf", 3));            /* overlong */
+    CHECK(!jr_utf8_valid("\xed\xa0\x80", 3));            /* surrogate U+D800 */
+    CHECK(!jr_utf8_valid("\xf4\x90\x80\x80", 4));        /* > U+10FFFF */
+    CHECK(!jr_utf8_valid("\xff", 1));
+    CHECK(!jr_utf8_valid("ok\xc3\xa9\xc3", 5));
+}
+
+static int check(const char *text, const char **method)
+{
+    cJSON *doc = cJSON_Parse(text);
+    if (!doc)
+        return -1;
+    jr_request req;
+    const cJSON *id = NULL;
+    td_rpc_error err = {0};
+    bool ok = jr_check_request(doc, &req, &id, &err);
+    if (ok && method)
+        *method = strcmp(req.method, "status") == 0 ? "status" : "other";
+    int code = ok ? 0 : err.code;
+    cJSON_Delete(doc);
+    return code;
+}
+
+static void test_requests(void)
+{
+    const char *m = NULL;
+    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"status\"}", &m) == 0 && m && !strcmp(m, "status"));
+    CHECK(check("{\"jsonrpc\":\"2.0\",\"method\":\"status\"}", NULL) == 0);              /* notification */
+    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":null,\"method\":\"x\",\"params\":[]}", NULL) == 0);
+    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":\"a\",\"method\":\"x\",\"params\":{}}", NULL) == 0);
+    CHECK(check("[]", NULL) == JR_INVALID_REQUEST);
+    CHECK(check("{\"id\":1,\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
+    CHECK(check("{\"jsonrpc\":\"2\",\"id\":1,\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
+    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":{},\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
+    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":true,\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
+    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":5}", NULL) == JR_INVALID_REQUEST);
+    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"x\",\"params\":3}", NULL) == JR_INVALID_REQUEST);
+    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"x\",\"extra\":3}", NULL) == JR_INVALID_REQUEST);
+    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"id\":2,\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
+    char out[16];
+    jr_sanitize("a\"b\\c\x01\xc3\xa9", out, sizeof out, 100);
+    CHECK(strcmp(out, "a?b?c???") == 0);
+    jr_sanitize("abcdefghijklmnopqrstuvwxyz", out, sizeof out, 100);
+    CHECK(strlen(out) == sizeof out - 1);
+}
+
+/* Print a one-number array, parse it back with strtod (as JSON readers do), compare bits. */
+static bool number_round_trips(double v, bool shortest)
+{
+    cJSON *a = cJSON_CreateArray();
+    cJSON_AddItemToArray(a, cJSON_CreateNumber(v));
+    char *text = td_json_print(a, shortest);
+    cJSON_Delete(a);
+    if (!text)
+        return false;
+    double back = strtod(text + 1, NULL);
+    bool ok = memcmp(&back, &v, sizeof v) == 0 || (v == 0 && back == 0);
+    if (!ok)
+        fprintf(stderr, "  %.17g printed as %s\n", v, text);
+    free(text);
+    return ok;
+}
+
+static void test_numbers(void)
+{
+    const double fixed[] = {0.0, 1.0, -1.0, 0.1, 1.0 / 3.0, 1e-300, 5e-324, 1.7976931348623157e308,
+                            9007199254740993.0, 9007199254740992.0, -123456789012.0, 7.36e-5,
+                            0.16666666666666666, 2.2250738585072014e-308, 6.92820323027551};
+    for (size_t i = 0; i < sizeof fixed / sizeof fixed[0]; i++) {
+        CHECK(number_round_trips(fixed[i], true));
+        CHECK(number_round_trips(fixed[i], false));
+    }
+    uint64_t x = 88172645463325252ull; /* xorshift: random bit patterns, all finite doubles */
+    int bad = 0;
+    for (int i = 0; i < 100000; i++) {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        double v;
+        memcpy(&v, &x, sizeof v);
+        if (!isfinite(v))
+            continue;
+        bad += !number_round_trips(v, (i & 1) != 0);
+    }
+    CHECK(bad == 0);
+    /* readable where it can be: 0.1 stays 0.1 in replies */
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddNumberToObject(o, "a", 0.1);
+    cJSON_AddNumberToObject(o, "n", 42);
+    cJSON_AddNumberToObject(o, "inf", INFINITY);
+    char *t = td_json_print(o, true);
+    CHECK(t && strcmp(t, "{\"a\":0.1,\"n\":42,\"inf\":null}") == 0);
+    free(t);
+    cJSON_Delete(o);
+}
+
+static void test_strings(void)
+{
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddStringToObject(o, "s", "q\"b\\n\n\t\x01 \xc3\xa9");
+    cJSON *arr = cJSON_AddArrayToObject(o, "a");
+    cJSON_AddItemToArray(arr, cJSON_CreateTrue());
+    cJSON_AddItemToArray(arr, cJSON_CreateNull());
+    cJSON_AddItemToArray(arr, cJSON_CreateObject());
+    char *t = td_json_print(o, true);
+    CHECK(t != NULL);
+    cJSON *back = t ? cJSON_Parse(t) : NULL;
+    CHECK(back && cJSON_Compare(o, back, 1));
+    CHECK(t && strstr(t, "\\u0001") && strstr(t, "\\n") && strstr(t, "\\\""));
+    free(t);
+    cJSON_Delete(back);
+    cJSON_Delete(o);
+}
+
+int main(void)
+{
+    test_utf8();
+    test_requests();
+    test_numbers();
+    test_strings();
+    if (failures) {
+        fprintf(stderr, "test_jsonrpc: %d failure(s)\n", failures);
+        return 1;
+    }
+    printf("test_jsonrpc: ok\n");
+    return 0;
+}
