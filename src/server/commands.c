@@ -435,9 +435,12 @@ static int start_goal(td_server *srv, const cJSON *params, const td_call *call, 
         td_rpc_error_set(err, JR_INVALID_PARAMS, "\"wait\" needs a request with an id");
         return -1;
     }
+    if (wait && !td_goal_add_waiter(srv, call)) {
+        srv->goal.kind = TD_GOAL_NONE;
+        td_rpc_error_set(err, JR_INTERNAL_ERROR, "out of memory");
+        return -1;
+    }
     td_set_running(srv);
-    if (wait)
-        td_goal_add_waiter(srv, call);
     cJSON *r = cJSON_CreateObject();
     add_state(r, srv);
     cJSON_AddItemToObject(r, "goal", goal_json(srv));
@@ -739,6 +742,7 @@ static int cmd_stream(td_server *srv, const cJSON *params, const td_call *call, 
 
 /* ---- the table ---- */
 
+/* The min, max pair of a td_arg that has no range (min > max means none). */
 #define NO_RANGE 1, 0
 static const td_arg help_args[] = {
     {"command", TD_ARG_STRING, false, NO_RANGE, "describe only this command"},

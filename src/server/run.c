@@ -94,16 +94,20 @@ void td_goal_cancel(td_server *srv, int code, const char *why)
     g->kind = TD_GOAL_NONE;
 }
 
-void td_goal_add_waiter(td_server *srv, const td_call *call)
+bool td_goal_add_waiter(td_server *srv, const td_call *call)
 {
     td_goal *g = &srv->goal;
     td_waiter *w = realloc(g->waiters, sizeof *w * (size_t)(g->n_waiters + 1));
     if (!w)
-        return;
+        return false;
     g->waiters = w;
+    cJSON *id = call->id ? cJSON_Duplicate(call->id, 1) : cJSON_CreateNull();
+    if (!id)
+        return false;
     w[g->n_waiters].peer = *call->peer;
-    w[g->n_waiters].id = call->id ? cJSON_Duplicate(call->id, 1) : cJSON_CreateNull();
+    w[g->n_waiters].id = id;
     g->n_waiters++;
+    return true;
 }
 
 /* Steps until the goal is reached with the parameters in force (INT64_MAX: not foreseeable). */

@@ -181,7 +181,8 @@ void td_server_close_sockets(struct td_server *srv);
 /* Step for up to budget_s seconds and at most max_steps steps, stopping at every boundary. */
 void td_run_slice(struct td_server *srv, double budget_s, int64_t max_steps);
 void td_goal_cancel(struct td_server *srv, int code, const char *why);
-void td_goal_add_waiter(struct td_server *srv, const td_call *call);
+/* false when out of memory (then no reply would ever come: the caller answers an error). */
+bool td_goal_add_waiter(struct td_server *srv, const td_call *call);
 /* true when the goal is already met by the current state (then it completes at once). */
 bool td_goal_check(struct td_server *srv);
 void td_protocol_clear(struct td_server *srv);
