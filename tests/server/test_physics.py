@@ -18,7 +18,11 @@ SOLID = {
 
 def mean_sxy(c, sub, strain_span):
     """Run for strain_span more strain; mean sxy over the second half of it."""
-    start = c.ok("status")["strain"]
+    st = c.ok("status")
+    start = st["strain"]
+    # about 400 samples over the run: well inside the stream's queues, so none is dropped
+    steps = strain_span / (st["params"]["shear_rate"] * st["params"]["dt"])
+    c.ok("stream", {"topic": "stress", "every_steps": max(1, int(steps // 400))})
     c.ok("run_until", {"strain": start + strain_span, "wait": True}, timeout=30)
     vals = []
     while True:
@@ -28,7 +32,7 @@ def mean_sxy(c, sub, strain_span):
             break
         if hd["strain"] >= start + strain_span / 2:
             vals.append(hd["sxy"])
-    assert len(vals) > 10, len(vals)
+    assert len(vals) > 150, len(vals)
     return sum(vals) / len(vals)
 
 
@@ -40,6 +44,7 @@ def test_shear_rate_raises_stress():
         low = mean_sxy(c, sub, 0.4)
         c.ok("set", {"shear_rate": 5e-2})
         high = mean_sxy(c, sub, 0.4)
+        print("mean sxy at shear rate 1e-3: %.5g, at 5e-2: %.5g" % (low, high))
         assert low > 0, low  # a solid sheared by positive strain carries positive stress
         assert high > low * 1.2, (low, high)
 
