@@ -40,6 +40,7 @@ static double loop_run(td_server *srv, int64_t steps, bool stress, void *sub, in
     double t0 = cpu_now();
     while (v.step < end) {
         td_run_slice(srv, srv->slice_s, end - v.step);
+        td_streams_flush(srv, false); /* as the event loop does after each poll round */
         td_sim_view(srv->sim, &v);
         while (sub && zmq_recv(sub, buf, sizeof buf, ZMQ_DONTWAIT) >= 0) {
             int more = 0;

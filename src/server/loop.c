@@ -248,6 +248,8 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
                 break;
         while (handle_monitor(srv))
             ;
+        /* Queued stream messages go out within TD_STREAM_FLUSH_S, at once while paused. */
+        td_streams_flush(srv, !srv->running);
     }
     if (stop_flag && *stop_flag)
         td_log(&srv->log, TD_LOG_INFO, "signal received: stopping");
@@ -256,6 +258,7 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
     td_log(&srv->log, TD_LOG_INFO, "stopped at step %lld; closing sockets", (long long)v.step);
     td_goal_cancel(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
     td_stream_event(srv, "shutdown", NULL, NULL);
+    td_streams_flush(srv, true);
     td_server_close_sockets(srv);
     return 0;
 }

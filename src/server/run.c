@@ -19,7 +19,9 @@ int64_t td_steps_to_time(double now, double target, double dt)
 {
     if (!(target > now) || !(dt > 0))
         return 0;
-    double n = ceil((target - now) / dt - 1e-9);
+    /* The same slack (1e-6 of a step) as the checks that a target is reached: time accumulates
+       dt step by step, so it drifts from k*dt by far more than 1e-9 of a step over a long run. */
+    double n = ceil((target - now) / dt - 1e-6);
     if (n < 1)
         n = 1;
     return n > 1e15 ? INT64_MAX : (int64_t)n;
@@ -32,7 +34,7 @@ int64_t td_steps_to_strain(double now, double target, double rate_dt)
     double n = (target - now) / rate_dt;
     if (n <= 0)
         return (target == now) ? 0 : INT64_MAX; /* moving away: never */
-    n = ceil(n - 1e-9);
+    n = ceil(n - 1e-6);
     if (n < 1)
         n = 1;
     return n > 1e15 ? INT64_MAX : (int64_t)n;

@@ -28,6 +28,11 @@
 /* Stream messages queued per subscriber before the newest are dropped. */
 #define TD_STREAM_SNDHWM 1000
 #define TD_LINGER_MS 200
+/* Header-only stream messages (stress, event) are queued and sent together, at most this
+   long after the first of them or when this many wait: each send that finds the I/O thread
+   idle wakes it, and on a small machine a wake-up costs more than the message. */
+#define TD_STREAM_FLUSH_S 0.005
+#define TD_STREAM_QUEUE_MAX 256
 /* Distinct XPUB subscription prefixes tracked (the topics need 3). */
 #define TD_MAX_SUBSCRIPTIONS 1024
 
@@ -71,6 +76,12 @@ typedef struct {
     int subscribers;      /* XPUB subscriptions covering this topic */
     uint64_t seq;         /* sequence number of the last message published, 0: none yet */
 } td_topic;
+
+/* A stream message waiting in the queue: its topic and its printed header. */
+typedef struct {
+    const char *topic;
+    char *text;
+} td_queued;
 
 /* One XPUB subscription prefix and how many subscribers hold it. */
 typedef struct {
@@ -151,6 +162,9 @@ struct td_server {
     td_topic topics[TD_N_TOPICS];
     td_subscription *subs;
     int n_subs;
+    td_queued queue[TD_STREAM_QUEUE_MAX];
+    int n_queued;
+    double queued_since; /* monotonic time of the oldest queued message */
 
     /* Sockets (NULL in process). */
     void *zctx, *control, *stream;
@@ -211,6 +225,8 @@ void td_stream_event(struct td_server *srv, const char *type, const char *messag
 /* Publish one message on topic t: header (taken over; topic and seq are added) + binary frames. */
 void td_stream_send(struct td_server *srv, td_topic *t, cJSON *header, int n_frames, void *const *frames,
                     const size_t *sizes);
+/* Send the queued header-only messages: all now (force), or if the oldest waited long enough. */
+void td_streams_flush(struct td_server *srv, bool force);
 /* Handle one XPUB subscription message. */
 void td_streams_subscription(struct td_server *srv, const unsigned char *msg, size_t len);
 td_topic *td_topic_find(struct td_server *srv, const char *name);

@@ -33,6 +33,7 @@ void td_streams_init(td_server *srv)
 
 void td_streams_free(td_server *srv)
 {
+    td_streams_flush(srv, true);
     for (int i = 0; i < srv->n_subs; i++)
         free(srv->subs[i].prefix);
     free(srv->subs);
@@ -92,7 +93,33 @@ int64_t td_streams_steps_to_due(td_server *srv)
     return best;
 }
 
-/* Send topic + header (+ frames); never blocks. */
+static void send_parts(td_server *srv, const char *topic, const char *text, int n_frames, void *const *frames,
+                       const size_t *sizes)
+{
+    int rc = zmq_send(srv->stream, topic, strlen(topic), ZMQ_SNDMORE | ZMQ_DONTWAIT);
+    if (rc >= 0)
+        rc = zmq_send(srv->stream, text, strlen(text), (n_frames > 0 ? ZMQ_SNDMORE : 0) | ZMQ_DONTWAIT);
+    for (int i = 0; rc >= 0 && i < n_frames; i++)
+        rc = zmq_send(srv->stream, frames[i], sizes[i], (i + 1 < n_frames ? ZMQ_SNDMORE : 0) | ZMQ_DONTWAIT);
+    if (rc < 0)
+        td_log(&srv->log, TD_LOG_WARN, "%s message not sent: %s", topic, zmq_strerror(zmq_errno()));
+}
+
+void td_streams_flush(td_server *srv, bool force)
+{
+    if (srv->n_queued == 0)
+        return;
+    if (!force && srv->n_queued < TD_STREAM_QUEUE_MAX && td_now() - srv->queued_since < TD_STREAM_FLUSH_S)
+        return;
+    for (int i = 0; i < srv->n_queued; i++) {
+        if (srv->stream)
+            send_parts(srv, srv->queue[i].topic, srv->queue[i].text, 0, NULL, NULL);
+        free(srv->queue[i].text);
+    }
+    srv->n_queued = 0;
+}
+
+/* Number and print the header; header-only messages are queued, others sent now (in order). */
 static void send_message(td_server *srv, td_topic *t, cJSON *header, int n_frames, void *const *frames,
                          const size_t *sizes)
 {
@@ -105,14 +132,18 @@ static void send_message(td_server *srv, td_topic *t, cJSON *header, int n_frame
         td_log(&srv->log, TD_LOG_ERROR, "out of memory printing a %s header", t->name);
         return;
     }
-    int rc = zmq_send(srv->stream, t->name, strlen(t->name), ZMQ_SNDMORE | ZMQ_DONTWAIT);
-    if (rc >= 0)
-        rc = zmq_send(srv->stream, text, strlen(text), (n_frames > 0 ? ZMQ_SNDMORE : 0) | ZMQ_DONTWAIT);
-    for (int i = 0; rc >= 0 && i < n_frames; i++)
-        rc = zmq_send(srv->stream, frames[i], sizes[i], (i + 1 < n_frames ? ZMQ_SNDMORE : 0) | ZMQ_DONTWAIT);
-    if (rc < 0)
-        td_log(&srv->log, TD_LOG_WARN, "%s message %llu not sent: %s", t->name, (unsigned long long)t->seq,
-               zmq_strerror(zmq_errno()));
+    if (n_frames == 0) {
+        if (srv->n_queued == TD_STREAM_QUEUE_MAX)
+            td_streams_flush(srv, true);
+        if (srv->n_queued == 0)
+            srv->queued_since = td_now();
+        srv->queue[srv->n_queued].topic = t->name;
+        srv->queue[srv->n_queued].text = text;
+        srv->n_queued++;
+        return;
+    }
+    td_streams_flush(srv, true);
+    send_parts(srv, t->name, text, n_frames, frames, sizes);
     free(text);
 }
 
