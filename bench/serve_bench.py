@@ -196,15 +196,16 @@ def main():
         print("\nthroughput: steps per wall second (median) and CPU microseconds per step, all threads of the")
         print("process (median and best of the runs: on a shared machine, load only ever adds time, so the")
         print("best is the closest to the intrinsic cost); overhead = best CPU per step vs headless, no samples")
-        print("  %-48s %10s %9s %9s %9s" % ("", "steps/s", "us/step", "best", "overhead"))
+        print("  %-48s %10s %9s %9s %9s %9s" % ("", "steps/s", "vs head.", "us/step", "best", "overhead"))
         labels = {"headless": "headless `tissued run`, no samples",
                   "headless_samples": "headless `tissued run`, sample every 100 steps",
                   "serve": "serve, no subscriber",
                   "serve_stress": "serve, stress every 100 steps",
                   "serve_stress_snap": "serve, stress /100 + snapshot /1000"}
         for k, label in labels.items():
-            print("  %-48s %10.0f %9.2f %9.2f %+8.1f%%   (us/step runs: %s)"
-                  % (label, rate[k], cpu[k], best[k], 100 * (best[k] / best["headless"] - 1),
+            print("  %-48s %10.0f %+8.1f%% %9.2f %9.2f %+8.1f%%   (us/step runs: %s)"
+                  % (label, rate[k], 100 * (rate[k] / rate["headless"] - 1), cpu[k], best[k],
+                     100 * (best[k] / best["headless"] - 1),
                      ", ".join("%.2f" % x[1] for x in runs[k])))
         print("  messages received in the last run: stress %s, stress+snapshot %s"
               % (msgs.get("serve_stress"), msgs.get("serve_stress_snap")))
