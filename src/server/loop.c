@@ -240,6 +240,9 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
             td_log(&srv->log, TD_LOG_ERROR, "zmq_poll: %s", zmq_strerror(zmq_errno()));
             break;
         }
+        /* Stream messages made before a request's reply go out before it. */
+        if (items[0].revents & ZMQ_POLLIN)
+            td_streams_flush(srv, true);
         for (int k = 0; k < TD_MAX_REQUESTS_PER_ROUND && !srv->stop_requested; k++)
             if (!handle_control(srv))
                 break;
