@@ -68,7 +68,11 @@ with tempfile.TemporaryDirectory() as d:
 
     with h5py.File(os.path.join(d, "a.h5"), "r") as f:  # closed cleanly: a plain open works
         steps = f["observables/stress_xy/step"][()]
-        check(np.all(np.diff(steps) == 50), "recorded steps not every 50")
+        # every 50 steps, plus the step the recording stopped at (HDF5_LAYOUT.md)
+        check(np.all(np.diff(steps[:-1]) == 50) and 0 < steps[-1] - steps[-2] <= 50,
+              "recorded steps not every 50 (then the stop step): %s" % steps[-4:])
+        check(steps[-1] == end_a["step"], "last sample %d is not the stop step %d"
+              % (steps[-1], end_a["step"]))
         check(f["provenance/parameter_log"].shape[0] >= 2, "stage change not logged")
 
     other = dict(tdharness.SMALL_SCENE)
