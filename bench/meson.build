@@ -1,3 +1,10 @@
 engine_bench = executable('engine_bench', 'engine_bench.c',
   dependencies : [engine_dep],
   c_args : ['-Wno-pedantic'])
+
+# The server's loop in process (see its header; bench/serve_bench.py measures over sockets).
+if is_variable('server_dep')
+  serve_bench = executable('serve_bench', 'serve_bench.c',
+    include_directories : [build_inc],
+    dependencies : [get_variable('server_dep'), build_info_dep])
+endif

@@ -5,12 +5,8 @@
  * identical tissue, alternating in one process so machine load hits both
  * alike. No sockets: what it isolates is the loop, not ZeroMQ.
  *
- * Build (from the repository root, after building into build/):
- *   cc -O2 -std=c17 -D_POSIX_C_SOURCE=200809L -Iinclude -Isrc/server -Ibuild \
- *      bench/serve_bench.c build/src/server/libtissued_server.a build/src/h5/libtissued_h5.a \
- *      build/src/scene/libtissued_scene.a build/src/engine/libtissued_engine.a \
- *      $(pkg-config --libs libzmq libcjson hdf5) -lm -o /tmp/serve_bench
- *   /tmp/serve_bench [cells] [steps per run] [runs]
+ * Built with the tree (bench/meson.build):
+ *   build/bench/serve_bench [cells] [steps per run] [runs]
  */
 #include <stdio.h>
 #include <stdlib.h>
