@@ -23,19 +23,19 @@ static double now(void)
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
-/* Time body repeatedly in 7 windows of min_time/7 each and keep the fastest
+/* Time body repeatedly in 21 windows of min_time/21 each and keep the fastest
    window's seconds per call: on a shared machine, the minimum is the figure
    least disturbed by other work. */
 #define TIME_LOOP(min_time, out, body)                                                     \
     do {                                                                                   \
         double best_ = INFINITY;                                                           \
-        for (int w_ = 0; w_ < 7; w_++) {                                                   \
+        for (int w_ = 0; w_ < 21; w_++) {                                                  \
             long reps_ = 0;                                                                \
             double t0_ = now(), t_;                                                        \
             do {                                                                           \
                 body;                                                                      \
                 reps_++;                                                                   \
-            } while ((t_ = now() - t0_) < (min_time) / 7);                                 \
+            } while ((t_ = now() - t0_) < (min_time) / 21);                                \
             if (t_ / reps_ < best_)                                                        \
                 best_ = t_ / reps_;                                                        \
         }                                                                                  \
@@ -98,8 +98,15 @@ static void bench_size(int k, double min_time)
     td_sim_free(s);
 }
 
-/* Cost of one scene variant: microseconds per step at N = k*k. */
-static double variant_cost(int k, double v, double rate, int sample_every, double min_time)
+typedef struct {
+    const char *name;
+    double v, rate;
+    int every;
+    td_sim *sim;
+    double best; /* fastest window, us per step */
+} variant;
+
+static td_sim *variant_sim(int k, double v, double rate)
 {
     td_params p;
     td_params_default(&p);
@@ -117,45 +124,56 @@ static double variant_cost(int k, double v, double rate, int sample_every, doubl
     p.v = v;
     p.shear_rate = rate;
     td_sim_set_params(s, &p, &err);
-    td_observables o;
-    double per;
-    TIME_LOOP(min_time, per, {
-        if (td_sim_step(s, sample_every, &err)) {
-            fprintf(stderr, "%s\n", err.msg);
-            exit(1);
-        }
-        td_sim_measure(s, &o, &err);
-    });
-    td_sim_free(s);
-    return per / sample_every * 1e6;
+    return s;
 }
 
+/* Variants are timed in interleaved windows (round robin, fastest window
+   kept), so a change of machine speed hits all of them alike. */
 static void bench_variants(int k, double min_time)
 {
-    printf("\nWhat a scene does not ask for costs nothing (N = %d, us/step):\n\n", k * k);
-    printf("| variant | us/step | ratio to full |\n|---|---|---|\n");
-    double full = variant_cost(k, 0.12, 7.36e-5, 100, min_time);
-    struct {
-        const char *name;
-        double v, rate;
-        int every;
-    } rows[] = {
-        {"v = 0 (no motility, no random numbers)", 0.0, 7.36e-5, 100},
-        {"shear rate 0 (no affine flow, offset fixed)", 0.12, 0.0, 100},
-        {"v = 0 and shear rate 0", 0.0, 0.0, 100},
-        {"stress sampled every step", 0.12, 7.36e-5, 1},
-        {"stress sampled every 1000 steps", 0.12, 7.36e-5, 1000},
+    variant rows[] = {
+        {"full (v = 0.12, shear 7.36e-5, stress every 100)", 0.12, 7.36e-5, 100, NULL, INFINITY},
+        {"v = 0 (no motility, no random numbers)", 0.0, 7.36e-5, 100, NULL, INFINITY},
+        {"shear rate 0 (no affine flow, offset fixed)", 0.12, 0.0, 100, NULL, INFINITY},
+        {"v = 0 and shear rate 0", 0.0, 0.0, 100, NULL, INFINITY},
+        {"stress sampled every step", 0.12, 7.36e-5, 1, NULL, INFINITY},
+        {"stress sampled every 1000 steps", 0.12, 7.36e-5, 1000, NULL, INFINITY},
     };
-    printf("| full (v = 0.12, shear 7.36e-5, stress every 100) | %.3f | 1.00 |\n", full);
-    for (size_t i = 0; i < sizeof rows / sizeof rows[0]; i++) {
-        double c = variant_cost(k, rows[i].v, rows[i].rate, rows[i].every, min_time);
-        printf("| %s | %.3f | %.2f |\n", rows[i].name, c, c / full);
+    int n = (int)(sizeof rows / sizeof rows[0]);
+    for (int i = 0; i < n; i++)
+        rows[i].sim = variant_sim(k, rows[i].v, rows[i].rate);
+    double window = min_time / 21;
+    td_error err;
+    td_observables o;
+    for (int round = 0; round < 21; round++) {
+        for (int i = 0; i < n; i++) {
+            int64_t steps = 0;
+            double t0 = now(), t;
+            do {
+                if (td_sim_step(rows[i].sim, rows[i].every, &err)) {
+                    fprintf(stderr, "%s\n", err.msg);
+                    exit(1);
+                }
+                td_sim_measure(rows[i].sim, &o, &err);
+                steps += rows[i].every;
+            } while ((t = now() - t0) < window);
+            double per = t / (double)steps * 1e6;
+            if (per < rows[i].best)
+                rows[i].best = per;
+        }
+    }
+    printf("\nWhat a scene does not ask for costs nothing (N = %d, us/step, interleaved):\n\n",
+           k * k);
+    printf("| variant | us/step | ratio to full |\n|---|---|---|\n");
+    for (int i = 0; i < n; i++) {
+        printf("| %s | %.3f | %.2f |\n", rows[i].name, rows[i].best, rows[i].best / rows[0].best);
+        td_sim_free(rows[i].sim);
     }
 }
 
 int main(int argc, char **argv)
 {
-    double min_time = 1.0;
+    double min_time = 2.0;
     int sizes[8] = {10, 32, 100, 320}, nsizes = 4;
     for (int i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--quick") == 0)
