@@ -106,6 +106,27 @@ static inline void velocity(const td_sim *s, const td_forces *f, int i, double *
 }
 
 /*
+ * Store vertex i's new position (wrapped) and keep the largest non-affine
+ * move d2 seen so far; false (r->move = NaN) when the position is not finite.
+ */
+static inline bool place(const td_box *box, int i, double x, double y, double d2, double *max2,
+                         move_report *r, double *xo, double *yo)
+{
+    if (!(d2 <= *max2)) { /* also true for NaN */
+        *max2 = d2;
+        r->vertex = i;
+        if (!isfinite(d2) || !isfinite(x)) {
+            r->move = NAN;
+            return false;
+        }
+    }
+    td_wrap_small(box, &x, &y);
+    xo[i] = x;
+    yo[i] = y;
+    return true;
+}
+
+/*
  * Write the moved positions into (xo, yo). Returns the largest non-affine
  * move (NaN when a position is not finite) and the vertex it belongs to.
  */
@@ -123,17 +144,8 @@ static move_report move_euler(const td_sim *s, double h, const td_box *box_new, 
         double x = s->x[i] + dx, y = s->y[i] + dy;
         if (rate != 0.0)
             x += h * rate * (s->y[i] - half);
-        if (!(d2 <= max2)) { /* also true for NaN */
-            max2 = d2;
-            r.vertex = i;
-            if (!isfinite(d2) || !isfinite(x)) {
-                r.move = NAN;
-                return r;
-            }
-        }
-        td_wrap_small(box_new, &x, &y);
-        xo[i] = x;
-        yo[i] = y;
+        if (!place(box_new, i, x, y, d2, &max2, &r, xo, yo))
+            return r;
     }
     r.move = sqrt(max2);
     return r;
@@ -181,17 +193,8 @@ static move_report move_heun(td_sim *s, double h, const td_box *box_new, double 
         double d2 = dx * dx + dy * dy;
         double x = s->x[i] + dx + h * rate * (0.5 * (s->y[i] + s->yp[i]) - half);
         double y = s->y[i] + dy;
-        if (!(d2 <= max2)) {
-            max2 = d2;
-            r.vertex = i;
-            if (!isfinite(d2) || !isfinite(x)) {
-                r.move = NAN;
-                return r;
-            }
-        }
-        td_wrap_small(box_new, &x, &y);
-        xo[i] = x;
-        yo[i] = y;
+        if (!place(box_new, i, x, y, d2, &max2, &r, xo, yo))
+            return r;
     }
     r.move = sqrt(max2);
     return r;
