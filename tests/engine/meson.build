@@ -1,4 +1,5 @@
 test_engine = executable('test_engine', 'test_engine.c',
+  include_directories : test_inc,
   dependencies : [engine_dep])
 foreach t : ['hexagon', 'forces_fd', 'sheared_active_run', 'stress', 'lees_edwards',
              'determinism', 'state_roundtrip', 'blowup', 'params', 'prepare', 'heun']
@@ -6,6 +7,7 @@ foreach t : ['hexagon', 'forces_fd', 'sheared_active_run', 'stress', 'lees_edwar
 endforeach
 
 test_internal = executable('test_engine_internal', 'test_internal.c',
+  include_directories : test_inc,
   dependencies : [engine_dep],
   c_args : ['-Wno-pedantic'])
 foreach t : ['t1_near_list', 'sincos', 'ziggurat']

@@ -1,8 +1,10 @@
 # HDF5 layer tests (suite 'h5'): safe paths, checkpoints, recording, exact restart.
-test_path = executable('test_h5_path', 'test_path.c', dependencies : [h5_dep])
+test_path = executable('test_h5_path', 'test_path.c', dependencies : [h5_dep],
+  include_directories : test_inc)
 test('h5-safe-path', test_path, suite : 'h5', timeout : 30)
 
-test_ckpt = executable('test_h5_ckpt', 'test_ckpt.c', dependencies : [h5_dep])
+test_ckpt = executable('test_h5_ckpt', 'test_ckpt.c', dependencies : [h5_dep],
+  include_directories : test_inc)
 foreach t : ['roundtrip', 'restart', 'errors']
   test('h5-ckpt-' + t, test_ckpt, args : [t], suite : 'h5', timeout : 60)
 endforeach
@@ -45,7 +47,8 @@ endif
 # The server's record / checkpoint / restore, in process (needs the server library).
 if is_variable('server_dep')
   test_server_h5 = executable('test_h5_server', 'test_server_h5.c',
-    dependencies : [get_variable('server_dep'), h5_dep])
+    dependencies : [get_variable('server_dep'), h5_dep],
+    include_directories : test_inc)
   test('h5-server', test_server_h5, suite : 'h5', timeout : 60)
 endif
 

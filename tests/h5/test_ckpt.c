@@ -12,7 +12,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "h5check.h"
+#include "check.h"
 #include "tissued/h5.h"
 
 static char dir[64];

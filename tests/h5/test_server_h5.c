@@ -14,7 +14,7 @@
 
 #include <cjson/cJSON.h>
 
-#include "h5check.h"
+#include "check.h"
 #include "server.h"
 #include "tissued/h5.h"
 

@@ -1,6 +1,6 @@
-/* A minimal test harness for the h5 tests: CHECK records a failure and carries on. */
-#ifndef TD_H5CHECK_H
-#define TD_H5CHECK_H
+/* A minimal test harness for the C tests: CHECK records a failure and carries on. */
+#ifndef TD_CHECK_H
+#define TD_CHECK_H
 
 #include <stdio.h>
 
