@@ -155,7 +155,9 @@ def test_flood():
         b = c.ok("status")
         time.sleep(0.2)
         d = c.ok("status")
-        assert d["step"] > b["step"] > a["step"], (a["step"], b["step"], d["step"])
+        # b may be answered in the very round after a (ROUTER queues fairly per peer, so
+        # the flood does not delay it): what shows the sim was not starved is d > b
+        assert d["step"] > b["step"] >= a["step"], (a["step"], b["step"], d["step"])
         assert time.time() - t0 < 20
         assert s.alive()
 
