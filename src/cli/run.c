@@ -338,7 +338,11 @@ int tissued_run_main(int argc, char **argv)
                             : !opt.scene_path                  ? "default scene"
                             : strcmp(opt.scene_path, "-") == 0 ? "stdin"
                                                                : opt.scene_path;
-        fprintf(stderr, "tissued run: %s: %s\n", where, err.msg);
+        /* messages about the file itself already start with its name */
+        if (strncmp(err.msg, where, strlen(where)) == 0)
+            fprintf(stderr, "tissued run: %s\n", err.msg);
+        else
+            fprintf(stderr, "tissued run: %s: %s\n", where, err.msg);
         run_h5_options_free(&opt.h5);
         return st == TD_ERR_INVALID ? RUN_BAD_SCENE : RUN_ERROR;
     }

@@ -184,50 +184,6 @@ static char *scene_json_with_checkpoint(const run_h5_options *o, const char *can
     return out;
 }
 
-static td_status read_text(const char *path, char **text, td_error *err)
-{
-    bool is_stdin = strcmp(path, "-") == 0;
-    FILE *f = is_stdin ? stdin : fopen(path, "rb");
-    if (!f) {
-        err->code = TD_ERR_INVALID;
-        snprintf(err->msg, sizeof err->msg, "cannot open: %s", strerror(errno));
-        return TD_ERR_INVALID;
-    }
-    size_t cap = 4096, n = 0;
-    char *buf = malloc(cap);
-    while (buf) {
-        if (n + 1 >= cap) {
-            if (cap > (64u << 20)) {
-                free(buf);
-                buf = NULL;
-                break;
-            }
-            char *nb = realloc(buf, cap * 2);
-            if (!nb) {
-                free(buf);
-                buf = NULL;
-                break;
-            }
-            buf = nb;
-            cap *= 2;
-        }
-        size_t r = fread(buf + n, 1, cap - 1 - n, f);
-        n += r;
-        if (r == 0)
-            break;
-    }
-    if (!is_stdin)
-        fclose(f);
-    if (!buf) {
-        err->code = TD_ERR_INVALID;
-        snprintf(err->msg, sizeof err->msg, "too large or out of memory");
-        return TD_ERR_INVALID;
-    }
-    buf[n] = '\0';
-    *text = buf;
-    return TD_OK;
-}
-
 /* Parse a scene text, taking out the checkpoint section first. */
 static td_status parse_scene_text(run_h5_options *o, const char *text, td_scene *sc,
                                   td_error *err)
@@ -273,7 +229,7 @@ td_status run_h5_load_scene(run_h5_options *o, const char *scene_path, td_scene 
         }
     } else if (scene_path) {
         char *text = NULL;
-        s = read_text(scene_path, &text, err);
+        s = td_scene_read_text(scene_path, &text, err);
         if (s != TD_OK)
             return s;
         s = parse_scene_text(o, text, sc, err);

@@ -10,6 +10,7 @@ import json
 import math
 import os
 import subprocess
+import tempfile
 import sys
 
 EXE, ROOT = sys.argv[1], sys.argv[2]
@@ -51,6 +52,15 @@ def test_usage():
     check(rc == 2 and "--bogus" in err, "unknown option -> 2")
     rc, _, err = run(["/nonexistent.json"])
     check(rc == 2 and "/nonexistent.json: cannot open" in err, "missing file -> 2")
+    check(err.count("/nonexistent.json") == 1, "the file is named once: " + err)
+    with tempfile.TemporaryDirectory() as d:
+        rc, _, err = run([d])
+        check(rc == 2 and "is a directory" in err, "a directory -> 2: " + err)
+        empty = os.path.join(d, "empty.json")
+        with open(empty, "w") as f:
+            f.write("  \n")
+        rc, _, err = run([empty])
+        check(rc == 2 and "empty" in err, "an empty file -> 2: " + err)
     rc, _, err = run(["a.json", "b.json"])
     check(rc == 2, "two scenes -> 2")
     rc, out, _ = run(["--params"])
