@@ -143,15 +143,6 @@ static bool resolve(td_server *srv, const cJSON *params, bool must_exist, char *
     return true;
 }
 
-static void add_state(cJSON *o, const td_server *srv)
-{
-    td_view v;
-    td_sim_view(srv->sim, &v);
-    cJSON_AddNumberToObject(o, "step", (double)v.step);
-    cJSON_AddNumberToObject(o, "time", v.time);
-    cJSON_AddNumberToObject(o, "strain", v.gamma);
-}
-
 /* ---- record ---- */
 
 static int record_start(td_server *srv, const cJSON *params, cJSON **result, td_rpc_error *err)
@@ -206,7 +197,7 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, td_
     cJSON_AddStringToObject(r, "file", h->rec_name);
     cJSON_AddNumberToObject(r, "every", (double)every);
     cJSON_AddNumberToObject(r, "snapshot_every", (double)snap);
-    add_state(r, srv);
+    td_server_add_state(r, srv);
     cJSON *d = cJSON_Duplicate(r, 1);
     td_stream_event(srv, "record_started", NULL, d);
     td_log(&srv->log, TD_LOG_INFO, "recording to %s", path);
@@ -232,7 +223,7 @@ int td_cmd_record(td_server *srv, const cJSON *params, const td_call *call, cJSO
         cJSON *r = cJSON_CreateObject();
         cJSON_AddBoolToObject(r, "recording", false);
         stop_recording(srv, r);
-        add_state(r, srv);
+        td_server_add_state(r, srv);
         td_stream_event(srv, "record_stopped", NULL, cJSON_Duplicate(r, 1));
         *result = r;
         return 0;
@@ -380,7 +371,7 @@ int td_cmd_checkpoint(td_server *srv, const cJSON *params, const td_call *call, 
     cJSON *r = cJSON_CreateObject();
     const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "file");
     cJSON_AddStringToObject(r, "file", file->valuestring);
-    add_state(r, srv);
+    td_server_add_state(r, srv);
     td_view v;
     td_sim_view(srv->sim, &v);
     cJSON_AddNumberToObject(r, "t1_count", (double)v.t1_count);
@@ -482,7 +473,7 @@ int td_cmd_restore(td_server *srv, const cJSON *params, const td_call *call, cJS
     td_streams_reschedule(srv);
     const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "file");
     cJSON_AddStringToObject(r, "file", file->valuestring);
-    add_state(r, srv);
+    td_server_add_state(r, srv);
     td_view v;
     td_sim_view(srv->sim, &v);
     cJSON_AddNumberToObject(r, "t1_count", (double)v.t1_count);

@@ -48,7 +48,8 @@ static cJSON *fixed_json(const td_server *srv)
     return o;
 }
 
-static void add_state(cJSON *o, const td_server *srv)
+/* step, time and strain of the tissue now: the common part of many replies */
+void td_server_add_state(cJSON *o, const td_server *srv)
 {
     td_view v;
     td_sim_view(srv->sim, &v);
@@ -256,7 +257,7 @@ static int cmd_status(td_server *srv, const cJSON *params, const td_call *call, 
         cJSON_AddStringToObject(r, "pause_reason", srv->pause_reason);
     else
         cJSON_AddNullToObject(r, "pause_reason");
-    add_state(r, srv);
+    td_server_add_state(r, srv);
     cJSON_AddNumberToObject(r, "offset", v.delta);
     cJSON_AddNumberToObject(r, "t1_count", (double)v.t1_count);
     cJSON_AddNumberToObject(r, "steps_per_second", srv->running ? srv->steps_per_second : 0.0);
@@ -291,7 +292,7 @@ static int cmd_get(td_server *srv, const cJSON *params, const td_call *call, cJS
     cJSON *all = td_params_to_json(&p);
     cJSON *fixed = fixed_json(srv);
     cJSON *r = cJSON_CreateObject();
-    add_state(r, srv);
+    td_server_add_state(r, srv);
     if (!names) {
         cJSON_AddItemToObject(r, "params", all);
         cJSON_AddItemToObject(r, "fixed", fixed);
@@ -404,7 +405,7 @@ static int cmd_pause(td_server *srv, const cJSON *params, const td_call *call, c
     cJSON *r = cJSON_CreateObject();
     cJSON_AddStringToObject(r, "state", state_name(srv));
     cJSON_AddBoolToObject(r, "changed", was);
-    add_state(r, srv);
+    td_server_add_state(r, srv);
     *result = r;
     return 0;
 }
@@ -417,7 +418,7 @@ static int cmd_resume(td_server *srv, const cJSON *params, const td_call *call, 
     cJSON *r = cJSON_CreateObject();
     cJSON_AddStringToObject(r, "state", state_name(srv));
     cJSON_AddBoolToObject(r, "changed", !was);
-    add_state(r, srv);
+    td_server_add_state(r, srv);
     *result = r;
     return 0;
 }
@@ -442,7 +443,7 @@ static int start_goal(td_server *srv, const cJSON *params, const td_call *call, 
     }
     td_set_running(srv);
     cJSON *r = cJSON_CreateObject();
-    add_state(r, srv);
+    td_server_add_state(r, srv);
     cJSON_AddItemToObject(r, "goal", goal_json(srv));
     cJSON_AddBoolToObject(r, "reached", false);
     if (td_goal_check(srv)) {
@@ -546,7 +547,7 @@ static int cmd_protocol(td_server *srv, const cJSON *params, const td_call *call
         td_protocol_clear(srv);
         cJSON *r = cJSON_CreateObject();
         cJSON_AddBoolToObject(r, "cleared", had);
-        add_state(r, srv);
+        td_server_add_state(r, srv);
         if (had)
             td_stream_event(srv, "protocol_cleared", NULL, NULL);
         *result = r;
@@ -668,7 +669,7 @@ static int cmd_reset(td_server *srv, const cJSON *params, const td_call *call, c
     }
     td_streams_reschedule(srv);
     cJSON *r = cJSON_CreateObject();
-    add_state(r, srv);
+    td_server_add_state(r, srv);
     cJSON_AddStringToObject(r, "state", state_name(srv));
     cJSON_AddItemToObject(r, "fixed", fixed_json(srv));
     cJSON_AddNumberToObject(r, "t1_during_prepare", (double)t1);
@@ -684,7 +685,7 @@ static int cmd_shutdown(td_server *srv, const cJSON *params, const td_call *call
     srv->stop_requested = true;
     cJSON *r = cJSON_CreateObject();
     cJSON_AddBoolToObject(r, "stopping", true);
-    add_state(r, srv);
+    td_server_add_state(r, srv);
     *result = r;
     return 0;
 }
@@ -735,7 +736,7 @@ static int cmd_stream(td_server *srv, const cJSON *params, const td_call *call, 
     cJSON *topics = cJSON_AddObjectToObject(r, "topics");
     for (int i = 0; i < TD_N_TOPICS; i++)
         cJSON_AddItemToObject(topics, srv->topics[i].name, td_topic_json(&srv->topics[i]));
-    add_state(r, srv);
+    td_server_add_state(r, srv);
     *result = r;
     return 0;
 }

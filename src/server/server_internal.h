@@ -222,6 +222,8 @@ void td_warn(struct td_server *srv, const char *fmt, ...)
     ;
 /* An event (type, message may be NULL, data taken over, may be NULL). */
 void td_stream_event(struct td_server *srv, const char *type, const char *message, cJSON *data);
+/* Add the tissue's step, time and strain to a reply object. */
+void td_server_add_state(cJSON *o, const struct td_server *srv);
 /* Publish one message on topic t: header (taken over; topic and seq are added) + binary frames. */
 void td_stream_send(struct td_server *srv, td_topic *t, cJSON *header, int n_frames, void *const *frames,
                     const size_t *sizes);
