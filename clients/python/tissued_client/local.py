@@ -39,10 +39,11 @@ def find_tissued(explicit=None):
 class LocalServer:
     """A private `tissued serve` on free 127.0.0.1 ports; .control and .stream are its endpoints."""
 
-    def __init__(self, scene=None, tissued=None, paused=False, log_level="warn"):
+    def __init__(self, scene=None, tissued=None, paused=False, log_level="warn", extra_args=()):
         self.tissued = find_tissued(tissued)
         self.scene = scene if scene is not None else {}
         self.paused = paused
+        self.extra_args = list(extra_args)  # more `tissued serve` options
         self.log_level = log_level
         self.proc = None
         self.control = self.stream = None
@@ -50,15 +51,16 @@ class LocalServer:
 
     def start(self, timeout=60):
         self.dir = tempfile.mkdtemp(prefix="tissued-local-")
-        scene_path = os.path.join(self.dir, "scene.json")
+        scene_path = self.scene_path = os.path.join(self.dir, "scene.json")
         with open(scene_path, "w") as f:
             json.dump(self.scene, f)
         self.log_path = os.path.join(self.dir, "server.log")
         self._log = open(self.log_path, "w")
         args = [self.tissued, "serve", "--scene", scene_path, "--control", "tcp://127.0.0.1:*",
-                "--stream", "tcp://127.0.0.1:*", "--log-level", "info"]
+                "--stream", "tcp://127.0.0.1:*", "--log-level", "info", "--data-dir", self.dir]
         if self.paused:
             args.append("--paused")
+        args += self.extra_args
         self.proc = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT, cwd=self.dir)
         pat = re.compile(r"listening control=(\S+) stream=(\S+)")
         t0 = time.time()
