@@ -15,7 +15,6 @@ Writes the table into the AUTO:dst_seeds block of the report.
 """
 import argparse
 import os
-import subprocess
 import sys
 import time
 
@@ -47,29 +46,14 @@ def verdict(highs):
     return "mixed"
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--sums", default="0.25,0.2857,0.3333")
-    ap.add_argument("--seeds", default="1,2,3")
-    ap.add_argument("--strain", type=float, default=4.0)
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--tissued", default=None)
-    ap.add_argument("--cache", default="build-val/vcache")
-    ap.add_argument("--doc", default=os.path.join(os.path.dirname(__file__), "..", "..",
-                                                  "docs", "VALIDATION.md"))
-    a = ap.parse_args()
-    vlib.Config.tissued = vlib.find_tissued(a.tissued)
-    vlib.Config.jobs = max(1, a.jobs)
-    vlib.Config.cache_dir = a.cache
-    os.makedirs(a.cache, exist_ok=True)
-    sums = [float(x) for x in a.sums.split(",")]
-    seeds = [int(x) for x in a.seeds.split(",")]
+def run(sums, seeds, strain, doc):
+    """Simulate (or read from the cache) every sum x rate x seed and write the table."""
     t0 = time.time()
     scenes, keys = [], []
     for w in sums:
         for rate in RATES:
             for s in seeds:
-                scenes.append(flow.flow_scene(3.9, 0.12, rate, a.strain, seed=s, mws=w,
+                scenes.append(flow.flow_scene(3.9, 0.12, rate, strain, seed=s, mws=w,
                                               ds=0.01))
                 keys.append((w, rate, s))
     results = vlib.run_many(scenes, timeout=7200)
@@ -77,10 +61,8 @@ def main():
     lines = ["Weights sum x rate, %d seeds (%s), %g strain units each, first strain unit "
              "discarded; per seed: mean sxy and the fraction of strain with sxy > %g (the high "
              "state). Paper: low, bimodal, high. Binary: %s; %d s on %d job(s)."
-             % (len(seeds), ", ".join(map(str, seeds)), a.strain, HIGH,
-                subprocess.run([vlib.Config.tissued, "--version"], capture_output=True,
-                               text=True).stdout.strip(),
-                round(time.time() - t0), a.jobs), "",
+             % (len(seeds), ", ".join(map(str, seeds)), strain, HIGH, vlib.version(),
+                round(time.time() - t0), vlib.Config.jobs), "",
              "| weights sum | " + " | ".join("%.3g" % r for r in RATES) + " |",
              "|---|" + "---|" * len(RATES)]
     for w in sums:
@@ -96,7 +78,27 @@ def main():
         lines.append("| %.4g | %s |" % (w, " | ".join(cells)))
     text = "\n".join(lines)
     print(text)
-    vlib.replace_auto(a.doc, "dst_seeds", text)
+    vlib.replace_auto(doc, "dst_seeds", text)
+    return text
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sums", default="0.25,0.2857,0.3333")
+    ap.add_argument("--seeds", default="1,2,3")
+    ap.add_argument("--strain", type=float, default=4.0)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--tissued", default=None)
+    ap.add_argument("--cache", default="build-val/vcache")
+    ap.add_argument("--doc", default=os.path.join(os.path.dirname(__file__), "..", "..",
+                                                  "docs", "VALIDATION.md"))
+    a = ap.parse_args()
+    vlib.Config.tissued = vlib.find_tissued(a.tissued)
+    vlib.Config.jobs = max(1, a.jobs)
+    vlib.Config.cache_dir = a.cache
+    os.makedirs(a.cache, exist_ok=True)
+    run([float(x) for x in a.sums.split(",")], [int(x) for x in a.seeds.split(",")],
+        a.strain, a.doc)
     return 0
 
 

@@ -8,3 +8,8 @@ if python3_debian_val.found() and is_variable('tissued_exe')
     args : [files('run_all.py'), '--short', '--quiet', '--tissued', tissued_exe],
     suite : 'validation', timeout : 300)
 endif
+if python3_debian_val.found()
+  test('validation-analysis', python3_debian_val,
+    args : [files('test_analysis.py')],
+    suite : 'validation', timeout : 60)
+endif

@@ -6,7 +6,9 @@ the limits of stability (issue 6).
   tests/validation/run_all.py [--jobs 2]         # everything; regenerates docs/VALIDATION.md
   tests/validation/run_all.py --only rigidity,accuracy   # some parts (others keep their text)
 
-Parts: rigidity, accuracy, stability, flow, dst, dst_mws1, dst_mws1_3, dst_mws1_4, window, longrun.
+Parts: rigidity, accuracy, stability, flow, dst, dst_mws1, dst_mws1_3, dst_mws1_4, window,
+dst_seeds, paper, longrun (paper: the flow curves and DST runs at the reproducing weight sum,
+3 seeds, tests/validation/paper.py; the slowest part, about 2.5 h on 2 cores).
 Results are cached under --cache (default build-val/vcache), keyed by the scene and the
 tissued binary, so a rerun only simulates what changed. The full run writes the tables
 between the AUTO markers of docs/VALIDATION.md (the prose around them is kept), the
@@ -16,18 +18,20 @@ import argparse
 import os
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import accuracy  # noqa: E402
+import dst_seeds  # noqa: E402
 import flow  # noqa: E402
+import paper  # noqa: E402
 import rigidity  # noqa: E402
 import stability  # noqa: E402
 import vlib  # noqa: E402
 
 ALL_PARTS = ["rigidity", "accuracy", "stability", "flow", "dst", "dst_mws1", "dst_mws1_3",
-             "dst_mws1_4",
-             "window", "longrun"]
+             "dst_mws1_4", "window", "dst_seeds", "paper", "longrun"]
 # DST parts: the motility_weight_sum each one uses (None: the default 1/6)
 DST_PARTS = {"dst": None, "dst_mws1": 1.0, "dst_mws1_3": 1.0 / 3.0, "dst_mws1_4": 0.25}
 DOC = os.path.join(vlib.REPO, "docs", "VALIDATION.md")
@@ -115,6 +119,14 @@ def run_full(parts, args):
             w = flow.full_window(dst_strain=args.dst_strain)
             flow.figure_window(w, os.path.join(FIGDIR, "dst_window.png"))
             vlib.replace_auto(DOC, "window", flow.table_window(w))
+        elif part == "dst_seeds":
+            dst_seeds.run([0.25, 0.2857, 0.3333], [1, 2, 3], 4.0, DOC)
+        elif part == "paper":
+            # the campaign's own work queue, one worker per job (each takes the next
+            # scene that is neither cached nor being run by another worker)
+            with ThreadPoolExecutor(max_workers=vlib.Config.jobs) as ex:
+                list(ex.map(lambda _: paper.work(99), range(vlib.Config.jobs)))
+            paper.report(DOC, FIGDIR)
         elif part == "longrun":
             vlib.replace_auto(DOC, "longrun", stability.long_run(args.long_steps))
         timings[part] = (time.monotonic() - t0, vlib.Config.total_sim_wall - w0)

@@ -257,3 +257,11 @@ def replace_auto(path, name, content):
 def log(msg):
     print(msg, flush=True)
     sys.stdout.flush()
+
+
+def version(_memo={}):
+    """`tissued --version` of the configured binary (cached)."""
+    if Config.tissued not in _memo:
+        p = subprocess.run([Config.tissued, "--version"], capture_output=True, text=True)
+        _memo[Config.tissued] = p.stdout.strip() or "unknown"
+    return _memo[Config.tissued]
