@@ -95,7 +95,42 @@ def plan():
         for s in SEEDS:
             items.append((5 if v in (0.12, 0.08) else 6, ("flow", 3.9, v, 1e-5, s),
                           point_scene(3.9, v, 1e-5, s)))
+    for t1len in T1_LENGTHS:
+        for rate in DST_RATES:
+            items.append((7, ("t1len", t1len, 0.12, rate, 1), t1len_scene(rate, t1len)))
     return items
+
+
+# The other open conventions at the DST point: the new edge length after a T1
+# (default 1.5 l_T1 = 0.105), one seed, 4 strain units per rate.
+T1_LENGTHS = [None, 0.077, 0.14]  # None: the default 0.105 (the same scene as dst_seeds.py's); 0.077 = 1.1 l_T1 (it must exceed l_T1)
+
+
+def t1len_scene(rate, t1len, seed=1):
+    sc = flow.flow_scene(3.9, 0.12, rate, 4.0, seed=seed, mws=SUM, ds=0.01)
+    if t1len is not None:
+        sc["protocol"][0]["set"]["t1_new_length"] = t1len
+        sc["name"] += " t1new=%g" % t1len
+    return sc
+
+
+def table_t1len():
+    L = ["| t1_new_length | " + " | ".join("%.3g" % r for r in DST_RATES) + " |",
+         "|---|" + "---|" * len(DST_RATES)]
+    for t1len in T1_LENGTHS:
+        cells = []
+        for rate in DST_RATES:
+            r = cached(t1len_scene(rate, t1len))
+            if r is None or r.rc != 0 or not r.samples:
+                cells.append("not run" if r is None else "rc %s" % r.rc)
+                continue
+            xs = [x["sxy"] for x in vlib.steady_samples(r, 1.0)]
+            m, e = vlib.block_mean(xs)
+            cells.append("%s ± %s (%.0f%% high)" % (vlib.fmt(m), vlib.fmt(e, 2),
+                                                   100 * sum(x > 0.007 for x in xs) / len(xs)))
+        L.append("| %s | %s |" % ("0.105 (default)" if t1len is None else "%g" % t1len,
+                                  " | ".join(cells)))
+    return "\n".join(L)
 
 
 # ---------------------------------------------------------------- worker
@@ -134,6 +169,8 @@ def collect():
     curves, missing = {}, []
     for _, key, sc in plan():
         kind, p0, v, rate, seed = key
+        if kind == "t1len":
+            continue
         r = cached(sc)
         if r is None:
             missing.append(key)
@@ -346,6 +383,9 @@ def report(doc, figdir):
     if any(r["ok"] for r in rows):
         figure_dst(rows, os.path.join(figdir, "paper_dst.png"))
         vlib.replace_auto(doc, "paper_dst", "Binary: %s.\n\n" % vlib.version() + table_dst(rows))
+    vlib.replace_auto(doc, "paper_t1len", "Seed 1, 4 strain units per rate, first discarded, "
+                      "weights sum %.4g; mean sxy ± se and the strain fraction with sxy > "
+                      "0.007.\n\n" % SUM + table_t1len())
     derived = derived_text(curves)
     vlib.replace_auto(doc, "paper_derived", derived)
     print(derived)
@@ -556,7 +596,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--work", action="store_true", help="simulate the campaign's scenes")
     ap.add_argument("--report", action="store_true", help="write the tables from the cache")
-    ap.add_argument("--max-group", type=int, default=6, help="stop after this priority group")
+    ap.add_argument("--max-group", type=int, default=7, help="stop after this priority group")
     ap.add_argument("--tissued", default=None)
     ap.add_argument("--cache", default=os.path.join(vlib.REPO, "build-val", "vcache"))
     ap.add_argument("--doc", default=os.path.join(vlib.REPO, "docs", "VALIDATION.md"))
