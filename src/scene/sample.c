@@ -54,6 +54,10 @@ cJSON *td_sample_json(const td_sim *sim, const td_observables *obs,
         add_exact(o, "syy_aw", obs->syy_aw);
         add_exact(o, "energy", obs->energy);
         add_exact(o, "shape_index", obs->shape_index);
+        /* area_sum equals Lx*Ly in a valid tissue and min_area > 0: a live check of
+           the tissue for anyone reading the stream, without a snapshot */
+        add_exact(o, "area_sum", obs->area_sum);
+        add_exact(o, "min_area", obs->min_area);
     }
     add_exact(o, "t1_count", (double)v.t1_count);
     return o;

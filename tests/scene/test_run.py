@@ -126,8 +126,15 @@ def test_sample_fields_and_boundaries():
     check([x["stage"] for x in s] == [0, 0, 0, 1, 1, 2], f"stages {[x['stage'] for x in s]}")
     check([x["shear_rate"] for x in s] == [1e-3, 1e-3, 1e-3, 2e-3, 2e-3, 2e-3], "shear rates")
     need = ["step", "time", "strain", "shear_rate", "v", "p0", "sxx", "sxy", "syy", "sxx_aw",
-            "sxy_aw", "syy_aw", "energy", "shape_index", "t1_count", "stage"]
+            "sxy_aw", "syy_aw", "energy", "shape_index", "area_sum", "min_area", "t1_count",
+            "stage"]
     check(all(k in x for x in s for k in need), "every sample has every field")
+    # the tissue tiles the box: the area sum is the box area at every sample, and
+    # every cell keeps a positive area
+    a0 = s[0]["area_sum"]
+    check(all(abs(x["area_sum"] - a0) < 1e-9 * a0 for x in s) and
+          all(0 < x["min_area"] < a0 / 16 for x in s),
+          f"area_sum {[x['area_sum'] for x in s]}, min_area {[x['min_area'] for x in s]}")
     check(abs(s[-1]["strain"] - (250 * 1e-3 + 100 * 2e-3) * 0.01) < 1e-12, "final strain")
     check("steps/s" in err and "350 steps" in err, f"summary line: {err!r}")
     # --quiet: nothing on stderr
