@@ -351,6 +351,58 @@ def figures(curves, figdir):
     plt.close(fig)
 
 
+def figure_viscosity(curves, path):
+    """(a) eta(v) at p0 = 3.65 with the VFT fits; (b) p0 = 3.9 flow curves against the
+    scaled rate rate * eta / v^2 (the paper's Fig. 5a)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.4))
+    vs, etas, errs = [], [], []
+    for (p0, v), pts in sorted(curves.items()):
+        ne = newtonian_eta(pts) if p0 == 3.65 and v > 0 else None
+        if ne:
+            vs.append(v)
+            etas.append(ne[0])
+            errs.append(ne[1])
+    if vs:
+        ax[0].errorbar(vs, etas, yerr=errs, fmt="ko", ms=4, label="measured (3 seeds)")
+    if len(vs) >= 3:
+        fit = vft_fit(vs, etas)
+        for form, ls in (("paper", "-"), ("free", "--")):
+            f = fit[form]
+            if not f:
+                continue
+            xs = [f["vc"] + 0.02 + i * (max(vs) + 0.1 - f["vc"] - 0.02) / 200 for i in range(201)]
+            ax[0].plot(xs, [math.exp(f["a"] + f["b"] / (x - f["vc"])) for x in xs], "C0" + ls,
+                       lw=1, label="VFT %s: v_c = %.2f" % (
+                           "exp[1/(v-v_c)]" if form == "paper" else "exp[B/(v-v_c)]", f["vc"]))
+    ax[0].set_yscale("log")
+    ax[0].set_xlabel("v")
+    ax[0].set_ylabel("Newtonian eta")
+    ax[0].set_title("p0 = 3.65", fontsize=8)
+    ax[0].legend(fontsize=7)
+    cmap = plt.get_cmap("coolwarm")
+    v39 = sorted(v for q, v in curves if q == 3.9 and v > 0)
+    for j, v in enumerate(v39):
+        ne = newtonian_eta(curves[(3.9, v)])
+        if not ne:
+            continue
+        pts = [p for p in curves[(3.9, v)] if p.get("n") and p["sxy"] > 0]
+        ax[1].plot([p["rate"] * ne[0] / v ** 2 for p in pts], [p["sxy"] for p in pts], "o-",
+                   ms=3, color=cmap(j / max(1, len(v39) - 1)), label="v=%g" % v)
+    ax[1].set_xscale("log")
+    ax[1].set_yscale("log")
+    ax[1].set_xlabel("shear rate x eta / v^2")
+    ax[1].set_ylabel("steady sxy")
+    ax[1].set_title("p0 = 3.9: collapse of the thickening onset", fontsize=8)
+    if v39:
+        ax[1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
 def interp_log(pts, x):
     for a, b in zip(pts, pts[1:]):
         if a["rate"] <= x <= b["rate"]:
@@ -364,6 +416,7 @@ def report(doc, figdir):
     os.makedirs(figdir, exist_ok=True)
     if curves:
         figures(curves, figdir)
+        figure_viscosity(curves, os.path.join(figdir, "paper_viscosity.png"))
     n_all = len(plan())
     head = ("Weights sum %.4g set when the shear starts (preparation at 1/6), N = 100, Table I, "
             "seeds %s; mean of the per-seed steady means (strain after 1 discarded), ± the larger "
