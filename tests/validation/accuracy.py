@@ -72,9 +72,6 @@ def short(checks):
         return {}
     # Compare the smooth part only: up to the first T1 of the reference or of the
     # run (a T1 is a jump whose strain shifts with dt, so it hides the order).
-    def first_t1(r):
-        return min([s["strain"] for s in r.samples if s["stage"] == 0 and s["t1_count"] > 0]
-                   + [float("inf")])
     refc = _curve(ref)
     out = {}
     for integ in INTEGRATORS:
@@ -109,6 +106,12 @@ def short(checks):
     return out
 
 
+def first_t1(r):
+    """Strain of the first sample after a T1 (inf if none)."""
+    return min([s["strain"] for s in r.samples if s["stage"] == 0 and s["t1_count"] > 0]
+               + [float("inf")])
+
+
 def full_det(strain=1.0, ds=0.001):
     """Case (a): sxy(strain) to strain 1 for every dt x integrator."""
     ref = vlib.run_scene(_det_scene(DTS[0], "heun", strain, ds))
@@ -123,9 +126,12 @@ def full_det(strain=1.0, ds=0.001):
                 c = _curve(r)
                 curves[(integ, dt)] = c
                 row["max_err"], row["mean_err"] = curve_errors(refc, c)
-                # error before the first plastic event (strain < 0.35: elastic loading)
-                pre = [(x, y) for x, y in refc if x <= 0.35]
-                row["max_err_elastic"] = curve_errors(pre, c)[0]
+                # error over the smooth loading: up to the first T1 of the reference or
+                # of this run (the T1s are jumps whose strain shifts with dt)
+                row["cut"] = min(first_t1(ref), first_t1(r)) - 2 * ds
+                pre = [(x, y) for x, y in refc if x < row["cut"]]
+                row["max_err_elastic"] = curve_errors(pre, c)[0] if len(pre) > 1 else \
+                    float("nan")
                 row["t1"] = r.last["t1_count"]
             rows.append(row)
     return {"rows": rows, "curves": curves, "ref": refc, "strain": strain}
@@ -263,7 +269,7 @@ def figure_det(det, path):
         ax[1].loglog([r["dt"] for r in rs], [max(r["mean_err"], 1e-12) for r in rs], m + "-",
                      ms=3, label="%s mean" % integ)
         ax[1].loglog([r["dt"] for r in rs], [max(r["max_err_elastic"], 1e-12) for r in rs],
-                     m + ":", ms=3, label="%s max, strain<0.35" % integ)
+                     m + ":", ms=3, label="%s max, before the first T1" % integ)
     ax[1].axhline(0.01, color="gray", lw=0.5)
     ax[1].axhline(0.05, color="gray", lw=0.5)
     ax[1].set_xlabel("dt")
@@ -281,8 +287,8 @@ def tables(det, act, sampling, size, rec):
              "reference Heun dt = 0.001; errors relative: max |d sxy| / max |sxy_ref|, "
              "mean |d sxy| / mean |sxy_ref|):" % det["strain"])
     L.append("")
-    L.append("| integrator | dt | wall s / strain unit | max error | max error, strain < 0.35 "
-             "(before plastic events) | mean error | T1s |")
+    L.append("| integrator | dt | wall s / strain unit | max error | max error before the first "
+             "T1 (strain) | mean error | T1s |")
     L.append("|---|---|---|---|---|---|---|")
     for r in det["rows"]:
         if r.get("max_err") is None:
@@ -291,7 +297,8 @@ def tables(det, act, sampling, size, rec):
             continue
         L.append("| %s | %g | %.2f | %s | %s | %s | %d |" % (
             r["integ"], r["dt"], r["wall_per_strain"], vlib.fmt(r["max_err"]),
-            vlib.fmt(r["max_err_elastic"]), vlib.fmt(r["mean_err"]), r["t1"]))
+            "%s (%.3f)" % (vlib.fmt(r["max_err_elastic"]), r["cut"]), vlib.fmt(r["mean_err"]),
+            r["t1"]))
     if act:
         L.append("")
         L.append("Case (b), active steady state (p0 = 3.65, v = 0.5, shear rate 1e-2, N = 100, "

@@ -89,7 +89,8 @@ def run_full(parts, args):
         elif part == "accuracy":
             det = accuracy.full_det()
             accuracy.figure_det(det, os.path.join(FIGDIR, "dt_convergence.png"))
-            act = accuracy.full_act(strain=args.act_strain) if not args.skip_act else None
+            act = accuracy.full_act(seeds=[int(x) for x in args.act_seeds.split(",")],
+                                    strain=args.act_strain) if not args.skip_act else None
             sampling = accuracy.full_sampling()
             size = accuracy.full_size()
             rec = accuracy.recommend(det, act)
@@ -152,6 +153,8 @@ def main():
     ap.add_argument("--dst-strain", type=float, default=3.0, help="strain per DST run")
     ap.add_argument("--act-strain", type=float, default=10.0,
                     help="strain per run of the active speed/accuracy case")
+    ap.add_argument("--act-seeds", default="1,2",
+                    help="seeds of the active speed/accuracy case (comma-separated)")
     ap.add_argument("--skip-act", action="store_true", help="skip the active accuracy case")
     ap.add_argument("--stab-cells", type=int, default=16)
     ap.add_argument("--stab-steps", type=int, default=3000)
