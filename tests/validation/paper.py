@@ -539,33 +539,37 @@ def dst_rows():
     return rows
 
 
-def bimodality(logs, bins=30):
-    """Two peaks in the histogram of log10 sxy: (peak1, dip, peak2) heights as fractions,
-    from a histogram smoothed over 3 bins; None if it has one maximum."""
+def bimodality(logs, bins=40, sep=0.5):
+    """Two modes in the distribution of log10 sxy: the highest peak of a histogram
+    (between the 1st and 99th percentiles, smoothed over 3 bins) and the highest one at
+    least `sep` decades away, accepted when the lowest point between them is below 0.6
+    of the smaller peak. Returns (mode 1, mode 2, dip / smaller peak) or None."""
     if len(logs) < 50:
         return None
-    lo, hi = min(logs), max(logs)
-    if hi <= lo:
+    xs = sorted(logs)
+    lo, hi = xs[len(xs) // 100], xs[-1 - len(xs) // 100]
+    if hi - lo < sep:
         return None
     h = [0] * bins
-    for x in logs:
-        h[min(bins - 1, int((x - lo) / (hi - lo) * bins))] += 1
+    for x in xs:
+        if lo <= x <= hi:
+            h[min(bins - 1, int((x - lo) / (hi - lo) * bins))] += 1
     sm = [sum(h[max(0, i - 1):i + 2]) / len(h[max(0, i - 1):i + 2]) for i in range(bins)]
-    peaks = [i for i in range(1, bins - 1) if sm[i] >= sm[i - 1] and sm[i] > sm[i + 1]]
-    if sm[0] > sm[1]:
-        peaks.insert(0, 0)
-    if sm[-1] > sm[-2]:
-        peaks.append(bins - 1)
-    big = sorted(peaks, key=lambda i: -sm[i])[:2]
-    if len(big) < 2:
+    width = (hi - lo) / bins
+    centre = lambda i: lo + (i + 0.5) * width  # noqa: E731
+    a = max(range(bins), key=lambda i: sm[i])
+    far = [i for i in range(bins) if abs(i - a) * width >= sep]
+    if not far:
         return None
-    a, b = sorted(big)
-    dip = min(sm[a:b + 1])
-    centre = lambda i: lo + (i + 0.5) * (hi - lo) / bins  # noqa: E731
-    # a real second mode: the dip is well below the smaller peak
-    if dip > 0.6 * min(sm[a], sm[b]):
+    b = max(far, key=lambda i: sm[i])
+    i0, i1 = min(a, b), max(a, b)
+    # b must be a local maximum, not the shoulder of a's peak
+    if not (b == 0 or sm[b] >= sm[b - 1]) or not (b == bins - 1 or sm[b] >= sm[b + 1]):
         return None
-    return (centre(a), centre(b), dip / min(sm[a], sm[b]))
+    dip = min(sm[i0:i1 + 1])
+    if sm[b] <= 0 or dip > 0.6 * sm[b]:
+        return None
+    return (centre(i0), centre(i1), dip / sm[b])
 
 
 def table_dst(rows):
