@@ -413,6 +413,7 @@ def interp_log(pts, x):
 
 def report(doc, figdir):
     curves, missing = collect()
+    sim_s = sum(r.wall for _, _, sc in plan() for r in [cached(sc)] if r is not None)
     os.makedirs(figdir, exist_ok=True)
     if curves:
         figures(curves, figdir)
@@ -421,11 +422,12 @@ def report(doc, figdir):
     head = ("Weights sum %.4g set when the shear starts (preparation at 1/6), N = 100, Table I, "
             "seeds %s; mean of the per-seed steady means (strain after 1 discarded), ± the larger "
             "of the seed spread / sqrt(3) and the propagated block error. Runs: %d of %d in the "
-            "campaign done%s. Binary: %s."
+            "campaign done%s, %.1f core-hours of simulation in all (t1_new_length runs included). "
+            "Binary: %s."
             % (SUM, ", ".join(map(str, SEEDS)), n_all - len(missing), n_all,
                "" if not missing else " (missing: %s)" % "; ".join(
                    "%s p0=%g v=%g rate=%g seed %d" % k for k in missing[:12]) +
-               (" ..." if len(missing) > 12 else ""), vlib.version()))
+               (" ..." if len(missing) > 12 else ""), sim_s / 3600, vlib.version()))
     strains = ("Strain per run: 10 at rates >= 1e-3, 5 at 3e-4, 4 at 1e-4, 3 at 3e-5, 2 at 1e-5; "
                "10 for the three DST rates (v = 0.12).")
     for p0, name in ((3.65, "paper_flow_365"), (3.9, "paper_flow_39")):
