@@ -55,6 +55,20 @@ static td_status fail_area(td_sim *s, td_error *err, int64_t stepno, int cell)
                        "tissue is too small for this deformation (v = %g, shear rate %g): "
                        "use more cells",
                        (long long)stepno, cell, s->Lx, s->Ly, A, s->p.v, s->p.shear_rate);
+    double before = s->area[cell];
+    if (isfinite(A) && before > 0 && before < 0.02 * s->A0[cell])
+        /* The cell was already nearly gone before this step: it has been shrinking
+           for many steps (a sliver whose edges stay longer than l_T1, so no T1
+           reaches it), which a smaller dt reaches at the same time. Seen at
+           p0 far above the paper's range (5.5); the model has no cell extrusion. */
+        return td_fail(err, TD_ERR_UNSTABLE,
+                       "step %lld: cell %d collapsed: its area fell to %g (%.2g%% of its target "
+                       "A0 = %g) and then to %g; likely cause: the tissue itself, not dt = %g: a "
+                       "cell shrinking to nothing without a T1 (p0 = %g, v = %g, shear rate %g); "
+                       "a smaller dt reaches the same collapse at the same time (the model has no cell "
+                       "extrusion)",
+                       (long long)stepno, cell, before, 100.0 * before / s->A0[cell],
+                       s->A0[cell], A, s->p.dt, s->p.p0, s->p.v, s->p.shear_rate);
     return td_fail(err, TD_ERR_UNSTABLE,
                    "step %lld: cell %d has %s area %g after the step; likely cause: dt = %g too "
                    "large for v = %g, shear rate %g, kA = %g, kP = %g (try a smaller dt, or "

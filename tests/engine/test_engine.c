@@ -539,6 +539,41 @@ static void test_heun(void)
     td_sim_free(s);
 }
 
+/* At p0 = 5.5 a cell of the paper's preparation shrinks to nothing within t ~ 0.3
+   (a sliver no T1 reaches):
+   a collapse of the tissue, not of the time step. It must be reported as such,
+   and a 5x smaller dt must fail at the same time (the physics, not dt). */
+static void test_collapse(void)
+{
+    double t_fail[2];
+    const double dts[2] = {0.01, 0.002};
+    for (int k = 0; k < 2; k++) {
+        td_params p;
+        td_params_default(&p);
+        p.p0 = 5.5;
+        p.v = 0;
+        p.shear_rate = 0;
+        p.dt = dts[k];
+        p.max_substeps = 10;
+        td_sim *s = make(10, 10, 1.4, 1, &p);
+        td_error err;
+        td_prepare prep;
+        td_prepare_default(&prep); /* the paper's: v = 4 from the lattice */
+        td_status st = td_sim_prepare(s, &prep, NULL, &err);
+        td_view v;
+        td_sim_view(s, &v);
+        t_fail[k] = v.time;
+        CHECK(st == TD_ERR_UNSTABLE && strstr(err.msg, "collapsed") && strstr(err.msg, "not dt"),
+              "dt = %g: %d: %s", p.dt, st, err.msg);
+        td_observables o;
+        CHECK(td_sim_measure(s, &o, &err) == TD_OK && o.min_area > 0,
+              "last good state kept: %s", err.msg);
+        td_sim_free(s);
+    }
+    CHECK(t_fail[0] > 0 && fabs(t_fail[1] - t_fail[0]) < 0.1 * t_fail[0],
+          "collapse time independent of dt: %g (dt 0.01) vs %g (dt 0.002)", t_fail[0], t_fail[1]);
+}
+
 typedef struct {
     const char *name;
     void (*fn)(void);
@@ -553,6 +588,7 @@ static const test_case TESTS[] = {
     {"determinism", test_determinism},
     {"state_roundtrip", test_state_roundtrip},
     {"blowup", test_blowup},
+    {"collapse", test_collapse},
     {"params", test_params},
     {"prepare", test_prepare},
     {"heun", test_heun},
