@@ -28,6 +28,8 @@ SUM = 0.2857  # 2/7, section 3e
 SEEDS = (1, 2, 3)
 P365_V = [0.0, 0.3, 0.6, 0.8, 1.0, 1.2, 1.5]
 P39_V = [0.0, 0.04, 0.08, 0.12, 0.2, 0.4]
+P39_V_EXTRA = [0.16, 0.3]
+EXTRA_SEEDS = (4, 5, 6)
 HIGH_RATES = [1e-1, 3e-2, 1e-2, 3e-3, 1e-3]
 DST_RATES = flow.DST_RATES
 DST_STRAIN = 10.0
@@ -85,6 +87,8 @@ def plan():
             items.append((2, ("dst", 3.9, 0.12, rate, s), dst_scene(rate, s)))
     for rate in (3e-4, 1e-4):
         for p0, v in curves:
+            if (p0, v, rate) == (3.9, 0.12, 1e-4):
+                continue  # the DST runs at 1.1e-4 (10 strain units) stand in for it
             for s in SEEDS:
                 items.append((3, ("flow", p0, v, rate, s), point_scene(p0, v, rate, s)))
     for p0, v in curves:
@@ -93,11 +97,23 @@ def plan():
                 items.append((4, ("flow", p0, v, rate, s), point_scene(p0, v, rate, s)))
     for v in (0.12, 0.08, 0.2, 0.04):
         for s in SEEDS:
-            items.append((5 if v in (0.12, 0.08) else 6, ("flow", 3.9, v, 1e-5, s),
+            items.append((5 if v in (0.12, 0.08) else 9, ("flow", 3.9, v, 1e-5, s),
                           point_scene(3.9, v, 1e-5, s)))
+    # Group 8, added after reading the first results: two more activities at p0 = 3.9
+    # for the onset law and the collapse (the thickening moves 14x in rate from v = 0.12
+    # to 0.2), and 3 more seeds where the Newtonian stress at p0 = 3.65 is small and
+    # noisy (v >= 1 at rate 1e-4).
+    for v in P39_V_EXTRA:
+        for rate in HIGH_RATES + [3e-4, 1e-4] + ([3e-5] if v < 0.2 else []):
+            for s in SEEDS:
+                items.append((8, ("flow", 3.9, v, rate, s), point_scene(3.9, v, rate, s)))
+    for v in (1.0, 1.2, 1.5):
+        for s in EXTRA_SEEDS:
+            items.append((8, ("flow", 3.65, v, 1e-4, s), point_scene(3.65, v, 1e-4, s)))
     for t1len in T1_LENGTHS:
         for rate in DST_RATES:
             items.append((7, ("t1len", t1len, 0.12, rate, 1), t1len_scene(rate, t1len)))
+    items.sort(key=lambda it: it[0])  # stable: the order within a group is kept
     return items
 
 
@@ -298,7 +314,8 @@ def table_curves(curves, p0):
             elif not p["n"]:
                 cells.append("failed %s" % p["rcs"])
             else:
-                cells.append("%s ± %s" % (vlib.fmt(p["sxy"]), vlib.fmt(p["err"], 2)))
+                cells.append("%s ± %s%s" % (vlib.fmt(p["sxy"]), vlib.fmt(p["err"], 2),
+                                            "" if p["n"] == len(SEEDS) else " (%d seeds)" % p["n"]))
         L.append("| %g | %s |" % (v, " | ".join(cells)))
     return "\n".join(L)
 
@@ -429,7 +446,8 @@ def report(doc, figdir):
                    "%s p0=%g v=%g rate=%g seed %d" % k for k in missing[:12]) +
                (" ..." if len(missing) > 12 else ""), sim_s / 3600, vlib.version()))
     strains = ("Strain per run: 10 at rates >= 1e-3, 5 at 3e-4, 4 at 1e-4, 3 at 3e-5, 2 at 1e-5; "
-               "10 for the three DST rates (v = 0.12).")
+               "10 for the three DST rates (v = 0.12; the run at 1.1e-4 stands in for 1e-4). "
+               "A point with other than 3 seeds says so.")
     for p0, name in ((3.65, "paper_flow_365"), (3.9, "paper_flow_39")):
         if any(q == p0 for q, _ in curves):
             vlib.replace_auto(doc, name, head + " " + strains + "\n\n" +
@@ -655,7 +673,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--work", action="store_true", help="simulate the campaign's scenes")
     ap.add_argument("--report", action="store_true", help="write the tables from the cache")
-    ap.add_argument("--max-group", type=int, default=7, help="stop after this priority group")
+    ap.add_argument("--max-group", type=int, default=9, help="stop after this priority group")
     ap.add_argument("--tissued", default=None)
     ap.add_argument("--cache", default=os.path.join(vlib.REPO, "build-val", "vcache"))
     ap.add_argument("--doc", default=os.path.join(vlib.REPO, "docs", "VALIDATION.md"))
