@@ -550,8 +550,9 @@ def dst_rows():
                 continue
             xs = [x["sxy"] for x in vlib.steady_samples(r, 1.0)]
             m, e = vlib.block_mean(xs)
+            aw = vlib.block_mean([x["sxy_aw"] for x in vlib.steady_samples(r, 1.0)])
             pos = [x for x in xs if x > 0]
-            rows.append({"rate": rate, "seed": s, "ok": True, "mean": m, "err": e,
+            rows.append({"rate": rate, "seed": s, "ok": True, "mean": m, "err": e, "aw": aw,
                          "high": sum(x > 0.007 for x in xs) / len(xs), "switches": switches(xs),
                          "log": [math.log10(x) for x in pos], "strain": r.last["strain"],
                          "t1": r.last["t1_count"], "wall": r.wall, "res": r,
@@ -603,8 +604,9 @@ def table_dst(rows):
             r["rate"], r["seed"], r["strain"], vlib.fmt(r["mean"]), vlib.fmt(r["err"], 2),
             100 * r["high"], r["switches"], r["t1"], r["wall"]))
     L.append("")
-    L.append("| shear rate | mean sxy over seeds | log10 sxy: modes (dip / smaller peak) | verdict |")
-    L.append("|---|---|---|---|")
+    L.append("| shear rate | mean sxy over seeds | area-weighted mean (sxy_aw) | log10 sxy: modes "
+             "(dip / smaller peak) | verdict |")
+    L.append("|---|---|---|---|---|")
     for rate in DST_RATES:
         rs = [r for r in rows if r["rate"] == rate and r["ok"]]
         if not rs:
@@ -614,8 +616,10 @@ def table_dst(rows):
         bm = bimodality(logs)
         f = sum(r["high"] for r in rs) / len(rs)
         verdict = "low" if f < 0.15 else "high" if f > 0.85 else "switching"
-        L.append("| %g | %s ± %s | %s | **%s** (%.0f%% high, %d switches over %d seeds) |" % (
-            rate, vlib.fmt(m), vlib.fmt(e, 2),
+        ma, ea = vlib.mean_err_over_seeds([r["aw"] for r in rs])
+        L.append("| %g | %s ± %s | %s ± %s | %s | **%s** (%.0f%% high, %d switches over %d "
+                 "seeds) |" % (
+            rate, vlib.fmt(m), vlib.fmt(e, 2), vlib.fmt(ma), vlib.fmt(ea, 2),
             "%.2f and %.2f (%.2f)" % bm if bm else "one mode",
             verdict, 100 * f, sum(r["switches"] for r in rs), len(rs)))
     return "\n".join(L)
