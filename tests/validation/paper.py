@@ -513,6 +513,13 @@ def derived_text(curves):
         L.append("Power law rate_thick ~ v^alpha over v = %s: **alpha = %.2f** (paper: alpha "
                  "decreasing with p0, ~2 at p0 = 4.0)." % (", ".join("%g" % v for v, _ in pv), k))
     col = [th * eta / v ** 2 for v, th, _, _, eta in rows if th and eta]
+    pairs = [(eta / v ** 2, 1.0 / th) for v, th, _, _, eta in rows if th and eta]
+    if len(pairs) >= 3:
+        k, _ = power_fit([x for x, _ in pairs], [y for _, y in pairs])
+        L.append("")
+        L.append("1/rate_thick against eta/v^2 over %d activities: a power law with exponent "
+                 "**%.2f** (the paper: 1, i.e. 1/rate_thick proportional to eta/v^2)."
+                 % (len(pairs), k))
     if len(col) >= 2:
         L.append("")
         L.append("Collapse: rate_thick x eta / v^2 = %s (constant if 1/rate_thick ~ eta/v^2; "
