@@ -383,18 +383,21 @@ def figure_viscosity(curves, path):
             etas.append(ne[0])
             errs.append(ne[1])
     if vs:
-        ax[0].errorbar(vs, etas, yerr=errs, fmt="ko", ms=4, label="measured (3 seeds)")
+        ax[0].errorbar(vs, etas, yerr=errs, fmt="ko", ms=4, label="measured (3 to 6 seeds)")
     if len(vs) >= 3:
         fit = vft_fit(vs, etas)
         for form, ls in (("paper", "-"), ("free", "--")):
             f = fit[form]
             if not f:
                 continue
-            xs = [f["vc"] + 0.02 + i * (max(vs) + 0.1 - f["vc"] - 0.02) / 200 for i in range(201)]
+            top = math.log(100 * max(etas))  # draw the divergence only up to 100x the data
+            xs = [f["vc"] + 1e-3 + i * (max(vs) + 0.1 - f["vc"]) / 400 for i in range(401)]
+            xs = [x for x in xs if f["a"] + f["b"] / (x - f["vc"]) < top]
             ax[0].plot(xs, [math.exp(f["a"] + f["b"] / (x - f["vc"])) for x in xs], "C0" + ls,
                        lw=1, label="VFT %s: v_c = %.2f" % (
                            "exp[1/(v-v_c)]" if form == "paper" else "exp[B/(v-v_c)]", f["vc"]))
     ax[0].set_yscale("log")
+    ax[0].set_xlim(0, max(vs + [1.0]) + 0.15)
     ax[0].set_xlabel("v")
     ax[0].set_ylabel("Newtonian eta")
     ax[0].set_title("p0 = 3.65", fontsize=8)
