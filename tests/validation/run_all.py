@@ -8,7 +8,7 @@ the limits of stability (issue 6).
 
 Parts: rigidity, accuracy, stability, flow, dst, dst_mws1, dst_mws1_3, dst_mws1_4, window,
 dst_seeds, paper, longrun (paper: the flow curves and DST runs at the reproducing weight sum,
-3 seeds, tests/validation/paper.py; the slowest part, about 2.5 h on 2 cores).
+3 seeds, tests/validation/paper.py; the slowest part, about 1.5 h on 2 cores).
 Results are cached under --cache (default build-val/vcache), keyed by the scene and the
 tissued binary, so a rerun only simulates what changed. The full run writes the tables
 between the AUTO markers of docs/VALIDATION.md (the prose around them is kept), the
@@ -99,10 +99,11 @@ def run_full(parts, args):
             bench_section(text)
         elif part == "stability":
             texts = []
-            for ms in (1, 10):
-                rows = stability.full_sweep(cells=args.stab_cells, steps=args.stab_steps,
-                                            substeps=ms)
-                texts.append(stability.table_sweep(rows, args.stab_cells, args.stab_steps, ms))
+            for cells in [int(x) for x in args.stab_cells.split(",")]:
+                for ms in (1, 10):
+                    rows = stability.full_sweep(cells=cells, steps=args.stab_steps,
+                                                substeps=ms)
+                    texts.append(stability.table_sweep(rows, cells, args.stab_steps, ms))
             vlib.replace_auto(DOC, "stability", "\n\n".join(texts))
         elif part == "flow":
             fl = flow.full_flow()
@@ -156,8 +157,9 @@ def main():
     ap.add_argument("--act-seeds", default="1,2",
                     help="seeds of the active speed/accuracy case (comma-separated)")
     ap.add_argument("--skip-act", action="store_true", help="skip the active accuracy case")
-    ap.add_argument("--stab-cells", type=int, default=16)
-    ap.add_argument("--stab-steps", type=int, default=3000)
+    ap.add_argument("--stab-cells", default="100,16",
+                    help="tissue sizes of the stability sweep (comma-separated)")
+    ap.add_argument("--stab-steps", type=int, default=10000)
     ap.add_argument("--long-steps", type=int, default=10_000_000,
                     help="steps of the long default-scene run (issue: 1e8)")
     ap.add_argument("--quiet", action="store_true")
