@@ -34,6 +34,9 @@ ALL_PARTS = ["rigidity", "accuracy", "stability", "flow", "dst", "dst_mws1", "ds
              "dst_mws1_4", "window", "dst_seeds", "paper", "longrun"]
 # DST parts: the motility_weight_sum each one uses (None: the default 1/6)
 DST_PARTS = {"dst": None, "dst_mws1": 1.0, "dst_mws1_3": 1.0 / 3.0, "dst_mws1_4": 0.25}
+# strain per run of each DST part in the report (--dst-strain overrides them all); the
+# window part reuses the dst and dst_mws1 runs, so it uses their 3
+DST_STRAIN = {"dst": 3.0, "dst_mws1": 3.0, "dst_mws1_3": 8.0, "dst_mws1_4": 4.0, "window": 3.0}
 DOC = os.path.join(vlib.REPO, "docs", "VALIDATION.md")
 BENCH = os.path.join(vlib.REPO, "docs", "BENCHMARKS.md")
 FIGDIR = os.path.join(vlib.REPO, "docs", "validation")
@@ -113,12 +116,12 @@ def run_full(parts, args):
             mws = DST_PARTS[part]
             label = {None: "weights sum 1/6 (default)", 1.0: "weights sum 1"}.get(
                 mws, "weights sum %.3g" % (mws or 0))
-            d = flow.full_dst(strain=args.dst_strain, mws=mws)
+            d = flow.full_dst(strain=args.dst_strain or DST_STRAIN[part], mws=mws)
             flow.figure_dst(d, os.path.join(FIGDIR, "%s.png" % part),
                             "p0=3.9, v=0.12, N=100, %s" % label)
             vlib.replace_auto(DOC, part, flow.table_dst(flow.dst_stats(d), label))
         elif part == "window":
-            w = flow.full_window(dst_strain=args.dst_strain)
+            w = flow.full_window(dst_strain=args.dst_strain or DST_STRAIN["window"])
             flow.figure_window(w, os.path.join(FIGDIR, "dst_window.png"))
             vlib.replace_auto(DOC, "window", flow.table_window(w))
         elif part == "dst_seeds":
@@ -151,16 +154,17 @@ def main():
     ap.add_argument("--cache", default=os.path.join(vlib.REPO, "build-val", "vcache"),
                     help="result cache directory ('' for none)")
     ap.add_argument("--only", help="comma-separated parts: " + ",".join(ALL_PARTS))
-    ap.add_argument("--dst-strain", type=float, default=3.0, help="strain per DST run")
-    ap.add_argument("--act-strain", type=float, default=10.0,
+    ap.add_argument("--dst-strain", type=float, default=None,
+                    help="strain per DST run (default: the report's, 3 to 8 by part)")
+    ap.add_argument("--act-strain", type=float, default=40.0,
                     help="strain per run of the active speed/accuracy case")
-    ap.add_argument("--act-seeds", default="1,2",
+    ap.add_argument("--act-seeds", default="1,2,3",
                     help="seeds of the active speed/accuracy case (comma-separated)")
     ap.add_argument("--skip-act", action="store_true", help="skip the active accuracy case")
     ap.add_argument("--stab-cells", default="100,16",
                     help="tissue sizes of the stability sweep (comma-separated)")
     ap.add_argument("--stab-steps", type=int, default=10000)
-    ap.add_argument("--long-steps", type=int, default=10_000_000,
+    ap.add_argument("--long-steps", type=int, default=100_000_000,
                     help="steps of the long default-scene run (issue: 1e8)")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args()
