@@ -346,3 +346,16 @@ def test_shutdown():
         with Client(srv.control, timeout=0.3) as c2:
             with pytest.raises(tc.Timeout):
                 c2.status()
+
+
+def test_local_server_log_level():
+    from tissued_client.local import LocalServer
+    # quieter than info would hide the "listening" line the endpoints are read from
+    with pytest.raises(ValueError, match="info"):
+        LocalServer(log_level="warn")
+    with LocalServer(scene={"tissue": {"cells": 16}}, paused=True, log_level="debug") as srv:
+        with Client(srv.control, timeout=5) as c:
+            assert c.status()["state"] == "paused"
+        log = srv.log()
+        # the debug level reaches the server: read-only commands are logged at debug
+        assert "listening" in log and "command status" in log, log

@@ -39,7 +39,12 @@ def find_tissued(explicit=None):
 class LocalServer:
     """A private `tissued serve` on free 127.0.0.1 ports; .control and .stream are its endpoints."""
 
-    def __init__(self, scene=None, tissued=None, paused=False, log_level="warn", extra_args=()):
+    def __init__(self, scene=None, tissued=None, paused=False, log_level="info", extra_args=()):
+        # The endpoints are read from the server's info-level "listening" line, so the
+        # log cannot be quieter than info; "debug" adds the server's debug lines.
+        if log_level not in ("info", "debug"):
+            raise ValueError("LocalServer log_level must be 'info' or 'debug' (got %r): the "
+                             "endpoints are read from the server's info-level log" % (log_level,))
         self.tissued = find_tissued(tissued)
         self.scene = scene if scene is not None else {}
         self.paused = paused
@@ -57,7 +62,8 @@ class LocalServer:
         self.log_path = os.path.join(self.dir, "server.log")
         self._log = open(self.log_path, "w")
         args = [self.tissued, "serve", "--scene", scene_path, "--control", "tcp://127.0.0.1:*",
-                "--stream", "tcp://127.0.0.1:*", "--log-level", "info", "--data-dir", self.dir]
+                "--stream", "tcp://127.0.0.1:*", "--log-level", self.log_level,
+                "--data-dir", self.dir]
         if self.paused:
             args.append("--paused")
         args += self.extra_args
