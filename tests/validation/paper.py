@@ -29,6 +29,7 @@ SEEDS = (1, 2, 3)
 P365_V = [0.0, 0.3, 0.6, 0.8, 1.0, 1.2, 1.5]
 P39_V = [0.0, 0.04, 0.08, 0.12, 0.2, 0.4]
 P39_V_EXTRA = [0.16, 0.3]
+P40_V = [0.04, 0.08, 0.12, 0.2]  # p0 = 4.0, where the paper quotes alpha ~ 2
 EXTRA_SEEDS = (4, 5, 6)
 HIGH_RATES = [1e-1, 3e-2, 1e-2, 3e-3, 1e-3]
 DST_RATES = flow.DST_RATES
@@ -113,6 +114,11 @@ def plan():
     for t1len in T1_LENGTHS:
         for rate in DST_RATES:
             items.append((7, ("t1len", t1len, 0.12, rate, 1), t1len_scene(rate, t1len)))
+    # Group 10: p0 = 4.0, the one p0 at which the paper gives a number for alpha
+    for v in P40_V:
+        for rate in HIGH_RATES + [3e-4, 1e-4, 3e-5]:
+            for s in SEEDS:
+                items.append((10, ("flow", 4.0, v, rate, s), point_scene(4.0, v, rate, s)))
     items.sort(key=lambda it: it[0])  # stable: the order within a group is kept
     return items
 
@@ -451,7 +457,7 @@ def report(doc, figdir):
     strains = ("Strain per run: 10 at rates >= 1e-3, 5 at 3e-4, 4 at 1e-4, 3 at 3e-5, 2 at 1e-5; "
                "10 for the three DST rates (v = 0.12; the run at 1.1e-4 stands in for 1e-4). "
                "A point with other than 3 seeds says so.")
-    for p0, name in ((3.65, "paper_flow_365"), (3.9, "paper_flow_39")):
+    for p0, name in ((3.65, "paper_flow_365"), (3.9, "paper_flow_39"), (4.0, "paper_flow_40")):
         if any(q == p0 for q, _ in curves):
             vlib.replace_auto(doc, name, head + " " + strains + "\n\n" +
                               table_curves(curves, p0) + "\n\n" + table_slopes(curves, p0))
@@ -492,16 +498,23 @@ def derived_text(curves):
     else:
         L.append("Newtonian viscosity at p0 = 3.65: a Newtonian branch at %d activities "
                  "only (%s); a VFT fit needs 3." % (len(vs), vs))
-    # onset rates at p0 = 3.9, alpha and the eta/v^2 collapse
+    for q in (3.9, 4.0):
+        if any(p0 == q for p0, _ in curves):
+            onset_text(curves, q, L)
+    return "\n".join(L)
+
+
+def onset_text(curves, q, L):
+    """Onset rates at one p0, alpha and the eta/v^2 collapse."""
     rows = []
     for (p0, v), pts in sorted(curves.items()):
-        if p0 == 3.9 and v > 0:
+        if p0 == q and v > 0:
             th, tn, gm = thick_thin(pts)
             ne = newtonian_eta(pts)
             rows.append((v, th, tn, gm, ne[0] if ne else None))
     L.append("")
-    L.append("| p0 = 3.9: v | rate_thick | rate_thin | G_max | Newtonian eta | eta / v^2 | "
-             "rate_thick x eta / v^2 |")
+    L.append("| p0 = %g: v | rate_thick | rate_thin | G_max | Newtonian eta | eta / v^2 | "
+             "rate_thick x eta / v^2 |" % q)
     L.append("|---|---|---|---|---|---|---|")
     for v, th, tn, gm, eta in rows:
         sc = eta / v ** 2 if eta else None
@@ -513,22 +526,22 @@ def derived_text(curves):
     if len(pv) >= 2:
         k, _ = power_fit([v for v, _ in pv], [t for _, t in pv])
         L.append("")
-        L.append("Power law rate_thick ~ v^alpha over v = %s: **alpha = %.2f** (paper: alpha "
-                 "decreasing with p0, ~2 at p0 = 4.0)." % (", ".join("%g" % v for v, _ in pv), k))
+        L.append("p0 = %g: power law rate_thick ~ v^alpha over v = %s: **alpha = %.2f** (paper: "
+                 "alpha decreasing with p0, ~2 at p0 = 4.0)."
+                 % (q, ", ".join("%g" % v for v, _ in pv), k))
     col = [th * eta / v ** 2 for v, th, _, _, eta in rows if th and eta]
     pairs = [(eta / v ** 2, 1.0 / th) for v, th, _, _, eta in rows if th and eta]
     if len(pairs) >= 3:
         k, _ = power_fit([x for x, _ in pairs], [y for _, y in pairs])
         L.append("")
-        L.append("1/rate_thick against eta/v^2 over %d activities: a power law with exponent "
+        L.append("p0 = %g: 1/rate_thick against eta/v^2 over %d activities: a power law with exponent "
                  "**%.2f** (the paper: 1, i.e. 1/rate_thick proportional to eta/v^2)."
-                 % (len(pairs), k))
+                 % (q, len(pairs), k))
     if len(col) >= 2:
         L.append("")
-        L.append("Collapse: rate_thick x eta / v^2 = %s (constant if 1/rate_thick ~ eta/v^2; "
+        L.append("p0 = %g: collapse: rate_thick x eta / v^2 = %s (constant if 1/rate_thick ~ eta/v^2; "
                  "spread max/min = %.2f; the rate_thick grid itself has a resolution of a factor "
-                 "~3)." % (", ".join(vlib.fmt(c) for c in col), max(col) / min(col)))
-    return "\n".join(L)
+                 "~3)." % (q, ", ".join(vlib.fmt(c) for c in col), max(col) / min(col)))
 
 
 # ---------------------------------------------------------------- DST at the reproducing sum
