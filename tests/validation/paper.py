@@ -700,7 +700,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--work", action="store_true", help="simulate the campaign's scenes")
     ap.add_argument("--report", action="store_true", help="write the tables from the cache")
-    ap.add_argument("--max-group", type=int, default=9, help="stop after this priority group")
+    ap.add_argument("--max-group", type=int, default=99, help="stop after this priority group")
     ap.add_argument("--tissued", default=None)
     ap.add_argument("--cache", default=os.path.join(vlib.REPO, "build-val", "vcache"))
     ap.add_argument("--doc", default=os.path.join(vlib.REPO, "docs", "VALIDATION.md"))
