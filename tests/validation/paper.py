@@ -529,6 +529,30 @@ def onset_text(curves, q, L):
         L.append("p0 = %g: power law rate_thick ~ v^alpha over v = %s: **alpha = %.2f** (paper: "
                  "alpha decreasing with p0, ~2 at p0 = 4.0)."
                  % (q, ", ".join("%g" % v for v, _ in pv), k))
+    # A second estimator, less sensitive to noise in the lowest (smallest-stress) interval
+    # than the first-crossing rule: the middle of the interval of steepest slope, for the
+    # curves that thicken there (G_max > 1.2).
+    # An interval counts only where G exceeds 1.2 by more than its own standard error
+    # (from the two stresses' errors), so that noise on a tiny stress is not an onset.
+    steep = []
+    for (p0, v), pts in sorted(curves.items()):
+        if p0 == q and v > 0:
+            good = [p for p in pts if p.get("n") and p["sxy"] > 0]
+            best = None
+            for x, y in zip(good, good[1:]):
+                lr = math.log(y["rate"] / x["rate"])
+                gv = math.log(y["sxy"] / x["sxy"]) / lr
+                se = math.hypot(x["err"] / x["sxy"], y["err"] / y["sxy"]) / lr
+                if gv - se > 1.2 and (best is None or gv > best[0]):
+                    best = (gv, math.sqrt(x["rate"] * y["rate"]))
+            if best:
+                steep.append((v, best[1]))
+    if len(steep) >= 2:
+        k, _ = power_fit([v for v, _ in steep], [t for _, t in steep])
+        L.append("")
+        L.append("p0 = %g: the steepest interval whose G exceeds 1.2 by more than its standard "
+                 "error, as the onset: %s: alpha = %.2f."
+                 % (q, ", ".join("%s at v = %g" % (vlib.fmt(t), v) for v, t in steep), k))
     col = [th * eta / v ** 2 for v, th, _, _, eta in rows if th and eta]
     pairs = [(eta / v ** 2, 1.0 / th) for v, th, _, _, eta in rows if th and eta]
     if len(pairs) >= 3:
