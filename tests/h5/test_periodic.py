@@ -19,16 +19,19 @@ import tempfile
 import time
 
 import h5py
+from h5check import check, finish
 
 tissued = os.path.abspath(sys.argv[1])
-failures = 0
 
 
-def check(cond, msg):
-    global failures
-    if not cond:
-        failures += 1
-        print("FAIL:", msg, file=sys.stderr)
+def interrupted(args, cwd, after):
+    """Run `tissued run ARGS`, send it SIGTERM after `after` seconds; (rc, stdout, stderr)."""
+    p = subprocess.Popen([tissued, "run"] + args, cwd=cwd, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    time.sleep(after)
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=30)
+    return p.returncode, out, err
 
 
 def ckpt_step(path):
@@ -76,12 +79,8 @@ with tempfile.TemporaryDirectory() as d:
     # an interrupt writes a final checkpoint
     with open(os.path.join(d, "long.json"), "w") as f:
         json.dump(scene(100000000), f)
-    p = subprocess.Popen([tissued, "run", "long.json", "--checkpoint", "int.h5"], cwd=d,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(0.8)
-    p.send_signal(signal.SIGTERM)
-    out, err = p.communicate(timeout=30)
-    check(p.returncode == 130, "interrupted run exit %s: %s" % (p.returncode, err))
+    rc, out, err = interrupted(["long.json", "--checkpoint", "int.h5"], d, 0.8)
+    check(rc == 130, "interrupted run exit %s: %s" % (rc, err))
     m = re.search(r"interrupted at step (\d+)", err)
     check(m is not None, "no 'interrupted at step' in %r" % err)
     if m and os.path.exists(os.path.join(d, "int.h5")):
@@ -89,16 +88,11 @@ with tempfile.TemporaryDirectory() as d:
         check(s == int(m.group(1)) and s > 0, "interrupt checkpoint at %d, stopped at %s" % (s, m.group(1)))
         # the protocol is endless: run the restart a moment, interrupt it, and check it
         # started where the checkpoint was
-        q = subprocess.Popen([tissued, "run", "-q", "--restart", "int.h5"], cwd=d,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(0.5)
-        q.send_signal(signal.SIGTERM)
-        qout, qerr = q.communicate(timeout=30)
-        check(q.returncode == 130, "restart exit %s: %s" % (q.returncode, qerr))
+        qrc, qout, qerr = interrupted(["-q", "--restart", "int.h5"], d, 0.5)
+        check(qrc == 130, "restart exit %s: %s" % (qrc, qerr))
         first = json.loads(qout.splitlines()[0]) if qout.strip() else {}
         check(first.get("step") == s, "restart began at %s, checkpoint at %d" % (first.get("step"), s))
     else:
         check(False, "no checkpoint after the interrupt")
 
-print("failures:", failures)
-sys.exit(1 if failures else 0)
+finish()

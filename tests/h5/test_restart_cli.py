@@ -16,17 +16,9 @@ import sys
 import tempfile
 
 import h5py
-import numpy as np
+from h5check import check, finish
 
 tissued = os.path.abspath(sys.argv[1])
-failures = 0
-
-
-def check(cond, msg):
-    global failures
-    if not cond:
-        failures += 1
-        print("FAIL:", msg, file=sys.stderr)
 
 
 def run(args, cwd):
@@ -106,5 +98,4 @@ with tempfile.TemporaryDirectory() as tmp:
         sj = json.loads(r["provenance/scene_json"][()].decode())
         check(sj["checkpoint"]["every"] == 1000, "scene in the recording lacks its checkpoint section")
 
-print("failures:", failures)
-sys.exit(1 if failures else 0)
+finish()

@@ -14,16 +14,9 @@ import tempfile
 
 import h5py
 import numpy as np
+from h5check import check, finish
 
 tissued = os.path.abspath(sys.argv[1])
-failures = 0
-
-
-def check(cond, msg):
-    global failures
-    if not cond:
-        failures += 1
-        print("FAIL:", msg, file=sys.stderr)
 
 
 def run(args, cwd):
@@ -126,5 +119,4 @@ with tempfile.TemporaryDirectory() as d:
     r = run(["s.json", "--out", "rec.h5", "--overwrite"], d)
     check(r.returncode == 0, "--overwrite: %s" % r.stderr)
 
-print("failures:", failures)
-sys.exit(1 if failures else 0)
+finish()

@@ -9,7 +9,6 @@ restore mid.h5, 1000 steps, checkpoint end_b.h5. end_a and end_b hold the same
 state bit for bit. Hostile names and bad files get error replies; B carries on.
 Uses the server tests' harness (tests/server/tdharness.py).
 """
-import json
 import os
 import sys
 import tempfile
@@ -21,15 +20,8 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(os.path.dirname(HERE), "server"))
 import tdharness  # noqa: E402
-
-failures = 0
-
-
-def check(cond, msg):
-    global failures
-    if not cond:
-        failures += 1
-        print("FAIL:", msg, file=sys.stderr)
+import h5check  # noqa: E402
+from h5check import check, finish  # noqa: E402
 
 
 SCENE = {
@@ -117,7 +109,6 @@ with tempfile.TemporaryDirectory() as d:
         for k in sa.attrs:
             check(np.array_equal(sa.attrs[k], sb.attrs[k]), "attribute %s differs" % k)
         print("A and B at step %d, T1s %d: %s" % (sa.attrs["step"], sa.attrs["t1_count"],
-                                                  "identical" if failures == 0 else "DIFFERENT"))
+                                                  "identical" if h5check.failures == 0 else "DIFFERENT"))
 
-print("failures:", failures)
-sys.exit(1 if failures else 0)
+finish()

@@ -22,15 +22,7 @@ import numpy as np
 tissued, root = sys.argv[1], sys.argv[2]
 sys.path.insert(0, os.path.join(root, "tools"))
 import td_h5open  # noqa: E402
-
-failures = 0
-
-
-def check(cond, msg):
-    global failures
-    if not cond:
-        failures += 1
-        print("FAIL:", msg, file=sys.stderr)
+from h5check import check, finish  # noqa: E402
 
 
 scene = {
@@ -123,5 +115,4 @@ with tempfile.TemporaryDirectory() as tmp:
                        capture_output=True, text=True)
     check(r.returncode == 0 and "(plain)" in r.stdout, "second open: %s" % r.stdout)
 
-print("failures:", failures)
-sys.exit(1 if failures else 0)
+finish()

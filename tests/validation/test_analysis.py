@@ -12,13 +12,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import paper  # noqa: E402
 import vlib  # noqa: E402
 
-failures = []
-
-
-def check(name, ok, detail=""):
-    print("%s %s %s" % ("PASS" if ok else "FAIL", name, detail))
-    if not ok:
-        failures.append(name)
+checks = vlib.Checks()
+check = checks.check
 
 
 def curve(rates, fn):
@@ -94,5 +89,6 @@ m, e = vlib.block_mean(xs)
 check("block mean", abs(m - sum(xs) / len(xs)) < 1e-12 and 0.5 * 0.5 / math.sqrt(8000) < e <
       2.0 * 0.5 / math.sqrt(8000), "%g %g" % (m, e))
 
-print("%d checks failed" % len(failures))
-sys.exit(1 if failures else 0)
+n_fail = sum(1 for _, ok, _ in checks.items if not ok)
+print("%d checks, %d failed" % (len(checks.items), n_fail))
+sys.exit(0 if checks.ok else 1)

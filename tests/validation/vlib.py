@@ -218,7 +218,7 @@ class Checks:
     def __init__(self):
         self.items = []
 
-    def check(self, name, ok, detail):
+    def check(self, name, ok, detail=""):
         self.items.append((name, bool(ok), detail))
         print("  %s %s: %s" % ("PASS" if ok else "FAIL", name, detail), flush=True)
 
