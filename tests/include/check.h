@@ -16,4 +16,7 @@ static int check_failures;
         }                                                                                  \
     } while (0)
 
+/* CHECK without a message, where the condition's own text says it all. */
+#define CHECK_TRUE(cond) CHECK(cond, "%s", "false")
+
 #endif

@@ -12,15 +12,7 @@
 
 #include "tissued/scene.h"
 
-static int failures;
-
-#define CHECK(cond)                                                                  \
-    do {                                                                             \
-        if (!(cond)) {                                                               \
-            fprintf(stderr, "%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond); \
-            failures++;                                                              \
-        }                                                                            \
-    } while (0)
+#include "check.h"
 
 static td_sim *load(const char *json, td_scene *sc)
 {
@@ -54,7 +46,7 @@ static int run_protocol(td_sim *sim, const td_scene *sc, int64_t chunk, int64_t 
 {
     td_error err = {0};
     int changes = 0;
-    CHECK(td_protocol_begin(sim, sc->stages, sc->n_stages, cur, &err) == TD_OK);
+    CHECK_TRUE(td_protocol_begin(sim, sc->stages, sc->n_stages, cur, &err) == TD_OK);
     int guard = 0;
     while (!td_protocol_done(sc->n_stages, cur) && guard++ < 1000000) {
         int64_t done = -1;
@@ -64,11 +56,11 @@ static int run_protocol(td_sim *sim, const td_scene *sc, int64_t chunk, int64_t 
                                            &changed, &err);
         if (st != TD_OK) {
             fprintf(stderr, "advance: %s\n", err.msg);
-            failures++;
+            check_failures++;
             return changes;
         }
-        CHECK(done == step_of(sim) - before);
-        CHECK(done <= chunk);
+        CHECK_TRUE(done == step_of(sim) - before);
+        CHECK_TRUE(done <= chunk);
         if (changed)
             boundary[changes++] = step_of(sim);
     }
@@ -89,18 +81,18 @@ static void test_steps(void)
         int64_t b[4] = {0};
         td_protocol_cursor cur;
         int changes = run_protocol(sim, &sc, chunks[c], b, &cur);
-        CHECK(changes == 2);
-        CHECK(b[0] == 250);
-        CHECK(b[1] == 350);
-        CHECK(step_of(sim) == 350);
-        CHECK(cur.stage == 2);
+        CHECK_TRUE(changes == 2);
+        CHECK_TRUE(b[0] == 250);
+        CHECK_TRUE(b[1] == 350);
+        CHECK_TRUE(step_of(sim) == 350);
+        CHECK_TRUE(cur.stage == 2);
         td_params p;
         td_sim_get_params(sim, &p);
-        CHECK(p.shear_rate == -2e-3 && p.v == 0.05);
+        CHECK_TRUE(p.shear_rate == -2e-3 && p.v == 0.05);
         /* Strain is the integral of the rate: 250 * 1e-3 * dt - 100 * 2e-3 * dt. */
         td_view v;
         td_sim_view(sim, &v);
-        CHECK(fabs(v.gamma - (250 * 1e-3 - 100 * 2e-3) * 0.01) < 1e-12);
+        CHECK_TRUE(fabs(v.gamma - (250 * 1e-3 - 100 * 2e-3) * 0.01) < 1e-12);
         td_sim_free(sim);
         td_scene_free(&sc);
     }
@@ -113,23 +105,23 @@ static void test_set_on_entry(void)
     td_sim *sim = load(steps_scene, &sc);
     td_error err = {0};
     td_protocol_cursor cur;
-    CHECK(td_protocol_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
+    CHECK_TRUE(td_protocol_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
     td_params p;
     td_sim_get_params(sim, &p);
-    CHECK(p.shear_rate == 1e-3 && p.v == 0.12);
-    CHECK(cur.stage == 0 && cur.stage_start_step == 0);
-    CHECK(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == 250);
+    CHECK_TRUE(p.shear_rate == 1e-3 && p.v == 0.12);
+    CHECK_TRUE(cur.stage == 0 && cur.stage_start_step == 0);
+    CHECK_TRUE(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == 250);
     int64_t done;
     bool changed = true;
-    CHECK(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 249, &done, &changed, &err) ==
+    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 249, &done, &changed, &err) ==
           TD_OK);
-    CHECK(done == 249 && !changed && cur.stage == 0);
-    CHECK(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == 1);
-    CHECK(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 1000, &done, &changed, &err) ==
+    CHECK_TRUE(done == 249 && !changed && cur.stage == 0);
+    CHECK_TRUE(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == 1);
+    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 1000, &done, &changed, &err) ==
           TD_OK);
-    CHECK(done == 1 && changed && cur.stage == 1 && cur.stage_start_step == 250);
+    CHECK_TRUE(done == 1 && changed && cur.stage == 1 && cur.stage_start_step == 250);
     td_sim_get_params(sim, &p);
-    CHECK(p.shear_rate == -2e-3 && p.v == 0.05);
+    CHECK_TRUE(p.shear_rate == -2e-3 && p.v == 0.05);
     td_sim_free(sim);
     td_scene_free(&sc);
 }
@@ -152,12 +144,12 @@ static void test_time_and_strain(void)
         int64_t b[8] = {0};
         td_protocol_cursor cur;
         int changes = run_protocol(sim, &sc, chunks[c], b, &cur);
-        CHECK(changes == 5);
-        CHECK(b[0] == 100);
-        CHECK(b[1] == 200);
-        CHECK(b[2] == 250);
-        CHECK(b[3] == 1250);
-        CHECK(b[4] == 1300);
+        CHECK_TRUE(changes == 5);
+        CHECK_TRUE(b[0] == 100);
+        CHECK_TRUE(b[1] == 200);
+        CHECK_TRUE(b[2] == 250);
+        CHECK_TRUE(b[3] == 1250);
+        CHECK_TRUE(b[4] == 1300);
         if (b[3] != 1250 || b[4] != 1300)
             fprintf(stderr, "boundaries %lld %lld %lld %lld %lld\n", (long long)b[0],
                     (long long)b[1], (long long)b[2], (long long)b[3], (long long)b[4]);
@@ -177,25 +169,25 @@ static void test_strain_exactness(void)
     td_sim *sim = load(scene, &sc);
     td_error err = {0};
     td_protocol_cursor cur;
-    CHECK(td_protocol_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
+    CHECK_TRUE(td_protocol_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
     /* 0.0123 / (3e-3 * 0.01) = 410 steps. */
-    CHECK(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == 410);
+    CHECK_TRUE(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == 410);
     int64_t done;
     bool changed;
-    CHECK(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 409, &done, &changed, &err) ==
+    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 409, &done, &changed, &err) ==
           TD_OK);
     td_view v;
     td_sim_view(sim, &v);
-    CHECK(!changed && v.gamma < 0.0123);
-    CHECK(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 409, &done, &changed, &err) ==
+    CHECK_TRUE(!changed && v.gamma < 0.0123);
+    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 409, &done, &changed, &err) ==
           TD_OK);
     td_sim_view(sim, &v);
-    CHECK(changed && done == 1 && v.step == 410 && fabs(v.gamma - 0.0123) < 1e-12);
-    CHECK(td_protocol_done(sc.n_stages, &cur));
+    CHECK_TRUE(changed && done == 1 && v.step == 410 && fabs(v.gamma - 0.0123) < 1e-12);
+    CHECK_TRUE(td_protocol_done(sc.n_stages, &cur));
     /* Finished: advancing does nothing. */
-    CHECK(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 10, &done, &changed, &err) ==
+    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 10, &done, &changed, &err) ==
           TD_OK);
-    CHECK(done == 0 && !changed && step_of(sim) == 410);
+    CHECK_TRUE(done == 0 && !changed && step_of(sim) == 410);
     td_sim_free(sim);
     td_scene_free(&sc);
 }
@@ -212,19 +204,19 @@ static void test_live_change(void)
     td_protocol_cursor cur;
     int64_t done;
     bool changed;
-    CHECK(td_protocol_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
-    CHECK(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 50, &done, &changed, &err) ==
+    CHECK_TRUE(td_protocol_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
+    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 50, &done, &changed, &err) ==
           TD_OK);
     td_params p;
     td_sim_get_params(sim, &p);
     p.dt = 0.005; /* 1.5 time units left: 300 steps */
-    CHECK(td_sim_set_params(sim, &p, &err) == TD_OK);
-    CHECK(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == 300);
-    CHECK(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 100000, &done, &changed, &err) ==
+    CHECK_TRUE(td_sim_set_params(sim, &p, &err) == TD_OK);
+    CHECK_TRUE(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == 300);
+    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 100000, &done, &changed, &err) ==
           TD_OK);
     td_view v;
     td_sim_view(sim, &v);
-    CHECK(changed && done == 300 && v.step == 350 && fabs(v.time - 2.0) < 1e-9);
+    CHECK_TRUE(changed && done == 300 && v.step == 350 && fabs(v.time - 2.0) < 1e-9);
     td_sim_free(sim);
     td_scene_free(&sc);
 }
@@ -241,15 +233,15 @@ static void test_strain_zero_rate_live(void)
     td_protocol_cursor cur;
     int64_t done;
     bool changed;
-    CHECK(td_protocol_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
+    CHECK_TRUE(td_protocol_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
     td_params p;
     td_sim_get_params(sim, &p);
     p.shear_rate = 0;
-    CHECK(td_sim_set_params(sim, &p, &err) == TD_OK);
-    CHECK(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == -1);
-    CHECK(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 10, &done, &changed, &err) ==
+    CHECK_TRUE(td_sim_set_params(sim, &p, &err) == TD_OK);
+    CHECK_TRUE(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == -1);
+    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 10, &done, &changed, &err) ==
           TD_ERR_INVALID);
-    CHECK(strstr(err.msg, "protocol[0]") != NULL && done == 0);
+    CHECK_TRUE(strstr(err.msg, "protocol[0]") != NULL && done == 0);
     td_sim_free(sim);
     td_scene_free(&sc);
 }
@@ -263,14 +255,14 @@ static void test_protocol_json(void)
     td_stage *st = NULL;
     int n = 0;
     td_error err = {0};
-    CHECK(td_protocol_from_cjson(arr, &st, &n, &err) == TD_OK && n == 2);
+    CHECK_TRUE(td_protocol_from_cjson(arr, &st, &n, &err) == TD_OK && n == 2);
     td_params p;
     td_params_default(&p);
     p.shear_rate = 0;
-    CHECK(td_protocol_check(st, n, &p, &err) == TD_OK);
+    CHECK_TRUE(td_protocol_check(st, n, &p, &err) == TD_OK);
     cJSON *back = td_protocol_to_json(st, n);
     char *s = cJSON_PrintUnformatted(back);
-    CHECK(strcmp(s, "[{\"set\":{\"shear_rate\":0.0001,\"integrator\":\"heun\"},"
+    CHECK_TRUE(strcmp(s, "[{\"set\":{\"shear_rate\":0.0001,\"integrator\":\"heun\"},"
                     "\"for\":{\"strain\":0.5}},{\"set\":{},\"for\":{\"steps\":10}}]") == 0);
     cJSON_free(s);
     cJSON_Delete(back);
@@ -287,8 +279,8 @@ int main(void)
     test_live_change();
     test_strain_zero_rate_live();
     test_protocol_json();
-    if (failures) {
-        fprintf(stderr, "%d check(s) failed\n", failures);
+    if (check_failures) {
+        fprintf(stderr, "%d check(s) failed\n", check_failures);
         return 1;
     }
     printf("protocol: all checks passed\n");

@@ -11,43 +11,35 @@
 
 #include "tissued/scene.h"
 
-static int failures;
-
-#define CHECK(cond)                                                                  \
-    do {                                                                             \
-        if (!(cond)) {                                                               \
-            fprintf(stderr, "%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond); \
-            failures++;                                                              \
-        }                                                                            \
-    } while (0)
+#include "check.h"
 
 static void test_defaults(void)
 {
     td_scene s;
     td_error err = {0};
-    CHECK(td_scene_parse("{}", &s, &err) == TD_OK);
+    CHECK_TRUE(td_scene_parse("{}", &s, &err) == TD_OK);
     /* Literal Table I values (p0 = 3.9, v = 0.12, shear rate 7.36e-5): not the engine's
        defaults, so a drift in either is caught. */
-    CHECK(s.lattice.cols == 10 && s.lattice.rows == 10);
-    CHECK(s.lattice.bidispersity == 1.4);
-    CHECK(s.lattice.seed == 1);
-    CHECK(s.params.p0 == 3.9 && s.params.kA == 0.5 && s.params.kP == 1.0);
-    CHECK(s.params.v == 0.12 && s.params.Dr == 0.5);
-    CHECK(s.params.l_T1 == 0.07 && s.params.t1_new_length == 0.105);
-    CHECK(s.params.shear_rate == 7.36e-5 && s.params.dt == 0.01 && s.params.zeta == 1.0);
-    CHECK(fabs(s.params.motility_weight_sum - 1.0 / 6.0) < 1e-15);
-    CHECK(s.params.integrator == TD_INTEGRATOR_EULER);
-    CHECK(s.prepare.v == 4.0 && s.prepare.Dr == 0.25);
-    CHECK(s.prepare.time == 14.5 && s.prepare.relax_time == 5.5);
-    CHECK(s.n_stages == 1 && s.stages[0].kind == TD_FOR_STRAIN && s.stages[0].amount == 1.0);
-    CHECK(s.stages[0].set_mask == 0);
-    CHECK(s.observe.every == 100 && s.observe.snapshot_every == 0 && s.observe.stage_ends);
-    CHECK(s.json && strstr(s.json, "\"p0\":3.9"));
+    CHECK_TRUE(s.lattice.cols == 10 && s.lattice.rows == 10);
+    CHECK_TRUE(s.lattice.bidispersity == 1.4);
+    CHECK_TRUE(s.lattice.seed == 1);
+    CHECK_TRUE(s.params.p0 == 3.9 && s.params.kA == 0.5 && s.params.kP == 1.0);
+    CHECK_TRUE(s.params.v == 0.12 && s.params.Dr == 0.5);
+    CHECK_TRUE(s.params.l_T1 == 0.07 && s.params.t1_new_length == 0.105);
+    CHECK_TRUE(s.params.shear_rate == 7.36e-5 && s.params.dt == 0.01 && s.params.zeta == 1.0);
+    CHECK_TRUE(fabs(s.params.motility_weight_sum - 1.0 / 6.0) < 1e-15);
+    CHECK_TRUE(s.params.integrator == TD_INTEGRATOR_EULER);
+    CHECK_TRUE(s.prepare.v == 4.0 && s.prepare.Dr == 0.25);
+    CHECK_TRUE(s.prepare.time == 14.5 && s.prepare.relax_time == 5.5);
+    CHECK_TRUE(s.n_stages == 1 && s.stages[0].kind == TD_FOR_STRAIN && s.stages[0].amount == 1.0);
+    CHECK_TRUE(s.stages[0].set_mask == 0);
+    CHECK_TRUE(s.observe.every == 100 && s.observe.snapshot_every == 0 && s.observe.stage_ends);
+    CHECK_TRUE(s.json && strstr(s.json, "\"p0\":3.9"));
 
     /* The default scene and "{}" are the same. */
     td_scene d;
-    CHECK(td_scene_default(&d, &err) == TD_OK);
-    CHECK(strcmp(d.json, s.json) == 0);
+    CHECK_TRUE(td_scene_default(&d, &err) == TD_OK);
+    CHECK_TRUE(strcmp(d.json, s.json) == 0);
     td_scene_free(&d);
     td_scene_free(&s);
 }
@@ -68,42 +60,42 @@ static void test_full(void)
 {
     td_scene s, again;
     td_error err = {0};
-    CHECK(td_scene_parse(full_scene, &s, &err) == TD_OK);
+    CHECK_TRUE(td_scene_parse(full_scene, &s, &err) == TD_OK);
     if (err.msg[0])
         fprintf(stderr, "%s\n", err.msg);
-    CHECK(strcmp(s.name, "step") == 0);
-    CHECK(s.lattice.cols == 6 && s.lattice.rows == 6 && s.lattice.seed == 42);
-    CHECK(s.lattice.bidispersity == 1.0);
-    CHECK(s.params.p0 == 3.7 && s.params.kA == 0.6 && s.params.kP == 1.1);
-    CHECK(s.prepare.v == 3.0 && s.prepare.Dr == 0.2 && s.prepare.time == 1.5);
-    CHECK(s.prepare.relax_time == 0);
-    CHECK(s.params.dt == 0.005 && s.params.v == 0.3 && s.params.Dr == 0.4);
-    CHECK(s.params.l_T1 == 0.05 && s.params.t1_new_length == 0.08);
-    CHECK(s.params.shear_rate == 0 && s.params.zeta == 2 && s.params.motility_weight_sum == 1);
-    CHECK(s.params.max_move_fraction == 0.3 && s.params.max_substeps == 4);
-    CHECK(s.params.integrator == TD_INTEGRATOR_HEUN);
-    CHECK(s.n_stages == 3);
-    CHECK(s.stages[0].kind == TD_FOR_STEPS && s.stages[0].amount == 250 &&
+    CHECK_TRUE(strcmp(s.name, "step") == 0);
+    CHECK_TRUE(s.lattice.cols == 6 && s.lattice.rows == 6 && s.lattice.seed == 42);
+    CHECK_TRUE(s.lattice.bidispersity == 1.0);
+    CHECK_TRUE(s.params.p0 == 3.7 && s.params.kA == 0.6 && s.params.kP == 1.1);
+    CHECK_TRUE(s.prepare.v == 3.0 && s.prepare.Dr == 0.2 && s.prepare.time == 1.5);
+    CHECK_TRUE(s.prepare.relax_time == 0);
+    CHECK_TRUE(s.params.dt == 0.005 && s.params.v == 0.3 && s.params.Dr == 0.4);
+    CHECK_TRUE(s.params.l_T1 == 0.05 && s.params.t1_new_length == 0.08);
+    CHECK_TRUE(s.params.shear_rate == 0 && s.params.zeta == 2 && s.params.motility_weight_sum == 1);
+    CHECK_TRUE(s.params.max_move_fraction == 0.3 && s.params.max_substeps == 4);
+    CHECK_TRUE(s.params.integrator == TD_INTEGRATOR_HEUN);
+    CHECK_TRUE(s.n_stages == 3);
+    CHECK_TRUE(s.stages[0].kind == TD_FOR_STEPS && s.stages[0].amount == 250 &&
           s.stages[0].set_mask == 0);
-    CHECK(s.stages[1].kind == TD_FOR_STRAIN && s.stages[1].amount == 0.5);
-    CHECK(s.stages[1].set_values.shear_rate == 1e-3 && s.stages[1].set_values.p0 == 3.8);
-    CHECK(s.stages[1].set_mask == ((1u << (td_param_find("shear_rate") - td_param_table(NULL))) |
+    CHECK_TRUE(s.stages[1].kind == TD_FOR_STRAIN && s.stages[1].amount == 0.5);
+    CHECK_TRUE(s.stages[1].set_values.shear_rate == 1e-3 && s.stages[1].set_values.p0 == 3.8);
+    CHECK_TRUE(s.stages[1].set_mask == ((1u << (td_param_find("shear_rate") - td_param_table(NULL))) |
                                    (1u << (td_param_find("p0") - td_param_table(NULL)))));
-    CHECK(s.stages[2].kind == TD_FOR_TIME && s.stages[2].amount == 2.5);
-    CHECK(s.stages[2].set_values.integrator == TD_INTEGRATOR_EULER);
-    CHECK(s.observe.every == 10 && s.observe.snapshot_every == 1000 && !s.observe.stage_ends);
+    CHECK_TRUE(s.stages[2].kind == TD_FOR_TIME && s.stages[2].amount == 2.5);
+    CHECK_TRUE(s.stages[2].set_values.integrator == TD_INTEGRATOR_EULER);
+    CHECK_TRUE(s.observe.every == 10 && s.observe.snapshot_every == 1000 && !s.observe.stage_ends);
 
     /* Canonical JSON parses back to the same canonical JSON. */
-    CHECK(td_scene_parse(s.json, &again, &err) == TD_OK);
-    CHECK(again.json && strcmp(again.json, s.json) == 0);
+    CHECK_TRUE(td_scene_parse(s.json, &again, &err) == TD_OK);
+    CHECK_TRUE(again.json && strcmp(again.json, s.json) == 0);
     td_scene_free(&again);
     td_scene_free(&s);
 
     /* Non-square lattice form, and its canonical form. */
-    CHECK(td_scene_parse("{\"tissue\": {\"lattice\": {\"cols\": 5, \"rows\": 4}}}", &s, &err) ==
+    CHECK_TRUE(td_scene_parse("{\"tissue\": {\"lattice\": {\"cols\": 5, \"rows\": 4}}}", &s, &err) ==
           TD_OK);
-    CHECK(s.lattice.cols == 5 && s.lattice.rows == 4);
-    CHECK(strstr(s.json, "\"lattice\":{\"cols\":5,\"rows\":4}") != NULL);
+    CHECK_TRUE(s.lattice.cols == 5 && s.lattice.rows == 4);
+    CHECK_TRUE(strstr(s.json, "\"lattice\":{\"cols\":5,\"rows\":4}") != NULL);
     td_scene_free(&s);
 }
 
@@ -196,12 +188,12 @@ static void test_errors(void)
         if (!ok) {
             fprintf(stderr, "scene %s\n  expected: %s...\n  got (%d): %s\n", bad[i].scene,
                     bad[i].msg, (int)st, err.msg);
-            failures++;
+            check_failures++;
         }
         if (st == TD_OK)
             td_scene_free(&s);
         /* A failed parse leaves nothing to free: *out zeroed. */
-        CHECK(st == TD_OK || (s.stages == NULL && s.json == NULL && s.name == NULL));
+        CHECK_TRUE(st == TD_OK || (s.stages == NULL && s.json == NULL && s.name == NULL));
     }
 }
 
@@ -209,26 +201,26 @@ static void test_load_file(void)
 {
     td_scene s;
     td_error err = {0};
-    CHECK(td_scene_load_file("/nonexistent/scene.json", &s, &err) == TD_ERR_INVALID);
-    CHECK(strncmp(err.msg, "/nonexistent/scene.json: cannot open", 36) == 0);
-    CHECK(td_scene_load_file("/tmp", &s, &err) == TD_ERR_INVALID);
-    CHECK(strcmp(err.msg, "/tmp: is a directory, not a scene file") == 0);
+    CHECK_TRUE(td_scene_load_file("/nonexistent/scene.json", &s, &err) == TD_ERR_INVALID);
+    CHECK_TRUE(strncmp(err.msg, "/nonexistent/scene.json: cannot open", 36) == 0);
+    CHECK_TRUE(td_scene_load_file("/tmp", &s, &err) == TD_ERR_INVALID);
+    CHECK_TRUE(strcmp(err.msg, "/tmp: is a directory, not a scene file") == 0);
     char path[] = "/tmp/tissued_scene_test_XXXXXX";
     FILE *f = NULL;
     int fd = mkstemp(path);
     if (fd >= 0)
         f = fdopen(fd, "w");
-    CHECK(f != NULL);
+    CHECK_TRUE(f != NULL);
     if (!f)
         return;
     fputs(" \n", f);
     fflush(f);
-    CHECK(td_scene_load_file(path, &s, &err) == TD_ERR_INVALID);
-    CHECK(strstr(err.msg, ": empty (the scene with every default is {})") != NULL);
+    CHECK_TRUE(td_scene_load_file(path, &s, &err) == TD_ERR_INVALID);
+    CHECK_TRUE(strstr(err.msg, ": empty (the scene with every default is {})") != NULL);
     fputs("{\"tissue\": {\"cells\": 16},\n \"dynamics\": {\"dt\": \n -3}}\n", f);
     fclose(f);
-    CHECK(td_scene_load_file(path, &s, &err) == TD_ERR_INVALID);
-    CHECK(strcmp(err.msg, "dynamics.dt: must be > 0 (got -3)") == 0);
+    CHECK_TRUE(td_scene_load_file(path, &s, &err) == TD_ERR_INVALID);
+    CHECK_TRUE(strcmp(err.msg, "dynamics.dt: must be > 0 (got -3)") == 0);
     remove(path);
 }
 
@@ -246,19 +238,19 @@ static void test_table_covers_params(void)
     };
     int n;
     const td_param_info *tab = td_param_table(&n);
-    CHECK(n == (int)(sizeof offsets / sizeof offsets[0]));
+    CHECK_TRUE(n == (int)(sizeof offsets / sizeof offsets[0]));
     for (size_t k = 0; k < sizeof offsets / sizeof offsets[0]; k++) {
         int found = 0;
         for (int i = 0; i < n; i++)
             found += tab[i].offset == offsets[k];
-        CHECK(found == 1);
+        CHECK_TRUE(found == 1);
     }
     for (int i = 0; i < n; i++) {
-        CHECK(td_param_find(tab[i].name) == &tab[i]);
-        CHECK(tab[i].doc && tab[i].doc[0]);
-        CHECK(strcmp(tab[i].section, "tissue") == 0 || strcmp(tab[i].section, "dynamics") == 0);
+        CHECK_TRUE(td_param_find(tab[i].name) == &tab[i]);
+        CHECK_TRUE(tab[i].doc && tab[i].doc[0]);
+        CHECK_TRUE(strcmp(tab[i].section, "tissue") == 0 || strcmp(tab[i].section, "dynamics") == 0);
     }
-    CHECK(td_param_find("nope") == NULL);
+    CHECK_TRUE(td_param_find("nope") == NULL);
 }
 
 /* Set one row from a number through the table; returns the table's verdict. */
@@ -294,7 +286,7 @@ static void test_table_matches_engine(void)
             td_error err = {0};
             /* Outside: table rejects, and the engine would too. */
             raw = p;
-            CHECK(set_row(info, outside, &p) == TD_ERR_INVALID);
+            CHECK_TRUE(set_row(info, outside, &p) == TD_ERR_INVALID);
             if (info->type == TD_PTYPE_INT)
                 *(int *)((char *)&raw + info->offset) = (int)outside;
             else
@@ -302,15 +294,15 @@ static void test_table_matches_engine(void)
             if (td_params_validate(&raw, &err) == TD_OK) {
                 fprintf(stderr, "%s = %g: engine accepts what the table rejects\n", info->name,
                         outside);
-                failures++;
+                check_failures++;
             }
             /* Inside: table accepts, and (without cross-field rules) so does the engine. */
             td_params_default(&p);
-            CHECK(set_row(info, inside, &p) == TD_OK);
+            CHECK_TRUE(set_row(info, inside, &p) == TD_OK);
             if (!cross && td_params_validate(&p, &err) != TD_OK) {
                 fprintf(stderr, "%s = %g: table accepts what the engine rejects: %s\n",
                         info->name, inside, err.msg);
-                failures++;
+                check_failures++;
             }
         }
     }
@@ -321,24 +313,24 @@ static void test_param_json(void)
     td_params p;
     td_params_default(&p);
     cJSON *all = td_params_to_json(&p);
-    CHECK(all != NULL);
-    CHECK(cJSON_GetArraySize(all) == 14);
+    CHECK_TRUE(all != NULL);
+    CHECK_TRUE(cJSON_GetArraySize(all) == 14);
     const cJSON *integ = cJSON_GetObjectItemCaseSensitive(all, "integrator");
-    CHECK(cJSON_IsString(integ) && strcmp(integ->valuestring, "euler") == 0);
-    CHECK(cJSON_GetObjectItemCaseSensitive(all, "dt")->valuedouble == 0.01);
+    CHECK_TRUE(cJSON_IsString(integ) && strcmp(integ->valuestring, "euler") == 0);
+    CHECK_TRUE(cJSON_GetObjectItemCaseSensitive(all, "dt")->valuedouble == 0.01);
     cJSON_Delete(all);
 
     cJSON *heun = cJSON_CreateString("heun");
     td_error err = {0};
-    CHECK(td_param_from_json(td_param_find("integrator"), heun, "set integrator", &p, &err) ==
+    CHECK_TRUE(td_param_from_json(td_param_find("integrator"), heun, "set integrator", &p, &err) ==
           TD_OK);
-    CHECK(p.integrator == TD_INTEGRATOR_HEUN);
+    CHECK_TRUE(p.integrator == TD_INTEGRATOR_HEUN);
     cJSON_Delete(heun);
     cJSON *neg = cJSON_CreateNumber(-1);
     td_params before = p;
-    CHECK(td_param_from_json(td_param_find("dt"), neg, "set dt", &p, &err) == TD_ERR_INVALID);
-    CHECK(strcmp(err.msg, "set dt: must be > 0 (got -1)") == 0);
-    CHECK(memcmp(&before, &p, sizeof p) == 0); /* unchanged on error */
+    CHECK_TRUE(td_param_from_json(td_param_find("dt"), neg, "set dt", &p, &err) == TD_ERR_INVALID);
+    CHECK_TRUE(strcmp(err.msg, "set dt: must be > 0 (got -1)") == 0);
+    CHECK_TRUE(memcmp(&before, &p, sizeof p) == 0); /* unchanged on error */
     cJSON_Delete(neg);
 }
 
@@ -351,8 +343,8 @@ int main(void)
     test_table_covers_params();
     test_table_matches_engine();
     test_param_json();
-    if (failures) {
-        fprintf(stderr, "%d check(s) failed\n", failures);
+    if (check_failures) {
+        fprintf(stderr, "%d check(s) failed\n", check_failures);
         return 1;
     }
     printf("scene parse: all checks passed (%zu bad scenes rejected)\n", sizeof bad / sizeof bad[0]);

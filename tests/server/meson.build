@@ -22,7 +22,8 @@ if python3_debian_srv.found() and is_variable('tissued_exe')
 endif
 
 # Envelope checks and the JSON printer, in C.
-test_jsonrpc = executable('test_jsonrpc', 'test_jsonrpc.c', dependencies : [server_dep])
+test_jsonrpc = executable('test_jsonrpc', 'test_jsonrpc.c',
+  include_directories : test_inc, dependencies : [server_dep])
 test('server_jsonrpc', test_jsonrpc, suite : 'server', timeout : 30)
 
 # The request fuzz target as a replay driver (every prefix of each corpus file),

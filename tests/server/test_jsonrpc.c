@@ -14,31 +14,24 @@
 #include "jsonprint.h"
 #include "jsonrpc.h"
 
-static int failures = 0;
-#define CHECK(cond)                                                         \
-    do {                                                                    \
-        if (!(cond)) {                                                      \
-            fprintf(stderr, "%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond); \
-            failures++;                                                     \
-        }                                                                   \
-    } while (0)
+#include "check.h"
 
 static void test_utf8(void)
 {
-    CHECK(jr_utf8_valid("", 0));
-    CHECK(jr_utf8_valid("plain ascii", 11));
-    CHECK(jr_utf8_valid("\xc3\xa9", 2));                 /* é */
-    CHECK(jr_utf8_valid("\xe2\x82\xac", 3));             /* € */
-    CHECK(jr_utf8_valid("\xf0\x9f\x98\x80", 4));         /* emoji */
-    CHECK(!jr_utf8_valid("\xc3", 1));                    /* truncated */
-    CHECK(!jr_utf8_valid("\xe2\x82", 2));
-    CHECK(!jr_utf8_valid("\x80", 1));                    /* lone continuation */
-    CHECK(!jr_utf8_valid("\xc0\xaf", 2));                /* overlong '/' */
-    CHECK(!jr_utf8_valid("\xe0\x80\xaf", 3));            /* overlong */
-    CHECK(!jr_utf8_valid("\xed\xa0\x80", 3));            /* surrogate U+D800 */
-    CHECK(!jr_utf8_valid("\xf4\x90\x80\x80", 4));        /* > U+10FFFF */
-    CHECK(!jr_utf8_valid("\xff", 1));
-    CHECK(!jr_utf8_valid("ok\xc3\xa9\xc3", 5));
+    CHECK_TRUE(jr_utf8_valid("", 0));
+    CHECK_TRUE(jr_utf8_valid("plain ascii", 11));
+    CHECK_TRUE(jr_utf8_valid("\xc3\xa9", 2));                 /* é */
+    CHECK_TRUE(jr_utf8_valid("\xe2\x82\xac", 3));             /* € */
+    CHECK_TRUE(jr_utf8_valid("\xf0\x9f\x98\x80", 4));         /* emoji */
+    CHECK_TRUE(!jr_utf8_valid("\xc3", 1));                    /* truncated */
+    CHECK_TRUE(!jr_utf8_valid("\xe2\x82", 2));
+    CHECK_TRUE(!jr_utf8_valid("\x80", 1));                    /* lone continuation */
+    CHECK_TRUE(!jr_utf8_valid("\xc0\xaf", 2));                /* overlong '/' */
+    CHECK_TRUE(!jr_utf8_valid("\xe0\x80\xaf", 3));            /* overlong */
+    CHECK_TRUE(!jr_utf8_valid("\xed\xa0\x80", 3));            /* surrogate U+D800 */
+    CHECK_TRUE(!jr_utf8_valid("\xf4\x90\x80\x80", 4));        /* > U+10FFFF */
+    CHECK_TRUE(!jr_utf8_valid("\xff", 1));
+    CHECK_TRUE(!jr_utf8_valid("ok\xc3\xa9\xc3", 5));
 }
 
 static int check(const char *text, const char **method)
@@ -60,24 +53,24 @@ static int check(const char *text, const char **method)
 static void test_requests(void)
 {
     const char *m = NULL;
-    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"status\"}", &m) == 0 && m && !strcmp(m, "status"));
-    CHECK(check("{\"jsonrpc\":\"2.0\",\"method\":\"status\"}", NULL) == 0);              /* notification */
-    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":null,\"method\":\"x\",\"params\":[]}", NULL) == 0);
-    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":\"a\",\"method\":\"x\",\"params\":{}}", NULL) == 0);
-    CHECK(check("[]", NULL) == JR_INVALID_REQUEST);
-    CHECK(check("{\"id\":1,\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
-    CHECK(check("{\"jsonrpc\":\"2\",\"id\":1,\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
-    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":{},\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
-    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":true,\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
-    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":5}", NULL) == JR_INVALID_REQUEST);
-    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"x\",\"params\":3}", NULL) == JR_INVALID_REQUEST);
-    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"x\",\"extra\":3}", NULL) == JR_INVALID_REQUEST);
-    CHECK(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"id\":2,\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
+    CHECK_TRUE(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"status\"}", &m) == 0 && m && !strcmp(m, "status"));
+    CHECK_TRUE(check("{\"jsonrpc\":\"2.0\",\"method\":\"status\"}", NULL) == 0);              /* notification */
+    CHECK_TRUE(check("{\"jsonrpc\":\"2.0\",\"id\":null,\"method\":\"x\",\"params\":[]}", NULL) == 0);
+    CHECK_TRUE(check("{\"jsonrpc\":\"2.0\",\"id\":\"a\",\"method\":\"x\",\"params\":{}}", NULL) == 0);
+    CHECK_TRUE(check("[]", NULL) == JR_INVALID_REQUEST);
+    CHECK_TRUE(check("{\"id\":1,\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
+    CHECK_TRUE(check("{\"jsonrpc\":\"2\",\"id\":1,\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
+    CHECK_TRUE(check("{\"jsonrpc\":\"2.0\",\"id\":{},\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
+    CHECK_TRUE(check("{\"jsonrpc\":\"2.0\",\"id\":true,\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
+    CHECK_TRUE(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":5}", NULL) == JR_INVALID_REQUEST);
+    CHECK_TRUE(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"x\",\"params\":3}", NULL) == JR_INVALID_REQUEST);
+    CHECK_TRUE(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"x\",\"extra\":3}", NULL) == JR_INVALID_REQUEST);
+    CHECK_TRUE(check("{\"jsonrpc\":\"2.0\",\"id\":1,\"id\":2,\"method\":\"x\"}", NULL) == JR_INVALID_REQUEST);
     char out[16];
     jr_sanitize("a\"b\\c\x01\xc3\xa9", out, sizeof out, 100);
-    CHECK(strcmp(out, "a?b?c???") == 0);
+    CHECK_TRUE(strcmp(out, "a?b?c???") == 0);
     jr_sanitize("abcdefghijklmnopqrstuvwxyz", out, sizeof out, 100);
-    CHECK(strlen(out) == sizeof out - 1);
+    CHECK_TRUE(strlen(out) == sizeof out - 1);
 }
 
 /* Print a one-number array, parse it back with strtod (as JSON readers do), compare bits. */
@@ -103,8 +96,8 @@ static void test_numbers(void)
                             9007199254740993.0, 9007199254740992.0, -123456789012.0, 7.36e-5,
                             0.16666666666666666, 2.2250738585072014e-308, 6.92820323027551};
     for (size_t i = 0; i < sizeof fixed / sizeof fixed[0]; i++) {
-        CHECK(number_round_trips(fixed[i], true));
-        CHECK(number_round_trips(fixed[i], false));
+        CHECK_TRUE(number_round_trips(fixed[i], true));
+        CHECK_TRUE(number_round_trips(fixed[i], false));
     }
     uint64_t x = 88172645463325252ull; /* xorshift: random bit patterns, all finite doubles */
     int bad = 0;
@@ -118,14 +111,14 @@ static void test_numbers(void)
             continue;
         bad += !number_round_trips(v, (i & 1) != 0);
     }
-    CHECK(bad == 0);
+    CHECK_TRUE(bad == 0);
     /* readable where it can be: 0.1 stays 0.1 in replies */
     cJSON *o = cJSON_CreateObject();
     cJSON_AddNumberToObject(o, "a", 0.1);
     cJSON_AddNumberToObject(o, "n", 42);
     cJSON_AddNumberToObject(o, "inf", INFINITY);
     char *t = td_json_print(o, true);
-    CHECK(t && strcmp(t, "{\"a\":0.1,\"n\":42,\"inf\":null}") == 0);
+    CHECK_TRUE(t && strcmp(t, "{\"a\":0.1,\"n\":42,\"inf\":null}") == 0);
     free(t);
     cJSON_Delete(o);
 }
@@ -139,10 +132,10 @@ static void test_strings(void)
     cJSON_AddItemToArray(arr, cJSON_CreateNull());
     cJSON_AddItemToArray(arr, cJSON_CreateObject());
     char *t = td_json_print(o, true);
-    CHECK(t != NULL);
+    CHECK_TRUE(t != NULL);
     cJSON *back = t ? cJSON_Parse(t) : NULL;
-    CHECK(back && cJSON_Compare(o, back, 1));
-    CHECK(t && strstr(t, "\\u0001") && strstr(t, "\\n") && strstr(t, "\\\""));
+    CHECK_TRUE(back && cJSON_Compare(o, back, 1));
+    CHECK_TRUE(t && strstr(t, "\\u0001") && strstr(t, "\\n") && strstr(t, "\\\""));
     free(t);
     cJSON_Delete(back);
     cJSON_Delete(o);
@@ -154,8 +147,8 @@ int main(void)
     test_requests();
     test_numbers();
     test_strings();
-    if (failures) {
-        fprintf(stderr, "test_jsonrpc: %d failure(s)\n", failures);
+    if (check_failures) {
+        fprintf(stderr, "test_jsonrpc: %d failure(s)\n", check_failures);
         return 1;
     }
     printf("test_jsonrpc: ok\n");
