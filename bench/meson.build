@@ -8,3 +8,8 @@ if is_variable('server_dep')
     include_directories : [build_inc],
     dependencies : [get_variable('server_dep'), build_info_dep])
 endif
+
+# Driver of bench/engine_compare (public API only, so it builds against any commit's engine);
+# built here so that it keeps compiling against the current one.
+engine_compare_drv = executable('engine_compare_drv', 'engine_compare.c',
+  dependencies : [engine_dep])
