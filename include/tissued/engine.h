@@ -57,7 +57,7 @@ typedef struct {
     double shear_rate;   /* imposed shear rate d(gamma)/dt */
     double dt;           /* time step */
     double zeta;         /* drag coefficient */
-    double motility_weight_sum; /* sum_i w_i of the motility weights (MODEL.md open convention; 1/6 literal) */
+    double motility_weight_sum; /* sum_i w_i of the motility weights (open convention; default 2/7, 1/6 literal) */
     double max_move_fraction;   /* instability guard: a vertex's non-affine move in one step must stay below
                                    max_move_fraction * l_T1 */
     int max_substeps;    /* 1: a too-large move is an instability; >1: the step is retried as up to this
@@ -84,6 +84,7 @@ typedef struct {
     double Dr;         /* rotational diffusion during randomisation (paper: 0.25) */
     double time;       /* randomisation time (paper: 14.5) */
     double relax_time; /* relaxation at v = 0, no shear (paper: 5.5) */
+    double motility_weight_sum; /* weight sum during randomisation (1/6, see td_prepare_default) */
 } td_prepare;
 
 void td_prepare_default(td_prepare *p);

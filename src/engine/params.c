@@ -16,7 +16,9 @@ void td_params_default(td_params *p)
     p->shear_rate = 7.36e-5;
     p->dt = 0.01;
     p->zeta = 1.0;
-    p->motility_weight_sum = 1.0 / 6.0; /* the paper's literal w = l / (12 L_T) */
+    /* 2/7: the sum measured to reproduce the paper's DST window and flow curves
+       (docs/VALIDATION.md); the literal w = l / (12 L_T) gives 1/6, still valid. */
+    p->motility_weight_sum = 2.0 / 7.0;
     p->max_move_fraction = 0.5;
     p->max_substeps = 1;
     p->integrator = TD_INTEGRATOR_EULER;
@@ -28,6 +30,10 @@ void td_prepare_default(td_prepare *p)
     p->Dr = 0.25;
     p->time = 14.5;
     p->relax_time = 5.5;
+    /* The randomisation keeps the literal 1/6: at 2/7 (a 1.7x stronger push at v = 4)
+       a cell collapses during it at p0 >= 4.0, and 1/6 is the preparation every
+       validated result was made from. */
+    p->motility_weight_sum = 1.0 / 6.0;
 }
 
 td_status td_fail(td_error *err, td_status code, const char *fmt, ...)

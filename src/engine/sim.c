@@ -142,13 +142,15 @@ td_status td_sim_prepare(td_sim *s, const td_prepare *prep, int64_t *t1_prep, td
 {
     if (!isfinite(prep->v) || prep->v < 0 || !isfinite(prep->Dr) || prep->Dr < 0 ||
         !isfinite(prep->time) || prep->time < 0 || !isfinite(prep->relax_time) ||
-        prep->relax_time < 0)
-        return td_fail(err, TD_ERR_INVALID,
-                       "prepare: v, Dr, time and relax_time must be finite and >= 0");
+        prep->relax_time < 0 || !isfinite(prep->motility_weight_sum) ||
+        prep->motility_weight_sum < 0)
+        return td_fail(err, TD_ERR_INVALID, "prepare: v, Dr, time, relax_time and "
+                       "motility_weight_sum must be finite and >= 0");
     td_params keep = s->p, phase = s->p;
     phase.shear_rate = 0.0;
     phase.v = prep->v;
     phase.Dr = prep->Dr;
+    phase.motility_weight_sum = prep->motility_weight_sum;
     /* The preparation only has to produce a random relaxed tissue, and its
        first steps from the regular lattice move fastest (at p0 >= 4.05 they
        exceed the default move guard): let it sub-step where needed. Steps

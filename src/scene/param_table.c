@@ -33,7 +33,8 @@ static const td_param_info table[] = {
     ROW(dt, TD_PTYPE_DOUBLE, 0.0, true, 10.0, false, "dynamics", "time step"),
     ROW(zeta, TD_PTYPE_DOUBLE, 0.0, true, 1e6, false, "dynamics", "drag coefficient"),
     ROW(motility_weight_sum, TD_PTYPE_DOUBLE, 0.0, false, 10.0, false, "dynamics",
-        "sum of the motility weights w_i at a vertex (1/6: the paper's literal formula)"),
+        "sum of the motility weights w_i at a vertex (2/7 reproduces the paper; 1/6: its literal "
+        "formula)"),
     ROW(max_move_fraction, TD_PTYPE_DOUBLE, 0.0, true, 100.0, false, "dynamics",
         "instability guard: a vertex may move at most this fraction of l_T1 per step"),
     ROW(max_substeps, TD_PTYPE_INT, 1.0, false, 1000.0, false, "dynamics",

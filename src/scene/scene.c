@@ -23,7 +23,8 @@ static const char *const root_keys[] = {"name", "description", "tissue", "dynami
 static const char *const tissue_keys[] = {"cells", "lattice", "p0", "kA", "kP",
                                           "bidispersity", "seed", "prepare", NULL};
 static const char *const lattice_keys[] = {"cols", "rows", NULL};
-static const char *const prepare_keys[] = {"v", "Dr", "time", "relax_time", NULL};
+static const char *const prepare_keys[] = {"v", "Dr", "time", "relax_time",
+                                           "motility_weight_sum", NULL};
 static const char *const observe_keys[] = {"every", "snapshot_every", "stage_ends", NULL};
 
 static td_status nomem(td_error *err, const char *what)
@@ -110,6 +111,7 @@ static td_status parse_prepare(const cJSON *obj, td_prepare *prep, td_error *err
         {"Dr", &prep->Dr, 1e6},
         {"time", &prep->time, MAX_PREPARE_TIME},
         {"relax_time", &prep->relax_time, MAX_PREPARE_TIME},
+        {"motility_weight_sum", &prep->motility_weight_sum, 10.0},
     };
     for (size_t i = 0; i < sizeof rows / sizeof rows[0]; i++) {
         const cJSON *it = cJSON_GetObjectItemCaseSensitive(obj, rows[i].key);
@@ -257,6 +259,7 @@ static char *canonical_json(const td_scene *sc, const char *description)
         cJSON_AddNumberToObject(p, "Dr", sc->prepare.Dr);
         cJSON_AddNumberToObject(p, "time", sc->prepare.time);
         cJSON_AddNumberToObject(p, "relax_time", sc->prepare.relax_time);
+        cJSON_AddNumberToObject(p, "motility_weight_sum", sc->prepare.motility_weight_sum);
     }
     cJSON *proto = td_protocol_to_json(sc->stages, sc->n_stages);
     if (proto)

@@ -95,7 +95,7 @@ check(canon["protocol"] == [{"set": {}, "for": {"strain": 1}}], "default protoco
 with open(f"{ROOT}/docs/SCENE.md") as f:
     text = f.read()
 prep = text[text.index("`prepare` (the paper's preparation"):]
-for key in ("v", "Dr", "time", "relax_time"):
+for key in ("v", "Dr", "time", "relax_time", "motility_weight_sum"):
     m = re.search(r"^\| `%s` \| ([^|]*) \|" % key, prep, re.M)
     check(m and number(m.group(1)) == canon["tissue"]["prepare"][key], f"prepare.{key} default")
 

@@ -27,10 +27,11 @@ static void test_defaults(void)
     CHECK_TRUE(s.params.v == 0.12 && s.params.Dr == 0.5);
     CHECK_TRUE(s.params.l_T1 == 0.07 && s.params.t1_new_length == 0.105);
     CHECK_TRUE(s.params.shear_rate == 7.36e-5 && s.params.dt == 0.01 && s.params.zeta == 1.0);
-    CHECK_TRUE(fabs(s.params.motility_weight_sum - 1.0 / 6.0) < 1e-15);
+    CHECK_TRUE(s.params.motility_weight_sum == 2.0 / 7.0); /* reproduces the paper */
     CHECK_TRUE(s.params.integrator == TD_INTEGRATOR_EULER);
     CHECK_TRUE(s.prepare.v == 4.0 && s.prepare.Dr == 0.25);
     CHECK_TRUE(s.prepare.time == 14.5 && s.prepare.relax_time == 5.5);
+    CHECK_TRUE(s.prepare.motility_weight_sum == 1.0 / 6.0); /* the validated preparation */
     CHECK_TRUE(s.n_stages == 1 && s.stages[0].kind == TD_FOR_STRAIN && s.stages[0].amount == 1.0);
     CHECK_TRUE(s.stages[0].set_mask == 0);
     CHECK_TRUE(s.observe.every == 100 && s.observe.snapshot_every == 0 && s.observe.stage_ends);

@@ -9,16 +9,20 @@ import os
 
 import vlib
 
+# The literal weights sum w = l / (12 L_T); the engine's default is 2/7 (section 3), so the
+# parts that study the literal convention name it.
+LITERAL = 1.0 / 6.0
+
 
 def _samples_every(rate, dt=0.01, ds=0.01):
     return max(1, int(round(ds / (rate * dt))))
 
 
 def flow_scene(p0, v, rate, strain, seed=1, cells=100, ds=0.01, mws=None, name=None):
-    """A steady-shear run. mws (motility_weight_sum) is set when the shear stage starts,
-    so the preparation stays the paper's at the default 1/6: with a sum of 1 the
-    preparation at v = 4 inverts a cell (negative area) within 40 steps at dt = 0.01,
-    even with sub-steps."""
+    """A steady-shear run. mws (motility_weight_sum; None: the engine's default 2/7) is set
+    when the shear stage starts; the preparation has its own sum, 1/6 (with a sum of 1 the
+    preparation at v = 4 inverts a cell within 40 steps at dt = 0.01, even with sub-steps;
+    at 2/7 a cell collapses at p0 >= 4.0)."""
     dyn = {"max_substeps": 10}
     stage = {"for": {"strain": strain}}
     if mws is not None:
@@ -75,7 +79,8 @@ def full_flow(sets=None, seeds=(1,), strain_override=None):
         if strain_override:
             strain = strain_override
         for rate in rates:
-            res = vlib.run_many([flow_scene(p0, v, rate, strain, seed=s) for s in seeds])
+            res = vlib.run_many([flow_scene(p0, v, rate, strain, seed=s, mws=LITERAL)
+                                 for s in seeds])
             ok = [r for r in res if r.rc == 0 and r.samples]
             st = vlib.mean_err_over_seeds([steady(r, skip) for r in ok]) if ok else (
                 float("nan"), float("nan"))
@@ -292,14 +297,14 @@ def draw_snapshot(ck_path, ax, title):
 
 # ---------------------------------------------------------------- DST window vs convention
 
-WINDOW_EXTRA = {None: [1.5e-5, 3e-5, 3e-4, 1e-3], 1.0: [2e-4, 5e-4, 1e-3, 3e-3]}
+WINDOW_EXTRA = {LITERAL: [1.5e-5, 3e-5, 3e-4, 1e-3], 1.0: [2e-4, 5e-4, 1e-3, 3e-3]}
 
 
 def full_window(dst_strain=3.0, extra_strain=2.0):
     """Flow curve at p0 = 3.9, v = 0.12 under both motility_weight_sum conventions:
     the three DST runs (reused from the dst parts) plus extra rates."""
     out = {}
-    for mws in (None, 1.0):
+    for mws in (LITERAL, 1.0):
         pts = []
         for x in dst_stats(full_dst(strain=dst_strain, mws=mws)):
             if x["ok"]:
@@ -326,11 +331,11 @@ def figure_window(w, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(4.5, 3.2))
-    for mws, m in [(None, "o-"), (1.0, "s-")]:
+    for mws, m in [(LITERAL, "o-"), (1.0, "s-")]:
         pts = w[mws]
         ax.errorbar([p["rate"] for p in pts], [max(p["sxy"], 1e-6) for p in pts],
                     yerr=[p["err"] for p in pts], fmt=m, ms=3,
-                    label="weights sum %s" % ("1/6" if mws is None else "1"))
+                    label="weights sum %s" % ("1/6" if mws == LITERAL else "1"))
     for r in DST_RATES:
         ax.axvline(r, color="gray", lw=0.5, ls=":")
     ax.set_xscale("log")
@@ -347,12 +352,12 @@ def figure_window(w, path):
 def table_window(w):
     L = ["| weights sum | shear rate | strain run | steady sxy ± se (strain > 1) | eta | "
          "log10 sxy sd | G to next rate |", "|---|---|---|---|---|---|---|"]
-    for mws in (None, 1.0):
+    for mws in (LITERAL, 1.0):
         pts = w[mws]
         g = slopes([{"rate": p["rate"], "sxy": p["sxy"]} for p in pts])
         for i, p in enumerate(pts):
             L.append("| %s | %.3g | %.1f | %s ± %s | %s | %.2f | %s |" % (
-                "1/6" if mws is None else "1", p["rate"], p["strain"], vlib.fmt(p["sxy"]),
+                "1/6" if mws == LITERAL else "1", p["rate"], p["strain"], vlib.fmt(p["sxy"]),
                 vlib.fmt(p["err"]), vlib.fmt(p["sxy"] / p["rate"]), p["log_sd"],
                 "%.2f" % g[i][1] if i < len(g) else ""))
     return "\n".join(L)

@@ -32,8 +32,8 @@ import vlib  # noqa: E402
 
 ALL_PARTS = ["rigidity", "accuracy", "stability", "flow", "dst", "dst_mws1", "dst_mws1_3",
              "dst_mws1_4", "window", "dst_seeds", "paper", "longrun"]
-# DST parts: the motility_weight_sum each one uses (None: the default 1/6)
-DST_PARTS = {"dst": None, "dst_mws1": 1.0, "dst_mws1_3": 1.0 / 3.0, "dst_mws1_4": 0.25}
+# DST parts: the motility_weight_sum each one uses (the literal 1/6, 1, 1/3, 1/4)
+DST_PARTS = {"dst": flow.LITERAL, "dst_mws1": 1.0, "dst_mws1_3": 1.0 / 3.0, "dst_mws1_4": 0.25}
 # strain per run of each DST part in the report (--dst-strain overrides them all); the
 # window part reuses the dst and dst_mws1 runs, so it uses their 3
 DST_STRAIN = {"dst": 3.0, "dst_mws1": 3.0, "dst_mws1_3": 8.0, "dst_mws1_4": 4.0, "window": 3.0}
@@ -114,7 +114,7 @@ def run_full(parts, args):
             vlib.replace_auto(DOC, "flow", flow.table_flow(fl))
         elif part in DST_PARTS:
             mws = DST_PARTS[part]
-            label = {None: "weights sum 1/6 (default)", 1.0: "weights sum 1"}.get(
+            label = {flow.LITERAL: "weights sum 1/6 (literal)", 1.0: "weights sum 1"}.get(
                 mws, "weights sum %.3g" % (mws or 0))
             d = flow.full_dst(strain=args.dst_strain or DST_STRAIN[part], mws=mws)
             flow.figure_dst(d, os.path.join(FIGDIR, "%s.png" % part),
