@@ -14,6 +14,8 @@
 
 #include <zmq.h>
 
+#include "run.h"
+#include "streams.h"
 #include "server_internal.h"
 #include "tissued/scene.h"
 
@@ -28,15 +30,15 @@ static double cpu_now(void)
    stress on, drains the subscriber between slices. Returns CPU us per step. */
 static double loop_run(td_server *srv, int64_t steps, bool stress, void *sub, int64_t *received)
 {
-    srv->topics[TD_TOPIC_STRESS].enabled = stress;
+    srv->topics[SRV_TOPIC_STRESS].enabled = stress;
     td_view v;
     td_sim_view(srv->sim, &v);
     int64_t end = v.step + steps;
     char buf[4096];
     double t0 = cpu_now();
     while (v.step < end) {
-        td_run_slice(srv, srv->slice_s, end - v.step);
-        td_streams_flush(srv, false); /* as the event loop does after each poll round */
+        srv_run_slice(srv, srv->slice_s, end - v.step);
+        srv_streams_flush(srv, false); /* as the event loop does after each poll round */
         td_sim_view(srv->sim, &v);
         while (sub && zmq_recv(sub, buf, sizeof buf, ZMQ_DONTWAIT) >= 0) {
             int more = 0;
@@ -89,13 +91,13 @@ int main(int argc, char **argv)
     zmq_connect(sub, "inproc://bench-stream");
     zmq_setsockopt(sub, ZMQ_SUBSCRIBE, "stress", 6);
     char buf[4096];
-    while (srv->topics[TD_TOPIC_STRESS].subscribers == 0) {
+    while (srv->topics[SRV_TOPIC_STRESS].subscribers == 0) {
         int n = zmq_recv(srv->stream, buf, sizeof buf, 0);
         if (n > 0)
-            td_streams_subscription(srv, (unsigned char *)buf, (size_t)n);
+            srv_streams_subscription(srv, (unsigned char *)buf, (size_t)n);
     }
-    srv->topics[TD_TOPIC_STRESS].every_steps = 100;
-    td_streams_reschedule(srv);
+    srv->topics[SRV_TOPIC_STRESS].every_steps = 100;
+    srv_streams_reschedule(srv);
     int64_t received = 0;
 
     double *a = malloc(sizeof(double) * (size_t)runs), *b = malloc(sizeof(double) * (size_t)runs);

@@ -108,7 +108,7 @@ const char *td_rec_path(const td_rec *rec);
 /* What a checkpoint carries besides the engine state. */
 typedef struct {
     char *scene_json;          /* canonical scene JSON (owned; NULL/"" when none) */
-    td_protocol_cursor cursor; /* where the run is in the scene's protocol */
+    td_schedule_cursor cursor; /* where the run is in the scene's protocol */
     int64_t written_unix;      /* when it was written (seconds since 1970), set by the writer */
 } td_ckpt_meta;
 
@@ -118,9 +118,9 @@ typedef struct {
  * checkpoints; callers that must not overwrite check with td_h5_safe_path).
  */
 td_status td_ckpt_write_sim(const char *path, const td_sim *sim, const char *scene_json,
-                            const td_protocol_cursor *cursor, td_error *err);
+                            const td_schedule_cursor *cursor, td_error *err);
 td_status td_ckpt_write(const char *path, const td_state *st, const char *scene_json,
-                        const td_protocol_cursor *cursor, td_error *err);
+                        const td_schedule_cursor *cursor, td_error *err);
 /*
  * Read and verify a checkpoint. On success *st and *meta are filled (free
  * with td_state_free and td_ckpt_meta_free); on error both are zeroed.

@@ -2,7 +2,7 @@
  * tissued scenes: one experiment as a JSON document (see docs/SCENE.md).
  *
  * A scene says which tissue to build (lattice, cell mechanics, preparation),
- * the dynamics parameters, a protocol (a list of stages, each setting some
+ * the dynamics parameters, a stage schedule (key "protocol": a list of stages, each setting some
  * parameters on entry and then lasting a number of steps, a time or a
  * strain) and what to observe. Every key has a default, so "{}" is a valid
  * scene: the paper's Table I with p0 = 3.9, v = 0.12, shear rate 7.36e-5 and
@@ -75,12 +75,13 @@ double td_param_get(const td_param_info *info, const td_params *p);
 cJSON *td_params_to_json(const td_params *p);
 
 /* ------------------------------------------------------------------ */
-/* Protocol                                                             */
+/* Stage schedule: the scene's "protocol" key, a list of stages.      */
+/* ("protocol" alone means the wire protocol, protocol/PROTOCOL.md.)   */
 /* ------------------------------------------------------------------ */
 
 typedef enum { TD_FOR_STEPS = 0, TD_FOR_TIME = 1, TD_FOR_STRAIN = 2 } td_stage_kind;
 
-/* One protocol stage: parameters to set on entry, then a duration. */
+/* One stage of the schedule: parameters to set on entry, then a duration. */
 typedef struct {
     td_params set_values; /* values to set (only fields whose bit is in set_mask matter) */
     uint32_t set_mask;    /* bit (1u << i) per row i of td_param_table() */
@@ -93,39 +94,39 @@ typedef struct {
  * *stages is allocated (free() it); an empty array is an error. Paths in
  * messages are "protocol[i]...". The check that a strain stage has a
  * non-zero shear rate needs the parameters in force, so it is done by
- * td_protocol_check (the scene parser calls it with the scene's params).
+ * td_schedule_check (the scene parser calls it with the scene's params).
  */
-td_status td_protocol_from_cjson(const cJSON *array, td_stage **stages, int *n, td_error *err);
+td_status td_schedule_from_cjson(const cJSON *array, td_stage **stages, int *n, td_error *err);
 /*
- * Check a protocol against starting parameters: applies each stage's set in
+ * Check a schedule against starting parameters: applies each stage's set in
  * turn and validates the result with the engine's td_params_validate; a
  * strain stage whose shear rate is 0 is an error.
  */
-td_status td_protocol_check(const td_stage *stages, int n, const td_params *start,
+td_status td_schedule_check(const td_stage *stages, int n, const td_params *start,
                             td_error *err);
 /* Apply a stage's set (the fields in set_mask) to *p; no validation. */
 void td_stage_apply_set(const td_stage *st, td_params *p);
-/* The protocol as a JSON array (the canonical form, inverse of td_protocol_from_cjson). */
-cJSON *td_protocol_to_json(const td_stage *stages, int n);
+/* The schedule as a JSON array (the canonical form, inverse of td_schedule_from_cjson). */
+cJSON *td_schedule_to_json(const td_stage *stages, int n);
 
 /*
- * Where a sim is in its protocol. Checkpoints store these four fields.
+ * Where a sim is in its schedule. Checkpoints store these four fields.
  * Invariant: for stage < n_stages the stage has been entered (its set has
  * been applied to the sim) and the start fields hold the sim's step, time
- * and strain at entry. stage == n_stages: protocol finished.
+ * and strain at entry. stage == n_stages: schedule finished.
  */
 typedef struct {
     int stage;                /* index of the current stage, n_stages when finished */
     int64_t stage_start_step;
     double stage_start_time, stage_start_gamma;
-} td_protocol_cursor;
+} td_schedule_cursor;
 
 /*
- * Start a protocol on a sim from its current state: enters stage 0 (applies
+ * Start a schedule on a sim from its current state: enters stage 0 (applies
  * its set), cursor at the sim's current step/time/strain. n == 0 leaves the
  * cursor finished.
  */
-td_status td_protocol_begin(td_sim *sim, const td_stage *stages, int n, td_protocol_cursor *cur,
+td_status td_schedule_begin(td_sim *sim, const td_stage *stages, int n, td_schedule_cursor *cur,
                             td_error *err);
 /*
  * Advance up to max_steps steps, never crossing a stage boundary inside one
@@ -135,19 +136,19 @@ td_status td_protocol_begin(td_sim *sim, const td_stage *stages, int n, td_proto
  * stage is entered (its set applied), *stage_changed is set and the call
  * returns. *steps_done (if non-NULL) gets the number of steps taken. Engine
  * errors (TD_ERR_UNSTABLE...) are returned as is, with the cursor
- * consistent with the sim's last good state. Finished protocol: returns
+ * consistent with the sim's last good state. Finished schedule: returns
  * TD_OK with 0 steps.
  */
-td_status td_protocol_advance(td_sim *sim, const td_stage *stages, int n, td_protocol_cursor *cur,
+td_status td_schedule_advance(td_sim *sim, const td_stage *stages, int n, td_schedule_cursor *cur,
                               int64_t max_steps, int64_t *steps_done, bool *stage_changed,
                               td_error *err);
 /* Steps left in the current stage given the sim's present dt and shear rate: 0 when the
-   stage's duration is reached or the protocol finished, -1 for a strain stage that can
+   stage's duration is reached or the schedule finished, -1 for a strain stage that can
    never end (shear rate 0). */
-int64_t td_protocol_steps_left(const td_sim *sim, const td_stage *stages, int n,
-                               const td_protocol_cursor *cur);
-/* true when the protocol is finished. */
-bool td_protocol_done(int n, const td_protocol_cursor *cur);
+int64_t td_schedule_steps_left(const td_sim *sim, const td_stage *stages, int n,
+                               const td_schedule_cursor *cur);
+/* true when the schedule is finished. */
+bool td_schedule_done(int n, const td_schedule_cursor *cur);
 
 /* ------------------------------------------------------------------ */
 /* Scenes                                                               */
@@ -163,7 +164,7 @@ typedef struct {
 typedef struct {
     td_lattice lattice;
     td_prepare prepare;
-    td_params params;    /* parameters before the protocol's first stage */
+    td_params params;    /* parameters before the schedule's first stage */
     td_stage *stages;
     int n_stages;
     td_observe observe;
@@ -198,6 +199,6 @@ td_sim *td_scene_build(const td_scene *s, int64_t *t1_during_prepare, td_error *
  * shape_index. cur may be NULL (no "stage" key). Caller frees.
  */
 cJSON *td_sample_json(const td_sim *sim, const td_observables *obs,
-                      const td_protocol_cursor *cur);
+                      const td_schedule_cursor *cur);
 
 #endif

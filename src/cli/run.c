@@ -161,7 +161,7 @@ static bool observables_finite(const td_observables *o)
 }
 
 /* One sample: measure, check, print. Returns TD_OK or the failure. */
-static td_status on_sample(run_ctx *ctx, td_sim *sim, const td_protocol_cursor *cur,
+static td_status on_sample(run_ctx *ctx, td_sim *sim, const td_schedule_cursor *cur,
                            td_error *err)
 {
     td_view v;
@@ -235,7 +235,7 @@ static int run_scene(const run_options *opt, const td_scene *sc)
     run_ctx ctx = {.out = stdout, .samples = 0, .last_sample_step = -1};
     double t_start = now_seconds();
     int64_t t1_prep = 0;
-    td_protocol_cursor cur;
+    td_schedule_cursor cur;
     bool restarted = false;
     td_sim *sim = run_h5_build(&opt->h5, sc, &t1_prep, &cur, &restarted, &err);
     if (!sim) {
@@ -248,7 +248,7 @@ static int run_scene(const run_options *opt, const td_scene *sc)
     bool write_failed = false;
 
     td_status st = restarted ? TD_OK
-                             : td_protocol_begin(sim, sc->stages, sc->n_stages, &cur, &err);
+                             : td_schedule_begin(sim, sc->stages, sc->n_stages, &cur, &err);
     if (st == TD_OK)
         st = run_h5_open(&opt->h5, sc, sim, &ctx.h5, &err);
     td_view v;
@@ -257,18 +257,18 @@ static int run_scene(const run_options *opt, const td_scene *sc)
     if (st == TD_OK && sc->observe.every > 0)
         st = on_sample(&ctx, sim, &cur, &err);
 
-    while (st == TD_OK && !td_protocol_done(sc->n_stages, &cur) && !interrupted &&
+    while (st == TD_OK && !td_schedule_done(sc->n_stages, &cur) && !interrupted &&
            !ctx.write_failed) {
         td_sim_view(sim, &v);
         int64_t done = 0;
         bool changed = false;
-        st = td_protocol_advance(sim, sc->stages, sc->n_stages, &cur,
+        st = td_schedule_advance(sim, sc->stages, sc->n_stages, &cur,
                                  run_h5_next_stop(ctx.h5, v.step, next_stop(sc, v.step, v.n_cells)),
                                  &done, &changed, &err);
         if (st != TD_OK)
             break;
         td_sim_view(sim, &v);
-        bool finished = td_protocol_done(sc->n_stages, &cur);
+        bool finished = td_schedule_done(sc->n_stages, &cur);
         bool due = (sc->observe.every > 0 && (v.step % sc->observe.every == 0 || finished)) ||
                    (changed && sc->observe.stage_ends);
         if (due)

@@ -265,7 +265,7 @@ td_status run_h5_load_scene(run_h5_options *o, const char *scene_path, td_scene 
 }
 
 td_sim *run_h5_build(const run_h5_options *o, const td_scene *sc, int64_t *t1_prep,
-                     td_protocol_cursor *cur, bool *restarted, td_error *err)
+                     td_schedule_cursor *cur, bool *restarted, td_error *err)
 {
     *restarted = false;
     if (!o->restart_path)
@@ -299,7 +299,7 @@ static void ckpt_name(const char *tmpl, int64_t step, char *out, size_t n)
     snprintf(out, n, "%.*s%" PRId64 "%s", (int)(p - tmpl), tmpl, step, p + 6);
 }
 
-static td_status write_checkpoint(run_h5 *h, td_sim *sim, const td_protocol_cursor *cur,
+static td_status write_checkpoint(run_h5 *h, td_sim *sim, const td_schedule_cursor *cur,
                                   td_error *err)
 {
     td_view v;
@@ -366,14 +366,14 @@ td_status run_h5_open(const run_h5_options *o, const td_scene *sc, td_sim *sim, 
 }
 
 td_status run_h5_sample(run_h5 *h, td_sim *sim, const td_observables *obs,
-                        const td_protocol_cursor *cur, td_error *err)
+                        const td_schedule_cursor *cur, td_error *err)
 {
     if (!h || !h->rec)
         return TD_OK;
     return td_rec_sample(h->rec, sim, obs, cur ? cur->stage : -1, err);
 }
 
-td_status run_h5_after_advance(run_h5 *h, td_sim *sim, const td_protocol_cursor *cur,
+td_status run_h5_after_advance(run_h5 *h, td_sim *sim, const td_schedule_cursor *cur,
                                bool stage_changed, bool finished, td_error *err)
 {
     if (!h)
@@ -412,7 +412,7 @@ int64_t run_h5_next_stop(const run_h5 *h, int64_t step, int64_t n)
     return n;
 }
 
-td_status run_h5_close(run_h5 *h, td_sim *sim, const td_protocol_cursor *cur, bool failed,
+td_status run_h5_close(run_h5 *h, td_sim *sim, const td_schedule_cursor *cur, bool failed,
                        td_error *err)
 {
     if (!h)

@@ -1,5 +1,5 @@
 /*
- * The HDF5 side of `tissued run` (h5 engineer's glue; run.c calls these at
+ * The HDF5 side of `tissued run` (run.c calls these at
  * its hook points): --out recording, --restart from a checkpoint, periodic
  * and final checkpoints.
  *
@@ -13,8 +13,6 @@
  * the same way. --checkpoint/--checkpoint-every/--checkpoint-minutes
  * override it. A checkpoint is also written when the run ends or is
  * interrupted, if a checkpoint file is set.
- *
- * Without the HDF5 layer (TISSUED_HAVE_H5 undefined) every call is a no-op.
  */
 #ifndef TISSUED_CLI_RUN_H5_H
 #define TISSUED_CLI_RUN_H5_H
@@ -42,7 +40,6 @@ typedef struct {
 
 typedef struct run_h5 run_h5;
 
-#ifdef TISSUED_HAVE_H5
 
 void run_h5_options_init(run_h5_options *o);
 void run_h5_options_free(run_h5_options *o);
@@ -60,79 +57,22 @@ td_status run_h5_load_scene(run_h5_options *o, const char *scene_path, td_scene 
 /* With --restart: the sim and cursor from the checkpoint (*restarted = true); otherwise
    td_scene_build. */
 td_sim *run_h5_build(const run_h5_options *o, const td_scene *sc, int64_t *t1_prep,
-                     td_protocol_cursor *cur, bool *restarted, td_error *err);
+                     td_schedule_cursor *cur, bool *restarted, td_error *err);
 /* Open the recording (if --out) once the protocol has begun; *out may be set to NULL when
    there is nothing to do. */
 td_status run_h5_open(const run_h5_options *o, const td_scene *sc, td_sim *sim,
                       run_h5 **out, td_error *err);
 /* A sample the runner has measured and printed. */
 td_status run_h5_sample(run_h5 *h, td_sim *sim, const td_observables *obs,
-                        const td_protocol_cursor *cur, td_error *err);
+                        const td_schedule_cursor *cur, td_error *err);
 /* After each protocol advance: parameter log on a stage change, snapshots, periodic
    checkpoints. */
-td_status run_h5_after_advance(run_h5 *h, td_sim *sim, const td_protocol_cursor *cur,
+td_status run_h5_after_advance(run_h5 *h, td_sim *sim, const td_schedule_cursor *cur,
                                bool stage_changed, bool finished, td_error *err);
 /* Shorten a chunk so the loop stops at snapshot and checkpoint steps. */
 int64_t run_h5_next_stop(const run_h5 *h, int64_t step, int64_t n);
 /* Final checkpoint (if a file is set and the run did not fail), close the recording, free. */
-td_status run_h5_close(run_h5 *h, td_sim *sim, const td_protocol_cursor *cur, bool failed,
+td_status run_h5_close(run_h5 *h, td_sim *sim, const td_schedule_cursor *cur, bool failed,
                        td_error *err);
 
-#else
-
-static inline void run_h5_options_init(run_h5_options *o) { (void)o; }
-static inline void run_h5_options_free(run_h5_options *o) { (void)o; }
-static inline int run_h5_parse_arg(run_h5_options *o, int argc, char **argv, int *i)
-{
-    (void)o; (void)argc; (void)argv; (void)i;
-    return 0;
-}
-static inline void run_h5_usage(FILE *f) { (void)f; }
-static inline td_status run_h5_load_scene(run_h5_options *o, const char *scene_path,
-                                          td_scene *sc, td_error *err)
-{
-    (void)o;
-    return scene_path ? td_scene_load_file(scene_path, sc, err) : td_scene_default(sc, err);
-}
-static inline td_sim *run_h5_build(const run_h5_options *o, const td_scene *sc,
-                                   int64_t *t1_prep, td_protocol_cursor *cur, bool *restarted,
-                                   td_error *err)
-{
-    (void)o; (void)cur;
-    *restarted = false;
-    return td_scene_build(sc, t1_prep, err);
-}
-static inline td_status run_h5_open(const run_h5_options *o, const td_scene *sc, td_sim *sim,
-                                    run_h5 **out, td_error *err)
-{
-    (void)o; (void)sc; (void)sim; (void)err;
-    *out = NULL;
-    return TD_OK;
-}
-static inline td_status run_h5_sample(run_h5 *h, td_sim *sim, const td_observables *obs,
-                                      const td_protocol_cursor *cur, td_error *err)
-{
-    (void)h; (void)sim; (void)obs; (void)cur; (void)err;
-    return TD_OK;
-}
-static inline td_status run_h5_after_advance(run_h5 *h, td_sim *sim,
-                                             const td_protocol_cursor *cur, bool stage_changed,
-                                             bool finished, td_error *err)
-{
-    (void)h; (void)sim; (void)cur; (void)stage_changed; (void)finished; (void)err;
-    return TD_OK;
-}
-static inline int64_t run_h5_next_stop(const run_h5 *h, int64_t step, int64_t n)
-{
-    (void)h; (void)step;
-    return n;
-}
-static inline td_status run_h5_close(run_h5 *h, td_sim *sim, const td_protocol_cursor *cur,
-                                     bool failed, td_error *err)
-{
-    (void)h; (void)sim; (void)cur; (void)failed; (void)err;
-    return TD_OK;
-}
-
-#endif
 #endif

@@ -90,7 +90,7 @@ uint64_t td_state_checksum(const td_state *st)
     return f.h;
 }
 
-static uint64_t ckpt_checksum(const td_state *st, const char *scene, const td_protocol_cursor *c)
+static uint64_t ckpt_checksum(const td_state *st, const char *scene, const td_schedule_cursor *c)
 {
     fnv f = {14695981039346656037ull};
     hash_state(&f, st);
@@ -145,7 +145,7 @@ done:
 }
 
 static int write_contents(hid_t f, const td_state *st, const char *scene,
-                          const td_protocol_cursor *cur, int64_t now_unix)
+                          const td_schedule_cursor *cur, int64_t now_unix)
 {
     const char *author = getenv("USER");
     if (td_h5_write_h5md(f, author && author[0] ? author : "unknown") < 0)
@@ -219,14 +219,14 @@ static int fsync_path(const char *path, int flags)
 }
 
 td_status td_ckpt_write(const char *path, const td_state *st, const char *scene_json,
-                        const td_protocol_cursor *cursor, td_error *err)
+                        const td_schedule_cursor *cursor, td_error *err)
 {
     if (!path || !path[0] || !st) {
         td_h5_fail(err, TD_ERR_INVALID, "checkpoint: no file name or no state");
         return TD_ERR_INVALID;
     }
-    td_protocol_cursor none = {0, st->step, st->time, st->gamma};
-    const td_protocol_cursor *cur = cursor ? cursor : &none;
+    td_schedule_cursor none = {0, st->step, st->time, st->gamma};
+    const td_schedule_cursor *cur = cursor ? cursor : &none;
     const char *scene = scene_json ? scene_json : "";
     /* rename() replaces whatever has the name: never a device, a directory or a link
        (a checkpoint aimed at /dev/null would otherwise replace the device itself) */
@@ -284,7 +284,7 @@ td_status td_ckpt_write(const char *path, const td_state *st, const char *scene_
 }
 
 td_status td_ckpt_write_sim(const char *path, const td_sim *sim, const char *scene_json,
-                            const td_protocol_cursor *cursor, td_error *err)
+                            const td_schedule_cursor *cursor, td_error *err)
 {
     td_state st;
     td_status s = td_sim_export_state(sim, &st, err);

@@ -1,5 +1,5 @@
 # h5_dep: HDF5 recordings (SWMR), atomic checkpoints, safe file names.
-# Uses only types from scene.h (td_protocol_cursor), so it links the engine alone.
+# Uses only types from scene.h (td_schedule_cursor), so it links the engine alone.
 h5_src = files(
   'h5util.c',
   'params_type.c',

@@ -27,7 +27,7 @@ static void add_exact(cJSON *o, const char *name, double v)
 }
 
 cJSON *td_sample_json(const td_sim *sim, const td_observables *obs,
-                      const td_protocol_cursor *cur)
+                      const td_schedule_cursor *cur)
 {
     td_view v;
     td_params p;

@@ -261,7 +261,7 @@ static char *canonical_json(const td_scene *sc, const char *description)
         cJSON_AddNumberToObject(p, "relax_time", sc->prepare.relax_time);
         cJSON_AddNumberToObject(p, "motility_weight_sum", sc->prepare.motility_weight_sum);
     }
-    cJSON *proto = td_protocol_to_json(sc->stages, sc->n_stages);
+    cJSON *proto = td_schedule_to_json(sc->stages, sc->n_stages);
     if (proto)
         cJSON_AddItemToObject(root, "protocol", proto);
     cJSON *o = cJSON_AddObjectToObject(root, "observe");
@@ -324,7 +324,7 @@ td_status td_scene_from_cjson(const cJSON *root, td_scene *out, td_error *err)
 
     it = cJSON_GetObjectItemCaseSensitive(root, "protocol");
     if (it) {
-        if ((s = td_protocol_from_cjson(it, &sc.stages, &sc.n_stages, err)) != TD_OK)
+        if ((s = td_schedule_from_cjson(it, &sc.stages, &sc.n_stages, err)) != TD_OK)
             return s;
     } else {
         sc.stages = calloc(1, sizeof *sc.stages);
@@ -335,7 +335,7 @@ td_status td_scene_from_cjson(const cJSON *root, td_scene *out, td_error *err)
         sc.stages[0].kind = TD_FOR_STRAIN;
         sc.stages[0].amount = 1.0;
     }
-    if ((s = td_protocol_check(sc.stages, sc.n_stages, &sc.params, err)) != TD_OK) {
+    if ((s = td_schedule_check(sc.stages, sc.n_stages, &sc.params, err)) != TD_OK) {
         free(sc.stages);
         return s;
     }

@@ -10,6 +10,8 @@
 /* realpath is XSI */
 #define _XOPEN_SOURCE 700
 #include "cmd_h5.h"
+#include "run.h"
+#include "streams.h"
 
 #include <inttypes.h>
 #include <limits.h>
@@ -19,7 +21,7 @@
 
 #include "tissued/h5.h"
 
-struct td_h5_server {
+struct srv_h5 {
     char *data_dir;
     td_rec *rec;
     char rec_name[256];   /* as the client gave it */
@@ -29,7 +31,7 @@ struct td_h5_server {
     int rec_cells;
 };
 
-td_status td_h5_server_init(td_server *srv, const char *data_dir, td_error *err)
+td_status srv_h5_init(td_server *srv, const char *data_dir, td_error *err)
 {
     const char *d = data_dir && data_dir[0] ? data_dir : ".";
     char real[PATH_MAX];
@@ -46,7 +48,7 @@ td_status td_h5_server_init(td_server *srv, const char *data_dir, td_error *err)
         snprintf(err->msg, sizeof err->msg, "out of memory");
         return TD_ERR_NOMEM;
     }
-    td_log(&srv->log, TD_LOG_INFO, "data directory %s", real);
+    srv_log(&srv->log, TD_LOG_INFO, "data directory %s", real);
     return TD_OK;
 }
 
@@ -54,7 +56,7 @@ td_status td_h5_server_init(td_server *srv, const char *data_dir, td_error *err)
    recording's first and last step), unless the tissue it recorded is gone. */
 static void record_final(td_server *srv)
 {
-    td_h5_server *h = srv->h5;
+    srv_h5 *h = srv->h5;
     td_view v;
     td_sim_view(srv->sim, &v);
     if (h->rec_sim != srv->sim || v.n_cells != h->rec_cells || v.step < h->last_sample_step)
@@ -62,7 +64,7 @@ static void record_final(td_server *srv)
     td_error e = {0};
     td_status s = TD_OK;
     if (h->every > 0 && v.step != h->last_sample_step) {
-        s = td_rec_sample(h->rec, srv->sim, NULL, srv->protocol_loaded ? srv->cursor.stage : -1,
+        s = td_rec_sample(h->rec, srv->sim, NULL, srv->schedule_loaded ? srv->cursor.stage : -1,
                           &e);
         h->last_sample_step = v.step;
     }
@@ -71,12 +73,12 @@ static void record_final(td_server *srv)
         h->last_snapshot_step = v.step;
     }
     if (s != TD_OK)
-        td_log(&srv->log, TD_LOG_ERROR, "recording %s: final frame: %s", h->rec_name, e.msg);
+        srv_log(&srv->log, TD_LOG_ERROR, "recording %s: final frame: %s", h->rec_name, e.msg);
 }
 
 static void stop_recording(td_server *srv, cJSON *reply)
 {
-    td_h5_server *h = srv->h5;
+    srv_h5 *h = srv->h5;
     if (!h || !h->rec)
         return;
     if (srv->sim)
@@ -86,33 +88,33 @@ static void stop_recording(td_server *srv, cJSON *reply)
     td_status s = td_rec_close(h->rec, &e);
     h->rec = NULL;
     if (s != TD_OK)
-        td_log(&srv->log, TD_LOG_ERROR, "closing the recording %s: %s", h->rec_name, e.msg);
+        srv_log(&srv->log, TD_LOG_ERROR, "closing the recording %s: %s", h->rec_name, e.msg);
     if (reply) {
         cJSON_AddStringToObject(reply, "file", h->rec_name);
         cJSON_AddNumberToObject(reply, "samples", (double)ns);
         cJSON_AddNumberToObject(reply, "snapshots", (double)nf);
         cJSON_AddBoolToObject(reply, "closed_cleanly", s == TD_OK);
     }
-    td_log(&srv->log, TD_LOG_INFO, "recording %s stopped (%" PRId64 " samples, %" PRId64
+    srv_log(&srv->log, TD_LOG_INFO, "recording %s stopped (%" PRId64 " samples, %" PRId64
            " snapshots)", h->rec_name, ns, nf);
 }
 
 /* A reset built a new tissue: its samples do not belong in this file. */
 static bool tissue_replaced(td_server *srv)
 {
-    td_h5_server *h = srv->h5;
+    srv_h5 *h = srv->h5;
     td_view v;
     td_sim_view(srv->sim, &v);
     /* a new sim may reuse the old one's address: a step going back or a new size tells too */
     if (h->rec_sim == srv->sim && v.step >= h->last_sample_step && v.n_cells == h->rec_cells)
         return false;
-    td_log(&srv->log, TD_LOG_WARN, "the tissue was replaced: recording %s stopped", h->rec_name);
-    td_stream_event(srv, "record_stopped", "the tissue was replaced (reset)", NULL);
+    srv_log(&srv->log, TD_LOG_WARN, "the tissue was replaced: recording %s stopped", h->rec_name);
+    srv_stream_event(srv, "record_stopped", "the tissue was replaced (reset)", NULL);
     stop_recording(srv, NULL);
     return true;
 }
 
-void td_h5_server_free(td_server *srv)
+void srv_h5_free(td_server *srv)
 {
     if (!srv->h5)
         return;
@@ -124,12 +126,12 @@ void td_h5_server_free(td_server *srv)
 
 /* Resolve a client's file name; on refusal fill err (invalid params) and return false. */
 static bool resolve(td_server *srv, const cJSON *params, bool must_exist, char *out,
-                    size_t n, td_rpc_error *err)
+                    size_t n, srv_rpc_error *err)
 {
     const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "file");
     bool overwrite = cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(params, "overwrite"));
     if (!cJSON_IsString(file)) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "\"file\" (a name in the data directory) is required");
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "\"file\" (a name in the data directory) is required");
         return false;
     }
     td_error e = {0};
@@ -137,7 +139,7 @@ static bool resolve(td_server *srv, const cJSON *params, bool must_exist, char *
         TD_OK) {
         char clean[320];
         jr_sanitize(e.msg, clean, sizeof clean, 300);
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "%s", clean);
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "%s", clean);
         return false;
     }
     return true;
@@ -145,11 +147,11 @@ static bool resolve(td_server *srv, const cJSON *params, bool must_exist, char *
 
 /* ---- record ---- */
 
-static int record_start(td_server *srv, const cJSON *params, cJSON **result, td_rpc_error *err)
+static int record_start(td_server *srv, const cJSON *params, cJSON **result, srv_rpc_error *err)
 {
-    td_h5_server *h = srv->h5;
+    srv_h5 *h = srv->h5;
     if (h->rec) {
-        td_rpc_error_set(err, TD_RPC_BUSY, "already recording to %s; stop it first", h->rec_name);
+        srv_rpc_error_set(err, TD_RPC_BUSY, "already recording to %s; stop it first", h->rec_name);
         return -1;
     }
     char path[PATH_MAX];
@@ -167,7 +169,7 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, td_
     td_error e = {0};
     h->rec = td_rec_create(path, srv->sim, &o, &e);
     if (!h->rec) {
-        td_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
+        srv_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
         return -1;
     }
     const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "file");
@@ -181,7 +183,7 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, td_
     h->rec_cells = v0.n_cells;
     /* the first sample and frame are written now, whatever the cadence */
     td_status s = td_rec_sample(h->rec, srv->sim, NULL,
-                                srv->protocol_loaded ? srv->cursor.stage : -1, &e);
+                                srv->schedule_loaded ? srv->cursor.stage : -1, &e);
     if (s == TD_OK && h->snapshot_every > 0)
         s = td_rec_snapshot(h->rec, srv->sim, &e);
     td_view v;
@@ -189,7 +191,7 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, td_
     h->last_sample_step = h->last_snapshot_step = v.step;
     if (s != TD_OK) {
         stop_recording(srv, NULL);
-        td_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
+        srv_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
         return -1;
     }
     cJSON *r = cJSON_CreateObject();
@@ -197,34 +199,34 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, td_
     cJSON_AddStringToObject(r, "file", h->rec_name);
     cJSON_AddNumberToObject(r, "every", (double)every);
     cJSON_AddNumberToObject(r, "snapshot_every", (double)snap);
-    td_server_add_state(r, srv);
+    srv_add_state(r, srv);
     cJSON *d = cJSON_Duplicate(r, 1);
-    td_stream_event(srv, "record_started", NULL, d);
-    td_log(&srv->log, TD_LOG_INFO, "recording to %s", path);
+    srv_stream_event(srv, "record_started", NULL, d);
+    srv_log(&srv->log, TD_LOG_INFO, "recording to %s", path);
     *result = r;
     return 0;
 }
 
-int td_cmd_record(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                  td_rpc_error *err)
+int srv_cmd_record(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                  srv_rpc_error *err)
 {
     const cJSON *action = cJSON_GetObjectItemCaseSensitive(params, "action");
     const char *a = cJSON_IsString(action) ? action->valuestring : "status";
-    td_h5_server *h = srv->h5;
+    srv_h5 *h = srv->h5;
     if (strcmp(a, "start") == 0)
         return record_start(srv, params, result, err);
     if (strcmp(a, "stop") == 0) {
         if (h->rec)
             tissue_replaced(srv);
         if (!h->rec) {
-            td_rpc_error_set(err, TD_RPC_BUSY, "not recording");
+            srv_rpc_error_set(err, TD_RPC_BUSY, "not recording");
             return -1;
         }
         cJSON *r = cJSON_CreateObject();
         cJSON_AddBoolToObject(r, "recording", false);
         stop_recording(srv, r);
-        td_server_add_state(r, srv);
-        td_stream_event(srv, "record_stopped", NULL, cJSON_Duplicate(r, 1));
+        srv_add_state(r, srv);
+        srv_stream_event(srv, "record_stopped", NULL, cJSON_Duplicate(r, 1));
         *result = r;
         return 0;
     }
@@ -245,7 +247,7 @@ int td_cmd_record(td_server *srv, const cJSON *params, const td_call *call, cJSO
     }
     char clean[64];
     jr_sanitize(a, clean, sizeof clean, 48);
-    td_rpc_error_set(err, JR_INVALID_PARAMS, "action must be start, stop or status (got \"%s\")",
+    srv_rpc_error_set(err, JR_INVALID_PARAMS, "action must be start, stop or status (got \"%s\")",
                      clean);
     return -1;
 }
@@ -257,9 +259,9 @@ static int64_t to_multiple(int64_t step, int64_t every)
     return every - step % every;
 }
 
-int64_t td_h5_steps_to_due(td_server *srv)
+int64_t srv_h5_steps_to_due(td_server *srv)
 {
-    td_h5_server *h = srv->h5;
+    srv_h5 *h = srv->h5;
     if (!h || !h->rec)
         return INT64_MAX;
     td_view v;
@@ -277,15 +279,15 @@ int64_t td_h5_steps_to_due(td_server *srv)
 
 static void record_failed(td_server *srv, const td_error *e)
 {
-    td_log(&srv->log, TD_LOG_ERROR, "recording %s failed, stopped: %s", srv->h5->rec_name, e->msg);
-    td_stream_event(srv, "record_error", e->msg, NULL);
+    srv_log(&srv->log, TD_LOG_ERROR, "recording %s failed, stopped: %s", srv->h5->rec_name, e->msg);
+    srv_stream_event(srv, "record_error", e->msg, NULL);
     srv->h5->every = srv->h5->snapshot_every = 0; /* no final frame into a failed file */
     stop_recording(srv, NULL);
 }
 
-void td_h5_after_steps(td_server *srv, bool stage_changed)
+void srv_h5_after_steps(td_server *srv, bool stage_changed)
 {
-    td_h5_server *h = srv->h5;
+    srv_h5 *h = srv->h5;
     if (!h || !h->rec || tissue_replaced(srv))
         return;
     td_view v;
@@ -294,13 +296,13 @@ void td_h5_after_steps(td_server *srv, bool stage_changed)
     td_status s = TD_OK;
     if (stage_changed) {
         char src[48];
-        snprintf(src, sizeof src, td_protocol_done(srv->n_stages, &srv->cursor) ? "protocol finished"
+        snprintf(src, sizeof src, td_schedule_done(srv->n_stages, &srv->cursor) ? "protocol finished"
                                                                               : "stage %d",
                  srv->cursor.stage);
         s = td_rec_log_params(h->rec, srv->sim, src, &e);
     }
     if (s == TD_OK && h->every > 0 && v.step % h->every == 0 && v.step != h->last_sample_step) {
-        s = td_rec_sample(h->rec, srv->sim, NULL, srv->protocol_loaded ? srv->cursor.stage : -1, &e);
+        s = td_rec_sample(h->rec, srv->sim, NULL, srv->schedule_loaded ? srv->cursor.stage : -1, &e);
         h->last_sample_step = v.step;
     }
     if (s == TD_OK && h->snapshot_every > 0 && v.step % h->snapshot_every == 0 &&
@@ -312,9 +314,9 @@ void td_h5_after_steps(td_server *srv, bool stage_changed)
         record_failed(srv, &e);
 }
 
-void td_h5_params_changed(td_server *srv, const char *source)
+void srv_h5_params_changed(td_server *srv, const char *source)
 {
-    td_h5_server *h = srv->h5;
+    srv_h5 *h = srv->h5;
     if (!h || !h->rec || tissue_replaced(srv))
         return;
     td_error e = {0};
@@ -326,16 +328,16 @@ void td_h5_params_changed(td_server *srv, const char *source)
 
 /* The scene JSON to store: the server's scene with its protocol replaced by the server's
    current one (which a protocol command may have changed). */
-static char *scene_for_checkpoint(td_server *srv, td_protocol_cursor *cur)
+static char *scene_for_checkpoint(td_server *srv, td_schedule_cursor *cur)
 {
     cJSON *root = cJSON_Parse(srv->scene.json);
     if (!root)
         return NULL;
     td_view v;
     td_sim_view(srv->sim, &v);
-    if (srv->protocol_loaded && srv->n_stages > 0) {
+    if (srv->schedule_loaded && srv->n_stages > 0) {
         cJSON_ReplaceItemInObjectCaseSensitive(root, "protocol",
-                                               td_protocol_to_json(srv->stages, srv->n_stages));
+                                               td_schedule_to_json(srv->stages, srv->n_stages));
         *cur = srv->cursor;
     } else {
         /* no protocol running: store the scene's, finished */
@@ -349,35 +351,35 @@ static char *scene_for_checkpoint(td_server *srv, td_protocol_cursor *cur)
     return s;
 }
 
-int td_cmd_checkpoint(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                      td_rpc_error *err)
+int srv_cmd_checkpoint(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                      srv_rpc_error *err)
 {
     char path[PATH_MAX];
     if (!resolve(srv, params, false, path, sizeof path, err))
         return -1;
-    td_protocol_cursor cur;
+    td_schedule_cursor cur;
     char *scene = scene_for_checkpoint(srv, &cur);
     if (!scene) {
-        td_rpc_error_set(err, JR_INTERNAL_ERROR, "out of memory");
+        srv_rpc_error_set(err, JR_INTERNAL_ERROR, "out of memory");
         return -1;
     }
     td_error e = {0};
     td_status s = td_ckpt_write_sim(path, srv->sim, scene, &cur, &e);
     cJSON_free(scene);
     if (s != TD_OK) {
-        td_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
+        srv_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
         return -1;
     }
     cJSON *r = cJSON_CreateObject();
     const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "file");
     cJSON_AddStringToObject(r, "file", file->valuestring);
-    td_server_add_state(r, srv);
+    srv_add_state(r, srv);
     td_view v;
     td_sim_view(srv->sim, &v);
     cJSON_AddNumberToObject(r, "t1_count", (double)v.t1_count);
     cJSON_AddNumberToObject(r, "stage", cur.stage);
-    td_stream_event(srv, "checkpoint_written", NULL, cJSON_Duplicate(r, 1));
-    td_log(&srv->log, TD_LOG_INFO, "checkpoint %s at step %" PRId64, path, v.step);
+    srv_stream_event(srv, "checkpoint_written", NULL, cJSON_Duplicate(r, 1));
+    srv_log(&srv->log, TD_LOG_INFO, "checkpoint %s at step %" PRId64, path, v.step);
     *result = r;
     return 0;
 }
@@ -398,8 +400,8 @@ static td_status parse_stored_scene(const char *json, td_scene *sc, td_error *e)
     return s;
 }
 
-int td_cmd_restore(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                   td_rpc_error *err)
+int srv_cmd_restore(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                   srv_rpc_error *err)
 {
     char path[PATH_MAX];
     if (!resolve(srv, params, true, path, sizeof path, err))
@@ -415,7 +417,7 @@ int td_cmd_restore(td_server *srv, const cJSON *params, const td_call *call, cJS
         jr_sanitize(why ? why + 3 : e.msg, clean, sizeof clean, 240);
         char name[64];
         jr_sanitize(file->valuestring, name, sizeof name, 48);
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "checkpoint '%s': %s", name, clean);
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "checkpoint '%s': %s", name, clean);
         return -1;
     }
     td_scene sc;
@@ -437,7 +439,7 @@ int td_cmd_restore(td_server *srv, const cJSON *params, const td_call *call, cJS
         td_ckpt_meta_free(&meta);
         char clean[320];
         jr_sanitize(e.msg, clean, sizeof clean, 280);
-        td_rpc_error_set(err, TD_RPC_SCENE, "checkpoint %s: %s", "refused", clean);
+        srv_rpc_error_set(err, TD_RPC_SCENE, "checkpoint %s: %s", "refused", clean);
         return -1;
     }
     td_stage *stages = NULL;
@@ -445,7 +447,7 @@ int td_cmd_restore(td_server *srv, const cJSON *params, const td_call *call, cJS
         td_sim_free(sim);
         td_scene_free(&sc);
         td_ckpt_meta_free(&meta);
-        td_rpc_error_set(err, JR_INTERNAL_ERROR, "out of memory");
+        srv_rpc_error_set(err, JR_INTERNAL_ERROR, "out of memory");
         return -1;
     }
     if (stages)
@@ -457,8 +459,8 @@ int td_cmd_restore(td_server *srv, const cJSON *params, const td_call *call, cJS
         cJSON *rec = cJSON_AddObjectToObject(r, "recording_stopped");
         stop_recording(srv, rec);
     }
-    td_goal_cancel(srv, TD_RPC_CANCELLED, "the tissue was restored from a checkpoint");
-    td_protocol_clear(srv);
+    srv_goal_cancel(srv, TD_RPC_CANCELLED, "the tissue was restored from a checkpoint");
+    srv_schedule_clear(srv);
     td_sim_free(srv->sim);
     td_scene_free(&srv->scene);
     srv->sim = sim;
@@ -468,12 +470,12 @@ int td_cmd_restore(td_server *srv, const cJSON *params, const td_call *call, cJS
     srv->stages = stages;
     srv->n_stages = sc.n_stages;
     srv->cursor = meta.cursor;
-    srv->protocol_loaded = sc.n_stages > 0;
+    srv->schedule_loaded = sc.n_stages > 0;
     td_ckpt_meta_free(&meta);
-    td_streams_reschedule(srv);
+    srv_streams_reschedule(srv);
     const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "file");
     cJSON_AddStringToObject(r, "file", file->valuestring);
-    td_server_add_state(r, srv);
+    srv_add_state(r, srv);
     td_view v;
     td_sim_view(srv->sim, &v);
     cJSON_AddNumberToObject(r, "t1_count", (double)v.t1_count);
@@ -481,28 +483,28 @@ int td_cmd_restore(td_server *srv, const cJSON *params, const td_call *call, cJS
     cJSON_AddNumberToObject(r, "stage", srv->cursor.stage);
     cJSON_AddNumberToObject(r, "n_stages", srv->n_stages);
     cJSON_AddStringToObject(r, "state", srv->running ? "running" : "paused");
-    td_stream_event(srv, "restored", NULL, cJSON_Duplicate(r, 1));
-    td_log(&srv->log, TD_LOG_INFO, "restored %s at step %" PRId64, path, v.step);
+    srv_stream_event(srv, "restored", NULL, cJSON_Duplicate(r, 1));
+    srv_log(&srv->log, TD_LOG_INFO, "restored %s at step %" PRId64, path, v.step);
     *result = r;
     return 0;
 }
 
 #define NO_RANGE 1, 0
-const td_arg td_record_args[] = {
-    {"action", TD_ARG_STRING, true, NO_RANGE, "start, stop or status"},
-    {"file", TD_ARG_STRING, false, NO_RANGE, "start: file name inside the data directory"},
-    {"every", TD_ARG_INT, false, 1, 1e12, "start: observables every this many steps (default: the scene's)"},
-    {"snapshot_every", TD_ARG_INT, false, 0, 1e12,
+const srv_arg td_record_args[] = {
+    {"action", SRV_ARG_STRING, true, NO_RANGE, "start, stop or status"},
+    {"file", SRV_ARG_STRING, false, NO_RANGE, "start: file name inside the data directory"},
+    {"every", SRV_ARG_INT, false, 1, 1e12, "start: observables every this many steps (default: the scene's)"},
+    {"snapshot_every", SRV_ARG_INT, false, 0, 1e12,
      "start: snapshot every this many steps, 0 = none (default: the scene's)"},
-    {"overwrite", TD_ARG_BOOL, false, NO_RANGE, "start: replace an existing file (default false)"},
+    {"overwrite", SRV_ARG_BOOL, false, NO_RANGE, "start: replace an existing file (default false)"},
     {NULL, 0, false, 0, 0, NULL},
 };
-const td_arg td_checkpoint_args[] = {
-    {"file", TD_ARG_STRING, true, NO_RANGE, "file name inside the data directory"},
-    {"overwrite", TD_ARG_BOOL, false, NO_RANGE, "replace an existing file (default false)"},
+const srv_arg td_checkpoint_args[] = {
+    {"file", SRV_ARG_STRING, true, NO_RANGE, "file name inside the data directory"},
+    {"overwrite", SRV_ARG_BOOL, false, NO_RANGE, "replace an existing file (default false)"},
     {NULL, 0, false, 0, 0, NULL},
 };
-const td_arg td_restore_args[] = {
-    {"file", TD_ARG_STRING, true, NO_RANGE, "checkpoint file name inside the data directory"},
+const srv_arg td_restore_args[] = {
+    {"file", SRV_ARG_STRING, true, NO_RANGE, "checkpoint file name inside the data directory"},
     {NULL, 0, false, 0, 0, NULL},
 };

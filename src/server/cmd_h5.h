@@ -1,5 +1,5 @@
 /*
- * The HDF5 layer's server commands (h5 engineer's file): record, checkpoint,
+ * The HDF5 commands of the server: record, checkpoint,
  * restore, and the hooks the stepping loop calls. Files named by clients are
  * confined to the server's data directory (td_h5_safe_path).
  */
@@ -9,31 +9,32 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "commands.h"
 #include "server_internal.h"
 
 /* Per-server state of the HDF5 commands (the data directory, the recording). */
-typedef struct td_h5_server td_h5_server;
+typedef struct srv_h5 srv_h5;
 
 /* At server creation: data_dir NULL means the working directory; it must exist. */
-td_status td_h5_server_init(struct td_server *srv, const char *data_dir, td_error *err);
-void td_h5_server_free(struct td_server *srv);
+td_status srv_h5_init(struct td_server *srv, const char *data_dir, td_error *err);
+void srv_h5_free(struct td_server *srv);
 
 /* Command table rows' handlers and params (commands.c lists them). */
-int td_cmd_record(struct td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                  td_rpc_error *err);
-int td_cmd_checkpoint(struct td_server *srv, const cJSON *params, const td_call *call,
-                      cJSON **result, td_rpc_error *err);
-int td_cmd_restore(struct td_server *srv, const cJSON *params, const td_call *call,
-                   cJSON **result, td_rpc_error *err);
-extern const td_arg td_record_args[];
-extern const td_arg td_checkpoint_args[];
-extern const td_arg td_restore_args[];
+int srv_cmd_record(struct td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                  srv_rpc_error *err);
+int srv_cmd_checkpoint(struct td_server *srv, const cJSON *params, const srv_call *call,
+                      cJSON **result, srv_rpc_error *err);
+int srv_cmd_restore(struct td_server *srv, const cJSON *params, const srv_call *call,
+                   cJSON **result, srv_rpc_error *err);
+extern const srv_arg td_record_args[];
+extern const srv_arg td_checkpoint_args[];
+extern const srv_arg td_restore_args[];
 
 /* Stepping hooks (run.c): steps until the recording is next due (INT64_MAX when idle), and
    the per-chunk hook that writes due samples and snapshots and logs stage changes. */
-int64_t td_h5_steps_to_due(struct td_server *srv);
-void td_h5_after_steps(struct td_server *srv, bool stage_changed);
+int64_t srv_h5_steps_to_due(struct td_server *srv);
+void srv_h5_after_steps(struct td_server *srv, bool stage_changed);
 /* A parameter change outside the protocol (set): logged in the recording. */
-void td_h5_params_changed(struct td_server *srv, const char *source);
+void srv_h5_params_changed(struct td_server *srv, const char *source);
 
 #endif

@@ -5,10 +5,14 @@
  * well-typed, in-range params.
  *
  * To add a command (e.g. the HDF5 layer's record / checkpoint / restore):
- * write a handler with the td_handler signature, add its td_arg list and one
+ * write a handler with the srv_handler signature, add its srv_arg list and one
  * row to `commands` below, and document it in protocol/PROTOCOL.md with a
  * schema in protocol/schemas/.
  */
+#include "commands.h"
+#include "run.h"
+#include "snapshot.h"
+#include "streams.h"
 #include "server_internal.h"
 #include "cmd_h5.h"
 
@@ -49,7 +53,7 @@ static cJSON *fixed_json(const td_server *srv)
 }
 
 /* step, time and strain of the tissue now: the common part of many replies */
-void td_server_add_state(cJSON *o, const td_server *srv)
+void srv_add_state(cJSON *o, const td_server *srv)
 {
     td_view v;
     td_sim_view(srv->sim, &v);
@@ -65,8 +69,8 @@ static const char *state_name(const td_server *srv)
 
 /* ---- hello, help, status ---- */
 
-static int cmd_hello(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                     td_rpc_error *err)
+static int cmd_hello(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                     srv_rpc_error *err)
 {
     cJSON *r = cJSON_CreateObject();
     cJSON_AddStringToObject(r, "server", "tissued");
@@ -78,11 +82,11 @@ static int cmd_hello(td_server *srv, const cJSON *params, const td_call *call, c
     cJSON_AddStringToObject(ep, "control", srv->control_ep[0] ? srv->control_ep : srv->control_ep_cfg);
     cJSON_AddStringToObject(ep, "stream", srv->stream_ep[0] ? srv->stream_ep : srv->stream_ep_cfg);
     cJSON *topics = cJSON_AddArrayToObject(r, "topics");
-    for (int i = 0; i < TD_N_TOPICS; i++)
+    for (int i = 0; i < SRV_N_TOPICS; i++)
         cJSON_AddItemToArray(topics, cJSON_CreateString(srv->topics[i].name));
     cJSON *cmds = cJSON_AddArrayToObject(r, "commands");
     int n;
-    const td_command *t = td_command_table(&n);
+    const srv_command *t = srv_command_table(&n);
     for (int i = 0; i < n; i++)
         cJSON_AddItemToArray(cmds, cJSON_CreateString(t[i].name));
     cJSON *cap = cJSON_AddObjectToObject(r, "capabilities");
@@ -90,30 +94,30 @@ static int cmd_hello(td_server *srv, const cJSON *params, const td_call *call, c
     cJSON_AddBoolToObject(cap, "notifications", true);
     cJSON_AddBoolToObject(cap, "wait", true);
     cJSON_AddBoolToObject(cap, "binary_snapshots", true);
-    cJSON_AddNumberToObject(cap, "max_request_bytes", TD_MAX_REQUEST_BYTES);
+    cJSON_AddNumberToObject(cap, "max_request_bytes", SRV_MAX_REQUEST_BYTES);
     *result = r;
     return 0;
 }
 
-static const char *arg_type_json(td_arg_type t)
+static const char *arg_type_json(srv_arg_type t)
 {
     static const char *names[] = {"integer", "number", "boolean", "string", "object", "array"};
     return names[t];
 }
 
-static cJSON *command_json(const td_command *c)
+static cJSON *command_json(const srv_command *c)
 {
     cJSON *o = cJSON_CreateObject();
     cJSON_AddStringToObject(o, "name", c->name);
     cJSON_AddBoolToObject(o, "mutates", c->mutates);
     cJSON_AddStringToObject(o, "help", c->help);
     cJSON *ps = cJSON_AddArrayToObject(o, "params");
-    for (const td_arg *a = c->args; a && a->name; a++) {
+    for (const srv_arg *a = c->args; a && a->name; a++) {
         cJSON *p = cJSON_CreateObject();
         cJSON_AddStringToObject(p, "name", a->name);
         cJSON_AddStringToObject(p, "type", arg_type_json(a->type));
         cJSON_AddBoolToObject(p, "required", a->required);
-        if ((a->type == TD_ARG_INT || a->type == TD_ARG_NUMBER) && a->min <= a->max) {
+        if ((a->type == SRV_ARG_INT || a->type == SRV_ARG_NUMBER) && a->min <= a->max) {
             cJSON_AddNumberToObject(p, "min", a->min);
             cJSON_AddNumberToObject(p, "max", a->max);
         }
@@ -180,30 +184,30 @@ static cJSON *error_codes_json(void)
     return arr;
 }
 
-static int cmd_help(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                    td_rpc_error *err)
+static int cmd_help(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                    srv_rpc_error *err)
 {
     const cJSON *which = cJSON_GetObjectItemCaseSensitive(params, "command");
     cJSON *r = cJSON_CreateObject();
     if (which) {
-        const td_command *c = td_command_find(which->valuestring);
+        const srv_command *c = srv_command_find(which->valuestring);
         if (!c) {
             cJSON_Delete(r);
             char name[64];
             jr_sanitize(which->valuestring, name, sizeof name, 48);
-            td_rpc_error_set(err, JR_INVALID_PARAMS, "no command \"%s\"", name);
+            srv_rpc_error_set(err, JR_INVALID_PARAMS, "no command \"%s\"", name);
             return -1;
         }
         cJSON_AddItemToObject(r, "command", command_json(c));
     } else {
         cJSON *cmds = cJSON_AddArrayToObject(r, "commands");
         int n;
-        const td_command *t = td_command_table(&n);
+        const srv_command *t = srv_command_table(&n);
         for (int i = 0; i < n; i++)
             cJSON_AddItemToArray(cmds, command_json(&t[i]));
         cJSON_AddItemToObject(r, "parameters", parameters_json());
         cJSON *topics = cJSON_AddArrayToObject(r, "topics");
-        for (int i = 0; i < TD_N_TOPICS; i++)
+        for (int i = 0; i < SRV_N_TOPICS; i++)
             cJSON_AddItemToArray(topics, cJSON_CreateString(srv->topics[i].name));
         cJSON_AddItemToObject(r, "error_codes", error_codes_json());
     }
@@ -213,14 +217,14 @@ static int cmd_help(td_server *srv, const cJSON *params, const td_call *call, cJ
 
 static cJSON *goal_json(const td_server *srv)
 {
-    const td_goal *g = &srv->goal;
-    if (g->kind == TD_GOAL_NONE)
+    const srv_goal *g = &srv->goal;
+    if (g->kind == SRV_GOAL_NONE)
         return cJSON_CreateNull();
     static const char *kinds[] = {"none", "steps", "time", "strain"};
     cJSON *o = cJSON_CreateObject();
     cJSON_AddStringToObject(o, "origin", g->origin);
     cJSON_AddStringToObject(o, "kind", kinds[g->kind]);
-    cJSON_AddNumberToObject(o, "target", g->kind == TD_GOAL_STEPS ? (double)g->target_step : g->target);
+    cJSON_AddNumberToObject(o, "target", g->kind == SRV_GOAL_STEPS ? (double)g->target_step : g->target);
     cJSON_AddNumberToObject(o, "waiters", g->n_waiters);
     return o;
 }
@@ -228,24 +232,24 @@ static cJSON *goal_json(const td_server *srv)
 static cJSON *protocol_state_json(td_server *srv, bool with_stages)
 {
     cJSON *o = cJSON_CreateObject();
-    bool active = srv->protocol_loaded && !td_protocol_done(srv->n_stages, &srv->cursor);
-    cJSON_AddBoolToObject(o, "loaded", srv->protocol_loaded);
+    bool active = srv->schedule_loaded && !td_schedule_done(srv->n_stages, &srv->cursor);
+    cJSON_AddBoolToObject(o, "loaded", srv->schedule_loaded);
     cJSON_AddBoolToObject(o, "active", active);
     cJSON_AddNumberToObject(o, "n_stages", srv->n_stages);
-    cJSON_AddNumberToObject(o, "stage", srv->protocol_loaded ? srv->cursor.stage : 0);
+    cJSON_AddNumberToObject(o, "stage", srv->schedule_loaded ? srv->cursor.stage : 0);
     cJSON_AddNumberToObject(o, "stage_start_step", (double)srv->cursor.stage_start_step);
     cJSON_AddNumberToObject(o, "steps_left",
-                            active ? (double)td_protocol_steps_left(srv->sim, srv->stages, srv->n_stages, &srv->cursor)
+                            active ? (double)td_schedule_steps_left(srv->sim, srv->stages, srv->n_stages, &srv->cursor)
                                    : 0.0);
-    cJSON_AddBoolToObject(o, "pause_at_end", srv->pause_at_protocol_end);
+    cJSON_AddBoolToObject(o, "pause_at_end", srv->pause_at_schedule_end);
     if (with_stages)
-        cJSON_AddItemToObject(o, "stages", srv->protocol_loaded ? td_protocol_to_json(srv->stages, srv->n_stages)
+        cJSON_AddItemToObject(o, "stages", srv->schedule_loaded ? td_schedule_to_json(srv->stages, srv->n_stages)
                                                                 : cJSON_CreateArray());
     return o;
 }
 
-static int cmd_status(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                      td_rpc_error *err)
+static int cmd_status(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                      srv_rpc_error *err)
 {
     td_view v;
     td_sim_view(srv->sim, &v);
@@ -257,13 +261,13 @@ static int cmd_status(td_server *srv, const cJSON *params, const td_call *call, 
         cJSON_AddStringToObject(r, "pause_reason", srv->pause_reason);
     else
         cJSON_AddNullToObject(r, "pause_reason");
-    td_server_add_state(r, srv);
+    srv_add_state(r, srv);
     cJSON_AddNumberToObject(r, "offset", v.delta);
     cJSON_AddNumberToObject(r, "t1_count", (double)v.t1_count);
     cJSON_AddNumberToObject(r, "steps_per_second", srv->running ? srv->steps_per_second : 0.0);
     double smax = srv->slice_max_last > srv->slice_max_window ? srv->slice_max_last : srv->slice_max_window;
     cJSON_AddNumberToObject(r, "slice_max_ms", 1e3 * smax);
-    cJSON_AddNumberToObject(r, "uptime_s", td_now() - srv->started_at);
+    cJSON_AddNumberToObject(r, "uptime_s", srv_now() - srv->started_at);
     cJSON_AddBoolToObject(r, "unstable", srv->unstable);
     if (srv->last_error[0])
         cJSON_AddStringToObject(r, "last_error", srv->last_error);
@@ -272,9 +276,9 @@ static int cmd_status(td_server *srv, const cJSON *params, const td_call *call, 
     cJSON_AddItemToObject(r, "params", td_params_to_json(&p));
     cJSON_AddItemToObject(r, "fixed", fixed_json(srv));
     cJSON *subs = cJSON_AddObjectToObject(r, "subscribers");
-    for (int i = 0; i < TD_N_TOPICS; i++)
+    for (int i = 0; i < SRV_N_TOPICS; i++)
         cJSON_AddNumberToObject(subs, srv->topics[i].name, srv->topics[i].subscribers);
-    cJSON_AddItemToObject(r, "sequences", td_sequences_json(srv));
+    cJSON_AddItemToObject(r, "sequences", srv_sequences_json(srv));
     cJSON_AddItemToObject(r, "goal", goal_json(srv));
     cJSON_AddItemToObject(r, "protocol", protocol_state_json(srv, false));
     *result = r;
@@ -283,8 +287,8 @@ static int cmd_status(td_server *srv, const cJSON *params, const td_call *call, 
 
 /* ---- get / set ---- */
 
-static int cmd_get(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                   td_rpc_error *err)
+static int cmd_get(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                   srv_rpc_error *err)
 {
     const cJSON *names = cJSON_GetObjectItemCaseSensitive(params, "names");
     td_params p;
@@ -292,7 +296,7 @@ static int cmd_get(td_server *srv, const cJSON *params, const td_call *call, cJS
     cJSON *all = td_params_to_json(&p);
     cJSON *fixed = fixed_json(srv);
     cJSON *r = cJSON_CreateObject();
-    td_server_add_state(r, srv);
+    srv_add_state(r, srv);
     if (!names) {
         cJSON_AddItemToObject(r, "params", all);
         cJSON_AddItemToObject(r, "fixed", fixed);
@@ -307,7 +311,7 @@ static int cmd_get(td_server *srv, const cJSON *params, const td_call *call, cJS
         if (!val && !fval) {
             char name[64];
             jr_sanitize(cJSON_IsString(n) ? n->valuestring : "(not a string)", name, sizeof name, 48);
-            td_rpc_error_set(err, JR_INVALID_PARAMS, "unknown parameter \"%s\"", name);
+            srv_rpc_error_set(err, JR_INVALID_PARAMS, "unknown parameter \"%s\"", name);
             err->data = cJSON_CreateObject();
             cJSON_AddStringToObject(err->data, "param", name);
             cJSON_Delete(r);
@@ -325,11 +329,11 @@ static int cmd_get(td_server *srv, const cJSON *params, const td_call *call, cJS
     return 0;
 }
 
-static int cmd_set(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                   td_rpc_error *err)
+static int cmd_set(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                   srv_rpc_error *err)
 {
     if (!params->child) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "set needs at least one parameter");
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "set needs at least one parameter");
         return -1;
     }
     td_params cur, next;
@@ -341,17 +345,17 @@ static int cmd_set(td_server *srv, const cJSON *params, const td_call *call, cJS
         const td_param_info *info = td_param_find(m->string);
         if (!info) {
             if (is_fixed(m->string)) {
-                td_rpc_error_set(err, TD_RPC_NOT_LIVE, "%s is fixed by the scene and cannot change live; use reset",
+                srv_rpc_error_set(err, TD_RPC_NOT_LIVE, "%s is fixed by the scene and cannot change live; use reset",
                                  name);
             } else {
-                td_rpc_error_set(err, JR_INVALID_PARAMS, "unknown parameter \"%s\"", name);
+                srv_rpc_error_set(err, JR_INVALID_PARAMS, "unknown parameter \"%s\"", name);
             }
             err->data = cJSON_CreateObject();
             cJSON_AddStringToObject(err->data, "param", name);
             return -1;
         }
         if (!info->live) {
-            td_rpc_error_set(err, TD_RPC_NOT_LIVE, "%s cannot change live", name);
+            srv_rpc_error_set(err, TD_RPC_NOT_LIVE, "%s cannot change live", name);
             err->data = cJSON_CreateObject();
             cJSON_AddStringToObject(err->data, "param", name);
             return -1;
@@ -360,7 +364,7 @@ static int cmd_set(td_server *srv, const cJSON *params, const td_call *call, cJS
         snprintf(path, sizeof path, "set %s", info->name);
         td_error e = {0};
         if (td_param_from_json(info, m, path, &next, &e) != TD_OK) {
-            td_rpc_error_set(err, JR_INVALID_PARAMS, "%s", e.msg);
+            srv_rpc_error_set(err, JR_INVALID_PARAMS, "%s", e.msg);
             err->data = cJSON_CreateObject();
             cJSON_AddStringToObject(err->data, "param", info->name);
             return -1;
@@ -369,7 +373,7 @@ static int cmd_set(td_server *srv, const cJSON *params, const td_call *call, cJS
     td_error e = {0};
     /* All or nothing: the engine validates the whole new set before anything changes. */
     if (td_params_validate(&next, &e) != TD_OK || td_sim_set_params(srv->sim, &next, &e) != TD_OK) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "%s", e.msg);
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "%s", e.msg);
         return -1;
     }
     cJSON *r = cJSON_CreateObject();
@@ -384,79 +388,79 @@ static int cmd_set(td_server *srv, const cJSON *params, const td_call *call, cJS
         cJSON_AddItemToObject(changed, info->name, td_param_to_json(info, &next));
         cJSON_AddItemToObject(previous, info->name, td_param_to_json(info, &cur));
     }
-    td_streams_reschedule(srv);
+    srv_streams_reschedule(srv);
     cJSON *d = cJSON_CreateObject();
     cJSON_AddNumberToObject(d, "applied_at_step", (double)v.step);
     cJSON_AddItemToObject(d, "changed", cJSON_Duplicate(changed, 1));
     cJSON_AddStringToObject(d, "source", "set");
-    td_stream_event(srv, "params_changed", NULL, d);
-    td_h5_params_changed(srv, "set");
+    srv_stream_event(srv, "params_changed", NULL, d);
+    srv_h5_params_changed(srv, "set");
     *result = r;
     return 0;
 }
 
 /* ---- pause, resume, step, run_until ---- */
 
-static int cmd_pause(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                     td_rpc_error *err)
+static int cmd_pause(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                     srv_rpc_error *err)
 {
     bool was = srv->running;
-    td_set_paused(srv, "user");
+    srv_set_paused(srv, "user");
     cJSON *r = cJSON_CreateObject();
     cJSON_AddStringToObject(r, "state", state_name(srv));
     cJSON_AddBoolToObject(r, "changed", was);
-    td_server_add_state(r, srv);
+    srv_add_state(r, srv);
     *result = r;
     return 0;
 }
 
-static int cmd_resume(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                      td_rpc_error *err)
+static int cmd_resume(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                      srv_rpc_error *err)
 {
     bool was = srv->running;
-    td_set_running(srv);
+    srv_set_running(srv);
     cJSON *r = cJSON_CreateObject();
     cJSON_AddStringToObject(r, "state", state_name(srv));
     cJSON_AddBoolToObject(r, "changed", !was);
-    td_server_add_state(r, srv);
+    srv_add_state(r, srv);
     *result = r;
     return 0;
 }
 
 /* Install a goal, answer now or defer ("wait"). */
-static int start_goal(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                      td_rpc_error *err)
+static int start_goal(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                      srv_rpc_error *err)
 {
     bool wait = cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(params, "wait"));
     if (wait && call->in_batch) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "\"wait\" is not allowed inside a batch");
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "\"wait\" is not allowed inside a batch");
         return -1;
     }
     if (wait && !call->id) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "\"wait\" needs a request with an id");
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "\"wait\" needs a request with an id");
         return -1;
     }
-    if (wait && !td_goal_add_waiter(srv, call)) {
-        srv->goal.kind = TD_GOAL_NONE;
-        td_rpc_error_set(err, JR_INTERNAL_ERROR, "out of memory");
+    if (wait && !srv_goal_add_waiter(srv, call)) {
+        srv->goal.kind = SRV_GOAL_NONE;
+        srv_rpc_error_set(err, JR_INTERNAL_ERROR, "out of memory");
         return -1;
     }
-    td_set_running(srv);
+    srv_set_running(srv);
     cJSON *r = cJSON_CreateObject();
-    td_server_add_state(r, srv);
+    srv_add_state(r, srv);
     cJSON_AddItemToObject(r, "goal", goal_json(srv));
     cJSON_AddBoolToObject(r, "reached", false);
-    if (td_goal_check(srv)) {
+    if (srv_goal_check(srv)) {
         /* Already met: waiters were answered by the goal itself. */
         cJSON_ReplaceItemInObject(r, "reached", cJSON_CreateBool(true));
         if (wait) {
             cJSON_Delete(r);
-            return TD_HANDLER_DEFERRED;
+            return SRV_HANDLER_DEFERRED;
         }
     }
     if (wait) {
         cJSON_Delete(r);
-        return TD_HANDLER_DEFERRED;
+        return SRV_HANDLER_DEFERRED;
     }
     *result = r;
     return 0;
@@ -464,33 +468,33 @@ static int start_goal(td_server *srv, const cJSON *params, const td_call *call, 
 
 static void replace_goal(td_server *srv)
 {
-    if (srv->goal.kind != TD_GOAL_NONE)
-        td_goal_cancel(srv, TD_RPC_CANCELLED, "replaced by a newer step or run_until");
+    if (srv->goal.kind != SRV_GOAL_NONE)
+        srv_goal_cancel(srv, TD_RPC_CANCELLED, "replaced by a newer step or run_until");
 }
 
-static int cmd_step(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                    td_rpc_error *err)
+static int cmd_step(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                    srv_rpc_error *err)
 {
     const cJSON *n = cJSON_GetObjectItemCaseSensitive(params, "n");
     int64_t steps = n ? (int64_t)n->valuedouble : 1;
     replace_goal(srv);
     td_view v;
     td_sim_view(srv->sim, &v);
-    srv->goal.kind = TD_GOAL_STEPS;
+    srv->goal.kind = SRV_GOAL_STEPS;
     srv->goal.origin = "step";
     srv->goal.start_step = v.step;
     srv->goal.target_step = v.step + steps;
     return start_goal(srv, params, call, result, err);
 }
 
-static int cmd_run_until(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                         td_rpc_error *err)
+static int cmd_run_until(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                         srv_rpc_error *err)
 {
     const cJSON *t = cJSON_GetObjectItemCaseSensitive(params, "time");
     const cJSON *s = cJSON_GetObjectItemCaseSensitive(params, "strain");
     const cJSON *k = cJSON_GetObjectItemCaseSensitive(params, "steps");
     if ((t != NULL) + (s != NULL) + (k != NULL) != 1) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "run_until needs exactly one of time, strain, steps");
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "run_until needs exactly one of time, strain, steps");
         return -1;
     }
     td_view v;
@@ -498,24 +502,24 @@ static int cmd_run_until(td_server *srv, const cJSON *params, const td_call *cal
     td_params p;
     td_sim_get_params(srv->sim, &p);
     if (s && s->valuedouble != v.gamma && p.shear_rate * (s->valuedouble - v.gamma) <= 0) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS,
+        srv_rpc_error_set(err, JR_INVALID_PARAMS,
                          "strain %.17g cannot be reached from %.17g with shear_rate %.17g", s->valuedouble, v.gamma,
                          p.shear_rate);
         return -1;
     }
     replace_goal(srv);
-    td_goal *g = &srv->goal;
+    srv_goal *g = &srv->goal;
     g->origin = "run_until";
     g->start_step = v.step;
     if (t) {
-        g->kind = TD_GOAL_TIME;
+        g->kind = SRV_GOAL_TIME;
         g->target = t->valuedouble;
     } else if (s) {
-        g->kind = TD_GOAL_STRAIN;
+        g->kind = SRV_GOAL_STRAIN;
         g->target = s->valuedouble;
         g->direction = s->valuedouble >= v.gamma ? 1.0 : -1.0;
     } else {
-        g->kind = TD_GOAL_STEPS;
+        g->kind = SRV_GOAL_STEPS;
         g->target_step = (int64_t)k->valuedouble;
     }
     return start_goal(srv, params, call, result, err);
@@ -523,19 +527,19 @@ static int cmd_run_until(td_server *srv, const cJSON *params, const td_call *cal
 
 /* ---- protocol ---- */
 
-static int cmd_protocol(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                        td_rpc_error *err)
+static int cmd_protocol(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                        srv_rpc_error *err)
 {
     const char *action = cJSON_GetObjectItemCaseSensitive(params, "action")->valuestring;
     const cJSON *stages = cJSON_GetObjectItemCaseSensitive(params, "stages");
     const cJSON *pae = cJSON_GetObjectItemCaseSensitive(params, "pause_at_end");
     bool loading = strcmp(action, "load") == 0 || strcmp(action, "replace") == 0;
     if (!loading && strcmp(action, "get") != 0 && strcmp(action, "clear") != 0) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "action must be one of load, replace, get, clear");
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "action must be one of load, replace, get, clear");
         return -1;
     }
     if (!loading && (stages || pae)) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "\"stages\" and \"pause_at_end\" go with load or replace");
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "\"stages\" and \"pause_at_end\" go with load or replace");
         return -1;
     }
     if (strcmp(action, "get") == 0) {
@@ -543,22 +547,22 @@ static int cmd_protocol(td_server *srv, const cJSON *params, const td_call *call
         return 0;
     }
     if (strcmp(action, "clear") == 0) {
-        bool had = srv->protocol_loaded;
-        td_protocol_clear(srv);
+        bool had = srv->schedule_loaded;
+        srv_schedule_clear(srv);
         cJSON *r = cJSON_CreateObject();
         cJSON_AddBoolToObject(r, "cleared", had);
-        td_server_add_state(r, srv);
+        srv_add_state(r, srv);
         if (had)
-            td_stream_event(srv, "protocol_cleared", NULL, NULL);
+            srv_stream_event(srv, "protocol_cleared", NULL, NULL);
         *result = r;
         return 0;
     }
     if (!stages) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "%s needs \"stages\"", action);
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "%s needs \"stages\"", action);
         return -1;
     }
-    if (strcmp(action, "load") == 0 && srv->protocol_loaded && !td_protocol_done(srv->n_stages, &srv->cursor)) {
-        td_rpc_error_set(err, TD_RPC_BUSY, "a protocol is running (stage %d of %d); use replace or clear",
+    if (strcmp(action, "load") == 0 && srv->schedule_loaded && !td_schedule_done(srv->n_stages, &srv->cursor)) {
+        srv_rpc_error_set(err, TD_RPC_BUSY, "a protocol is running (stage %d of %d); use replace or clear",
                          srv->cursor.stage, srv->n_stages);
         return -1;
     }
@@ -567,16 +571,16 @@ static int cmd_protocol(td_server *srv, const cJSON *params, const td_call *call
     td_error e = {0};
     td_params p;
     td_sim_get_params(srv->sim, &p);
-    if (td_protocol_from_cjson(stages, &st, &n, &e) != TD_OK || td_protocol_check(st, n, &p, &e) != TD_OK) {
+    if (td_schedule_from_cjson(stages, &st, &n, &e) != TD_OK || td_schedule_check(st, n, &p, &e) != TD_OK) {
         free(st);
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "%s", e.msg);
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "%s", e.msg);
         return -1;
     }
-    if (td_protocol_install(srv, st, n, &e) != TD_OK) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "%s", e.msg);
+    if (srv_schedule_install(srv, st, n, &e) != TD_OK) {
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "%s", e.msg);
         return -1;
     }
-    srv->pause_at_protocol_end = cJSON_IsTrue(pae);
+    srv->pause_at_schedule_end = cJSON_IsTrue(pae);
     cJSON *r = cJSON_CreateObject();
     td_view v;
     td_sim_view(srv->sim, &v);
@@ -588,28 +592,28 @@ static int cmd_protocol(td_server *srv, const cJSON *params, const td_call *call
 
 /* ---- snapshot, reset, shutdown, stream ---- */
 
-static int cmd_snapshot(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                        td_rpc_error *err)
+static int cmd_snapshot(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                        srv_rpc_error *err)
 {
     const cJSON *arrays = cJSON_GetObjectItemCaseSensitive(params, "arrays");
     td_error e = {0};
-    cJSON *r = td_snapshot_json(srv, arrays ? cJSON_IsTrue(arrays) : true, &e);
+    cJSON *r = srv_snapshot_json(srv, arrays ? cJSON_IsTrue(arrays) : true, &e);
     if (!r) {
-        td_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
+        srv_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
         return -1;
     }
     *result = r;
     return 0;
 }
 
-static int cmd_reset(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                     td_rpc_error *err)
+static int cmd_reset(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                     srv_rpc_error *err)
 {
     const cJSON *scene = cJSON_GetObjectItemCaseSensitive(params, "scene");
     const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "scene_file");
     const cJSON *seed = cJSON_GetObjectItemCaseSensitive(params, "seed");
     if (scene && file) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "give scene or scene_file, not both");
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "give scene or scene_file, not both");
         return -1;
     }
     if (file) {
@@ -618,7 +622,7 @@ static int cmd_reset(td_server *srv, const cJSON *params, const td_call *call, c
         if (strcmp(file->valuestring, "-") == 0 || stat(file->valuestring, &sb) != 0 || !S_ISREG(sb.st_mode)) {
             char name[160];
             jr_sanitize(file->valuestring, name, sizeof name, 150);
-            td_rpc_error_set(err, TD_RPC_SCENE, "%s: not a readable regular file", name);
+            srv_rpc_error_set(err, TD_RPC_SCENE, "%s: not a readable regular file", name);
             return -1;
         }
     }
@@ -632,13 +636,13 @@ static int cmd_reset(td_server *srv, const cJSON *params, const td_call *call, c
     else
         st = td_scene_parse(srv->scene.json, &sc, &e);
     if (st != TD_OK) {
-        td_rpc_error_set(err, TD_RPC_SCENE, "%s", e.msg);
+        srv_rpc_error_set(err, TD_RPC_SCENE, "%s", e.msg);
         return -1;
     }
     if (seed)
         sc.lattice.seed = (uint64_t)seed->valuedouble;
     if ((int64_t)sc.lattice.cols * sc.lattice.rows > srv->max_reset_cells) {
-        td_rpc_error_set(err, TD_RPC_SCENE, "the scene has %lld cells; this server builds at most %d",
+        srv_rpc_error_set(err, TD_RPC_SCENE, "the scene has %lld cells; this server builds at most %d",
                          (long long)sc.lattice.cols * sc.lattice.rows, srv->max_reset_cells);
         td_scene_free(&sc);
         return -1;
@@ -647,12 +651,12 @@ static int cmd_reset(td_server *srv, const cJSON *params, const td_call *call, c
     td_sim *sim = td_scene_build(&sc, &t1, &e);
     if (!sim) {
         td_scene_free(&sc);
-        td_rpc_error_set(err, e.code == TD_ERR_UNSTABLE ? TD_RPC_UNSTABLE : TD_RPC_SCENE, "%s", e.msg);
+        srv_rpc_error_set(err, e.code == TD_ERR_UNSTABLE ? TD_RPC_UNSTABLE : TD_RPC_SCENE, "%s", e.msg);
         return -1;
     }
     /* The new tissue replaces the old one only once it exists. */
-    td_goal_cancel(srv, TD_RPC_CANCELLED, "the tissue was reset");
-    td_protocol_clear(srv);
+    srv_goal_cancel(srv, TD_RPC_CANCELLED, "the tissue was reset");
+    srv_schedule_clear(srv);
     td_sim_free(srv->sim);
     td_scene_free(&srv->scene);
     srv->sim = sim;
@@ -663,59 +667,59 @@ static int cmd_reset(td_server *srv, const cJSON *params, const td_call *call, c
         td_stage *copy = malloc(sizeof(td_stage) * (size_t)sc.n_stages);
         if (copy) {
             memcpy(copy, sc.stages, sizeof(td_stage) * (size_t)sc.n_stages);
-            if (td_protocol_install(srv, copy, sc.n_stages, &e) != TD_OK)
-                td_warn(srv, "scene protocol not started: %s", e.msg);
+            if (srv_schedule_install(srv, copy, sc.n_stages, &e) != TD_OK)
+                srv_warn(srv, "scene protocol not started: %s", e.msg);
         }
     }
-    td_streams_reschedule(srv);
+    srv_streams_reschedule(srv);
     cJSON *r = cJSON_CreateObject();
-    td_server_add_state(r, srv);
+    srv_add_state(r, srv);
     cJSON_AddStringToObject(r, "state", state_name(srv));
     cJSON_AddItemToObject(r, "fixed", fixed_json(srv));
     cJSON_AddNumberToObject(r, "t1_during_prepare", (double)t1);
     cJSON_AddStringToObject(r, "name", sc.name ? sc.name : "");
-    td_stream_event(srv, "reset", NULL, cJSON_Duplicate(r, 1));
+    srv_stream_event(srv, "reset", NULL, cJSON_Duplicate(r, 1));
     *result = r;
     return 0;
 }
 
-static int cmd_shutdown(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                        td_rpc_error *err)
+static int cmd_shutdown(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                        srv_rpc_error *err)
 {
     srv->stop_requested = true;
     cJSON *r = cJSON_CreateObject();
     cJSON_AddBoolToObject(r, "stopping", true);
-    td_server_add_state(r, srv);
+    srv_add_state(r, srv);
     *result = r;
     return 0;
 }
 
-static int cmd_stream(td_server *srv, const cJSON *params, const td_call *call, cJSON **result,
-                      td_rpc_error *err)
+static int cmd_stream(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
+                      srv_rpc_error *err)
 {
     const cJSON *topic = cJSON_GetObjectItemCaseSensitive(params, "topic");
     const cJSON *ks = cJSON_GetObjectItemCaseSensitive(params, "every_steps");
     const cJSON *kt = cJSON_GetObjectItemCaseSensitive(params, "every_time");
     const cJSON *en = cJSON_GetObjectItemCaseSensitive(params, "enabled");
-    td_topic *t = NULL;
+    srv_topic *t = NULL;
     if (topic) {
-        t = td_topic_find(srv, topic->valuestring);
+        t = srv_topic_find(srv, topic->valuestring);
         if (!t) {
             char name[64];
             jr_sanitize(topic->valuestring, name, sizeof name, 48);
-            td_rpc_error_set(err, JR_INVALID_PARAMS, "no topic \"%s\"", name);
+            srv_rpc_error_set(err, JR_INVALID_PARAMS, "no topic \"%s\"", name);
             return -1;
         }
     } else if (ks || kt || en) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "configuring a stream needs \"topic\"");
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "configuring a stream needs \"topic\"");
         return -1;
     }
     if (ks && kt) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "give every_steps or every_time, not both");
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "give every_steps or every_time, not both");
         return -1;
     }
     if (t && !t->has_cadence && (ks || kt)) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "the %s topic has no cadence", t->name);
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "the %s topic has no cadence", t->name);
         return -1;
     }
     if (t) {
@@ -730,66 +734,66 @@ static int cmd_stream(td_server *srv, const cJSON *params, const td_call *call, 
         if (en)
             t->enabled = cJSON_IsTrue(en);
         if (t->has_cadence)
-            td_streams_reschedule(srv);
+            srv_streams_reschedule(srv);
     }
     cJSON *r = cJSON_CreateObject();
     cJSON *topics = cJSON_AddObjectToObject(r, "topics");
-    for (int i = 0; i < TD_N_TOPICS; i++)
-        cJSON_AddItemToObject(topics, srv->topics[i].name, td_topic_json(&srv->topics[i]));
-    td_server_add_state(r, srv);
+    for (int i = 0; i < SRV_N_TOPICS; i++)
+        cJSON_AddItemToObject(topics, srv->topics[i].name, srv_topic_json(&srv->topics[i]));
+    srv_add_state(r, srv);
     *result = r;
     return 0;
 }
 
 /* ---- the table ---- */
 
-/* The min, max pair of a td_arg that has no range (min > max means none). */
+/* The min, max pair of a srv_arg that has no range (min > max means none). */
 #define NO_RANGE 1, 0
-static const td_arg help_args[] = {
-    {"command", TD_ARG_STRING, false, NO_RANGE, "describe only this command"},
+static const srv_arg help_args[] = {
+    {"command", SRV_ARG_STRING, false, NO_RANGE, "describe only this command"},
     {NULL, 0, false, 0, 0, NULL},
 };
-static const td_arg get_args[] = {
-    {"names", TD_ARG_ARRAY, false, NO_RANGE, "parameter names to read (default: all)"},
+static const srv_arg get_args[] = {
+    {"names", SRV_ARG_ARRAY, false, NO_RANGE, "parameter names to read (default: all)"},
     {NULL, 0, false, 0, 0, NULL},
 };
-static const td_arg step_args[] = {
-    {"n", TD_ARG_INT, false, 1, 1e12, "number of steps (default 1), then pause"},
-    {"wait", TD_ARG_BOOL, false, NO_RANGE, "reply when done instead of at once"},
+static const srv_arg step_args[] = {
+    {"n", SRV_ARG_INT, false, 1, 1e12, "number of steps (default 1), then pause"},
+    {"wait", SRV_ARG_BOOL, false, NO_RANGE, "reply when done instead of at once"},
     {NULL, 0, false, 0, 0, NULL},
 };
-static const td_arg run_until_args[] = {
-    {"time", TD_ARG_NUMBER, false, NO_RANGE, "run until the simulated time reaches this"},
-    {"strain", TD_ARG_NUMBER, false, NO_RANGE, "run until the accumulated strain reaches this"},
-    {"steps", TD_ARG_INT, false, 0, 9e15, "run until the step counter reaches this"},
-    {"wait", TD_ARG_BOOL, false, NO_RANGE, "reply when reached instead of at once"},
+static const srv_arg run_until_args[] = {
+    {"time", SRV_ARG_NUMBER, false, NO_RANGE, "run until the simulated time reaches this"},
+    {"strain", SRV_ARG_NUMBER, false, NO_RANGE, "run until the accumulated strain reaches this"},
+    {"steps", SRV_ARG_INT, false, 0, 9e15, "run until the step counter reaches this"},
+    {"wait", SRV_ARG_BOOL, false, NO_RANGE, "reply when reached instead of at once"},
     {NULL, 0, false, 0, 0, NULL},
 };
-static const td_arg protocol_args[] = {
-    {"action", TD_ARG_STRING, true, NO_RANGE, "load, replace, get or clear"},
-    {"stages", TD_ARG_ARRAY, false, NO_RANGE, "the stages (scene protocol format) for load/replace"},
-    {"pause_at_end", TD_ARG_BOOL, false, NO_RANGE, "pause when the last stage ends (default false)"},
+static const srv_arg protocol_args[] = {
+    {"action", SRV_ARG_STRING, true, NO_RANGE, "load, replace, get or clear"},
+    {"stages", SRV_ARG_ARRAY, false, NO_RANGE, "the stages (scene protocol format) for load/replace"},
+    {"pause_at_end", SRV_ARG_BOOL, false, NO_RANGE, "pause when the last stage ends (default false)"},
     {NULL, 0, false, 0, 0, NULL},
 };
-static const td_arg snapshot_args[] = {
-    {"arrays", TD_ARG_BOOL, false, NO_RANGE, "include the per-vertex and per-cell arrays (default true)"},
+static const srv_arg snapshot_args[] = {
+    {"arrays", SRV_ARG_BOOL, false, NO_RANGE, "include the per-vertex and per-cell arrays (default true)"},
     {NULL, 0, false, 0, 0, NULL},
 };
-static const td_arg reset_args[] = {
-    {"scene", TD_ARG_OBJECT, false, NO_RANGE, "a scene document (default: the current scene)"},
-    {"scene_file", TD_ARG_STRING, false, NO_RANGE, "path of a scene file on the server"},
-    {"seed", TD_ARG_INT, false, 0, 9007199254740992.0, "override the scene's seed"},
+static const srv_arg reset_args[] = {
+    {"scene", SRV_ARG_OBJECT, false, NO_RANGE, "a scene document (default: the current scene)"},
+    {"scene_file", SRV_ARG_STRING, false, NO_RANGE, "path of a scene file on the server"},
+    {"seed", SRV_ARG_INT, false, 0, 9007199254740992.0, "override the scene's seed"},
     {NULL, 0, false, 0, 0, NULL},
 };
-static const td_arg stream_args[] = {
-    {"topic", TD_ARG_STRING, false, NO_RANGE, "stress, snapshot or event (absent: report all)"},
-    {"every_steps", TD_ARG_INT, false, 1, 1e12, "publish when the step is a multiple of this"},
-    {"every_time", TD_ARG_NUMBER, false, 1e-12, 1e12, "publish each time the time crosses a multiple of this"},
-    {"enabled", TD_ARG_BOOL, false, NO_RANGE, "switch the topic on or off"},
+static const srv_arg stream_args[] = {
+    {"topic", SRV_ARG_STRING, false, NO_RANGE, "stress, snapshot or event (absent: report all)"},
+    {"every_steps", SRV_ARG_INT, false, 1, 1e12, "publish when the step is a multiple of this"},
+    {"every_time", SRV_ARG_NUMBER, false, 1e-12, 1e12, "publish each time the time crosses a multiple of this"},
+    {"enabled", SRV_ARG_BOOL, false, NO_RANGE, "switch the topic on or off"},
     {NULL, 0, false, 0, 0, NULL},
 };
 
-static const td_command commands[] = {
+static const srv_command commands[] = {
     {"hello", cmd_hello, NULL, false, false, "server and protocol version, endpoints, topics, capabilities"},
     {"help", cmd_help, help_args, false, false, "the commands, their params, the parameters and error codes"},
     {"status", cmd_status, NULL, false, false,
@@ -807,25 +811,25 @@ static const td_command commands[] = {
     {"shutdown", cmd_shutdown, NULL, false, true, "stop at the step boundary, close the sockets, exit 0"},
     {"stream", cmd_stream, stream_args, false, true, "what each topic publishes and how often"},
     /* the HDF5 layer's commands (cmd_h5.c) */
-    {"record", td_cmd_record, td_record_args, false, true,
+    {"record", srv_cmd_record, td_record_args, false, true,
      "record observables and snapshots to an HDF5 file in the data directory: start, stop, status"},
-    {"checkpoint", td_cmd_checkpoint, td_checkpoint_args, false, false,
+    {"checkpoint", srv_cmd_checkpoint, td_checkpoint_args, false, false,
      "write the full state (exact restart) to an HDF5 file in the data directory"},
-    {"restore", td_cmd_restore, td_restore_args, false, true,
+    {"restore", srv_cmd_restore, td_restore_args, false, true,
      "replace the tissue by a checkpoint's; it continues bit for bit"},
 };
 
-const td_command *td_command_table(int *n)
+const srv_command *srv_command_table(int *n)
 {
     if (n)
         *n = (int)(sizeof commands / sizeof commands[0]);
     return commands;
 }
 
-const td_command *td_command_find(const char *name)
+const srv_command *srv_command_find(const char *name)
 {
     int n;
-    const td_command *t = td_command_table(&n);
+    const srv_command *t = srv_command_table(&n);
     for (int i = 0; i < n; i++)
         if (strcmp(t[i].name, name) == 0)
             return &t[i];

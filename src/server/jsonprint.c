@@ -126,7 +126,7 @@ static void put_item(out_buf *o, const cJSON *it, bool shortest, int depth)
     }
 }
 
-char *td_json_print(const cJSON *item, bool shortest)
+char *srv_json_print(const cJSON *item, bool shortest)
 {
     out_buf o = {0};
     put_item(&o, item, shortest, 0);

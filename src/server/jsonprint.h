@@ -17,6 +17,6 @@
 #include <cjson/cJSON.h>
 
 /* Returns a malloc'd string (free() it), NULL when out of memory. */
-char *td_json_print(const cJSON *item, bool shortest);
+char *srv_json_print(const cJSON *item, bool shortest);
 
 #endif

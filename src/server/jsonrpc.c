@@ -5,7 +5,7 @@
 #include <stdio.h>
 #include <string.h>
 
-void td_rpc_error_set(td_rpc_error *e, int code, const char *fmt, ...)
+void srv_rpc_error_set(srv_rpc_error *e, int code, const char *fmt, ...)
 {
     e->code = code;
     va_list ap;
@@ -69,12 +69,12 @@ static bool valid_id(const cJSON *id)
 }
 
 bool jr_check_request(const cJSON *obj, jr_request *req, const cJSON **id_for_reply,
-                      td_rpc_error *err)
+                      srv_rpc_error *err)
 {
     memset(req, 0, sizeof *req);
     *id_for_reply = NULL;
     if (!cJSON_IsObject(obj)) {
-        td_rpc_error_set(err, JR_INVALID_REQUEST, "a request must be a JSON object");
+        srv_rpc_error_set(err, JR_INVALID_REQUEST, "a request must be a JSON object");
         return false;
     }
     const cJSON *id = NULL, *version = NULL, *method = NULL, *params = NULL;
@@ -84,7 +84,7 @@ bool jr_check_request(const cJSON *obj, jr_request *req, const cJSON **id_for_re
         if (strcmp(m->string, "id") == 0) {
             slot = &id;
             if (has_id) {
-                td_rpc_error_set(err, JR_INVALID_REQUEST, "duplicate member \"id\"");
+                srv_rpc_error_set(err, JR_INVALID_REQUEST, "duplicate member \"id\"");
                 return false;
             }
             has_id = true;
@@ -97,32 +97,32 @@ bool jr_check_request(const cJSON *obj, jr_request *req, const cJSON **id_for_re
         } else {
             char name[64];
             jr_sanitize(m->string, name, sizeof name, 48);
-            td_rpc_error_set(err, JR_INVALID_REQUEST, "unknown member \"%s\" in request", name);
+            srv_rpc_error_set(err, JR_INVALID_REQUEST, "unknown member \"%s\" in request", name);
             if (id && valid_id(id))
                 *id_for_reply = id;
             return false;
         }
         if (*slot) {
-            td_rpc_error_set(err, JR_INVALID_REQUEST, "duplicate member \"%s\"", m->string);
+            srv_rpc_error_set(err, JR_INVALID_REQUEST, "duplicate member \"%s\"", m->string);
             return false;
         }
         *slot = m;
     }
     if (has_id && !valid_id(id)) {
-        td_rpc_error_set(err, JR_INVALID_REQUEST, "\"id\" must be a string, a number or null");
+        srv_rpc_error_set(err, JR_INVALID_REQUEST, "\"id\" must be a string, a number or null");
         return false;
     }
     *id_for_reply = id;
     if (!version || !cJSON_IsString(version) || strcmp(version->valuestring, "2.0") != 0) {
-        td_rpc_error_set(err, JR_INVALID_REQUEST, "\"jsonrpc\" must be exactly \"2.0\"");
+        srv_rpc_error_set(err, JR_INVALID_REQUEST, "\"jsonrpc\" must be exactly \"2.0\"");
         return false;
     }
     if (!method || !cJSON_IsString(method)) {
-        td_rpc_error_set(err, JR_INVALID_REQUEST, "\"method\" must be a string");
+        srv_rpc_error_set(err, JR_INVALID_REQUEST, "\"method\" must be a string");
         return false;
     }
     if (params && !cJSON_IsObject(params) && !cJSON_IsArray(params)) {
-        td_rpc_error_set(err, JR_INVALID_REQUEST, "\"params\" must be an object or an array");
+        srv_rpc_error_set(err, JR_INVALID_REQUEST, "\"params\" must be an object or an array");
         return false;
     }
     req->id = id;
@@ -168,7 +168,7 @@ cJSON *jr_error(const cJSON *id, int code, const char *message, cJSON *data)
     return r;
 }
 
-cJSON *jr_error_from(const cJSON *id, td_rpc_error *e)
+cJSON *jr_error_from(const cJSON *id, srv_rpc_error *e)
 {
     cJSON *d = e->data;
     e->data = NULL;

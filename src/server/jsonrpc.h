@@ -31,9 +31,9 @@ typedef struct {
     int code;
     char message[384];
     cJSON *data;
-} td_rpc_error;
+} srv_rpc_error;
 
-void td_rpc_error_set(td_rpc_error *e, int code, const char *fmt, ...)
+void srv_rpc_error_set(srv_rpc_error *e, int code, const char *fmt, ...)
 #if defined(__GNUC__)
     __attribute__((format(printf, 3, 4)))
 #endif
@@ -54,7 +54,7 @@ typedef struct {
  * valid (else NULL: the reply carries "id": null).
  */
 bool jr_check_request(const cJSON *obj, jr_request *req, const cJSON **id_for_reply,
-                      td_rpc_error *err);
+                      srv_rpc_error *err);
 
 /* true when buf[0..len) is well-formed UTF-8 (JSON text must be). */
 bool jr_utf8_valid(const char *buf, size_t len);
@@ -62,8 +62,8 @@ bool jr_utf8_valid(const char *buf, size_t len);
 /* Reply objects. id NULL means "id": null. result/data are taken over. */
 cJSON *jr_result(const cJSON *id, cJSON *result);
 cJSON *jr_error(const cJSON *id, int code, const char *message, cJSON *data);
-/* From a td_rpc_error (its data is taken over, e->data becomes NULL). */
-cJSON *jr_error_from(const cJSON *id, td_rpc_error *e);
+/* From a srv_rpc_error (its data is taken over, e->data becomes NULL). */
+cJSON *jr_error_from(const cJSON *id, srv_rpc_error *e);
 
 /* Copy an untrusted string for a message: printable ASCII only, at most max chars. */
 void jr_sanitize(const char *in, char *out, size_t outsize, size_t max);

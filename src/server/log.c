@@ -15,7 +15,7 @@ int td_log_level_parse(const char *name)
     return -1;
 }
 
-void td_log(const td_logger *lg, td_log_level level, const char *fmt, ...)
+void srv_log(const srv_logger *lg, td_log_level level, const char *fmt, ...)
 {
     if (lg && level < lg->min_level)
         return;

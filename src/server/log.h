@@ -12,7 +12,7 @@ typedef enum { TD_LOG_DEBUG = 0, TD_LOG_INFO = 1, TD_LOG_WARN = 2, TD_LOG_ERROR 
 typedef struct {
     td_log_level min_level;
     FILE *out; /* NULL: stderr */
-} td_logger;
+} srv_logger;
 
 /* Parse "debug", "info", "warn", "error"; returns -1 if unknown. */
 int td_log_level_parse(const char *name);
@@ -20,6 +20,6 @@ int td_log_level_parse(const char *name);
 #if defined(__GNUC__)
 __attribute__((format(printf, 3, 4)))
 #endif
-void td_log(const td_logger *lg, td_log_level level, const char *fmt, ...);
+void srv_log(const srv_logger *lg, td_log_level level, const char *fmt, ...);
 
 #endif

@@ -4,6 +4,8 @@
  * paused: the poll blocks (with a timeout, so that a signal arriving just
  * before it is still seen promptly).
  */
+#include "run.h"
+#include "streams.h"
 #include "server_internal.h"
 
 #include <errno.h>
@@ -24,7 +26,7 @@ static td_status zfail(td_error *err, const char *what, const char *ep)
     return TD_ERR_INVALID;
 }
 
-void td_server_close_sockets(td_server *srv)
+void srv_close_sockets(td_server *srv)
 {
     if (srv->monitor) {
         zmq_socket_monitor(srv->control, NULL, 0); /* stop monitoring first */
@@ -49,28 +51,28 @@ td_status td_server_bind(td_server *srv, td_error *err)
     srv->control = zmq_socket(srv->zctx, ZMQ_ROUTER);
     srv->stream = zmq_socket(srv->zctx, ZMQ_XPUB);
     if (!srv->control || !srv->stream) {
-        td_server_close_sockets(srv);
+        srv_close_sockets(srv);
         return zfail(err, "zmq socket", NULL);
     }
-    int linger = TD_LINGER_MS, hwm = TD_STREAM_SNDHWM, one = 1;
-    int64_t maxmsg = TD_ZMQ_MAXMSGSIZE;
+    int linger = SRV_LINGER_MS, hwm = SRV_STREAM_SNDHWM, one = 1;
+    int64_t maxmsg = SRV_ZMQ_MAXMSGSIZE;
     if (zmq_setsockopt(srv->control, ZMQ_MAXMSGSIZE, &maxmsg, sizeof maxmsg) != 0 ||
         zmq_setsockopt(srv->control, ZMQ_LINGER, &linger, sizeof linger) != 0 ||
         zmq_setsockopt(srv->stream, ZMQ_LINGER, &linger, sizeof linger) != 0 ||
         zmq_setsockopt(srv->stream, ZMQ_SNDHWM, &hwm, sizeof hwm) != 0 ||
         /* every subscribe and unsubscribe reaches us: per-topic subscriber counts */
         zmq_setsockopt(srv->stream, ZMQ_XPUB_VERBOSER, &one, sizeof one) != 0) {
-        td_server_close_sockets(srv);
+        srv_close_sockets(srv);
         return zfail(err, "zmq setsockopt", NULL);
     }
     if (zmq_bind(srv->control, srv->control_ep_cfg) != 0) {
         td_status s = zfail(err, "cannot bind control socket to", srv->control_ep_cfg);
-        td_server_close_sockets(srv);
+        srv_close_sockets(srv);
         return s;
     }
     if (zmq_bind(srv->stream, srv->stream_ep_cfg) != 0) {
         td_status s = zfail(err, "cannot bind stream socket to", srv->stream_ep_cfg);
-        td_server_close_sockets(srv);
+        srv_close_sockets(srv);
         return s;
     }
     /* Connection events of the control socket, so that what ZeroMQ drops without a reply (a
@@ -90,7 +92,7 @@ td_status td_server_bind(td_server *srv, td_error *err)
     zmq_getsockopt(srv->control, ZMQ_LAST_ENDPOINT, srv->control_ep, &len);
     len = sizeof srv->stream_ep;
     zmq_getsockopt(srv->stream, ZMQ_LAST_ENDPOINT, srv->stream_ep, &len);
-    td_log(&srv->log, TD_LOG_INFO, "listening control=%s stream=%s", srv->control_ep, srv->stream_ep);
+    srv_log(&srv->log, TD_LOG_INFO, "listening control=%s stream=%s", srv->control_ep, srv->stream_ep);
     return TD_OK;
 }
 
@@ -128,7 +130,7 @@ static bool handle_control(td_server *srv)
         zmq_msg_close(&idm);
         return false;
     }
-    td_peer peer = {.valid = true};
+    srv_peer peer = {.valid = true};
     size_t idlen = zmq_msg_size(&idm);
     if (idlen > sizeof peer.id)
         idlen = sizeof peer.id;
@@ -157,24 +159,24 @@ static bool handle_control(td_server *srv)
     if (has_more(srv->control)) {
         int extra = drain_parts(srv->control);
         zmq_msg_close(&body);
-        td_log(&srv->log, TD_LOG_INFO, "multipart request (%d extra parts) rejected", extra);
+        srv_log(&srv->log, TD_LOG_INFO, "multipart request (%d extra parts) rejected", extra);
         cJSON *data = cJSON_CreateObject();
         cJSON_AddNumberToObject(data, "extra_parts", extra);
-        td_server_send_reply(srv, &peer,
+        srv_send_reply(srv, &peer,
                              jr_error(NULL, JR_INVALID_REQUEST, "a request must be a single frame", data));
         return true;
     }
-    char *reply = td_server_process(srv, &peer, zmq_msg_data(&body), zmq_msg_size(&body));
+    char *reply = srv_process(srv, &peer, zmq_msg_data(&body), zmq_msg_size(&body));
     zmq_msg_close(&body);
     if (reply) {
-        /* Send the text as is (td_server_send_reply takes a cJSON; this path avoids re-parsing). */
+        /* Send the text as is (srv_send_reply takes a cJSON; this path avoids re-parsing). */
         int rc = zmq_send(srv->control, peer.id, peer.id_len, ZMQ_SNDMORE | ZMQ_DONTWAIT);
         if (rc >= 0 && peer.delimiter)
             rc = zmq_send(srv->control, "", 0, ZMQ_SNDMORE | ZMQ_DONTWAIT);
         if (rc >= 0)
             rc = zmq_send(srv->control, reply, strlen(reply), ZMQ_DONTWAIT);
         if (rc < 0)
-            td_log(&srv->log, TD_LOG_WARN, "reply not sent: %s", zmq_strerror(zmq_errno()));
+            srv_log(&srv->log, TD_LOG_WARN, "reply not sent: %s", zmq_strerror(zmq_errno()));
         free(reply);
     }
     return true;
@@ -193,11 +195,11 @@ static bool handle_monitor(td_server *srv)
     uint16_t event;
     memcpy(&event, ev, sizeof event);
     if (event == ZMQ_EVENT_DISCONNECTED)
-        td_log(&srv->log, TD_LOG_INFO,
+        srv_log(&srv->log, TD_LOG_INFO,
                "a control connection closed (client gone, or it sent a message over %d bytes)",
-               TD_ZMQ_MAXMSGSIZE);
+               SRV_ZMQ_MAXMSGSIZE);
     else
-        td_log(&srv->log, TD_LOG_DEBUG, "control connection accepted on %s", addr);
+        srv_log(&srv->log, TD_LOG_DEBUG, "control connection accepted on %s", addr);
     return true;
 }
 
@@ -209,7 +211,7 @@ static bool handle_subscription(td_server *srv)
         zmq_msg_close(&m);
         return false;
     }
-    td_streams_subscription(srv, zmq_msg_data(&m), zmq_msg_size(&m));
+    srv_streams_subscription(srv, zmq_msg_data(&m), zmq_msg_size(&m));
     zmq_msg_close(&m);
     drain_parts(srv->stream);
     return true;
@@ -218,7 +220,7 @@ static bool handle_subscription(td_server *srv)
 int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
 {
     if (!srv->control) {
-        td_log(&srv->log, TD_LOG_ERROR, "td_server_run: sockets not bound");
+        srv_log(&srv->log, TD_LOG_ERROR, "td_server_run: sockets not bound");
         return 1;
     }
     zmq_pollitem_t items[3] = {
@@ -229,7 +231,7 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
     int n_items = srv->monitor ? 3 : 2;
     while (!srv->stop_requested && !(stop_flag && *stop_flag)) {
         if (srv->running)
-            td_run_slice(srv, srv->slice_s, INT64_MAX);
+            srv_run_slice(srv, srv->slice_s, INT64_MAX);
         if (srv->stop_requested || (stop_flag && *stop_flag))
             break;
         long timeout = srv->running ? 0 : TD_PAUSED_POLL_MS;
@@ -237,12 +239,12 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
         if (rc < 0) {
             if (zmq_errno() == EINTR)
                 continue;
-            td_log(&srv->log, TD_LOG_ERROR, "zmq_poll: %s", zmq_strerror(zmq_errno()));
+            srv_log(&srv->log, TD_LOG_ERROR, "zmq_poll: %s", zmq_strerror(zmq_errno()));
             break;
         }
         /* Stream messages made before a request's reply go out before it. */
         if (items[0].revents & ZMQ_POLLIN)
-            td_streams_flush(srv, true);
+            srv_streams_flush(srv, true);
         for (int k = 0; k < TD_MAX_REQUESTS_PER_ROUND && !srv->stop_requested; k++)
             if (!handle_control(srv))
                 break;
@@ -251,17 +253,17 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
                 break;
         while (handle_monitor(srv))
             ;
-        /* Queued stream messages go out within TD_STREAM_FLUSH_S, at once while paused. */
-        td_streams_flush(srv, !srv->running);
+        /* Queued stream messages go out within SRV_STREAM_FLUSH_S, at once while paused. */
+        srv_streams_flush(srv, !srv->running);
     }
     if (stop_flag && *stop_flag)
-        td_log(&srv->log, TD_LOG_INFO, "signal received: stopping");
+        srv_log(&srv->log, TD_LOG_INFO, "signal received: stopping");
     td_view v;
     td_sim_view(srv->sim, &v);
-    td_log(&srv->log, TD_LOG_INFO, "stopped at step %lld; closing sockets", (long long)v.step);
-    td_goal_cancel(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
-    td_stream_event(srv, "shutdown", NULL, NULL);
-    td_streams_flush(srv, true);
-    td_server_close_sockets(srv);
+    srv_log(&srv->log, TD_LOG_INFO, "stopped at step %lld; closing sockets", (long long)v.step);
+    srv_goal_cancel(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
+    srv_stream_event(srv, "shutdown", NULL, NULL);
+    srv_streams_flush(srv, true);
+    srv_close_sockets(srv);
     return 0;
 }

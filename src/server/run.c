@@ -4,6 +4,9 @@
  * (a protocol stage, a goal, a due stream message), so that every change
  * happens at a step boundary and the poll loop stays responsive.
  */
+#include "commands.h"
+#include "run.h"
+#include "streams.h"
 #include "server_internal.h"
 #include "cmd_h5.h"
 
@@ -15,7 +18,7 @@
 /* Longest chunk handed to the engine in one call, whatever the clock says. */
 #define TD_MAX_CHUNK 100000
 
-int64_t td_steps_to_time(double now, double target, double dt)
+int64_t srv_steps_to_time(double now, double target, double dt)
 {
     if (!(target > now) || !(dt > 0))
         return 0;
@@ -27,7 +30,7 @@ int64_t td_steps_to_time(double now, double target, double dt)
     return n > 1e15 ? INT64_MAX : (int64_t)n;
 }
 
-int64_t td_steps_to_strain(double now, double target, double rate_dt)
+int64_t srv_steps_to_strain(double now, double target, double rate_dt)
 {
     if (rate_dt == 0)
         return INT64_MAX;
@@ -51,7 +54,7 @@ static cJSON *state_fields(const td_server *srv)
     return o;
 }
 
-void td_set_paused(td_server *srv, const char *reason)
+void srv_set_paused(td_server *srv, const char *reason)
 {
     if (!srv->running)
         return;
@@ -59,26 +62,26 @@ void td_set_paused(td_server *srv, const char *reason)
     srv->pause_reason = reason;
     cJSON *d = cJSON_CreateObject();
     cJSON_AddStringToObject(d, "reason", reason);
-    td_stream_event(srv, "paused", NULL, d);
-    td_log(&srv->log, TD_LOG_INFO, "paused (%s)", reason);
+    srv_stream_event(srv, "paused", NULL, d);
+    srv_log(&srv->log, TD_LOG_INFO, "paused (%s)", reason);
 }
 
-void td_set_running(td_server *srv)
+void srv_set_running(td_server *srv)
 {
     srv->unstable = false;
     if (srv->running)
         return;
     srv->running = true;
     srv->pause_reason = NULL;
-    srv->rate_window_start = td_now();
+    srv->rate_window_start = srv_now();
     srv->rate_window_steps = 0;
-    td_stream_event(srv, "resumed", NULL, NULL);
-    td_log(&srv->log, TD_LOG_INFO, "running");
+    srv_stream_event(srv, "resumed", NULL, NULL);
+    srv_log(&srv->log, TD_LOG_INFO, "running");
 }
 
 /* ---- goals (step n, run_until) ---- */
 
-static void free_waiters(td_goal *g)
+static void free_waiters(srv_goal *g)
 {
     for (int i = 0; i < g->n_waiters; i++)
         cJSON_Delete(g->waiters[i].id);
@@ -87,19 +90,19 @@ static void free_waiters(td_goal *g)
     g->n_waiters = 0;
 }
 
-void td_goal_cancel(td_server *srv, int code, const char *why)
+void srv_goal_cancel(td_server *srv, int code, const char *why)
 {
-    td_goal *g = &srv->goal;
+    srv_goal *g = &srv->goal;
     for (int i = 0; i < g->n_waiters; i++)
-        td_server_send_reply(srv, &g->waiters[i].peer, jr_error(g->waiters[i].id, code, why, NULL));
+        srv_send_reply(srv, &g->waiters[i].peer, jr_error(g->waiters[i].id, code, why, NULL));
     free_waiters(g);
-    g->kind = TD_GOAL_NONE;
+    g->kind = SRV_GOAL_NONE;
 }
 
-bool td_goal_add_waiter(td_server *srv, const td_call *call)
+bool srv_goal_add_waiter(td_server *srv, const srv_call *call)
 {
-    td_goal *g = &srv->goal;
-    td_waiter *w = realloc(g->waiters, sizeof *w * (size_t)(g->n_waiters + 1));
+    srv_goal *g = &srv->goal;
+    srv_waiter *w = realloc(g->waiters, sizeof *w * (size_t)(g->n_waiters + 1));
     if (!w)
         return false;
     g->waiters = w;
@@ -120,10 +123,10 @@ static int64_t goal_steps_left(td_server *srv)
     td_params p;
     td_sim_get_params(srv->sim, &p);
     switch (srv->goal.kind) {
-    case TD_GOAL_NONE: return INT64_MAX;
-    case TD_GOAL_STEPS: return srv->goal.target_step > v.step ? srv->goal.target_step - v.step : 0;
-    case TD_GOAL_TIME: return td_steps_to_time(v.time, srv->goal.target, p.dt);
-    case TD_GOAL_STRAIN: return td_steps_to_strain(v.gamma, srv->goal.target, p.shear_rate * p.dt);
+    case SRV_GOAL_NONE: return INT64_MAX;
+    case SRV_GOAL_STEPS: return srv->goal.target_step > v.step ? srv->goal.target_step - v.step : 0;
+    case SRV_GOAL_TIME: return srv_steps_to_time(v.time, srv->goal.target, p.dt);
+    case SRV_GOAL_STRAIN: return srv_steps_to_strain(v.gamma, srv->goal.target, p.shear_rate * p.dt);
     }
     return INT64_MAX;
 }
@@ -134,12 +137,12 @@ static bool goal_reached(td_server *srv)
     td_sim_view(srv->sim, &v);
     td_params p;
     td_sim_get_params(srv->sim, &p);
-    const td_goal *g = &srv->goal;
+    const srv_goal *g = &srv->goal;
     switch (g->kind) {
-    case TD_GOAL_NONE: return false;
-    case TD_GOAL_STEPS: return v.step >= g->target_step;
-    case TD_GOAL_TIME: return v.time >= g->target - 1e-6 * p.dt;
-    case TD_GOAL_STRAIN:
+    case SRV_GOAL_NONE: return false;
+    case SRV_GOAL_STEPS: return v.step >= g->target_step;
+    case SRV_GOAL_TIME: return v.time >= g->target - 1e-6 * p.dt;
+    case SRV_GOAL_STRAIN:
         return g->direction * (v.gamma - g->target) >= -1e-6 * fabs(p.shear_rate * p.dt) - 1e-12 * fabs(g->target);
     }
     return false;
@@ -147,43 +150,43 @@ static bool goal_reached(td_server *srv)
 
 static void goal_complete(td_server *srv)
 {
-    td_goal *g = &srv->goal;
+    srv_goal *g = &srv->goal;
     cJSON *res = state_fields(srv);
     cJSON_AddBoolToObject(res, "reached", true);
     cJSON_AddStringToObject(res, "origin", g->origin);
     static const char *kinds[] = {"none", "steps", "time", "strain"};
     cJSON_AddStringToObject(res, "kind", kinds[g->kind]);
-    if (g->kind == TD_GOAL_STEPS)
+    if (g->kind == SRV_GOAL_STEPS)
         cJSON_AddNumberToObject(res, "target", (double)g->target_step);
     else
         cJSON_AddNumberToObject(res, "target", g->target);
     for (int i = 0; i < g->n_waiters; i++)
-        td_server_send_reply(srv, &g->waiters[i].peer,
+        srv_send_reply(srv, &g->waiters[i].peer,
                              jr_result(g->waiters[i].id, cJSON_Duplicate(res, 1)));
     free_waiters(g);
-    g->kind = TD_GOAL_NONE;
-    td_log(&srv->log, TD_LOG_INFO, "%s reached", g->origin);
-    td_stream_event(srv, "run_until_reached", NULL, res);
-    td_set_paused(srv, "goal");
+    g->kind = SRV_GOAL_NONE;
+    srv_log(&srv->log, TD_LOG_INFO, "%s reached", g->origin);
+    srv_stream_event(srv, "run_until_reached", NULL, res);
+    srv_set_paused(srv, "goal");
 }
 
-bool td_goal_check(td_server *srv)
+bool srv_goal_check(td_server *srv)
 {
-    if (srv->goal.kind != TD_GOAL_NONE && goal_reached(srv)) {
+    if (srv->goal.kind != SRV_GOAL_NONE && goal_reached(srv)) {
         goal_complete(srv);
         return true;
     }
     return false;
 }
 
-/* ---- protocol ---- */
+/* ---- stage schedule ---- */
 
-void td_protocol_clear(td_server *srv)
+void srv_schedule_clear(td_server *srv)
 {
     free(srv->stages);
     srv->stages = NULL;
     srv->n_stages = 0;
-    srv->protocol_loaded = false;
+    srv->schedule_loaded = false;
     memset(&srv->cursor, 0, sizeof srv->cursor);
 }
 
@@ -194,30 +197,30 @@ static void stage_event(td_server *srv)
     cJSON_AddNumberToObject(d, "n_stages", srv->n_stages);
     td_params p;
     td_sim_get_params(srv->sim, &p);
-    if (td_protocol_done(srv->n_stages, &srv->cursor)) {
-        td_log(&srv->log, TD_LOG_INFO, "protocol finished");
-        td_stream_event(srv, "protocol_finished", NULL, d);
-        if (srv->pause_at_protocol_end)
-            td_set_paused(srv, "protocol_end");
+    if (td_schedule_done(srv->n_stages, &srv->cursor)) {
+        srv_log(&srv->log, TD_LOG_INFO, "protocol finished");
+        srv_stream_event(srv, "protocol_finished", NULL, d);
+        if (srv->pause_at_schedule_end)
+            srv_set_paused(srv, "protocol_end");
     } else {
         cJSON_AddItemToObject(d, "params", td_params_to_json(&p));
-        td_log(&srv->log, TD_LOG_INFO, "stage %d of %d entered", srv->cursor.stage, srv->n_stages);
-        td_stream_event(srv, "stage_entered", NULL, d);
+        srv_log(&srv->log, TD_LOG_INFO, "stage %d of %d entered", srv->cursor.stage, srv->n_stages);
+        srv_stream_event(srv, "stage_entered", NULL, d);
     }
     /* A stage may change dt: time cadences are recomputed. */
-    td_streams_reschedule(srv);
+    srv_streams_reschedule(srv);
 }
 
-td_status td_protocol_install(td_server *srv, td_stage *stages, int n, td_error *err)
+td_status srv_schedule_install(td_server *srv, td_stage *stages, int n, td_error *err)
 {
-    td_protocol_clear(srv);
+    srv_schedule_clear(srv);
     srv->stages = stages;
     srv->n_stages = n;
-    if (td_protocol_begin(srv->sim, stages, n, &srv->cursor, err) != TD_OK) {
-        td_protocol_clear(srv);
+    if (td_schedule_begin(srv->sim, stages, n, &srv->cursor, err) != TD_OK) {
+        srv_schedule_clear(srv);
         return err->code;
     }
-    srv->protocol_loaded = true;
+    srv->schedule_loaded = true;
     stage_event(srv);
     return TD_OK;
 }
@@ -230,13 +233,13 @@ static void on_failure(td_server *srv, td_status st, const td_error *err)
     td_sim_view(srv->sim, &v);
     snprintf(srv->last_error, sizeof srv->last_error, "%s", err->msg);
     srv->unstable = true;
-    td_log(&srv->log, st == TD_ERR_UNSTABLE ? TD_LOG_WARN : TD_LOG_ERROR,
+    srv_log(&srv->log, st == TD_ERR_UNSTABLE ? TD_LOG_WARN : TD_LOG_ERROR,
            "stepping stopped at step %" PRId64 " (%s): %s", v.step, td_status_name(st), err->msg);
     cJSON *d = cJSON_CreateObject();
     cJSON_AddStringToObject(d, "status", td_status_name(st));
-    td_stream_event(srv, st == TD_ERR_UNSTABLE ? "instability" : "error", err->msg, d);
-    td_goal_cancel(srv, TD_RPC_UNSTABLE, err->msg);
-    td_set_paused(srv, "instability");
+    srv_stream_event(srv, st == TD_ERR_UNSTABLE ? "instability" : "error", err->msg, d);
+    srv_goal_cancel(srv, TD_RPC_UNSTABLE, err->msg);
+    srv_set_paused(srv, "instability");
 }
 
 static void account_rate(td_server *srv, int64_t steps, double seconds)
@@ -247,7 +250,7 @@ static void account_rate(td_server *srv, int64_t steps, double seconds)
     }
     srv->total_steps += steps;
     srv->rate_window_steps += steps;
-    double now = td_now();
+    double now = srv_now();
     double span = now - srv->rate_window_start;
     if (span >= 0.5) {
         srv->steps_per_second = (double)srv->rate_window_steps / span;
@@ -260,29 +263,29 @@ static void account_rate(td_server *srv, int64_t steps, double seconds)
 
 static void slice_done(td_server *srv, double started)
 {
-    double took = td_now() - started;
+    double took = srv_now() - started;
     if (took > srv->slice_max_window)
         srv->slice_max_window = took;
 }
 
-void td_run_slice(td_server *srv, double budget_s, int64_t max_steps)
+void srv_run_slice(td_server *srv, double budget_s, int64_t max_steps)
 {
-    double started = td_now();
+    double started = srv_now();
     double deadline = started + budget_s;
     int64_t taken = 0;
     while (srv->running && !srv->stop_requested && taken < max_steps) {
         /* Anything due at the present state goes first (a new subscriber, a goal already met). */
-        td_streams_publish_due(srv);
-        if (td_goal_check(srv) || !srv->running)
+        srv_streams_publish_due(srv);
+        if (srv_goal_check(srv) || !srv->running)
             break;
-        double remain = deadline - td_now();
+        double remain = deadline - srv_now();
         if (remain <= 0)
             break;
-        int64_t limit = td_streams_steps_to_due(srv);
+        int64_t limit = srv_streams_steps_to_due(srv);
         int64_t g = goal_steps_left(srv);
         if (g < limit)
             limit = g;
-        int64_t rec = td_h5_steps_to_due(srv);
+        int64_t rec = srv_h5_steps_to_due(srv);
         if (rec < limit)
             limit = rec;
         if (limit < 1)
@@ -300,13 +303,13 @@ void td_run_slice(td_server *srv, double budget_s, int64_t max_steps)
         td_error err = {0};
         td_status st;
         bool stage_changed = false;
-        double c0 = td_now();
-        if (srv->protocol_loaded && !td_protocol_done(srv->n_stages, &srv->cursor))
-            st = td_protocol_advance(srv->sim, srv->stages, srv->n_stages, &srv->cursor, chunk, NULL,
+        double c0 = srv_now();
+        if (srv->schedule_loaded && !td_schedule_done(srv->n_stages, &srv->cursor))
+            st = td_schedule_advance(srv->sim, srv->stages, srv->n_stages, &srv->cursor, chunk, NULL,
                                      &stage_changed, &err);
         else
             st = td_sim_step(srv->sim, chunk, &err);
-        double c1 = td_now();
+        double c1 = srv_now();
         td_sim_view(srv->sim, &v);
         account_rate(srv, v.step - before, c1 - c0);
         taken += v.step - before;
@@ -315,11 +318,11 @@ void td_run_slice(td_server *srv, double budget_s, int64_t max_steps)
             break;
         }
         /* Publish what is due at this step before the stage event reschedules the cadences. */
-        td_streams_publish_due(srv);
+        srv_streams_publish_due(srv);
         if (stage_changed)
             stage_event(srv);
-        td_h5_after_steps(srv, stage_changed);
-        if (td_goal_check(srv))
+        srv_h5_after_steps(srv, stage_changed);
+        if (srv_goal_check(srv))
             break;
     }
     slice_done(srv, started);

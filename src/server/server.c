@@ -2,6 +2,9 @@
  * Server creation and request dispatch: one ZeroMQ frame in, at most one
  * reply out, per JSON-RPC 2.0 (batches included). Sockets live in loop.c.
  */
+#include "commands.h"
+#include "run.h"
+#include "streams.h"
 #include "server_internal.h"
 #include "cmd_h5.h"
 
@@ -15,7 +18,7 @@
 
 #define TD_MAX_BATCH 256
 
-double td_now(void)
+double srv_now(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
@@ -56,9 +59,9 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
     srv->slice_s = (cfg->slice_ms > 0 ? cfg->slice_ms : 1.0) * 1e-3;
     srv->max_reset_cells = cfg->max_reset_cells > 0 ? cfg->max_reset_cells : TD_SCENE_MAX_CELLS;
     srv->ns_per_step = 1e4;
-    srv->started_at = td_now();
+    srv->started_at = srv_now();
     srv->rate_window_start = srv->started_at;
-    td_streams_init(srv);
+    srv_streams_init(srv);
     if (!srv->control_ep_cfg || !srv->stream_ep_cfg) {
         err->code = TD_ERR_NOMEM;
         snprintf(err->msg, sizeof err->msg, "out of memory");
@@ -66,11 +69,11 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
         return NULL;
     }
     if (load_scene(cfg, &srv->scene, err) != TD_OK ||
-        td_h5_server_init(srv, cfg->data_dir, err) != TD_OK) {
+        srv_h5_init(srv, cfg->data_dir, err) != TD_OK) {
         td_server_free(srv);
         return NULL;
     }
-    td_log(&srv->log, TD_LOG_INFO, "building the tissue (%d x %d cells, preparation %g + %g)",
+    srv_log(&srv->log, TD_LOG_INFO, "building the tissue (%d x %d cells, preparation %g + %g)",
            srv->scene.lattice.cols, srv->scene.lattice.rows, srv->scene.prepare.time,
            srv->scene.prepare.relax_time);
     int64_t t1_prep = 0;
@@ -80,9 +83,9 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
         return NULL;
     }
     if (srv->scene.observe.every > 0)
-        srv->topics[TD_TOPIC_STRESS].every_steps = srv->scene.observe.every;
+        srv->topics[SRV_TOPIC_STRESS].every_steps = srv->scene.observe.every;
     if (srv->scene.observe.snapshot_every > 0)
-        srv->topics[TD_TOPIC_SNAPSHOT].every_steps = srv->scene.observe.snapshot_every;
+        srv->topics[SRV_TOPIC_SNAPSHOT].every_steps = srv->scene.observe.snapshot_every;
     if (srv->scene.n_stages > 0) {
         size_t bytes = sizeof(td_stage) * (size_t)srv->scene.n_stages;
         td_stage *copy = malloc(bytes);
@@ -93,15 +96,15 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
             return NULL;
         }
         memcpy(copy, srv->scene.stages, bytes);
-        if (td_protocol_install(srv, copy, srv->scene.n_stages, err) != TD_OK) {
+        if (srv_schedule_install(srv, copy, srv->scene.n_stages, err) != TD_OK) {
             td_server_free(srv);
             return NULL;
         }
     }
     srv->running = !cfg->start_paused;
     srv->pause_reason = cfg->start_paused ? "start" : NULL;
-    td_streams_reschedule(srv);
-    td_log(&srv->log, TD_LOG_INFO, "tissue ready: %d cells, %" PRId64 " T1s during preparation",
+    srv_streams_reschedule(srv);
+    srv_log(&srv->log, TD_LOG_INFO, "tissue ready: %d cells, %" PRId64 " T1s during preparation",
            srv->scene.lattice.cols * srv->scene.lattice.rows, t1_prep);
     return srv;
 }
@@ -110,10 +113,10 @@ void td_server_free(td_server *srv)
 {
     if (!srv)
         return;
-    td_goal_cancel(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
-    td_h5_server_free(srv);
-    td_protocol_clear(srv);
-    td_streams_free(srv);
+    srv_goal_cancel(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
+    srv_h5_free(srv);
+    srv_schedule_clear(srv);
+    srv_streams_free(srv);
     td_sim_free(srv->sim);
     td_scene_free(&srv->scene);
     free(srv->control_ep_cfg);
@@ -126,7 +129,7 @@ bool td_server_stop_requested(const td_server *srv)
     return srv->stop_requested;
 }
 
-void td_server_send_reply(td_server *srv, const td_peer *peer, cJSON *reply)
+void srv_send_reply(td_server *srv, const srv_peer *peer, cJSON *reply)
 {
     if (!reply)
         return;
@@ -134,10 +137,10 @@ void td_server_send_reply(td_server *srv, const td_peer *peer, cJSON *reply)
         cJSON_Delete(reply);
         return;
     }
-    char *text = td_json_print(reply, true);
+    char *text = srv_json_print(reply, true);
     cJSON_Delete(reply);
     if (!text) {
-        td_log(&srv->log, TD_LOG_ERROR, "out of memory printing a reply");
+        srv_log(&srv->log, TD_LOG_ERROR, "out of memory printing a reply");
         return;
     }
     /* ROUTER sends never block: a peer past its high-water mark or gone loses the reply. */
@@ -147,57 +150,57 @@ void td_server_send_reply(td_server *srv, const td_peer *peer, cJSON *reply)
     if (rc >= 0)
         rc = zmq_send(srv->control, text, strlen(text), ZMQ_DONTWAIT);
     if (rc < 0)
-        td_log(&srv->log, TD_LOG_WARN, "reply not sent: %s", zmq_strerror(zmq_errno()));
+        srv_log(&srv->log, TD_LOG_WARN, "reply not sent: %s", zmq_strerror(zmq_errno()));
     free(text);
 }
 
 /* ---- params checking driven by the command table ---- */
 
-static const char *arg_type_name(td_arg_type t)
+static const char *arg_type_name(srv_arg_type t)
 {
     switch (t) {
-    case TD_ARG_INT: return "an integer";
-    case TD_ARG_NUMBER: return "a number";
-    case TD_ARG_BOOL: return "a boolean";
-    case TD_ARG_STRING: return "a string";
-    case TD_ARG_OBJECT: return "an object";
-    case TD_ARG_ARRAY: return "an array";
+    case SRV_ARG_INT: return "an integer";
+    case SRV_ARG_NUMBER: return "a number";
+    case SRV_ARG_BOOL: return "a boolean";
+    case SRV_ARG_STRING: return "a string";
+    case SRV_ARG_OBJECT: return "an object";
+    case SRV_ARG_ARRAY: return "an array";
     }
     return "?";
 }
 
-static bool arg_value_ok(const td_arg *a, const cJSON *v, td_rpc_error *err)
+static bool arg_value_ok(const srv_arg *a, const cJSON *v, srv_rpc_error *err)
 {
     bool ok = false;
     switch (a->type) {
-    case TD_ARG_INT:
+    case SRV_ARG_INT:
         ok = cJSON_IsNumber(v) && isfinite(v->valuedouble) && floor(v->valuedouble) == v->valuedouble &&
              fabs(v->valuedouble) <= 9007199254740992.0;
         break;
-    case TD_ARG_NUMBER: ok = cJSON_IsNumber(v) && isfinite(v->valuedouble); break;
-    case TD_ARG_BOOL: ok = cJSON_IsBool(v); break;
-    case TD_ARG_STRING: ok = cJSON_IsString(v); break;
-    case TD_ARG_OBJECT: ok = cJSON_IsObject(v); break;
-    case TD_ARG_ARRAY: ok = cJSON_IsArray(v); break;
+    case SRV_ARG_NUMBER: ok = cJSON_IsNumber(v) && isfinite(v->valuedouble); break;
+    case SRV_ARG_BOOL: ok = cJSON_IsBool(v); break;
+    case SRV_ARG_STRING: ok = cJSON_IsString(v); break;
+    case SRV_ARG_OBJECT: ok = cJSON_IsObject(v); break;
+    case SRV_ARG_ARRAY: ok = cJSON_IsArray(v); break;
     }
     if (!ok) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "\"%s\" must be %s%s", a->name, arg_type_name(a->type),
-                         (a->type == TD_ARG_INT || a->type == TD_ARG_NUMBER) ? " (finite)" : "");
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "\"%s\" must be %s%s", a->name, arg_type_name(a->type),
+                         (a->type == SRV_ARG_INT || a->type == SRV_ARG_NUMBER) ? " (finite)" : "");
         return false;
     }
-    if ((a->type == TD_ARG_INT || a->type == TD_ARG_NUMBER) && a->min <= a->max &&
+    if ((a->type == SRV_ARG_INT || a->type == SRV_ARG_NUMBER) && a->min <= a->max &&
         (v->valuedouble < a->min || v->valuedouble > a->max)) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS, "\"%s\" must be in [%.17g, %.17g] (got %.17g)", a->name,
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "\"%s\" must be in [%.17g, %.17g] (got %.17g)", a->name,
                          a->min, a->max, v->valuedouble);
         return false;
     }
     return true;
 }
 
-static bool check_params(const td_command *cmd, const cJSON *params, td_rpc_error *err)
+static bool check_params(const srv_command *cmd, const cJSON *params, srv_rpc_error *err)
 {
     if (params && !cJSON_IsObject(params)) {
-        td_rpc_error_set(err, JR_INVALID_PARAMS,
+        srv_rpc_error_set(err, JR_INVALID_PARAMS,
                          "params must be an object (named parameters); positional arrays are not supported");
         return false;
     }
@@ -206,18 +209,18 @@ static bool check_params(const td_command *cmd, const cJSON *params, td_rpc_erro
             if (strcmp(o->string, m->string) == 0) {
                 char name[64];
                 jr_sanitize(m->string, name, sizeof name, 48);
-                td_rpc_error_set(err, JR_INVALID_PARAMS, "duplicate parameter \"%s\"", name);
+                srv_rpc_error_set(err, JR_INVALID_PARAMS, "duplicate parameter \"%s\"", name);
                 return false;
             }
         if (cmd->open_params)
             continue;
-        const td_arg *a = cmd->args;
+        const srv_arg *a = cmd->args;
         while (a && a->name && strcmp(a->name, m->string) != 0)
             a++;
         if (!a || !a->name) {
             char name[64];
             jr_sanitize(m->string, name, sizeof name, 48);
-            td_rpc_error_set(err, JR_INVALID_PARAMS, "unknown parameter \"%s\" for %s", name, cmd->name);
+            srv_rpc_error_set(err, JR_INVALID_PARAMS, "unknown parameter \"%s\" for %s", name, cmd->name);
             err->data = cJSON_CreateObject();
             cJSON_AddStringToObject(err->data, "param", name);
             return false;
@@ -225,30 +228,30 @@ static bool check_params(const td_command *cmd, const cJSON *params, td_rpc_erro
         if (!arg_value_ok(a, m, err))
             return false;
     }
-    for (const td_arg *a = cmd->args; a && a->name; a++)
+    for (const srv_arg *a = cmd->args; a && a->name; a++)
         if (a->required && !(params && cJSON_GetObjectItemCaseSensitive(params, a->name))) {
-            td_rpc_error_set(err, JR_INVALID_PARAMS, "%s needs \"%s\"", cmd->name, a->name);
+            srv_rpc_error_set(err, JR_INVALID_PARAMS, "%s needs \"%s\"", cmd->name, a->name);
             return false;
         }
     return true;
 }
 
 /* One request object; returns the reply, or NULL (notification, or deferred). */
-static cJSON *dispatch_one(td_server *srv, const td_peer *peer, const cJSON *obj, bool in_batch)
+static cJSON *dispatch_one(td_server *srv, const srv_peer *peer, const cJSON *obj, bool in_batch)
 {
     jr_request req;
     const cJSON *reply_id = NULL;
-    td_rpc_error err = {0};
+    srv_rpc_error err = {0};
     if (!jr_check_request(obj, &req, &reply_id, &err)) {
-        td_log(&srv->log, TD_LOG_INFO, "invalid request: %s", err.message);
+        srv_log(&srv->log, TD_LOG_INFO, "invalid request: %s", err.message);
         return jr_error_from(reply_id, &err);
     }
     bool notification = (req.id == NULL);
-    const td_command *cmd = td_command_find(req.method);
+    const srv_command *cmd = srv_command_find(req.method);
     if (!cmd) {
         char name[64];
         jr_sanitize(req.method, name, sizeof name, 48);
-        td_log(&srv->log, TD_LOG_INFO, "unknown method \"%s\"", name);
+        srv_log(&srv->log, TD_LOG_INFO, "unknown method \"%s\"", name);
         if (notification)
             return NULL;
         cJSON *data = cJSON_CreateObject();
@@ -256,7 +259,7 @@ static cJSON *dispatch_one(td_server *srv, const td_peer *peer, const cJSON *obj
         return jr_error(req.id, JR_METHOD_NOT_FOUND, "method not found", data);
     }
     if (!check_params(cmd, req.params, &err)) {
-        td_log(&srv->log, TD_LOG_INFO, "%s: invalid params: %s", cmd->name, err.message);
+        srv_log(&srv->log, TD_LOG_INFO, "%s: invalid params: %s", cmd->name, err.message);
         if (notification) {
             cJSON_Delete(err.data);
             return NULL;
@@ -266,16 +269,16 @@ static cJSON *dispatch_one(td_server *srv, const td_peer *peer, const cJSON *obj
     /* Handlers always see an object: absent params are an empty one. */
     cJSON *no_params = req.params ? NULL : cJSON_CreateObject();
     const cJSON *params = req.params ? req.params : no_params;
-    td_call call = {.peer = peer, .id = req.id, .in_batch = in_batch};
+    srv_call call = {.peer = peer, .id = req.id, .in_batch = in_batch};
     cJSON *result = NULL;
-    td_log(&srv->log, cmd->mutates ? TD_LOG_INFO : TD_LOG_DEBUG, "command %s", cmd->name);
+    srv_log(&srv->log, cmd->mutates ? TD_LOG_INFO : TD_LOG_DEBUG, "command %s", cmd->name);
     int rc = params ? cmd->handler(srv, params, &call, &result, &err)
-                    : (td_rpc_error_set(&err, JR_INTERNAL_ERROR, "out of memory"), -1);
+                    : (srv_rpc_error_set(&err, JR_INTERNAL_ERROR, "out of memory"), -1);
     cJSON_Delete(no_params);
-    if (rc == TD_HANDLER_DEFERRED)
+    if (rc == SRV_HANDLER_DEFERRED)
         return NULL;
     if (rc != 0) {
-        td_log(&srv->log, TD_LOG_INFO, "%s failed (%d): %s", cmd->name, err.code, err.message);
+        srv_log(&srv->log, TD_LOG_INFO, "%s failed (%d): %s", cmd->name, err.code, err.message);
         if (notification) {
             cJSON_Delete(err.data);
             return NULL;
@@ -293,22 +296,22 @@ static char *print_and_free(cJSON *reply)
 {
     if (!reply)
         return NULL;
-    char *text = td_json_print(reply, true);
+    char *text = srv_json_print(reply, true);
     cJSON_Delete(reply);
     return text;
 }
 
-char *td_server_process(td_server *srv, const td_peer *peer, const char *buf, size_t len)
+char *srv_process(td_server *srv, const srv_peer *peer, const char *buf, size_t len)
 {
-    if (len > TD_MAX_REQUEST_BYTES) {
-        td_log(&srv->log, TD_LOG_WARN, "request of %zu bytes refused (limit %d)", len, TD_MAX_REQUEST_BYTES);
+    if (len > SRV_MAX_REQUEST_BYTES) {
+        srv_log(&srv->log, TD_LOG_WARN, "request of %zu bytes refused (limit %d)", len, SRV_MAX_REQUEST_BYTES);
         cJSON *data = cJSON_CreateObject();
-        cJSON_AddNumberToObject(data, "limit_bytes", TD_MAX_REQUEST_BYTES);
+        cJSON_AddNumberToObject(data, "limit_bytes", SRV_MAX_REQUEST_BYTES);
         return print_and_free(jr_error(NULL, TD_RPC_TOO_LARGE, "request too large", data));
     }
     /* JSON text is UTF-8 without NUL bytes; checking first keeps invalid bytes out of replies. */
     if (memchr(buf, '\0', len) || !jr_utf8_valid(buf, len)) {
-        td_log(&srv->log, TD_LOG_INFO, "parse error: %zu bytes that are not UTF-8 JSON text", len);
+        srv_log(&srv->log, TD_LOG_INFO, "parse error: %zu bytes that are not UTF-8 JSON text", len);
         return print_and_free(jr_error(NULL, JR_PARSE_ERROR, "parse error: not UTF-8 JSON text", NULL));
     }
     const char *end = NULL;
@@ -322,7 +325,7 @@ char *td_server_process(td_server *srv, const td_peer *peer, const char *buf, si
         }
     }
     if (!doc) {
-        td_log(&srv->log, TD_LOG_INFO, "parse error in a request of %zu bytes", len);
+        srv_log(&srv->log, TD_LOG_INFO, "parse error in a request of %zu bytes", len);
         return print_and_free(jr_error(NULL, JR_PARSE_ERROR, "parse error", NULL));
     }
     char *text = NULL;
@@ -355,12 +358,12 @@ char *td_server_process(td_server *srv, const td_peer *peer, const char *buf, si
 
 char *td_server_handle_frame(td_server *srv, const void *data, size_t len)
 {
-    td_peer anon = {.valid = false};
-    return td_server_process(srv, &anon, (const char *)data, len);
+    srv_peer anon = {.valid = false};
+    return srv_process(srv, &anon, (const char *)data, len);
 }
 
 void td_server_advance(td_server *srv, int64_t max_steps)
 {
     if (srv->running && !srv->stop_requested)
-        td_run_slice(srv, 1e9, max_steps);
+        srv_run_slice(srv, 1e9, max_steps);
 }

@@ -2,6 +2,8 @@
  * The full state: as JSON (the snapshot command) and as a stream message
  * (a JSON header naming the binary frames that follow, little-endian).
  */
+#include "snapshot.h"
+#include "streams.h"
 #include "server_internal.h"
 
 #include <stdlib.h>
@@ -74,13 +76,13 @@ static cJSON *header_fields(td_server *srv)
     return o;
 }
 
-cJSON *td_snapshot_json(td_server *srv, bool with_arrays, td_error *err)
+cJSON *srv_snapshot_json(td_server *srv, bool with_arrays, td_error *err)
 {
     cJSON *o = header_fields(srv);
     td_params p;
     td_sim_get_params(srv->sim, &p);
     cJSON_AddItemToObject(o, "params", td_params_to_json(&p));
-    cJSON_AddItemToObject(o, "sequences", td_sequences_json(srv));
+    cJSON_AddItemToObject(o, "sequences", srv_sequences_json(srv));
     if (!with_arrays)
         return o;
     cell_data c;
@@ -146,12 +148,12 @@ static void add_frame_desc(cJSON *frames, const char *name, const char *dtype, i
     cJSON_AddItemToArray(frames, f);
 }
 
-void td_snapshot_publish(td_server *srv)
+void srv_snapshot_publish(td_server *srv)
 {
     td_error err = {0};
     cell_data c;
     if (cell_data_get(srv->sim, &c, &err) != TD_OK) {
-        td_warn(srv, "snapshot not published: %s", err.msg);
+        srv_warn(srv, "snapshot not published: %s", err.msg);
         return;
     }
     td_view v;
@@ -206,9 +208,9 @@ void td_snapshot_publish(td_server *srv)
         for (int k = 0; k < 7; k++)
             add_frame_desc(frames, names[k], "<f8", c.n_cells, 1);
         add_frame_desc(frames, "cell_type", "|u1", c.n_cells, 1);
-        td_stream_send(srv, &srv->topics[TD_TOPIC_SNAPSHOT], h, F_COUNT, buf, size);
+        srv_stream_send(srv, &srv->topics[SRV_TOPIC_SNAPSHOT], h, F_COUNT, buf, size);
     } else {
-        td_warn(srv, "snapshot not published: out of memory");
+        srv_warn(srv, "snapshot not published: out of memory");
     }
     for (int k = 0; k < F_COUNT; k++)
         free(buf[k]);

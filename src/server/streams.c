@@ -7,6 +7,9 @@
  * block: a subscriber past its high-water mark loses messages and sees a gap
  * in the sequence numbers.
  */
+#include "run.h"
+#include "snapshot.h"
+#include "streams.h"
 #include "server_internal.h"
 
 #include <math.h>
@@ -17,23 +20,23 @@
 
 #include <zmq.h>
 
-void td_streams_init(td_server *srv)
+void srv_streams_init(td_server *srv)
 {
-    static const char *names[TD_N_TOPICS] = {"stress", "snapshot", "event"};
-    for (int i = 0; i < TD_N_TOPICS; i++) {
-        td_topic *t = &srv->topics[i];
+    static const char *names[SRV_N_TOPICS] = {"stress", "snapshot", "event"};
+    for (int i = 0; i < SRV_N_TOPICS; i++) {
+        srv_topic *t = &srv->topics[i];
         memset(t, 0, sizeof *t);
         t->name = names[i];
         t->enabled = true;
-        t->has_cadence = (i != TD_TOPIC_EVENT);
+        t->has_cadence = (i != SRV_TOPIC_EVENT);
     }
-    srv->topics[TD_TOPIC_STRESS].every_steps = 100;
-    srv->topics[TD_TOPIC_SNAPSHOT].every_steps = 1000;
+    srv->topics[SRV_TOPIC_STRESS].every_steps = 100;
+    srv->topics[SRV_TOPIC_SNAPSHOT].every_steps = 1000;
 }
 
-void td_streams_free(td_server *srv)
+void srv_streams_free(td_server *srv)
 {
-    td_streams_flush(srv, true);
+    srv_streams_flush(srv, true);
     for (int i = 0; i < srv->n_subs; i++)
         free(srv->subs[i].prefix);
     free(srv->subs);
@@ -41,20 +44,20 @@ void td_streams_free(td_server *srv)
     srv->n_subs = 0;
 }
 
-td_topic *td_topic_find(td_server *srv, const char *name)
+srv_topic *srv_topic_find(td_server *srv, const char *name)
 {
-    for (int i = 0; i < TD_N_TOPICS; i++)
+    for (int i = 0; i < SRV_N_TOPICS; i++)
         if (strcmp(srv->topics[i].name, name) == 0)
             return &srv->topics[i];
     return NULL;
 }
 
-static bool wanted(const td_server *srv, const td_topic *t)
+static bool wanted(const td_server *srv, const srv_topic *t)
 {
     return srv->stream && t->enabled && t->subscribers > 0;
 }
 
-static void schedule(td_server *srv, td_topic *t)
+static void schedule(td_server *srv, srv_topic *t)
 {
     td_view v;
     td_sim_view(srv->sim, &v);
@@ -64,29 +67,29 @@ static void schedule(td_server *srv, td_topic *t)
         t->next_time = (floor(v.time / t->every_time + 1e-9) + 1) * t->every_time;
 }
 
-void td_streams_reschedule(td_server *srv)
+void srv_streams_reschedule(td_server *srv)
 {
-    for (int i = 0; i < TD_N_TOPICS; i++)
+    for (int i = 0; i < SRV_N_TOPICS; i++)
         if (srv->topics[i].has_cadence)
             schedule(srv, &srv->topics[i]);
 }
 
-int64_t td_streams_steps_to_due(td_server *srv)
+int64_t srv_streams_steps_to_due(td_server *srv)
 {
     td_view v;
     td_sim_view(srv->sim, &v);
     td_params p;
     td_sim_get_params(srv->sim, &p);
     int64_t best = INT64_MAX;
-    for (int i = 0; i < TD_N_TOPICS; i++) {
-        const td_topic *t = &srv->topics[i];
+    for (int i = 0; i < SRV_N_TOPICS; i++) {
+        const srv_topic *t = &srv->topics[i];
         if (!t->has_cadence || !wanted(srv, t))
             continue;
         int64_t n = INT64_MAX;
         if (t->every_steps > 0)
             n = t->next_step > v.step ? t->next_step - v.step : 0;
         else if (t->every_time > 0)
-            n = td_steps_to_time(v.time, t->next_time, p.dt);
+            n = srv_steps_to_time(v.time, t->next_time, p.dt);
         if (n < best)
             best = n;
     }
@@ -102,14 +105,14 @@ static void send_parts(td_server *srv, const char *topic, const char *text, int 
     for (int i = 0; rc >= 0 && i < n_frames; i++)
         rc = zmq_send(srv->stream, frames[i], sizes[i], (i + 1 < n_frames ? ZMQ_SNDMORE : 0) | ZMQ_DONTWAIT);
     if (rc < 0)
-        td_log(&srv->log, TD_LOG_WARN, "%s message not sent: %s", topic, zmq_strerror(zmq_errno()));
+        srv_log(&srv->log, TD_LOG_WARN, "%s message not sent: %s", topic, zmq_strerror(zmq_errno()));
 }
 
-void td_streams_flush(td_server *srv, bool force)
+void srv_streams_flush(td_server *srv, bool force)
 {
     if (srv->n_queued == 0)
         return;
-    if (!force && srv->n_queued < TD_STREAM_QUEUE_MAX && td_now() - srv->queued_since < TD_STREAM_FLUSH_S)
+    if (!force && srv->n_queued < SRV_STREAM_QUEUE_MAX && srv_now() - srv->queued_since < SRV_STREAM_FLUSH_S)
         return;
     for (int i = 0; i < srv->n_queued; i++) {
         if (srv->stream)
@@ -120,34 +123,34 @@ void td_streams_flush(td_server *srv, bool force)
 }
 
 /* Number and print the header; header-only messages are queued, others sent now (in order). */
-static void send_message(td_server *srv, td_topic *t, cJSON *header, int n_frames, void *const *frames,
+static void send_message(td_server *srv, srv_topic *t, cJSON *header, int n_frames, void *const *frames,
                          const size_t *sizes)
 {
     t->seq++;
     cJSON_AddStringToObject(header, "topic", t->name);
     cJSON_AddNumberToObject(header, "seq", (double)t->seq);
-    char *text = td_json_print(header, false);
+    char *text = srv_json_print(header, false);
     cJSON_Delete(header);
     if (!text) {
-        td_log(&srv->log, TD_LOG_ERROR, "out of memory printing a %s header", t->name);
+        srv_log(&srv->log, TD_LOG_ERROR, "out of memory printing a %s header", t->name);
         return;
     }
     if (n_frames == 0) {
-        if (srv->n_queued == TD_STREAM_QUEUE_MAX)
-            td_streams_flush(srv, true);
+        if (srv->n_queued == SRV_STREAM_QUEUE_MAX)
+            srv_streams_flush(srv, true);
         if (srv->n_queued == 0)
-            srv->queued_since = td_now();
+            srv->queued_since = srv_now();
         srv->queue[srv->n_queued].topic = t->name;
         srv->queue[srv->n_queued].text = text;
         srv->n_queued++;
         return;
     }
-    td_streams_flush(srv, true);
+    srv_streams_flush(srv, true);
     send_parts(srv, t->name, text, n_frames, frames, sizes);
     free(text);
 }
 
-void td_stream_send(td_server *srv, td_topic *t, cJSON *header, int n_frames, void *const *frames,
+void srv_stream_send(td_server *srv, srv_topic *t, cJSON *header, int n_frames, void *const *frames,
                     const size_t *sizes)
 {
     send_message(srv, t, header, n_frames, frames, sizes);
@@ -158,17 +161,17 @@ static void publish_stress(td_server *srv)
     td_observables obs;
     td_error err = {0};
     if (td_sim_measure(srv->sim, &obs, &err) != TD_OK) {
-        td_warn(srv, "stress not measured: %s", err.msg);
+        srv_warn(srv, "stress not measured: %s", err.msg);
         return;
     }
-    bool in_protocol = srv->protocol_loaded;
+    bool in_protocol = srv->schedule_loaded;
     cJSON *h = td_sample_json(srv->sim, &obs, in_protocol ? &srv->cursor : NULL);
     if (!h)
         return;
-    send_message(srv, &srv->topics[TD_TOPIC_STRESS], h, 0, NULL, NULL);
+    send_message(srv, &srv->topics[SRV_TOPIC_STRESS], h, 0, NULL, NULL);
 }
 
-static bool due(td_server *srv, const td_topic *t)
+static bool due(td_server *srv, const srv_topic *t)
 {
     td_view v;
     td_sim_view(srv->sim, &v);
@@ -182,23 +185,23 @@ static bool due(td_server *srv, const td_topic *t)
     return false;
 }
 
-void td_streams_publish_due(td_server *srv)
+void srv_streams_publish_due(td_server *srv)
 {
-    td_topic *st = &srv->topics[TD_TOPIC_STRESS];
+    srv_topic *st = &srv->topics[SRV_TOPIC_STRESS];
     if (wanted(srv, st) && due(srv, st)) {
         publish_stress(srv);
         schedule(srv, st);
     }
-    td_topic *sn = &srv->topics[TD_TOPIC_SNAPSHOT];
+    srv_topic *sn = &srv->topics[SRV_TOPIC_SNAPSHOT];
     if (wanted(srv, sn) && due(srv, sn)) {
-        td_snapshot_publish(srv);
+        srv_snapshot_publish(srv);
         schedule(srv, sn);
     }
 }
 
-void td_stream_event(td_server *srv, const char *type, const char *message, cJSON *data)
+void srv_stream_event(td_server *srv, const char *type, const char *message, cJSON *data)
 {
-    td_topic *t = &srv->topics[TD_TOPIC_EVENT];
+    srv_topic *t = &srv->topics[SRV_TOPIC_EVENT];
     if (!wanted(srv, t)) {
         cJSON_Delete(data);
         return;
@@ -216,21 +219,21 @@ void td_stream_event(td_server *srv, const char *type, const char *message, cJSO
     send_message(srv, t, h, 0, NULL, NULL);
 }
 
-void td_warn(td_server *srv, const char *fmt, ...)
+void srv_warn(td_server *srv, const char *fmt, ...)
 {
     char msg[400];
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(msg, sizeof msg, fmt, ap);
     va_end(ap);
-    td_log(&srv->log, TD_LOG_WARN, "%s", msg);
-    td_stream_event(srv, "warning", msg, NULL);
+    srv_log(&srv->log, TD_LOG_WARN, "%s", msg);
+    srv_stream_event(srv, "warning", msg, NULL);
 }
 
 static void recount(td_server *srv)
 {
-    for (int i = 0; i < TD_N_TOPICS; i++) {
-        td_topic *t = &srv->topics[i];
+    for (int i = 0; i < SRV_N_TOPICS; i++) {
+        srv_topic *t = &srv->topics[i];
         int before = t->subscribers;
         size_t tl = strlen(t->name);
         t->subscribers = 0;
@@ -240,14 +243,14 @@ static void recount(td_server *srv)
         if (before == 0 && t->subscribers > 0 && t->has_cadence)
             schedule(srv, t);
         if (before != t->subscribers)
-            td_log(&srv->log, TD_LOG_INFO, "topic %s: %d subscriber(s)", t->name, t->subscribers);
+            srv_log(&srv->log, TD_LOG_INFO, "topic %s: %d subscriber(s)", t->name, t->subscribers);
     }
 }
 
-void td_streams_subscription(td_server *srv, const unsigned char *msg, size_t len)
+void srv_streams_subscription(td_server *srv, const unsigned char *msg, size_t len)
 {
     if (len < 1 || (msg[0] != 0 && msg[0] != 1)) {
-        td_log(&srv->log, TD_LOG_DEBUG, "ignoring a stream-socket message of %zu bytes", len);
+        srv_log(&srv->log, TD_LOG_DEBUG, "ignoring a stream-socket message of %zu bytes", len);
         return;
     }
     bool subscribe = msg[0] == 1;
@@ -259,12 +262,12 @@ void td_streams_subscription(td_server *srv, const unsigned char *msg, size_t le
     if (k == srv->n_subs) {
         if (!subscribe)
             return;
-        if (srv->n_subs >= TD_MAX_SUBSCRIPTIONS) {
+        if (srv->n_subs >= SRV_MAX_SUBSCRIPTIONS) {
             /* Only a client subscribing to thousands of odd prefixes gets here. */
-            td_warn(srv, "more than %d distinct subscription prefixes: ignoring one", TD_MAX_SUBSCRIPTIONS);
+            srv_warn(srv, "more than %d distinct subscription prefixes: ignoring one", SRV_MAX_SUBSCRIPTIONS);
             return;
         }
-        td_subscription *s = realloc(srv->subs, sizeof *s * (size_t)(srv->n_subs + 1));
+        srv_subscription *s = realloc(srv->subs, sizeof *s * (size_t)(srv->n_subs + 1));
         if (!s)
             return;
         srv->subs = s;
@@ -286,7 +289,7 @@ void td_streams_subscription(td_server *srv, const unsigned char *msg, size_t le
     recount(srv);
 }
 
-cJSON *td_topic_json(const td_topic *t)
+cJSON *srv_topic_json(const srv_topic *t)
 {
     cJSON *o = cJSON_CreateObject();
     cJSON_AddBoolToObject(o, "enabled", t->enabled);
@@ -305,10 +308,10 @@ cJSON *td_topic_json(const td_topic *t)
     return o;
 }
 
-cJSON *td_sequences_json(const td_server *srv)
+cJSON *srv_sequences_json(const td_server *srv)
 {
     cJSON *o = cJSON_CreateObject();
-    for (int i = 0; i < TD_N_TOPICS; i++)
+    for (int i = 0; i < SRV_N_TOPICS; i++)
         cJSON_AddNumberToObject(o, srv->topics[i].name, (double)srv->topics[i].seq);
     return o;
 }

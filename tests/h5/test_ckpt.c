@@ -88,7 +88,7 @@ static int test_roundtrip(void)
     td_error err;
     td_ckpt_meta meta;
     CHECK(td_sim_export_state(sim, &a, &err) == TD_OK, "export: %s", err.msg);
-    td_protocol_cursor cur = {2, 250, 2.5, 0.125};
+    td_schedule_cursor cur = {2, 250, 2.5, 0.125};
     const char *scene = "{\"name\": \"roundtrip \\u00e9\"}";
     CHECK(td_ckpt_write(path_in("a.h5"), &a, scene, &cur, &err) == TD_OK, "write: %s", err.msg);
     CHECK(access(path_in("a.h5.tmp"), F_OK) != 0, "temporary file left behind");
@@ -134,7 +134,7 @@ static int test_restart(void)
     td_sim *straight = make_sim(11), *first = make_sim(11);
     step(straight, 2000);
     step(first, 1000);
-    td_protocol_cursor cur = {0, 0, 0, 0};
+    td_schedule_cursor cur = {0, 0, 0, 0};
     CHECK(td_ckpt_write_sim(path_in("mid.h5"), first, "", &cur, &err) == TD_OK, "write: %s",
           err.msg);
     td_sim_free(first);
@@ -230,7 +230,7 @@ static int test_errors(void)
     step(sim, 100);
     td_state st;
     td_sim_export_state(sim, &st, &err);
-    td_protocol_cursor cur = {0, 0, 0, 0};
+    td_schedule_cursor cur = {0, 0, 0, 0};
     CHECK(td_ckpt_write(path_in("good.h5"), &st, "{}", &cur, &err) == TD_OK, "write: %s",
           err.msg);
     size_t n = 0;
@@ -375,7 +375,7 @@ static int test_flips(void)
     step(sim, 100);
     td_state st;
     td_sim_export_state(sim, &st, &err);
-    td_protocol_cursor cur = {0, 0, 0, 0};
+    td_schedule_cursor cur = {0, 0, 0, 0};
     CHECK(td_ckpt_write(path_in("good.h5"), &st, "{}", &cur, &err) == TD_OK, "write: %s",
           err.msg);
     size_t n = 0;

@@ -3,17 +3,14 @@ test_scene_parse = executable('test_scene_parse', 'test_scene_parse.c',
   include_directories : test_inc, dependencies : [scene_dep])
 test('scene_parse', test_scene_parse, suite : 'scene', timeout : 30)
 
-test_protocol = executable('test_protocol', 'test_protocol.c',
+test_schedule = executable('test_schedule', 'test_schedule.c',
   include_directories : test_inc, dependencies : [scene_dep])
-test('protocol_stages', test_protocol, suite : 'scene', timeout : 60)
+test('schedule_stages', test_schedule, suite : 'scene', timeout : 60)
 
-# `tissued run` end to end (a Debian python: /usr/bin/python3 sees python3-* modules).
-python3_debian = find_program('/usr/bin/python3', required : false)
-if python3_debian.found()
-  test('run_cli', python3_debian,
-    args : [files('test_run.py'), tissued_exe, meson.project_source_root()],
-    suite : 'scene', timeout : 120)
-endif
+# `tissued run` end to end.
+test('run_cli', python3_debian,
+  args : [files('test_run.py'), tissued_exe, meson.project_source_root()],
+  suite : 'scene', timeout : 120)
 
 # Scene-parser fuzz target: a replay driver in the suite (example scenes and
 # every prefix of each), a libFuzzer binary with clang (not built by default).
@@ -31,8 +28,6 @@ if cc.get_id() == 'clang' and cc.has_argument('-fsanitize=fuzzer-no-link')
     link_args : ['-fsanitize=fuzzer'],
     build_by_default : false)
 endif
-if python3_debian.found()
-  test('scene_docs', python3_debian,
-    args : [files('test_docs.py'), tissued_exe, meson.project_source_root()],
-    suite : 'scene', timeout : 30)
-endif
+test('scene_docs', python3_debian,
+  args : [files('test_docs.py'), tissued_exe, meson.project_source_root()],
+  suite : 'scene', timeout : 30)

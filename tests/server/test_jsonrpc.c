@@ -41,7 +41,7 @@ static int check(const char *text, const char **method)
         return -1;
     jr_request req;
     const cJSON *id = NULL;
-    td_rpc_error err = {0};
+    srv_rpc_error err = {0};
     bool ok = jr_check_request(doc, &req, &id, &err);
     if (ok && method)
         *method = strcmp(req.method, "status") == 0 ? "status" : "other";
@@ -78,7 +78,7 @@ static bool number_round_trips(double v, bool shortest)
 {
     cJSON *a = cJSON_CreateArray();
     cJSON_AddItemToArray(a, cJSON_CreateNumber(v));
-    char *text = td_json_print(a, shortest);
+    char *text = srv_json_print(a, shortest);
     cJSON_Delete(a);
     if (!text)
         return false;
@@ -117,7 +117,7 @@ static void test_numbers(void)
     cJSON_AddNumberToObject(o, "a", 0.1);
     cJSON_AddNumberToObject(o, "n", 42);
     cJSON_AddNumberToObject(o, "inf", INFINITY);
-    char *t = td_json_print(o, true);
+    char *t = srv_json_print(o, true);
     CHECK_TRUE(t && strcmp(t, "{\"a\":0.1,\"n\":42,\"inf\":null}") == 0);
     free(t);
     cJSON_Delete(o);
@@ -131,7 +131,7 @@ static void test_strings(void)
     cJSON_AddItemToArray(arr, cJSON_CreateTrue());
     cJSON_AddItemToArray(arr, cJSON_CreateNull());
     cJSON_AddItemToArray(arr, cJSON_CreateObject());
-    char *t = td_json_print(o, true);
+    char *t = srv_json_print(o, true);
     CHECK_TRUE(t != NULL);
     cJSON *back = t ? cJSON_Parse(t) : NULL;
     CHECK_TRUE(back && cJSON_Compare(o, back, 1));

@@ -47,7 +47,7 @@ def test_event_types():
     published = set()
     for f in os.listdir(src):
         if f.endswith(".c"):
-            published |= set(re.findall(r'td_stream_event\(srv, "(\w+)"', open(os.path.join(src, f)).read()))
+            published |= set(re.findall(r'srv_stream_event\(srv, "(\w+)"', open(os.path.join(src, f)).read()))
     assert published and published <= enum, published - enum
     text = open(DOC, encoding="utf-8").read()
     for t in enum:

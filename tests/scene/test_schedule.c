@@ -42,17 +42,17 @@ static int64_t step_of(const td_sim *sim)
  * entered). Returns the number of changes.
  */
 static int run_protocol(td_sim *sim, const td_scene *sc, int64_t chunk, int64_t *boundary,
-                        td_protocol_cursor *cur)
+                        td_schedule_cursor *cur)
 {
     td_error err = {0};
     int changes = 0;
-    CHECK_TRUE(td_protocol_begin(sim, sc->stages, sc->n_stages, cur, &err) == TD_OK);
+    CHECK_TRUE(td_schedule_begin(sim, sc->stages, sc->n_stages, cur, &err) == TD_OK);
     int guard = 0;
-    while (!td_protocol_done(sc->n_stages, cur) && guard++ < 1000000) {
+    while (!td_schedule_done(sc->n_stages, cur) && guard++ < 1000000) {
         int64_t done = -1;
         bool changed = false;
         int64_t before = step_of(sim);
-        td_status st = td_protocol_advance(sim, sc->stages, sc->n_stages, cur, chunk, &done,
+        td_status st = td_schedule_advance(sim, sc->stages, sc->n_stages, cur, chunk, &done,
                                            &changed, &err);
         if (st != TD_OK) {
             fprintf(stderr, "advance: %s\n", err.msg);
@@ -79,7 +79,7 @@ static void test_steps(void)
         td_scene sc;
         td_sim *sim = load(steps_scene, &sc);
         int64_t b[4] = {0};
-        td_protocol_cursor cur;
+        td_schedule_cursor cur;
         int changes = run_protocol(sim, &sc, chunks[c], b, &cur);
         CHECK_TRUE(changes == 2);
         CHECK_TRUE(b[0] == 250);
@@ -104,20 +104,20 @@ static void test_set_on_entry(void)
     td_scene sc;
     td_sim *sim = load(steps_scene, &sc);
     td_error err = {0};
-    td_protocol_cursor cur;
-    CHECK_TRUE(td_protocol_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
+    td_schedule_cursor cur;
+    CHECK_TRUE(td_schedule_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
     td_params p;
     td_sim_get_params(sim, &p);
     CHECK_TRUE(p.shear_rate == 1e-3 && p.v == 0.12);
     CHECK_TRUE(cur.stage == 0 && cur.stage_start_step == 0);
-    CHECK_TRUE(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == 250);
+    CHECK_TRUE(td_schedule_steps_left(sim, sc.stages, sc.n_stages, &cur) == 250);
     int64_t done;
     bool changed = true;
-    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 249, &done, &changed, &err) ==
+    CHECK_TRUE(td_schedule_advance(sim, sc.stages, sc.n_stages, &cur, 249, &done, &changed, &err) ==
           TD_OK);
     CHECK_TRUE(done == 249 && !changed && cur.stage == 0);
-    CHECK_TRUE(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == 1);
-    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 1000, &done, &changed, &err) ==
+    CHECK_TRUE(td_schedule_steps_left(sim, sc.stages, sc.n_stages, &cur) == 1);
+    CHECK_TRUE(td_schedule_advance(sim, sc.stages, sc.n_stages, &cur, 1000, &done, &changed, &err) ==
           TD_OK);
     CHECK_TRUE(done == 1 && changed && cur.stage == 1 && cur.stage_start_step == 250);
     td_sim_get_params(sim, &p);
@@ -142,7 +142,7 @@ static void test_time_and_strain(void)
         td_scene sc;
         td_sim *sim = load(scene, &sc);
         int64_t b[8] = {0};
-        td_protocol_cursor cur;
+        td_schedule_cursor cur;
         int changes = run_protocol(sim, &sc, chunks[c], b, &cur);
         CHECK_TRUE(changes == 5);
         CHECK_TRUE(b[0] == 100);
@@ -168,24 +168,24 @@ static void test_strain_exactness(void)
     td_scene sc;
     td_sim *sim = load(scene, &sc);
     td_error err = {0};
-    td_protocol_cursor cur;
-    CHECK_TRUE(td_protocol_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
+    td_schedule_cursor cur;
+    CHECK_TRUE(td_schedule_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
     /* 0.0123 / (3e-3 * 0.01) = 410 steps. */
-    CHECK_TRUE(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == 410);
+    CHECK_TRUE(td_schedule_steps_left(sim, sc.stages, sc.n_stages, &cur) == 410);
     int64_t done;
     bool changed;
-    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 409, &done, &changed, &err) ==
+    CHECK_TRUE(td_schedule_advance(sim, sc.stages, sc.n_stages, &cur, 409, &done, &changed, &err) ==
           TD_OK);
     td_view v;
     td_sim_view(sim, &v);
     CHECK_TRUE(!changed && v.gamma < 0.0123);
-    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 409, &done, &changed, &err) ==
+    CHECK_TRUE(td_schedule_advance(sim, sc.stages, sc.n_stages, &cur, 409, &done, &changed, &err) ==
           TD_OK);
     td_sim_view(sim, &v);
     CHECK_TRUE(changed && done == 1 && v.step == 410 && fabs(v.gamma - 0.0123) < 1e-12);
-    CHECK_TRUE(td_protocol_done(sc.n_stages, &cur));
+    CHECK_TRUE(td_schedule_done(sc.n_stages, &cur));
     /* Finished: advancing does nothing. */
-    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 10, &done, &changed, &err) ==
+    CHECK_TRUE(td_schedule_advance(sim, sc.stages, sc.n_stages, &cur, 10, &done, &changed, &err) ==
           TD_OK);
     CHECK_TRUE(done == 0 && !changed && step_of(sim) == 410);
     td_sim_free(sim);
@@ -201,18 +201,18 @@ static void test_live_change(void)
     td_scene sc;
     td_sim *sim = load(scene, &sc);
     td_error err = {0};
-    td_protocol_cursor cur;
+    td_schedule_cursor cur;
     int64_t done;
     bool changed;
-    CHECK_TRUE(td_protocol_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
-    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 50, &done, &changed, &err) ==
+    CHECK_TRUE(td_schedule_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
+    CHECK_TRUE(td_schedule_advance(sim, sc.stages, sc.n_stages, &cur, 50, &done, &changed, &err) ==
           TD_OK);
     td_params p;
     td_sim_get_params(sim, &p);
     p.dt = 0.005; /* 1.5 time units left: 300 steps */
     CHECK_TRUE(td_sim_set_params(sim, &p, &err) == TD_OK);
-    CHECK_TRUE(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == 300);
-    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 100000, &done, &changed, &err) ==
+    CHECK_TRUE(td_schedule_steps_left(sim, sc.stages, sc.n_stages, &cur) == 300);
+    CHECK_TRUE(td_schedule_advance(sim, sc.stages, sc.n_stages, &cur, 100000, &done, &changed, &err) ==
           TD_OK);
     td_view v;
     td_sim_view(sim, &v);
@@ -230,16 +230,16 @@ static void test_strain_zero_rate_live(void)
     td_scene sc;
     td_sim *sim = load(scene, &sc);
     td_error err = {0};
-    td_protocol_cursor cur;
+    td_schedule_cursor cur;
     int64_t done;
     bool changed;
-    CHECK_TRUE(td_protocol_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
+    CHECK_TRUE(td_schedule_begin(sim, sc.stages, sc.n_stages, &cur, &err) == TD_OK);
     td_params p;
     td_sim_get_params(sim, &p);
     p.shear_rate = 0;
     CHECK_TRUE(td_sim_set_params(sim, &p, &err) == TD_OK);
-    CHECK_TRUE(td_protocol_steps_left(sim, sc.stages, sc.n_stages, &cur) == -1);
-    CHECK_TRUE(td_protocol_advance(sim, sc.stages, sc.n_stages, &cur, 10, &done, &changed, &err) ==
+    CHECK_TRUE(td_schedule_steps_left(sim, sc.stages, sc.n_stages, &cur) == -1);
+    CHECK_TRUE(td_schedule_advance(sim, sc.stages, sc.n_stages, &cur, 10, &done, &changed, &err) ==
           TD_ERR_INVALID);
     CHECK_TRUE(strstr(err.msg, "protocol[0]") != NULL && done == 0);
     td_sim_free(sim);
@@ -255,12 +255,12 @@ static void test_protocol_json(void)
     td_stage *st = NULL;
     int n = 0;
     td_error err = {0};
-    CHECK_TRUE(td_protocol_from_cjson(arr, &st, &n, &err) == TD_OK && n == 2);
+    CHECK_TRUE(td_schedule_from_cjson(arr, &st, &n, &err) == TD_OK && n == 2);
     td_params p;
     td_params_default(&p);
     p.shear_rate = 0;
-    CHECK_TRUE(td_protocol_check(st, n, &p, &err) == TD_OK);
-    cJSON *back = td_protocol_to_json(st, n);
+    CHECK_TRUE(td_schedule_check(st, n, &p, &err) == TD_OK);
+    cJSON *back = td_schedule_to_json(st, n);
     char *s = cJSON_PrintUnformatted(back);
     CHECK_TRUE(strcmp(s, "[{\"set\":{\"shear_rate\":0.0001,\"integrator\":\"heun\"},"
                     "\"for\":{\"strain\":0.5}},{\"set\":{},\"for\":{\"steps\":10}}]") == 0);

@@ -1,5 +1,5 @@
 /*
- * Protocol stages: parsing, checking, and advancing a sim through them.
+ * The stage schedule (the scene's "protocol" key): parsing, checking, and advancing a sim through them.
  *
  * A stage is entered by applying its set to the sim's parameters; it ends
  * at the exact step where its duration is reached. The number of steps
@@ -118,7 +118,7 @@ static td_status parse_for(const cJSON *f, const char *path, td_stage *st, td_er
     return TD_OK;
 }
 
-td_status td_protocol_from_cjson(const cJSON *array, td_stage **stages, int *n, td_error *err)
+td_status td_schedule_from_cjson(const cJSON *array, td_stage **stages, int *n, td_error *err)
 {
     char got[64];
     *stages = NULL;
@@ -165,7 +165,7 @@ td_status td_protocol_from_cjson(const cJSON *array, td_stage **stages, int *n, 
     return TD_OK;
 }
 
-td_status td_protocol_check(const td_stage *stages, int n, const td_params *start,
+td_status td_schedule_check(const td_stage *stages, int n, const td_params *start,
                             td_error *err)
 {
     td_params p = *start;
@@ -187,7 +187,7 @@ td_status td_protocol_check(const td_stage *stages, int n, const td_params *star
     return TD_OK;
 }
 
-cJSON *td_protocol_to_json(const td_stage *stages, int n)
+cJSON *td_schedule_to_json(const td_stage *stages, int n)
 {
     int nrows;
     const td_param_info *tab = td_param_table(&nrows);
@@ -220,7 +220,7 @@ cJSON *td_protocol_to_json(const td_stage *stages, int n)
 
 /* ---- cursor ---- */
 
-static void mark_start(const td_sim *sim, td_protocol_cursor *cur, int stage)
+static void mark_start(const td_sim *sim, td_schedule_cursor *cur, int stage)
 {
     td_view v;
     td_sim_view(sim, &v);
@@ -230,7 +230,7 @@ static void mark_start(const td_sim *sim, td_protocol_cursor *cur, int stage)
     cur->stage_start_gamma = v.gamma;
 }
 
-static td_status enter_stage(td_sim *sim, const td_stage *stages, int n, td_protocol_cursor *cur,
+static td_status enter_stage(td_sim *sim, const td_stage *stages, int n, td_schedule_cursor *cur,
                              int stage, td_error *err)
 {
     if (stage < n) {
@@ -248,13 +248,13 @@ static td_status enter_stage(td_sim *sim, const td_stage *stages, int n, td_prot
     return TD_OK;
 }
 
-td_status td_protocol_begin(td_sim *sim, const td_stage *stages, int n, td_protocol_cursor *cur,
+td_status td_schedule_begin(td_sim *sim, const td_stage *stages, int n, td_schedule_cursor *cur,
                             td_error *err)
 {
     return enter_stage(sim, stages, n, cur, 0, err);
 }
 
-bool td_protocol_done(int n, const td_protocol_cursor *cur)
+bool td_schedule_done(int n, const td_schedule_cursor *cur)
 {
     return cur->stage >= n;
 }
@@ -272,8 +272,8 @@ static int64_t steps_for(double remaining, double per_step)
 }
 
 /* -1: the stage can never end (strain stage with no shear). */
-int64_t td_protocol_steps_left(const td_sim *sim, const td_stage *stages, int n,
-                               const td_protocol_cursor *cur)
+int64_t td_schedule_steps_left(const td_sim *sim, const td_stage *stages, int n,
+                               const td_schedule_cursor *cur)
 {
     if (cur->stage >= n)
         return 0;
@@ -300,7 +300,7 @@ int64_t td_protocol_steps_left(const td_sim *sim, const td_stage *stages, int n,
     return 0;
 }
 
-td_status td_protocol_advance(td_sim *sim, const td_stage *stages, int n, td_protocol_cursor *cur,
+td_status td_schedule_advance(td_sim *sim, const td_stage *stages, int n, td_schedule_cursor *cur,
                               int64_t max_steps, int64_t *steps_done, bool *stage_changed,
                               td_error *err)
 {
@@ -310,7 +310,7 @@ td_status td_protocol_advance(td_sim *sim, const td_stage *stages, int n, td_pro
         *stage_changed = false;
     if (cur->stage >= n || max_steps <= 0)
         return TD_OK;
-    int64_t left = td_protocol_steps_left(sim, stages, n, cur);
+    int64_t left = td_schedule_steps_left(sim, stages, n, cur);
     if (left < 0) {
         err->code = TD_ERR_INVALID;
         snprintf(err->msg, sizeof err->msg,
@@ -327,7 +327,7 @@ td_status td_protocol_advance(td_sim *sim, const td_stage *stages, int n, td_pro
             *steps_done = after.step - before.step;
         if (s != TD_OK)
             return s;
-        left = td_protocol_steps_left(sim, stages, n, cur);
+        left = td_schedule_steps_left(sim, stages, n, cur);
     }
     if (left == 0) {
         td_status s = enter_stage(sim, stages, n, cur, cur->stage + 1, err);

@@ -1,0 +1,52 @@
+/* The command table (commands.c): one row per JSON-RPC method, and its handlers' types. */
+#ifndef SRV_COMMANDS_H
+#define SRV_COMMANDS_H
+
+#include "server_internal.h"
+
+struct td_server;
+typedef struct srv_call srv_call;
+
+/* Handler result: 0 = *result set; SRV_HANDLER_DEFERRED = reply later; else fill err. */
+#define SRV_HANDLER_DEFERRED 1
+typedef int (*srv_handler)(struct td_server *srv, const cJSON *params, const srv_call *call,
+                          cJSON **result, srv_rpc_error *err);
+
+typedef enum { SRV_ARG_INT, SRV_ARG_NUMBER, SRV_ARG_BOOL, SRV_ARG_STRING, SRV_ARG_OBJECT,
+               SRV_ARG_ARRAY } srv_arg_type;
+
+/* One named parameter of a command (the table-driven part of its schema). */
+typedef struct {
+    const char *name;
+    srv_arg_type type;
+    bool required;
+    double min, max; /* numbers: inclusive range (ignored when min > max) */
+    const char *help;
+} srv_arg;
+
+/*
+ * One row of the command table. Adding a command (e.g. the HDF5 layer's
+ * record / checkpoint / restore) is one row plus one handler.
+ */
+typedef struct {
+    const char *name;
+    srv_handler handler;
+    const srv_arg *args;  /* terminated by a row with name NULL; NULL = no params */
+    bool open_params;    /* params are free-form names checked by the handler (set) */
+    bool mutates;        /* changes the simulation or the server's configuration */
+    const char *help;
+} srv_command;
+
+struct srv_call {
+    const srv_peer *peer;
+    const cJSON *id;    /* NULL for notifications */
+    bool in_batch;      /* deferred replies are refused inside a batch */
+};
+
+const srv_command *srv_command_table(int *n);
+const srv_command *srv_command_find(const char *name);
+
+/* Add the tissue's step, time and strain to a reply object. */
+void srv_add_state(cJSON *o, const struct td_server *srv);
+
+#endif
