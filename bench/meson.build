@@ -3,11 +3,9 @@ engine_bench = executable('engine_bench', 'engine_bench.c',
   c_args : ['-Wno-pedantic'])
 
 # The server's loop in process (see its header; bench/serve_bench.py measures over sockets).
-if is_variable('server_dep')
-  serve_bench = executable('serve_bench', 'serve_bench.c',
-    include_directories : [build_inc],
-    dependencies : [get_variable('server_dep'), build_info_dep])
-endif
+serve_bench = executable('serve_bench', 'serve_bench.c',
+  include_directories : [build_inc],
+  dependencies : [server_dep, build_info_dep])
 
 # Driver of bench/engine_compare (public API only, so it builds against any commit's engine);
 # built here so that it keeps compiling against the current one.

@@ -1,12 +1,12 @@
 /*
- * tissued engine: the active vertex model of MODEL.md as a library.
+ * tissued engine: the active vertex model of docs/MODEL.md as a library.
  *
  * No I/O and no global state: every function works on a td_sim handle (or on
  * plain structs), reports failure as a td_status with a message in a
  * td_error, and frees what it allocates. The server, the batch runner, the
  * tests and the benchmarks all drive the model through this API.
  *
- * Conventions (see MODEL.md):
+ * Conventions (see docs/MODEL.md):
  *  - positions: vertex x in [0, Lx), y in [0, Ly); Lees-Edwards images above
  *    the box are shifted by +delta in x, delta = (gamma * Ly) mod Lx;
  *  - cells list their vertices counter-clockwise;

@@ -9,7 +9,7 @@
 /* tissued run [SCENE.json|-]: the headless batch runner (run.c). */
 int tissued_run_main(int argc, char **argv);
 
-/* tissued serve ...: the ZeroMQ daemon (serve.c, server engineer). */
+/* tissued serve ...: the ZeroMQ daemon (serve.c). */
 int tissued_serve_main(int argc, char **argv);
 
 #endif

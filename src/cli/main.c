@@ -1,7 +1,7 @@
 /*
  * tissued: one executable, a small table of subcommands.
  *   tissued run [SCENE.json]    headless run of a scene, samples as JSON lines
- *   tissued serve ...           the steering daemon (when built)
+ *   tissued serve ...           the steering daemon
  */
 #include <stdio.h>
 #include <string.h>
@@ -9,9 +9,7 @@
 #include "commands.h"
 #include "tissued/engine.h"
 #include "tissued_build.h"
-#ifdef TISSUED_HAVE_H5
 #include "tissued/h5.h"
-#endif
 
 typedef struct {
     const char *name;
@@ -21,9 +19,7 @@ typedef struct {
 
 static const command commands[] = {
     {"run", tissued_run_main, "run a scene to the end without network; samples on stdout"},
-#ifdef TISSUED_HAVE_SERVE
     {"serve", tissued_serve_main, "start the steering daemon"},
-#endif
 };
 
 #define N_COMMANDS (sizeof commands / sizeof commands[0])
@@ -54,13 +50,9 @@ int main(int argc, char **argv)
     }
     for (size_t i = 0; i < N_COMMANDS; i++)
         if (strcmp(commands[i].name, name) == 0) {
-#ifdef TISSUED_HAVE_H5
             td_h5_process_begin();
-#endif
             int rc = commands[i].handler(argc - 1, argv + 1);
-#ifdef TISSUED_HAVE_H5
             td_h5_process_end();
-#endif
             return rc;
         }
     fprintf(stderr, "tissued: unknown command '%s'\n\n", name);

@@ -1,5 +1,5 @@
 /*
- * Observables. The cell stress, with MODEL.md's sign (a solid sheared by
+ * Observables. The cell stress, with docs/MODEL.md's sign (a solid sheared by
  * positive strain has sigma_xy > 0), is
  *   sigma = -(1/A) sum_c F_c (outer) r_c = -Pi I + (T/A) sum_edges l (outer) l / |l|,
  * Pi = -kA (A - A0), T = kP (P - P0); it is symmetric by construction.

@@ -12,7 +12,7 @@ void td_params_default(td_params *p)
     p->v = 0.12;
     p->Dr = 0.5;
     p->l_T1 = 0.07;
-    p->t1_new_length = 0.105; /* 1.5 * l_T1: MODEL.md's default, the paper is silent */
+    p->t1_new_length = 0.105; /* 1.5 * l_T1: docs/MODEL.md's default, the paper is silent */
     p->shear_rate = 7.36e-5;
     p->dt = 0.01;
     p->zeta = 1.0;

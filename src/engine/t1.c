@@ -1,5 +1,5 @@
 /*
- * T1 transitions (MODEL.md). Edge a-b is shared by cells alpha and beta; a's
+ * T1 transitions (docs/MODEL.md). Edge a-b is shared by cells alpha and beta; a's
  * third cell is gamma and b's is delta. With a -> b in alpha's CCW list:
  *
  *   alpha: ... a_prev a b b_next ...      ->  ... a_prev a b_next ...

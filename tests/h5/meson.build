@@ -13,44 +13,39 @@ endforeach
 test('h5-ckpt-flips', test_ckpt, args : ['flips'], suite : 'h5', timeout : 120,
   env : ['LSAN_OPTIONS=suppressions=' + meson.current_source_dir() / 'lsan-hdf5.supp'])
 
-# End to end through `tissued run` (a Debian python: /usr/bin/python3 sees h5py).
-python3_debian_h5 = find_program('/usr/bin/python3', required : false)
-if python3_debian_h5.found() and is_variable('tissued_exe')
-  test('h5-restart-cli', python3_debian_h5,
-    args : [files('test_restart_cli.py'), tissued_exe],
-    suite : 'h5', timeout : 120)
-  test('h5-restart-errors', python3_debian_h5,
-    args : [files('test_restart_errors.py'), tissued_exe],
-    suite : 'h5', timeout : 60)
-  test('h5-periodic', python3_debian_h5,
-    args : [files('test_periodic.py'), tissued_exe],
-    suite : 'h5', timeout : 90)
-  test('h5-swmr-kill', python3_debian_h5,
-    args : [files('test_swmr_kill.py'), tissued_exe, meson.project_source_root()],
-    suite : 'h5', timeout : 90)
-  test('h5-server-restart', python3_debian_h5,
-    args : [files('test_server_restart.py')],
-    env : ['TISSUED=' + tissued_exe.full_path()],
-    depends : tissued_exe,
-    suite : 'h5', timeout : 90)
-  test('h5-json-exact', python3_debian_h5,
-    args : [files('test_json_exact.py'), tissued_exe],
-    suite : 'h5', timeout : 60)
-  test('h5-write-failure', find_program('bash'),
-    args : [files('test_write_failure.sh'), tissued_exe],
-    suite : 'h5', timeout : 60)
-  test('h5-layout-doc', python3_debian_h5,
-    args : [files('test_layout_doc.py'), tissued_exe, meson.project_source_root()],
-    suite : 'h5', timeout : 60)
-endif
+# End to end through `tissued run`.
+test('h5-restart-cli', python3_debian,
+  args : [files('test_restart_cli.py'), tissued_exe],
+  suite : 'h5', timeout : 120)
+test('h5-restart-errors', python3_debian,
+  args : [files('test_restart_errors.py'), tissued_exe],
+  suite : 'h5', timeout : 60)
+test('h5-periodic', python3_debian,
+  args : [files('test_periodic.py'), tissued_exe],
+  suite : 'h5', timeout : 90)
+test('h5-swmr-kill', python3_debian,
+  args : [files('test_swmr_kill.py'), tissued_exe, meson.project_source_root()],
+  suite : 'h5', timeout : 90)
+test('h5-server-restart', python3_debian,
+  args : [files('test_server_restart.py')],
+  env : ['TISSUED=' + tissued_exe.full_path()],
+  depends : tissued_exe,
+  suite : 'h5', timeout : 90)
+test('h5-json-exact', python3_debian,
+  args : [files('test_json_exact.py'), tissued_exe],
+  suite : 'h5', timeout : 60)
+test('h5-write-failure', find_program('bash'),
+  args : [files('test_write_failure.sh'), tissued_exe],
+  suite : 'h5', timeout : 60)
+test('h5-layout-doc', python3_debian,
+  args : [files('test_layout_doc.py'), tissued_exe, meson.project_source_root()],
+  suite : 'h5', timeout : 60)
 
 # The server's record / checkpoint / restore, in process (needs the server library).
-if is_variable('server_dep')
-  test_server_h5 = executable('test_h5_server', 'test_server_h5.c',
-    dependencies : [get_variable('server_dep'), h5_dep],
-    include_directories : test_inc)
-  test('h5-server', test_server_h5, suite : 'h5', timeout : 60)
-endif
+test_server_h5 = executable('test_h5_server', 'test_server_h5.c',
+  dependencies : [server_dep, h5_dep],
+  include_directories : test_inc)
+test('h5-server', test_server_h5, suite : 'h5', timeout : 60)
 
 # Not a test: per-operation recording costs for tools/h5_bench.py.
 h5_bench_ops = executable('h5_bench_ops', 'bench_ops.c', dependencies : [h5_dep])

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """The DST window at p0 = 3.9, v = 0.12 under several motility-weight sums, with
-several seeds: the open convention of MODEL.md measured rather than guessed.
+several seeds: the open convention of docs/MODEL.md measured rather than guessed.
 
 For each weight sum and each of the paper's three rates (5.14e-5, 7.36e-5,
 1.1e-4) and each seed, a steady-shear run (the paper's preparation at the default

@@ -2,7 +2,7 @@
 # (rigidity transition, yield stress, dt convergence, extremes and the regression
 # scenes in regress/). About 30 s on an idle core; the full report is not a test
 # (see docs/VALIDATION.md for the command that regenerates it).
-python3_debian_val = find_program('/usr/bin/python3', required : false)
+python3_debian_val = python3_debian
 if python3_debian_val.found() and is_variable('tissued_exe')
   test('validation-short', python3_debian_val,
     args : [files('run_all.py'), '--short', '--quiet', '--tissued', tissued_exe],

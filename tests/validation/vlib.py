@@ -18,7 +18,7 @@ from concurrent.futures import ThreadPoolExecutor
 HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(os.path.dirname(HERE))
 
-# Paper's Table I (MODEL.md); every scene starts from this and overrides.
+# Paper's Table I (docs/MODEL.md); every scene starts from this and overrides.
 TABLE_I = {"dt": 0.01, "Dr": 0.5, "l_T1": 0.07}
 
 

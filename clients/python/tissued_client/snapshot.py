@@ -190,7 +190,7 @@ class Snapshot:
         """Unique edges: (vertex pairs (E, 2), the two cells (E, 2), edge tension (E,)).
 
         The tension an edge carries is the sum of the tensions of the two cells
-        that share it, T_alpha + T_beta with T = kP (P - P0) (MODEL.md).
+        that share it, T_alpha + T_beta with T = kP (P - P0) (docs/MODEL.md).
         """
         a = self.cell_indices
         starts = self.cell_offsets[:-1]
