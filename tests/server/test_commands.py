@@ -270,28 +270,26 @@ def test_notifications_and_batch():
         assert reps[0]["error"]["code"] == -32602
 
 
-def test_latency_while_running():
-    """Commands are answered between slices while a 100-cell tissue runs flat out.
-    The bounds are loose (CI machines are shared); bench/serve_bench.py measures it."""
-    import random
+def test_answers_while_running():
+    """Commands are answered between slices while a 100-cell tissue runs flat out: every
+    request gets its reply and the tissue keeps stepping between them. How fast the replies
+    come is a benchmark's question (bench/serve_bench.py), not a test's: a wall-clock bound
+    here fails on a loaded machine."""
     scene = dict(h.SMALL_SCENE, tissue={"cells": 100, "prepare": {"time": 0, "relax_time": 0}})
     with h.Server(scene=scene) as s:
         c = s.client()
         sub = s.subscriber("stress")
         h.wait_subscribed(c, "stress")
-        rng = random.Random(2)
-        lat = []
+        steps = []
         for _ in range(150):
-            time.sleep(rng.uniform(0, 0.004))
-            t0 = time.perf_counter()
-            c.ok("status")
-            lat.append(time.perf_counter() - t0)
-        st = c.ok("status")
-        assert st["state"] == "running" and st["steps_per_second"] > 0
-        lat.sort()
-        assert lat[len(lat) // 2] < 0.010, lat[len(lat) // 2]
-        assert lat[int(0.99 * len(lat))] < 0.100, lat[-5:]
-        assert st["slice_max_ms"] < 100, st["slice_max_ms"]
+            st = c.ok("status")
+            assert st["state"] == "running", st["state"]
+            steps.append(st["step"])
+            if len(set(steps)) >= 3:
+                break
+        assert steps == sorted(steps), steps
+        # bounded in count: 150 replies without 3 distinct steps means the loop starves stepping
+        assert len(set(steps)) >= 3, steps
         sub.close()
 
 
@@ -307,4 +305,4 @@ def test_shutdown_command():
 if __name__ == "__main__":
     h.run_tests([test_hello_help, test_status_get_set, test_pause_resume_step, test_run_until,
                  test_protocol_command, test_snapshot_command, test_reset_command, test_stream_command,
-                 test_notifications_and_batch, test_latency_while_running, test_shutdown_command])
+                 test_notifications_and_batch, test_answers_while_running, test_shutdown_command])
