@@ -1,0 +1,387 @@
+// app.js: the dashboard page. One WebSocket to the gateway: JSON messages (hello, status,
+// stress batches, events, replies) and binary snapshot frames. The page acknowledges each
+// frame once it has drawn it, so the gateway never sends faster than this tab draws (a
+// hidden tab draws nothing and is sent nothing). It reconnects by itself and says so.
+"use strict";
+
+const $ = id => document.getElementById(id);
+const MAX_POINTS = 20000;   // stress samples kept; beyond, the older half is thinned
+const T1_WINDOW = 20;       // samples over which the T1 rate is measured
+
+// Everything the page knows, on window.dashboard for the curious (and the tests).
+const D = window.dashboard = {
+  conn: {ws: "connecting", opened: 0, reconnects: 0, serverOk: null, note: ""},
+  fields: [], cols: {}, thinned: 0, status: null, params: {}, events: [],
+  lastReply: null, framesReceived: 0, framesSkipped: 0, lastFrameSeq: null,
+  view: new TissueView($("tissue")),
+  stressPlot: new Plot($("stress"), "strain \u03b3", "stress"),
+  t1Plot: new Plot($("t1"), "strain \u03b3", "T1 / (cell \u00b7 time)"),
+};
+
+let ws = null, nextId = 1, pendingFrame = null, drawScheduled = false, plotsDirty = false;
+const waiting = new Map();  // request id -> what it was, for the message line
+
+// ---- stress samples, column-wise ----
+
+function clearSamples() {
+  D.cols = {};
+  for (const f of D.fields) D.cols[f] = [];
+  plotsDirty = true;
+}
+
+function addRows(rows) {
+  const names = D.fields;
+  for (const r of rows) for (let i = 0; i < names.length; i++) D.cols[names[i]].push(r[i]);
+  const n = D.cols.step ? D.cols.step.length : 0;
+  if (n > MAX_POINTS) {
+    const half = n >> 1;
+    for (const f of names) D.cols[f] = D.cols[f].filter((v, i) => i >= half || i % 2 === 0);
+  }
+  plotsDirty = true;
+  schedule();
+}
+
+function t1Rate() {
+  const t = D.cols.time || [], c = D.cols.t1_count || [], out = new Array(t.length).fill(null);
+  const cells = D.status && D.status.fixed ? D.status.fixed.n_cells : 1;
+  for (let i = T1_WINDOW; i < t.length; i++) {
+    const dt = t[i] - t[i - T1_WINDOW];
+    if (dt > 0 && c[i] >= c[i - T1_WINDOW]) out[i] = (c[i] - c[i - T1_WINDOW]) / dt / cells;
+  }
+  return out;
+}
+
+function drawPlots() {
+  const x = D.cols.strain || [];
+  const series = [{name: "\u03c3xy", colour: "#1f77b4", x, y: D.cols.sxy || [], width: 1.6,
+                   band: (D.cols.sxy_se || []).some(v => v !== null) ? D.cols.sxy_se : null}];
+  if ($("show-normal").checked) {
+    series.push({name: "\u03c3xx", colour: "#ff7f0e", x, y: D.cols.sxx || []});
+    series.push({name: "\u03c3yy", colour: "#2ca02c", x, y: D.cols.syy || []});
+  }
+  D.stressPlot.logY = $("log-scale").checked;
+  D.stressPlot.draw(series);
+  const rate = t1Rate();
+  D.t1Plot.draw([{name: "T1 rate", colour: "#9467bd", x, y: rate}]);
+  const n = x.length;
+  $("stress-info").textContent = n ? n + " samples" + (D.thinned ? ", " + D.thinned + " thinned" : "") +
+    (series[0].band ? ", band: \u00b1 standard error" : "") : "";
+  const last = rate.length ? rate[rate.length - 1] : null;
+  $("t1-info").textContent = last !== null ? "now " + last.toPrecision(3) : "";
+  plotsDirty = false;
+}
+
+// ---- drawing, at most once per animation frame ----
+
+function schedule() {
+  if (!drawScheduled) { drawScheduled = true; requestAnimationFrame(render); }
+}
+
+function render() {
+  drawScheduled = false;
+  if (pendingFrame) {
+    const f = decodeFrame(pendingFrame);
+    pendingFrame = null;
+    D.view.draw(f);
+    const seq = f.head.seq;  // frames the server published that this tab never drew
+    if (seq !== null && D.lastFrameSeq !== null && seq > D.lastFrameSeq) D.framesSkipped += seq - D.lastFrameSeq - 1;
+    if (seq !== null) D.lastFrameSeq = seq;
+    send({cmd: "ack"});
+    const h = f.head;
+    $("tissue-info").textContent = "step " + h.step + ", strain " + h.strain.toFixed(4) + ", " +
+      D.view.stats.cellsDrawn + " cells drawn, T1 count " + h.t1_count + "; frames drawn " +
+      D.view.stats.frames + ", skipped " + D.framesSkipped;
+  }
+  if (plotsDirty) drawPlots();
+}
+
+// ---- the connection ----
+
+function wsUrl() {
+  return (location.protocol === "https:" ? "wss://" : "ws://") + location.host +
+    location.pathname.replace(/[^/]*$/, "") + "ws";
+}
+
+function showConn() {
+  const c = D.conn, el = $("conn");
+  let cls, text;
+  if (c.ws !== "open") {
+    cls = c.opened ? "reconnecting" : "connecting";
+    text = c.opened ? "gateway lost \u2014 reconnecting (attempt " + c.attempt + ")\u2026" : "connecting\u2026";
+  } else if (c.serverOk === false) {
+    cls = "down"; text = "server not answering \u2014 retrying";
+  } else if (c.note) {
+    cls = "back"; text = c.note;
+  } else {
+    cls = "live"; text = "live";
+  }
+  el.className = "conn " + cls;
+  el.textContent = text;
+  c.shown = text;
+}
+
+function note(text) {  // a passing notice in the header, and in the event log
+  D.conn.note = text;
+  logLine(text, "gateway");
+  showConn();
+  clearTimeout(D.conn.noteTimer);
+  D.conn.noteTimer = setTimeout(() => { D.conn.note = ""; showConn(); }, 5000);
+}
+
+function connect() {
+  D.conn.attempt = (D.conn.attempt || 0) + 1;
+  ws = new WebSocket(wsUrl());
+  ws.binaryType = "arraybuffer";
+  ws.onopen = () => {
+    D.conn.ws = "open";
+    if (D.conn.opened++) { D.conn.reconnects++; note("reconnected to the gateway"); }
+    D.conn.attempt = 0;
+    showConn();
+  };
+  ws.onclose = () => {
+    const was = D.conn.ws;
+    D.conn.ws = "closed";
+    if (was === "open") logLine("lost the gateway; reconnecting", "bad");
+    waiting.clear();
+    showConn();
+    setTimeout(connect, Math.min(5000, 200 * Math.pow(2, D.conn.attempt)));
+  };
+  ws.onmessage = ev => {
+    if (typeof ev.data !== "string") {
+      D.framesReceived++;
+      pendingFrame = ev.data;
+      schedule();
+      return;
+    }
+    onMessage(JSON.parse(ev.data));
+  };
+}
+
+function send(msg) {
+  if (!ws || ws.readyState !== WebSocket.OPEN) return false;
+  ws.send(JSON.stringify(msg));
+  return true;
+}
+
+function command(cmd, params, what) {
+  const id = nextId++;
+  if (!send({id, cmd, params})) { showMessage(false, what, "not connected to the gateway"); return; }
+  waiting.set(id, what || cmd);
+}
+
+function onMessage(m) {
+  switch (m.type) {
+    case "hello":
+      D.fields = m.fields;
+      D.params = m.params || {};
+      D.gateway = m.gateway;
+      clearSamples();
+      addRows(m.history || []);
+      $("events").innerHTML = "";
+      D.events = [];
+      for (const e of m.events || []) addEvent(e);
+      D.conn.serverOk = m.server_ok;
+      if (m.status) onStatus(m.status);
+      $("server-line").textContent = "server " + m.gateway.endpoint;
+      showConn();
+      break;
+    case "status":
+      if (m.back) note(m.restarted ? "server restarted \u2014 trace cleared" : "server answers again");
+      else if (m.restarted) note("server restarted \u2014 trace cleared");
+      D.conn.serverOk = true;
+      onStatus(m.status);
+      showConn();
+      break;
+    case "server":
+      if (D.conn.serverOk !== false) logLine("server " + m.endpoint + ": " + m.message, "bad");
+      D.conn.serverOk = false;
+      showConn();
+      break;
+    case "stress":
+      D.thinned = m.thinned;
+      addRows(m.rows);
+      break;
+    case "clear":
+      logLine("trace cleared: " + m.why, "gateway");
+      clearSamples();
+      break;
+    case "event":
+      addEvent(m.event);
+      break;
+    case "notice":
+      logLine(m.message, "bad");
+      break;
+    case "reply":
+      onReply(m);
+      break;
+  }
+}
+
+// ---- state and parameters ----
+
+const STATE_ROWS = [
+  ["state", s => s.state + (s.state === "paused" && s.pause_reason ? " (" + s.pause_reason + ")" : "")],
+  ["step", s => s.step],
+  ["time", s => s.time.toPrecision(6)],
+  ["strain", s => s.strain.toPrecision(6)],
+  ["steps / s", s => Math.round(s.steps_per_second)],
+  ["T1 count", s => s.t1_count],
+  ["cells", s => s.fixed.n_cells],
+  ["stage", s => !s.protocol || !s.protocol.loaded ? "no protocol" :
+    (s.protocol.active ? (s.protocol.stage + 1) + " of " + s.protocol.n_stages +
+      (s.protocol.steps_left >= 0 ? ", " + s.protocol.steps_left + " steps left" : "")
+      : "finished (" + s.protocol.n_stages + " stages)")],
+  ["goal", s => s.goal ? s.goal.origin + " " + s.goal.kind + " " + s.goal.target : "none"],
+];
+const PARAM_ROWS = ["shear_rate", "v", "p0", "dt", "Dr", "kA", "kP", "motility_weight_sum", "integrator"];
+
+function onStatus(s) {
+  D.status = s;
+  const rows = STATE_ROWS.map(([k, f]) => [k, f(s)]).concat(PARAM_ROWS.map(k => [k, s.params[k]]));
+  $("state").innerHTML = "";
+  for (const [k, v] of rows) {
+    const tr = $("state").insertRow();
+    tr.insertCell().textContent = k;
+    tr.insertCell().textContent = v;
+    tr.dataset.key = k;
+  }
+  for (const el of document.querySelectorAll(".param")) {
+    const name = el.dataset.param, input = el.querySelector(".value");
+    if (document.activeElement !== input && !input.classList.contains("edited")) {
+      input.value = String(s.params[name]);
+      setSlider(el, s.params[name]);
+    }
+  }
+}
+
+function setSlider(el, value) {
+  const slider = el.querySelector("input[type=range]");
+  if (el.dataset.scale === "log") {
+    if (value > 0) slider.value = Math.log10(value);
+  } else {
+    slider.value = value;
+  }
+}
+
+function sliderValue(el) {
+  const v = Number(el.querySelector("input[type=range]").value);
+  return el.dataset.scale === "log" ? +Math.pow(10, v).toPrecision(3) : +v.toPrecision(4);
+}
+
+function setParam(name, text) {
+  const t = String(text).trim();
+  // A number goes as a number; anything else goes as typed, for the server to judge.
+  const value = t !== "" && Number.isFinite(Number(t)) ? Number(t) : t;
+  command("set", {[name]: value}, "set " + name);
+}
+
+for (const el of document.querySelectorAll(".param")) {
+  const name = el.dataset.param, input = el.querySelector(".value"),
+    slider = el.querySelector("input[type=range]");
+  input.addEventListener("input", () => input.classList.add("edited"));
+  input.addEventListener("keydown", ev => {
+    if (ev.key === "Enter") { setParam(name, input.value); input.classList.remove("edited"); }
+    if (ev.key === "Escape") { input.classList.remove("edited"); if (D.status) input.value = D.status.params[name]; }
+  });
+  slider.addEventListener("input", () => { input.value = sliderValue(el); input.classList.add("edited"); });
+  slider.addEventListener("change", () => { setParam(name, sliderValue(el)); input.classList.remove("edited"); });
+}
+
+// ---- replies and the message line ----
+
+function showMessage(ok, what, text) {
+  const box = $("message");
+  box.className = "message " + (ok ? "ok" : "error");
+  $("msg-what").textContent = what + (ok ? ":" : " refused:");
+  $("msg-text").textContent = text;
+}
+
+function summary(cmd, r) {
+  if (!r) return "done";
+  if (cmd === "set") return Object.entries(r.changed).map(([k, v]) => k + " = " + v).join(", ") +
+    " from step " + r.applied_at_step;
+  if (cmd === "pause" || cmd === "resume") return r.state + (r.changed ? "" : " (already)") + " at step " + r.step;
+  if (cmd === "step") return "running to step " + (r.goal ? r.goal.target : r.step);
+  if (cmd === "protocol") return r.protocol ? r.protocol.n_stages + " stages loaded at step " + r.loaded_at_step
+    : (r.loaded === false ? "cleared" : "done");
+  if (cmd === "record") return r.recording ? "recording to " + r.file : "stopped " + r.file + " (" + r.samples + " samples)";
+  if (cmd === "checkpoint") return "wrote " + r.file + " at step " + r.step;
+  return "done";
+}
+
+function onReply(m) {
+  const what = waiting.get(m.id) || m.cmd;
+  waiting.delete(m.id);
+  D.lastReply = m;
+  if (m.ok) showMessage(true, what, summary(m.cmd, m.result));
+  else showMessage(false, what, m.error.message);
+}
+
+// ---- the event log ----
+
+function logLine(text, cls) {
+  const li = document.createElement("li");
+  li.textContent = new Date().toLocaleTimeString() + "  " + text;
+  if (cls) li.className = cls;
+  const ol = $("events");
+  ol.insertBefore(li, ol.firstChild);
+  while (ol.children.length > 200) ol.removeChild(ol.lastChild);
+}
+
+function eventText(e) {
+  const d = e.data || {};
+  switch (e.type) {
+    case "params_changed":
+      return Object.entries(d.changed || {}).map(([k, v]) => k + "=" + v).join(" ") + (d.source ? " (" + d.source + ")" : "");
+    case "stage_entered": return "stage " + (d.stage + 1) + " of " + d.n_stages;
+    case "paused": return d.reason || "";
+    case "run_until_reached": return d.origin + " " + d.kind + " " + d.target;
+    default: return e.message || (Object.keys(d).length ? JSON.stringify(d).slice(0, 160) : "");
+  }
+}
+
+function addEvent(e) {
+  D.events.push(e);
+  if (D.events.length > 200) D.events.shift();
+  const bad = ["instability", "error", "warning", "record_error"].includes(e.type);
+  logLine("step " + e.step + "  " + e.type + "  " + eventText(e), bad ? "bad" : "");
+}
+
+// ---- buttons ----
+
+$("pause").onclick = () => command("pause", null, "pause");
+$("resume").onclick = () => command("resume", null, "resume");
+$("step").onclick = () => {
+  const n = Number($("step-n").value);
+  command("step", {n: Number.isFinite(n) ? n : $("step-n").value}, "step");
+};
+$("protocol-load").onclick = () => {
+  const file = $("protocol-file").files[0];
+  if (!file) { showMessage(false, "load protocol", "choose a protocol file (JSON) first"); return; }
+  file.text().then(text => command("protocol", {
+    action: $("protocol-replace").checked ? "replace" : "load", file_text: text, file_name: file.name,
+    ...($("protocol-pause").checked ? {pause_at_end: true} : {})}, "load " + file.name));
+};
+$("protocol-clear").onclick = () => command("protocol", {action: "clear"}, "clear protocol");
+$("record-start").onclick = () => command("record", {action: "start", file: $("record-file").value}, "record");
+$("record-stop").onclick = () => command("record", {action: "stop"}, "stop recording");
+$("checkpoint").onclick = () => command("checkpoint", {file: $("checkpoint-file").value}, "checkpoint");
+$("colour-by").onchange = () => { D.view.colourBy = $("colour-by").value; D.view.draw(); };
+$("show-tension").onchange = () => { D.view.showTension = $("show-tension").checked; D.view.draw(); };
+$("tile").onchange = () => { D.view.tile = $("tile").checked; D.view.draw(); };
+$("show-normal").onchange = $("log-scale").onchange = () => { plotsDirty = true; schedule(); };
+
+// What the tests read: plain numbers, no DOM digging.
+D.stats = () => ({
+  ws: D.conn.ws, reconnects: D.conn.reconnects, serverOk: D.conn.serverOk, banner: D.conn.shown,
+  framesReceived: D.framesReceived, framesDrawn: D.view.stats.frames, cellsDrawn: D.view.stats.cellsDrawn,
+  frameCells: D.view.stats.nCells, maxExtent: D.view.stats.maxExtent, frameStep: D.view.stats.step,
+  samples: D.cols.step ? D.cols.step.length : 0,
+  lastStep: D.cols.step && D.cols.step.length ? D.cols.step[D.cols.step.length - 1] : null, plotPoints: D.stressPlot.points || 0,
+  state: D.status ? D.status.state : null, params: D.status ? D.status.params : null,
+  step: D.status ? D.status.step : null, events: D.events.length,
+});
+
+drawPlots();
+showConn();
+connect();

@@ -1,0 +1,320 @@
+"""The browser dashboard (clients/dashboard) in a real headless Chromium against a real
+`tissued serve` on free 127.0.0.1 ports.
+
+Every wait is on a condition (WebDriverWait, bounded); nothing depends on how fast the
+machine is. Screenshots go to $DASHBOARD_ARTIFACTS (the meson build dir) as test artifacts.
+The tests run in file order: the last ones restart the gateway and the server.
+"""
+import json
+import os
+import select
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import pytest
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(os.path.dirname(HERE))
+sys.path.insert(0, os.path.join(ROOT, "clients", "python"))
+
+from tissued_client import Client, InvalidParams, TissuedError  # noqa: E402
+from tissued_client.local import LocalServer  # noqa: E402
+
+from selenium import webdriver  # noqa: E402
+from selenium.webdriver.chrome.service import Service  # noqa: E402
+from selenium.webdriver.common.by import By  # noqa: E402
+from selenium.webdriver.common.keys import Keys  # noqa: E402
+from selenium.webdriver.support.ui import WebDriverWait  # noqa: E402
+
+DASHBOARD = os.path.join(ROOT, "clients", "dashboard", "dashboard")
+ARTIFACTS = os.environ.get("DASHBOARD_ARTIFACTS") or tempfile.gettempdir()
+CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
+WAIT = 40  # seconds: the bound on every wait, never a measured threshold
+
+SCENE = {"name": "dashboard-test",
+         "tissue": {"cells": 36, "seed": 4, "prepare": {"time": 0, "relax_time": 0}},
+         "dynamics": {"shear_rate": 1e-3, "v": 0.12},
+         "protocol": [{"for": {"steps": 10 ** 10}}],
+         "observe": {"every": 20, "snapshot_every": 200}}
+
+TYPE_COLOURS = ((0x9e, 0xca, 0xe1), (0xfd, 0xae, 0x6b))  # tissue.js / tissued_client.draw
+
+
+class Gateway:
+    """clients/dashboard/dashboard as a subprocess; reads the URL it prints."""
+
+    def __init__(self, endpoint, port=0):
+        self.endpoint, self.port = endpoint, port
+        self.proc = None
+
+    def start(self):
+        self.proc = subprocess.Popen(["/usr/bin/python3", DASHBOARD, "--listen", "127.0.0.1:%d" % self.port,
+                                      "--endpoint", self.endpoint, "--status-hz", "5"],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        ready, _, _ = select.select([self.proc.stdout], [], [], WAIT)
+        line = self.proc.stdout.readline() if ready else ""
+        if not line.startswith("dashboard: http://"):
+            self.stop()
+            raise RuntimeError("the gateway did not start: %r %s" % (line, self.proc.stderr.read()))
+        self.url = line.split()[1]
+        self.port = int(self.url.rstrip("/").rsplit(":", 1)[1])
+        return self
+
+    def stop(self):
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self.proc is not None:
+            self.proc.stdout.close()
+            self.proc.stderr.close()
+
+
+def chromium(tmp):
+    o = webdriver.ChromeOptions()
+    for a in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+              "--disable-background-networking", "--disable-component-update", "--disable-sync",
+              "--disable-dev-shm-usage", "--window-size=1440,1000"):
+        o.add_argument(a)
+    o.add_argument("--user-data-dir=" + tempfile.mkdtemp(prefix="chromium-", dir=tmp))
+    return webdriver.Chrome(service=Service(CHROMEDRIVER), options=o)
+
+
+def stats(d):
+    return d.execute_script("return dashboard.stats()")
+
+
+def until(d, cond, what):
+    """Wait (bounded) until cond(stats) holds; the message names what did not happen."""
+    def check(drv):
+        s = stats(drv)
+        return s if cond(s) else None
+    return WebDriverWait(d, WAIT, poll_frequency=0.05).until(check, message=what)
+
+
+def server_until(cond, what):
+    t_end = time.monotonic() + WAIT
+    while time.monotonic() < t_end:
+        v = cond()
+        if v:
+            return v
+        time.sleep(0.05)
+    raise AssertionError("the server never got there: " + what)
+
+
+def shot(d, name):
+    d.save_screenshot(os.path.join(ARTIFACTS, "dashboard-%s.png" % name))
+
+
+def type_into(d, element_id, text):
+    el = d.find_element(By.ID, element_id)
+    el.click()
+    el.send_keys(Keys.CONTROL, "a")
+    el.send_keys(text, Keys.ENTER)
+
+
+def message(d):
+    return d.find_element(By.ID, "msg-what").text, d.find_element(By.ID, "msg-text").text
+
+
+@pytest.fixture(scope="module")
+def env():
+    tmp = tempfile.mkdtemp(prefix="dashboard-test-")
+    srv = LocalServer(scene=SCENE)
+    srv.start()
+    gw = Gateway(srv.control)
+    browsers = []
+    e = {"srv": srv, "gw": gw, "tmp": tmp, "browsers": browsers}
+    try:
+        gw.start()
+        browsers.append(chromium(tmp))
+        browsers[0].get(gw.url)
+        e["d"] = browsers[0]
+        e["c"] = Client(srv.control, timeout=10)
+        yield e
+    finally:
+        if "c" in e:
+            e["c"].close()
+        for b in browsers:
+            b.quit()
+        e["gw"].stop()
+        e["srv"].stop()
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def test_tissue_drawn_from_snapshots(env):
+    d, c = env["d"], env["c"]
+    n_cells = c.status()["fixed"]["n_cells"]
+    st = until(d, lambda s: s["framesDrawn"] >= 3, "three snapshot frames drawn")
+    assert st["cellsDrawn"] == st["frameCells"] == n_cells == 36
+    # a snapshot of the running server: its step is on the snapshot cadence and not ahead
+    assert st["frameStep"] % 200 == 0 and st["frameStep"] <= c.status()["step"]
+    # unwrapped across the periodic box: no cell spans half the box (a torn one would)
+    assert 0 < st["maxExtent"] < 0.5
+    px = d.execute_script("""
+        const c = document.getElementById('tissue'), d = c.getContext('2d')
+            .getImageData(0, 0, c.width, c.height).data, cols = arguments[0];
+        let ink = 0, hits = cols.map(() => 0);
+        for (let i = 0; i < d.length; i += 4) {
+          if (d[i] < 245 || d[i + 1] < 245 || d[i + 2] < 245) ink++;
+          cols.forEach((k, j) => { if (Math.abs(d[i] - k[0]) + Math.abs(d[i + 1] - k[1]) +
+                                        Math.abs(d[i + 2] - k[2]) < 6) hits[j]++; });
+        }
+        return {n: d.length / 4, ink, hits};""", [list(t) for t in TYPE_COLOURS])
+    assert px["ink"] > 0.3 * px["n"]
+    for h in px["hits"]:  # both cell types fill a good part of the picture
+        assert h > 0.05 * px["n"]
+    shot(d, "tissue")
+
+
+def test_stress_plot_grows_with_the_servers_samples(env):
+    d, srv = env["d"], env["srv"]
+    with Client(srv.control, timeout=10) as c2, c2.subscribe("stress", timeout=10) as sub:
+        direct = {m["step"]: m for m in sub.collect(n=5)}
+    assert len(direct) == 5
+    last = max(direct)
+    st = until(d, lambda s: s["lastStep"] is not None and s["lastStep"] >= last, "the page has the server's samples")
+    cols = d.execute_script("return {step: dashboard.cols.step, sxy: dashboard.cols.sxy, "
+                            "strain: dashboard.cols.strain, sxx: dashboard.cols.sxx}")
+    page = {s: (x, g, xx) for s, x, g, xx in zip(cols["step"], cols["sxy"], cols["strain"], cols["sxx"])}
+    for step, m in direct.items():  # the same numbers, bit for bit, in the right fields
+        assert page[step] == (m["sxy"], m["strain"], m["sxx"])
+    n0 = st["plotPoints"]
+    until(d, lambda s: s["plotPoints"] > n0 + 30, "the stress plot grows")
+
+
+def test_typed_value_and_slider_reach_the_server(env):
+    d, c = env["d"], env["c"]
+    type_into(d, "in-shear_rate", "0.002")
+    server_until(lambda: c.status()["params"]["shear_rate"] == 0.002, "shear_rate = 0.002")
+    WebDriverWait(d, WAIT).until(lambda drv: message(drv)[0] == "set shear_rate:")
+    assert "shear_rate = 0.002" in message(d)[1]
+    until(d, lambda s: s["params"]["shear_rate"] == 0.002, "the page shows the new shear rate")
+    slider = d.find_element(By.ID, "slide-v")
+    before = c.status()["params"]["v"]
+    slider.send_keys(Keys.ARROW_RIGHT)
+    want = float(d.find_element(By.ID, "in-v").get_attribute("value"))
+    assert want > before
+    server_until(lambda: c.status()["params"]["v"] == want, "v from the slider")
+
+
+def test_invalid_values_show_the_servers_words(env):
+    d, c = env["d"], env["c"]
+    with pytest.raises(InvalidParams) as neg:
+        c.set(v=-1)
+    with pytest.raises(TissuedError) as text:
+        c.call("set", {"v": "fast"})
+    for typed, err in (("-1", neg.value), ("fast", text.value)):
+        type_into(d, "in-v", typed)
+        WebDriverWait(d, WAIT).until(lambda drv: message(drv) == ("set v refused:", err.message),
+                                     message="the page shows %r" % err.message)
+    shot(d, "refused")
+
+
+def test_pause_step_resume(env):
+    d, c = env["d"], env["c"]
+    d.find_element(By.ID, "pause").click()
+    server_until(lambda: c.status()["state"] == "paused", "paused")
+    until(d, lambda s: s["state"] == "paused", "the page shows paused")
+    s0 = c.status()["step"]
+    n = d.find_element(By.ID, "step-n")
+    n.clear()
+    n.send_keys("50")
+    d.find_element(By.ID, "step").click()
+    server_until(lambda: (lambda s: s["state"] == "paused" and s["pause_reason"] == "goal")(c.status()),
+                 "the step goal")
+    assert c.status()["step"] == s0 + 50
+    until(d, lambda s: s["step"] == s0 + 50, "the page shows the step")
+    d.find_element(By.ID, "resume").click()
+    server_until(lambda: c.status()["state"] == "running", "running")
+    until(d, lambda s: s["state"] == "running", "the page shows running")
+
+
+def test_second_browser_sees_the_same_state(env):
+    d, c = env["d"], env["c"]
+    d2 = chromium(env["tmp"])
+    env["browsers"].append(d2)
+    d2.get(env["gw"].url)
+    st2 = until(d2, lambda s: s["framesDrawn"] >= 1 and s["samples"] > 0, "the second browser draws")
+    assert st2["cellsDrawn"] == 36
+    type_into(d, "in-p0", "3.85")
+    server_until(lambda: c.status()["params"]["p0"] == 3.85, "p0 = 3.85")
+    until(d2, lambda s: s["params"]["p0"] == 3.85, "the second browser sees p0 = 3.85")
+    WebDriverWait(d2, WAIT).until(lambda drv: drv.find_element(By.ID, "in-p0").get_attribute("value") == "3.85")
+    # the event reached both pages' logs
+    for b in (d, d2):
+        WebDriverWait(b, WAIT).until(lambda drv: "p0=3.85" in drv.find_element(By.ID, "events").text)
+    shot(d2, "second-browser")
+
+
+def test_protocol_record_checkpoint(env):
+    d, c, srv = env["d"], env["c"], env["srv"]
+    path = os.path.join(env["tmp"], "two-stages.json")
+    with open(path, "w") as f:
+        json.dump([{"set": {"shear_rate": 5e-4}, "for": {"steps": 400}},
+                   {"set": {"shear_rate": 1e-3}, "for": {"steps": 10 ** 9}}], f)
+    d.find_element(By.ID, "protocol-file").send_keys(path)
+    d.find_element(By.ID, "protocol-replace").click()  # the scene's own protocol is running
+    d.find_element(By.ID, "protocol-load").click()
+    server_until(lambda: c.status()["protocol"]["n_stages"] == 2, "the two-stage protocol loaded")
+    # load (not replace) while it runs: the server's refusal, word for word
+    d.find_element(By.ID, "protocol-replace").click()
+    with pytest.raises(TissuedError) as busy:
+        c.protocol_load([{"for": {"steps": 1}}])
+    d.find_element(By.ID, "protocol-load").click()
+    WebDriverWait(d, WAIT).until(lambda drv: message(drv)[1] == busy.value.message)
+    bad = os.path.join(env["tmp"], "bad.json")
+    with open(bad, "w") as f:
+        f.write("{not json")
+    d.find_element(By.ID, "protocol-file").send_keys(bad)
+    d.find_element(By.ID, "protocol-load").click()
+    WebDriverWait(d, WAIT).until(lambda drv: "bad.json is not JSON" in message(drv)[1])
+
+    d.find_element(By.ID, "record-start").click()
+    server_until(lambda: c.record_status()["recording"], "recording")
+    server_until(lambda: c.record_status()["samples"] > 2, "samples recorded")
+    d.find_element(By.ID, "record-stop").click()
+    server_until(lambda: not c.record_status()["recording"], "recording stopped")
+    assert os.path.getsize(os.path.join(srv.dir, "dashboard.h5")) > 0
+    d.find_element(By.ID, "checkpoint").click()
+    WebDriverWait(d, WAIT).until(lambda drv: message(drv)[1].startswith("wrote checkpoint.h5"))
+    assert os.path.getsize(os.path.join(srv.dir, "checkpoint.h5")) > 0
+
+
+def test_reconnects_after_gateway_restart(env):
+    d = env["d"]
+    gw = env["gw"]
+    gw.stop()
+    until(d, lambda s: s["ws"] != "open" and "reconnecting" in s["banner"], "the page says it reconnects")
+    shot(d, "reconnecting")
+    env["gw"] = Gateway(gw.endpoint, gw.port).start()
+    st = until(d, lambda s: s["ws"] == "open" and s["reconnects"] >= 1, "the page reconnected")
+    assert st["banner"] in ("reconnected to the gateway", "live")
+    f0 = st["framesDrawn"]
+    until(d, lambda s: s["framesDrawn"] > f0 + 2, "frames flow again")
+
+
+def test_reconnects_after_server_restart(env):
+    d, srv = env["d"], env["srv"]
+    env["c"].close()
+    control, stream = srv.control, srv.stream
+    srv.stop()
+    until(d, lambda s: s["serverOk"] is False and "server not answering" in s["banner"],
+          "the page says the server is gone")
+    srv2 = LocalServer(scene=SCENE, extra_args=["--control", control, "--stream", stream])
+    srv2.start()
+    env["srv"] = srv2
+    assert (srv2.control, srv2.stream) == (control, stream)
+    env["c"] = Client(control, timeout=10)
+    until(d, lambda s: s["serverOk"] is True, "the page sees the server again")
+    WebDriverWait(d, WAIT).until(lambda drv: "server restarted" in drv.find_element(By.ID, "events").text)
+    step = env["c"].status()["step"]
+    until(d, lambda s: s["frameStep"] is not None and s["frameStep"] <= step + 10 ** 6 and s["framesDrawn"] > 0
+          and s["samples"] > 0 and d.execute_script("return dashboard.cols.step[0]") < step,
+          "the new server's frames and samples")
