@@ -2,17 +2,14 @@
 # Chromium (Debian's chromium, chromium-driver, python3-selenium; tools/setup installs
 # them) against a real `tissued serve` on free 127.0.0.1 ports. Screenshots are kept in
 # this build dir (dashboard-*.png).
-dashboard_py = find_program('/usr/bin/python3', required : false)
-if dashboard_py.found() and is_variable('tissued_exe')
-  dashboard_env = environment()
-  dashboard_env.set('TISSUED', tissued_exe.full_path())
-  dashboard_env.set('PYTHONDONTWRITEBYTECODE', '1')
-  dashboard_env.set('DASHBOARD_ARTIFACTS', meson.current_build_dir())
-  test('dashboard', dashboard_py,
-    args : ['-m', 'pytest', '-q', '-p', 'no:cacheprovider', files('test_dashboard.py')],
-    env : dashboard_env,
-    depends : [tissued_exe],
-    workdir : meson.current_source_dir(),
-    suite : 'dashboard',
-    timeout : 240)
-endif
+dashboard_env = environment()
+dashboard_env.set('TISSUED', tissued_exe.full_path())
+dashboard_env.set('PYTHONDONTWRITEBYTECODE', '1')
+dashboard_env.set('DASHBOARD_ARTIFACTS', meson.current_build_dir())
+test('dashboard', python3_debian,
+  args : ['-m', 'pytest', '-q', '-p', 'no:cacheprovider', files('test_dashboard.py')],
+  env : dashboard_env,
+  depends : [tissued_exe],
+  workdir : meson.current_source_dir(),
+  suite : 'dashboard',
+  timeout : 240)
