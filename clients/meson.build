@@ -18,6 +18,7 @@ tissued_client_py = files(
   'python/tissued_client/h5.py',
   'python/tissued_client/snapshot.py',
   'python/tissued_client/stream.py',
+  'python/tissued_client/sweep.py',
 )
 if py.found()
   py.install_sources(tissued_client_py, subdir : 'tissued_client', pure : true)

@@ -1,0 +1,669 @@
+"""Parameter sweeps of `tissued run`: spec, points, point directories, executors.
+
+A sweep spec (docs/SWEEP.md) is a base scene plus axes over scene key paths; every
+point is one scene. Each point lives in a directory named by a hash of its canonical
+scene (the form `tissued run --check` prints, name and description left out), holding
+scene.json, point.json and, once complete, run.h5. A point is done if and only if
+run.h5 exists and verifies (it opens, records this very scene and reached the end of
+its protocol); the output is written under a temporary name and renamed only then.
+Points are claimed with flock() on their directory's `lock` file: the kernel drops
+the claim when its holder dies, so an interrupted point is simply redone, and two
+sweeps running at once never run the same point twice.
+
+The scene rules live in the C parser only: every point is validated by asking the
+binary (`tissued run --check -`), and its errors (which start with the key path) are
+reported with the point's axis values.
+"""
+import copy
+import ctypes
+import fcntl
+import hashlib
+import json
+import math
+import os
+import re
+import signal
+import socket
+import subprocess
+import time
+
+SPEC_KEYS = ("name", "description", "base", "axes", "zip", "parts", "run", "collect", "slurm")
+PART_KEYS = ("name", "base", "axes", "zip", "run")
+RUN_KEYS = ("transient_strain", "measure_strain", "sample_strain")
+COLLECT_KEYS = ("pool", "curve", "observable", "blocks")
+RESULT = "run.h5"
+# Top-level scene keys that do not change the result: labels, where checkpoints go, and
+# the thread count (results are independent of it).
+HASH_SKIP = ("name", "description", "checkpoint", "threads")
+
+
+class SpecError(ValueError):
+    """An invalid spec or point; the message starts with the key path."""
+
+
+# ---------------------------------------------------------------- key paths
+
+_TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
+
+
+def parse_path(path):
+    """'protocol[0].set.shear_rate' -> ['protocol', 0, 'set', 'shear_rate']."""
+    if not isinstance(path, str) or not path:
+        raise SpecError("%r: a key path is a non-empty string such as dynamics.v" % (path,))
+    out, pos = [], 0
+    while pos < len(path):
+        if out and path[pos] == ".":
+            pos += 1
+        m = _TOKEN.match(path, pos)
+        if not m:
+            raise SpecError("%s: not a key path (names joined by '.', list items as [i])" % path)
+        out.append(m.group(1) if m.group(1) is not None else int(m.group(2)))
+        pos = m.end()
+    return out
+
+
+def set_path(doc, path, value):
+    toks = parse_path(path)
+    cur = doc
+    for i, t in enumerate(toks):
+        last = i == len(toks) - 1
+        nxt = None if last else toks[i + 1]
+        if isinstance(t, int):
+            if not isinstance(cur, list) or t >= len(cur):
+                raise SpecError("%s: the base has no item [%d] there" % (path, t))
+            if last:
+                cur[t] = value
+            else:
+                cur = cur[t]
+            continue
+        if not isinstance(cur, dict):
+            raise SpecError("%s: %s is not an object in the base" % (path, t))
+        if last:
+            cur[t] = value
+        else:
+            if t not in cur:
+                if isinstance(nxt, int):
+                    raise SpecError("%s: the base has no list %s" % (path, t))
+                cur[t] = {}
+            cur = cur[t]
+
+
+def get_path(doc, path, default=None):
+    cur = doc
+    for t in parse_path(path):
+        try:
+            cur = cur[t]
+        except (KeyError, IndexError, TypeError):
+            return default
+    return cur
+
+
+def deep_merge(a, b):
+    """b's keys over a's, recursively for objects; lists are replaced."""
+    out = copy.deepcopy(a)
+    for k, v in b.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = deep_merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+# ---------------------------------------------------------------- spec
+
+def _strict_object(pairs):
+    d = {}
+    for k, v in pairs:
+        if k in d:
+            raise SpecError("%s: key given twice" % k)
+        d[k] = v
+    return d
+
+
+def load_spec(path):
+    try:
+        with open(path) as f:
+            spec = json.load(f, object_pairs_hook=_strict_object,
+                             parse_constant=lambda c: _bad_constant(c))
+    except OSError as e:
+        raise SpecError("%s: cannot read: %s" % (path, e.strerror))
+    except json.JSONDecodeError as e:
+        raise SpecError("%s: not JSON: %s (line %d)" % (path, e.msg, e.lineno))
+    if not isinstance(spec, dict):
+        raise SpecError("%s: a spec is a JSON object" % path)
+    spec.setdefault("name", os.path.splitext(os.path.basename(path))[0])
+    return spec
+
+
+def _bad_constant(c):
+    raise SpecError("%s: not a finite number" % c)
+
+
+def _sig(x):
+    """Axis values generated by log/lin ranges, rounded to 12 significant digits so that
+    1e-4 is 1e-4 and not 9.999999999999999e-05 (the point's hash depends on it)."""
+    return float("%.12g" % x)
+
+
+def axis_values(where, val):
+    """An axis: a non-empty list, or {"log": [lo, hi, n]}, {"lin": [lo, hi, n]},
+    {"range": [first, last]} (integers, inclusive)."""
+    if isinstance(val, list):
+        if not val:
+            raise SpecError("%s: an empty list" % where)
+        return list(val)
+    if isinstance(val, dict) and len(val) == 1:
+        (kind, arg), = val.items()
+        if kind in ("log", "lin"):
+            if not (isinstance(arg, list) and len(arg) == 3 and all(
+                    isinstance(x, (int, float)) and not isinstance(x, bool) for x in arg)
+                    and float(arg[2]).is_integer() and arg[2] >= 1):
+                raise SpecError("%s.%s: needs [first, last, n] with n an integer >= 1" % (where, kind))
+            lo, hi, n = float(arg[0]), float(arg[1]), int(arg[2])
+            if kind == "log":
+                if lo <= 0 or hi <= 0:
+                    raise SpecError("%s.log: first and last must be > 0 (got %g, %g)" % (where, lo, hi))
+                if n == 1:
+                    return [_sig(lo)]
+                return [_sig(lo * (hi / lo) ** (i / (n - 1))) for i in range(n)]
+            if n == 1:
+                return [_sig(lo)]
+            return [_sig(lo + (hi - lo) * i / (n - 1)) for i in range(n)]
+        if kind == "range":
+            if not (isinstance(arg, list) and len(arg) == 2 and all(
+                    isinstance(x, int) and not isinstance(x, bool) for x in arg) and arg[0] <= arg[1]):
+                raise SpecError("%s.range: needs [first, last], integers, first <= last" % where)
+            return list(range(arg[0], arg[1] + 1))
+    raise SpecError("%s: an axis is a list of values or one of {\"log\": [lo, hi, n]}, "
+                    "{\"lin\": [lo, hi, n]}, {\"range\": [first, last]}" % where)
+
+
+def _axes_groups(where, axes, zips):
+    """[[(path, values)], ...]: each group advances together (zipped); groups are crossed."""
+    groups = []
+    if axes is not None:
+        if not isinstance(axes, dict):
+            raise SpecError("%s.axes: an object {key path: values}" % where)
+        for path, val in axes.items():
+            parse_path(path)
+            groups.append([(path, axis_values("%s.axes.%s" % (where, path), val))])
+    if zips is not None:
+        if not isinstance(zips, list):
+            raise SpecError("%s.zip: a list of objects {key path: values}, each zipped" % where)
+        for i, z in enumerate(zips):
+            w = "%s.zip[%d]" % (where, i)
+            if not isinstance(z, dict) or not z:
+                raise SpecError("%s: an object {key path: values} with equal lengths" % w)
+            grp = []
+            for path, val in z.items():
+                parse_path(path)
+                grp.append((path, axis_values("%s.%s" % (w, path), val)))
+            lens = {len(v) for _, v in grp}
+            if len(lens) != 1:
+                raise SpecError("%s: zipped axes need equal lengths (got %s)" % (
+                    w, ", ".join("%s: %d" % (p, len(v)) for p, v in grp)))
+            groups.append(grp)
+    return groups
+
+
+def _cross(groups):
+    combos = [[]]
+    for grp in groups:
+        n = len(grp[0][1])
+        combos = [c + [(p, v[i]) for p, v in grp] for c in combos for i in range(n)]
+    return combos
+
+
+def _rule(where, rule):
+    """A run-length rule: a number, or {"by": key path, "table": [[at_least, value], ...]}
+    (the first row whose at_least <= |the key's value| wins; rows in falling order)."""
+    if isinstance(rule, (int, float)) and not isinstance(rule, bool):
+        if not (math.isfinite(rule) and rule > 0):
+            raise SpecError("%s: must be > 0 (got %r)" % (where, rule))
+        return lambda scene: float(rule)
+    if isinstance(rule, dict) and set(rule) == {"by", "table"}:
+        by = rule["by"]
+        parse_path(by)
+        tab = rule["table"]
+        ok = isinstance(tab, list) and tab and all(
+            isinstance(r, list) and len(r) == 2 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) for x in r) for r in tab)
+        if not ok:
+            raise SpecError("%s.table: a list of [at_least, value] pairs" % where)
+        if any(a[0] <= b[0] for a, b in zip(tab, tab[1:])):
+            raise SpecError("%s.table: at_least must fall from row to row" % where)
+        if any(r[1] <= 0 for r in tab):
+            raise SpecError("%s.table: values must be > 0" % where)
+
+        def f(scene):
+            x = get_path(scene, by)
+            if not isinstance(x, (int, float)):
+                raise SpecError("%s.by: %s is not a number in the point's scene" % (where, by))
+            for at_least, value in tab:
+                if abs(x) >= at_least:
+                    return float(value)
+            raise SpecError("%s.table: no row for %s = %g (add a last row [0, value])" % (
+                where, by, x))
+        return f
+    raise SpecError("%s: a number or {\"by\": key path, \"table\": [[at_least, value], ...]}"
+                    % where)
+
+
+def _check_keys(where, d, allowed):
+    if not isinstance(d, dict):
+        raise SpecError("%s: must be an object" % where)
+    for k in d:
+        if k not in allowed:
+            raise SpecError("%s%s: unknown key (known: %s)" % (
+                where + "." if where else "", k, ", ".join(allowed)))
+
+
+class Point:
+    def __init__(self, index, part, axes, scene, measure_stage):
+        self.index, self.part, self.axes = index, part, axes
+        self.scene = scene            # the point's scene as given to tissued
+        self.canon = None             # tissued's canonical form
+        self.key = None               # hash of the canonical form
+        self.measure_stage = measure_stage
+        self.steps = None
+        self.n_cells = None
+
+    def label(self):
+        return ", ".join("%s=%s" % (k, _fmtv(v)) for k, v in self.axes.items()) or "(the base)"
+
+
+def _fmtv(v):
+    return "%g" % v if isinstance(v, float) else json.dumps(v)
+
+
+def expand(spec):
+    """The spec's points (not yet validated by the binary). Raises SpecError."""
+    _check_keys("", spec, SPEC_KEYS)
+    base = spec.get("base", {})
+    if not isinstance(base, dict):
+        raise SpecError("base: a scene object (docs/SCENE.md)")
+    parts = spec.get("parts", [{}])
+    if not isinstance(parts, list) or not parts:
+        raise SpecError("parts: a non-empty list of objects")
+    if "collect" in spec:
+        _check_keys("collect", spec["collect"], COLLECT_KEYS)
+    top = _axes_groups("", spec.get("axes"), spec.get("zip"))
+    points = []
+    for ip, part in enumerate(parts):
+        where = "parts[%d]" % ip if "parts" in spec else ""
+        _check_keys(where, part, PART_KEYS)
+        pbase = deep_merge(base, part.get("base", {})) if "base" in part else copy.deepcopy(base)
+        groups = top + _axes_groups(where or "", part.get("axes"), part.get("zip"))
+        run = dict(spec.get("run", {}))
+        run.update(part.get("run", {}))
+        rwhere = (where + ".run") if part.get("run") else "run"
+        _check_keys(rwhere, run, RUN_KEYS)
+        rules = {k: _rule("%s.%s" % (rwhere, k), v) for k, v in run.items()}
+        if rules and not {"transient_strain", "measure_strain"} <= set(rules):
+            raise SpecError("%s: needs both transient_strain and measure_strain" % rwhere)
+        if rules and "protocol" in pbase:
+            raise SpecError("%s: the run rules make the protocol; the base must not give one" % rwhere)
+        for combo in _cross(groups):
+            sc = copy.deepcopy(pbase)
+            for path, v in combo:
+                set_path(sc, path, v)
+            pt = Point(len(points), ip, dict(combo), sc, None)
+            pt.rules = rules
+            points.append(pt)
+    return points
+
+
+# ---------------------------------------------------------------- the binary
+
+def find_tissued(explicit=None):
+    here = os.path.dirname(os.path.abspath(__file__))
+    repo = os.path.dirname(os.path.dirname(os.path.dirname(here)))
+    cands = [explicit, os.environ.get("TISSUED"), os.path.join(repo, "build", "src", "cli", "tissued")]
+    for c in cands:
+        if c and os.path.isfile(c) and os.access(c, os.X_OK):
+            return os.path.abspath(c)
+    raise SpecError("tissued: executable not found (pass --tissued PATH or set TISSUED)")
+
+
+def check_scene(tissued, scene):
+    """(canonical scene, None) or (None, tissued's error message)."""
+    p = subprocess.run([tissued, "run", "--check", "-"], input=json.dumps(scene),
+                       capture_output=True, text=True)
+    if p.returncode != 0:
+        msg = p.stderr.strip()
+        for pre in ("tissued run: ", "tissued: ", "stdin: "):
+            if msg.startswith(pre):
+                msg = msg[len(pre):]
+        return None, msg or "rejected (exit %d)" % p.returncode
+    return json.loads(p.stdout), None
+
+
+def scene_key(canon):
+    """The point's name: a hash of its canonical scene, without the labels."""
+    c = {k: v for k, v in canon.items() if k not in HASH_SKIP}
+    blob = json.dumps(c, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _apply_rules(pt, canon):
+    r = pt.rules
+    if not r:
+        pt.measure_stage = len(canon["protocol"]) - 1
+        return pt.scene
+    sc = copy.deepcopy(pt.scene)
+    ts, ms = r["transient_strain"](canon), r["measure_strain"](canon)
+    sc["protocol"] = [{"for": {"strain": ts}}, {"for": {"strain": ms}}]
+    if "sample_strain" in r:
+        rate = abs(canon["dynamics"]["shear_rate"])
+        dt = canon["dynamics"]["dt"]
+        if rate > 0:
+            obs = dict(sc.get("observe", {}))
+            obs["every"] = max(1, int(round(r["sample_strain"](canon) / (rate * dt))))
+            sc["observe"] = obs
+    pt.measure_stage = 1
+    return sc
+
+
+def validate(points, tissued):
+    """Canonicalise every point through the binary; raises SpecError naming the first
+    bad point (by its axis values) with tissued's message (which starts with the key
+    path). Fills pt.canon, pt.key, pt.steps, pt.n_cells."""
+    bad = []
+    for pt in points:
+        canon, err = check_scene(tissued, pt.scene)
+        if canon is not None:
+            try:
+                pt.scene = _apply_rules(pt, canon)
+            except SpecError as e:
+                bad.append("point %d (%s): %s" % (pt.index, pt.label(), e))
+                continue
+            if pt.rules:
+                canon, err = check_scene(tissued, pt.scene)
+        if canon is None:
+            bad.append("point %d (%s): %s" % (pt.index, pt.label(), err))
+            continue
+        pt.canon = canon
+        pt.key = scene_key(canon)
+        pt.steps = scene_steps(canon)
+        t = canon["tissue"]
+        lat = t.get("lattice")
+        pt.n_cells = lat["cols"] * lat["rows"] if lat else t["cells"]
+    if bad:
+        more = "" if len(bad) <= 5 else "\n... and %d more bad points" % (len(bad) - 5)
+        raise SpecError("\n".join(bad[:5]) + more)
+    return points
+
+
+def scene_steps(canon):
+    """Steps of the preparation plus the protocol (for the cost model only; the runner
+    is the authority on where a stage ends)."""
+    d = canon["dynamics"]
+    dt, rate = d["dt"], d["shear_rate"]
+    prep = canon["tissue"].get("prepare", {})
+    steps = (prep.get("time", 0) + prep.get("relax_time", 0)) / dt
+    for st in canon["protocol"]:
+        s = st.get("set", {})
+        dt, rate = s.get("dt", dt), s.get("shear_rate", rate)
+        f = st["for"]
+        if "steps" in f:
+            steps += f["steps"]
+        elif "time" in f:
+            steps += f["time"] / dt
+        else:
+            steps += f["strain"] / (abs(rate) * dt)
+    return int(math.ceil(steps))
+
+
+# ---------------------------------------------------------------- cost model
+
+def load_cost(path):
+    with open(path) as f:
+        return json.load(f)
+
+
+def us_per_step(cost, n):
+    """The fitted cost: us/step = a + b * N."""
+    return cost["a"] + cost["b"] * n
+
+
+def point_seconds(cost, pt):
+    return pt.steps * us_per_step(cost, pt.n_cells) * 1e-6
+
+
+def fit_cost(measured):
+    """Least squares us/step = a + b N over [(N, us_per_step)]."""
+    n = len(measured)
+    xs = [float(m[0]) for m in measured]
+    ys = [float(m[1]) for m in measured]
+    mx, my = sum(xs) / n, sum(ys) / n
+    sxx = sum((x - mx) ** 2 for x in xs)
+    b = sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sxx if sxx > 0 else 0.0
+    return {"a": my - b * mx, "b": b}
+
+
+# ---------------------------------------------------------------- point directories
+
+def point_dir(root, pt):
+    return os.path.join(root, "points", pt.key)
+
+
+def materialize(root, points, spec_name):
+    """Create each point's directory with scene.json and point.json (idempotent; both
+    written to a temporary name and renamed, so a reader never sees half a file)."""
+    for pt in points:
+        d = point_dir(root, pt)
+        os.makedirs(d, exist_ok=True)
+        for name, obj in (("scene.json", pt.scene),
+                          ("point.json", {"spec": spec_name, "key": pt.key, "axes": pt.axes,
+                                          "part": pt.part, "measure_stage": pt.measure_stage,
+                                          "steps": pt.steps, "cells": pt.n_cells})):
+            path = os.path.join(d, name)
+            if os.path.exists(path):
+                continue
+            tmp = "%s.%d.tmp" % (path, os.getpid())
+            with open(tmp, "w") as f:
+                json.dump(obj, f, indent=1, sort_keys=True)
+            os.replace(tmp, path)
+
+
+def verify(d, name=RESULT):
+    """(True, "") when d/name (default run.h5) is a complete recording of the scene the
+    directory is named after, else (False, why)."""
+    path = os.path.join(d, name)
+    if not os.path.exists(path):
+        return False, "no %s" % name
+    try:
+        import h5py
+        with h5py.File(path, "r") as f:
+            canon = json.loads(f["provenance/scene_json"][()].decode())
+            stage = f["observables/stage/value"]
+            last = int(stage[-1]) if stage.shape[0] else -1
+    except Exception as e:  # any unreadable file is simply not done
+        return False, "%s unreadable: %s" % (name, e)
+    if scene_key(canon) != os.path.basename(os.path.normpath(d)):
+        return False, "%s records another scene" % name
+    if last != len(canon["protocol"]):
+        return False, "%s ends in stage %d of %d" % (name, last, len(canon["protocol"]))
+    return True, ""
+
+
+class Claim:
+    """An exclusive, non-blocking flock() on d/lock; released by close() or by the
+    holder's death."""
+
+    def __init__(self, d):
+        self.fd = os.open(os.path.join(d, "lock"), os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(self.fd)
+            self.fd = None
+
+    @property
+    def held(self):
+        return self.fd is not None
+
+    def close(self):
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+
+def point_state(d):
+    """done | running | failed | interrupted | pending."""
+    if verify(d)[0]:
+        return "done"
+    if not os.path.isdir(d):
+        return "pending"
+    c = Claim(d)
+    if not c.held:
+        return "running"
+    c.close()
+    if os.path.exists(os.path.join(d, "failed.json")):
+        return "failed"
+    if any(n.startswith("part-") for n in os.listdir(d)):
+        return "interrupted"
+    return "pending"
+
+
+def _die_with_parent():
+    """Child side: get SIGTERM when the worker that claimed the point dies, so a killed
+    worker leaves no simulation running on (Linux prctl PR_SET_PDEATHSIG)."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
+
+
+def run_point(d, tissued, nice=0):
+    """Run the point in d if it is neither done nor claimed. Returns "done" (it already
+    was), "busy" (someone else holds it), "ok" (run and verified now) or "failed"."""
+    claim = Claim(d)
+    if not claim.held:
+        return "busy"
+    try:
+        if verify(d)[0]:
+            return "done"
+        for n in os.listdir(d):  # leftovers of interrupted attempts
+            if n.startswith("part-"):
+                os.unlink(os.path.join(d, n))
+        failed = os.path.join(d, "failed.json")
+        if os.path.exists(failed):
+            os.unlink(failed)
+        part = "part-%s-%d.h5" % (socket.gethostname(), os.getpid())
+        cmd = [tissued, "run", "--quiet", "--out", part, "scene.json"]
+        if nice:
+            cmd = ["nice", "-n", str(nice)] + cmd
+        t0 = time.time()
+        with open(os.path.join(d, "log.txt"), "w") as log:
+            p = subprocess.run(cmd, cwd=d, stdout=subprocess.DEVNULL, stderr=log,
+                               preexec_fn=_die_with_parent)
+        wall = time.time() - t0
+        with open(os.path.join(d, "log.txt")) as f:
+            err = f.read()[-2000:]
+        if p.returncode == 0:
+            good, why = verify(d, part)
+            if good:
+                os.replace(os.path.join(d, part), os.path.join(d, RESULT))
+                with open(os.path.join(d, "wall.json"), "w") as f:
+                    json.dump({"wall_s": wall, "host": socket.gethostname()}, f)
+                return "ok"
+            err += "\n[sweep] output did not verify: " + why
+        if os.path.exists(os.path.join(d, part)):
+            os.unlink(os.path.join(d, part))
+        tmp = failed + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump({"rc": p.returncode, "stderr": err, "wall_s": wall,
+                       "host": socket.gethostname(), "when": time.time()}, f)
+        os.replace(tmp, failed)
+        return "failed"
+    finally:
+        claim.close()
+
+
+# ---------------------------------------------------------------- executors
+
+def run_local(root, points, tissued, jobs, cost=None, progress=None, nice=0):
+    """Run the points that are not done, `jobs` at a time (one tissued run each), the
+    most expensive first. progress(done_seconds, total_seconds, text) is called after
+    each point. Returns {outcome: count}."""
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+    todo = [pt for pt in points if not verify(point_dir(root, pt))[0]]
+    weight = {pt.key: (point_seconds(cost, pt) if cost else float(pt.steps)) for pt in todo}
+    todo.sort(key=lambda pt: -weight[pt.key])
+    total = sum(weight.values()) or 1.0
+    counts = {"done": len(points) - len(todo), "ok": 0, "failed": 0, "busy": 0}
+    seen = set()
+    acc = 0.0
+    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+        futs = {}
+        for pt in todo:
+            if pt.key in seen:
+                continue  # the same scene twice in one spec
+            seen.add(pt.key)
+            futs[pool.submit(run_point, point_dir(root, pt), tissued, nice)] = pt
+        for f in as_completed(futs):
+            pt = futs[f]
+            out = f.result()
+            counts[out] = counts.get(out, 0) + 1
+            acc += weight[pt.key]
+            if progress:
+                progress(acc, total, "%s %s" % (out, pt.label()))
+    return counts
+
+
+def tasks_by_cost(items, n_tasks):
+    """Split [(key, seconds)] into n_tasks lists of similar total cost (longest first,
+    each to the least loaded task)."""
+    bins = [[0.0, []] for _ in range(max(1, n_tasks))]
+    for key, sec in sorted(items, key=lambda x: -x[1]):
+        b = min(bins, key=lambda b: b[0])
+        b[0] += sec
+        b[1].append(key)
+    return [b for b in bins if b[1]]
+
+
+def slurm_time(seconds):
+    """Slurm's --time for a predicted run time: twice it plus 5 minutes, in whole minutes."""
+    m = int(math.ceil((2.0 * seconds + 300.0) / 60.0))
+    d, m = divmod(m, 24 * 60)
+    h, m = divmod(m, 60)
+    return "%d-%02d:%02d:00" % (d, h, m)
+
+
+def slurm_script(root, tasks_file, n_tasks, throttle, time_limit, tissued, name,
+                 python="/usr/bin/python3", sweep_cli=None, extra=()):
+    sweep_cli = sweep_cli or os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
+        os.path.dirname(os.path.abspath(__file__))))), "clients", "sweep")
+    lines = ["#!/bin/bash",
+             "#SBATCH --job-name=%s" % re.sub(r"[^A-Za-z0-9_.-]", "_", "sweep-" + name),
+             "#SBATCH --array=0-%d%%%d" % (n_tasks - 1, max(1, throttle)),
+             "#SBATCH --ntasks=1",
+             "#SBATCH --cpus-per-task=1",
+             "#SBATCH --time=%s" % time_limit,
+             "#SBATCH --output=%s" % os.path.join(root, "slurm", "%A_%a.out")]
+    lines += ["#SBATCH %s" % a for a in extra]
+    lines += ["# one array task runs its share of the points (tasks file, by index), in turn;",
+              "# a point already done or claimed by another task is skipped",
+              "exec %s %s worker --tissued %s --dir %s --tasks %s --index \"$SLURM_ARRAY_TASK_ID\"" % (
+                  python, sweep_cli, tissued, root, tasks_file)]
+    return "\n".join(lines) + "\n"
+
+
+def squeue_states(job_ids):
+    """{job_id: [state of each of its pending or running array tasks]} from squeue."""
+    if not job_ids:
+        return {}
+    try:
+        p = subprocess.run(["squeue", "-h", "-r", "-o", "%F %T", "-j", ",".join(job_ids)],
+                           capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    if p.returncode != 0 and "Invalid job id" not in p.stderr:
+        return None
+    out = {j: [] for j in job_ids}
+    for line in p.stdout.splitlines():
+        parts = line.split()
+        if len(parts) == 2 and parts[0] in out:
+            out[parts[0]].append(parts[1])
+    return out
