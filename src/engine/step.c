@@ -89,6 +89,25 @@ static td_status fail_move(td_sim *s, td_error *err, int64_t stepno, const move_
     /* half the dt at which this vertex would just reach the limit: a margin
        for the neighbours whose forces grow as it moves */
     double safe = 0.5 * limit * s->p.zeta / (F + mot);
+    /* A target shape index far from what any cell can reach (the paper's p0 is 3.6 to
+       4.1; a regular hexagon has 3.72) pulls every perimeter toward a target many times
+       its length or a small fraction of it: a perimeter tension that grows as the cells
+       deform, so a smaller dt only delays the blow-up. Then p0 is the cause, not dt. */
+    double ratio = 0.0;
+    int nc = 0;
+    for (int c = 0; c < s->n_cells; c++)
+        if (s->P0[c] > 0 && isfinite(s->perim[c])) {
+            ratio += s->perim[c] / s->P0[c];
+            nc++;
+        }
+    ratio = nc ? ratio / nc : 1.0;
+    if (mot <= F && (ratio < 0.5 || ratio > 2.0))
+        return td_fail(err, TD_ERR_UNSTABLE,
+                       "step %lld: vertex %d would move %.3g in one step; likely cause: p0 = %g, far "
+                       "from the model's 3.6 to 4.1: the perimeters are %.2g times their "
+                       "targets, so the tension kP (P - P0) drives forces (|F| = %.3g) that "
+                       "grow as cells deform; a smaller dt only delays this",
+                       (long long)stepno, v, r->move, s->p.p0, ratio, F);
     if (!isfinite(r->move))
         return td_fail(err, TD_ERR_UNSTABLE,
                        "step %lld: vertex %d would move to a non-finite position; likely cause: "

@@ -158,6 +158,18 @@ def test_blowup():
         check(all(math.isfinite(v) for v in x.values()), "blow-up samples finite")
 
 
+def test_blowup_names_p0():
+    """p0 = 50 is in range, but no cell can reach it: the message blames p0, not dt or v."""
+    sc = scene({"tissue": {"cells": 16, "p0": 50, "prepare": {"time": 0, "relax_time": 0}},
+                "protocol": [{"for": {"steps": 1000}}]})
+    rc, out, err = run(["-"], stdin=sc)
+    check(rc == 3, f"p0 = 50: exit {rc}, expected 3")
+    check("likely cause: p0 = 50" in err and "too large for v" not in err, f"p0 = 50 message: {err!r}")
+    # the default preparation blows up the same way, and says so
+    rc, out, err = run(["-"], stdin='{"tissue": {"cells": 16, "p0": 50}}')
+    check(rc == 3 and "likely cause: p0 = 50" in err, f"p0 = 50 in preparation: {rc} {err!r}")
+
+
 def test_example_scenes():
     d = os.path.join(ROOT, "scenes")
     names = sorted(f for f in os.listdir(d) if f.endswith(".json"))
@@ -215,7 +227,7 @@ def test_interrupt():
 
 
 for t in [test_usage, test_write_error, test_interrupt, test_bad_scenes, test_determinism, test_sample_fields_and_boundaries,
-          test_blowup, test_example_scenes]:
+          test_blowup, test_blowup_names_p0, test_example_scenes]:
     t()
 if failures:
     print(f"{len(failures)} failure(s)", file=sys.stderr)
