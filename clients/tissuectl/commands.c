@@ -611,10 +611,40 @@ static int cmd_record(ctl *c, int argc, char **argv)
     return rc ? rc : finish(c, r, NULL);
 }
 
+/* The server's present tissue and parameters as a scene (from get): what reset --cells or
+   --p0 changes when no --scene is given. Preparation and protocol: the scene defaults. */
+static int scene_from_server(ctl *c, cJSON **scene)
+{
+    cJSON *r;
+    int rc = ctl_call(c, "get", NULL, -1, &r);
+    if (rc)
+        return rc;
+    const cJSON *params = cJSON_GetObjectItemCaseSensitive(r, "params");
+    const cJSON *fixed = cJSON_GetObjectItemCaseSensitive(r, "fixed");
+    cJSON *sc = cJSON_CreateObject(), *tissue = cJSON_AddObjectToObject(sc, "tissue"),
+          *dyn = cJSON_AddObjectToObject(sc, "dynamics");
+    cJSON *lat = cJSON_AddObjectToObject(tissue, "lattice");
+    cJSON_AddItemToObject(lat, "cols", cJSON_Duplicate(cJSON_GetObjectItemCaseSensitive(fixed, "cols"), 1));
+    cJSON_AddItemToObject(lat, "rows", cJSON_Duplicate(cJSON_GetObjectItemCaseSensitive(fixed, "rows"), 1));
+    static const char *from_fixed[] = {"bidispersity", "seed"};
+    for (int k = 0; k < 2; k++)
+        cJSON_AddItemToObject(tissue, from_fixed[k],
+                              cJSON_Duplicate(cJSON_GetObjectItemCaseSensitive(fixed, from_fixed[k]), 1));
+    for (const cJSON *p = params ? params->child : NULL; p; p = p->next) {
+        bool in_tissue = strcmp(p->string, "p0") == 0 || strcmp(p->string, "kA") == 0 ||
+                         strcmp(p->string, "kP") == 0;
+        cJSON_AddItemToObject(in_tissue ? tissue : dyn, p->string, cJSON_Duplicate(p, 1));
+    }
+    cJSON_Delete(r);
+    *scene = sc;
+    return CTL_OK;
+}
+
 static int cmd_reset(ctl *c, int argc, char **argv)
 {
     const ctl_command *me = self("reset");
     cJSON *params = cJSON_CreateObject();
+    double cells = -1, p0 = -1;
     for (int i = 1; i < argc; i++) {
         double seed;
         if (strcmp(argv[i], "--scene") == 0 && i + 1 < argc) {
@@ -635,10 +665,50 @@ static int cmd_reset(ctl *c, int argc, char **argv)
         } else if (strcmp(argv[i], "--seed") == 0 && i + 1 < argc && parse_int(argv[i + 1], &seed) && seed >= 0) {
             cJSON_AddNumberToObject(params, "seed", seed);
             i++;
+        } else if (strcmp(argv[i], "--cells") == 0 && i + 1 < argc && parse_int(argv[i + 1], &cells) && cells > 0) {
+            i++;
+        } else if (strcmp(argv[i], "--p0") == 0 && i + 1 < argc) {
+            char *end;
+            p0 = strtod(argv[++i], &end);
+            if (*end || end == argv[i] || !isfinite(p0)) {
+                cJSON_Delete(params);
+                return ctl_usage_error(me, "--p0 needs a number, got \"%s\"", argv[i]);
+            }
         } else {
             cJSON_Delete(params);
             return ctl_usage_error(me, "unexpected argument \"%s\"", argv[i]);
         }
+    }
+    if (cells > 0 || p0 != -1) {
+        /* --cells / --p0: change them in the scene sent (the file's, else the server's own);
+           the server's scene parser checks the values */
+        if (cJSON_GetObjectItemCaseSensitive(params, "scene_file")) {
+            cJSON_Delete(params);
+            return ctl_usage_error(me, "--cells and --p0 go with --scene FILE or no scene, not --scene-file");
+        }
+        cJSON *scene = cJSON_DetachItemFromObjectCaseSensitive(params, "scene");
+        if (!scene) {
+            int rc = scene_from_server(c, &scene);
+            if (rc) {
+                cJSON_Delete(params);
+                return rc;
+            }
+        }
+        cJSON *tissue = cJSON_GetObjectItemCaseSensitive(scene, "tissue");
+        if (!cJSON_IsObject(tissue)) {
+            cJSON_DeleteItemFromObjectCaseSensitive(scene, "tissue");
+            tissue = cJSON_AddObjectToObject(scene, "tissue");
+        }
+        if (cells > 0) {
+            cJSON_DeleteItemFromObjectCaseSensitive(tissue, "lattice");
+            cJSON_DeleteItemFromObjectCaseSensitive(tissue, "cells");
+            cJSON_AddNumberToObject(tissue, "cells", cells);
+        }
+        if (p0 != -1) {
+            cJSON_DeleteItemFromObjectCaseSensitive(tissue, "p0");
+            cJSON_AddNumberToObject(tissue, "p0", p0);
+        }
+        cJSON_AddItemToObject(params, "scene", scene);
     }
     cJSON *r;
     int rc = ctl_call(c, "reset", params, -1, &r);
@@ -759,11 +829,16 @@ static const ctl_command commands[] = {
     {"record", cmd_record, "record start FILE [every=N] [snapshot_every=N] [--overwrite] | record stop | record status",
      "Record observables and snapshots to an HDF5 file in the server's data directory.",
      "Layout: docs/HDF5_LAYOUT.md; read it with tissued_client.h5 or clients/render --h5 FILE.\n"},
-    {"reset", cmd_reset, "reset [--scene FILE | --scene-file SERVER_PATH] [--seed N]",
+    {"reset", cmd_reset, "reset [--scene FILE | --scene-file SERVER_PATH] [--seed N] [--cells N] [--p0 X]",
      "Build a new tissue (default: the current scene again).",
      "  --scene FILE         send the scene in FILE (docs/SCENE.md)\n"
      "  --scene-file PATH    a scene file on the server's side\n"
-     "  --seed N             override the scene's seed\n"},
+     "  --seed N             override the scene's seed\n"
+     "  --cells N            number of cells (k*k, k even), in FILE's scene or, without --scene,\n"
+     "                       in the server's present one (its tissue and parameters, from get;\n"
+     "                       preparation and protocol as in the default scene)\n"
+     "  --p0 X               target shape index, the same way\n"
+     "Example: tissuectl reset --cells 400 --p0 3.8 --seed 2\n"},
     {"stream", cmd_stream, "stream [TOPIC [every_steps=N|every_time=T] [on|off]]",
      "Show or configure what the stream topics publish and how often.",
      "Topics: stress (samples), snapshot (configurations), event (changes).\n"

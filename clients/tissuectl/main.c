@@ -10,6 +10,52 @@
 
 #include "tissued_build.h"
 
+/* Edit distance (insert, delete, substitute, swap of neighbours), for "did you mean". */
+static int edit_distance(const char *a, const char *b)
+{
+    int la = (int)strlen(a), lb = (int)strlen(b);
+    if (la > 40 || lb > 40)
+        return 99;
+    int d[41][41];
+    for (int i = 0; i <= la; i++)
+        d[i][0] = i;
+    for (int j = 0; j <= lb; j++)
+        d[0][j] = j;
+    for (int i = 1; i <= la; i++)
+        for (int j = 1; j <= lb; j++) {
+            int sub = d[i - 1][j - 1] + (a[i - 1] != b[j - 1]);
+            int del = d[i - 1][j] + 1, ins = d[i][j - 1] + 1;
+            int best = sub < del ? sub : del;
+            best = best < ins ? best : ins;
+            if (i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] && d[i - 2][j - 2] + 1 < best)
+                best = d[i - 2][j - 2] + 1;
+            d[i][j] = best;
+        }
+    return d[la][lb];
+}
+
+/* The command nearest to an unknown name ('_' and '-' alike), or NULL when none is close. */
+static const char *nearest_command(const char *name)
+{
+    char norm[48];
+    snprintf(norm, sizeof norm, "%s", name);
+    for (char *p = norm; *p; p++)
+        if (*p == '_')
+            *p = '-';
+    int n, best = 99;
+    const char *hit = NULL;
+    const ctl_command *t = ctl_commands(&n);
+    for (int k = 0; k < n; k++) {
+        int d = edit_distance(norm, t[k].name);
+        if (d < best) {
+            best = d;
+            hit = t[k].name;
+        }
+    }
+    /* close: at most 2 edits, and fewer than half the name */
+    return hit && best <= 2 && 2 * best < (int)strlen(hit) ? hit : NULL;
+}
+
 static void usage(FILE *out)
 {
     fprintf(out,
@@ -91,7 +137,11 @@ int main(int argc, char **argv)
             for (int k = 0; k < n; k++)
                 if (strcmp(t[k].name, argv[i + 1]) == 0)
                     return ctl_wants_help(&t[k], 2, fake) ? CTL_OK : CTL_USAGE;
-            fprintf(stderr, "tissuectl: no command \"%s\" (tissuectl --help)\n", argv[i + 1]);
+            const char *near = nearest_command(argv[i + 1]);
+            if (near)
+                fprintf(stderr, "tissuectl: no command \"%s\"; did you mean \"%s\"?\n", argv[i + 1], near);
+            else
+                fprintf(stderr, "tissuectl: no command \"%s\" (tissuectl --help)\n", argv[i + 1]);
             return CTL_USAGE;
         }
         usage(stdout);
@@ -104,7 +154,12 @@ int main(int argc, char **argv)
         if (strcmp(t[k].name, name) == 0 || (strcmp(name, "run_until") == 0 && strcmp(t[k].name, "run-until") == 0))
             cmd = &t[k];
     if (!cmd) {
-        fprintf(stderr, "tissuectl: no command \"%s\" (tissuectl --help lists them)\n", name);
+        const char *near = nearest_command(name);
+        if (near)
+            fprintf(stderr, "tissuectl: no command \"%s\"; did you mean \"%s\"? (tissuectl --help lists them)\n",
+                    name, near);
+        else
+            fprintf(stderr, "tissuectl: no command \"%s\" (tissuectl --help lists them)\n", name);
         return CTL_USAGE;
     }
     if (ctl_wants_help(cmd, argc - i, argv + i))

@@ -17,6 +17,7 @@ clients_tests = [
   ['tissuectl', 'test_tissuectl.py', 60],
   ['h5', 'test_h5.py', 60],
   ['scripts', 'test_scripts.py', 120],
+  ['daily', 'test_daily.py', 120],
 ]
 foreach t : clients_tests
   test(t[0], python3_debian,

@@ -1,0 +1,188 @@
+"""Issue 16's findings, each against a real server: pause_at_end does not survive reset,
+Ctrl-C in run_until(wait=True) leaves no stale waiter, a normal disconnect is not an
+alarm in the log, tissuectl's "did you mean" and reset --cells/--p0/--seed, and
+tools/live refusing to watch a server that is not its own."""
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from tdserver import ROOT, Server, find_tissued, small_scene
+from tissued_client import Client
+
+TISSUECTL = os.environ.get("TISSUECTL") or os.path.join(ROOT, "build", "clients", "tissuectl")
+PY = "/usr/bin/python3"
+
+
+def wait_for(cond, what, seconds=20.0, step=0.02):
+    """Poll a condition (bounded); fail with `what` if it never holds."""
+    t_end = time.monotonic() + seconds
+    while time.monotonic() < t_end:
+        v = cond()
+        if v:
+            return v
+        time.sleep(step)
+    raise AssertionError("timed out waiting for " + what)
+
+
+def waiters(c):
+    return (c.status()["goal"] or {}).get("waiters", 0)
+
+
+def ctl(server, *args, timeout=30):
+    return subprocess.run([TISSUECTL, "--endpoint", server.control] + [str(a) for a in args],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_pause_at_end_does_not_survive_reset():
+    with Server(cells=16, paused=True) as srv, Client(srv.control, timeout=10) as c:
+        c.protocol("replace", stages=[{"for": {"steps": 5}}], pause_at_end=True)
+        assert c.status()["protocol"]["pause_at_end"] is True
+        c.reset()
+        st = c.status()
+        assert st["protocol"]["pause_at_end"] is False
+        # the reset tissue runs past the end of its (short) protocol like a fresh server
+        c.reset(scene=small_scene(cells=16, steps=20))
+        c.resume()
+        wait_for(lambda: c.status()["step"] > 40, "the reset tissue to run past its protocol's end")
+        assert c.status()["state"] == "running"
+
+
+INTERRUPTED = r"""
+import sys
+sys.path.insert(0, %(lib)r)
+from tissued_client import Client
+c = Client(%(ep)r, timeout=10)
+c.pause()
+print("waiting", flush=True)
+c.run_until(steps=10**12, wait=True, timeout=None)
+"""
+
+
+def test_ctrl_c_in_run_until_wait_leaves_no_waiter():
+    with Server(cells=16, paused=True) as srv, Client(srv.control, timeout=10) as c:
+        code = INTERRUPTED % {"lib": os.path.join(ROOT, "clients", "python"), "ep": srv.control}
+        p = subprocess.Popen([PY, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            assert p.stdout.readline().strip() == "waiting"
+            wait_for(lambda: waiters(c) == 1, "the client's wait to reach the server")
+            p.send_signal(signal.SIGINT)
+            out, err = p.communicate(timeout=30)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        assert p.returncode != 0
+        # a short message from the client, not a traceback through pyzmq
+        assert "KeyboardInterrupt: interrupted while waiting for the reply to run_until" in err, err
+        assert "zmq" not in err, err
+        wait_for(lambda: waiters(c) == 0, "the server to drop the stale waiter")
+        assert "while waiting for run_until; its wait is dropped" in srv.log()
+        c.pause()
+
+
+def test_client_still_usable_after_interrupt():
+    """The KeyboardInterrupt path replaces the socket: the next call gets its own reply."""
+    with Server(cells=16, paused=True) as srv, Client(srv.control, timeout=10) as c:
+        real = c._wait_reply
+        calls = {"n": 0}
+
+        def interrupted(*a, **kw):
+            calls["n"] += 1
+            if calls["n"] == 1:
+                raise KeyboardInterrupt
+            return real(*a, **kw)
+
+        c._wait_reply = interrupted
+        with pytest.raises(KeyboardInterrupt, match="interrupted while waiting for the reply to step"):
+            c.step(n=10 ** 9, wait=True)
+        # (the request may or may not have left before the socket closed: no claim on the goal)
+        assert c.pause()["state"] == "paused"
+        assert c.get("v")["params"]["v"] == pytest.approx(0.12)
+        assert waiters(c) == 0
+
+
+def test_normal_disconnect_is_not_an_alarm():
+    with Server(cells=16, paused=True) as srv:
+        for _ in range(3):
+            assert ctl(srv, "status").returncode == 0
+        with Client(srv.control) as c:
+            c.status()
+        # the server has handled every disconnect once a later request is answered
+        with Client(srv.control) as c:
+            c.status()
+        log = srv.log()
+        assert "client gone" not in log and "16777216" not in log
+        assert " WARN " not in log and " ERROR " not in log, log
+
+
+def test_tissuectl_did_you_mean_and_help():
+    p = subprocess.run([TISSUECTL, "--help"], capture_output=True, text=True)
+    assert p.returncode == 0 and "\n  shutdown " in p.stdout
+    for typo, meant in (("stauts", "status"), ("shutdwn", "shutdown"), ("run_untl", "run-until"),
+                        ("snapshto", "snapshot")):
+        p = subprocess.run([TISSUECTL, typo], capture_output=True, text=True)
+        assert p.returncode == 2 and 'did you mean "%s"?' % meant in p.stderr, (typo, p.stderr)
+    p = subprocess.run([TISSUECTL, "frobnicate"], capture_output=True, text=True)
+    assert p.returncode == 2 and "did you mean" not in p.stderr
+    p = subprocess.run([TISSUECTL, "help", "stauts"], capture_output=True, text=True)
+    assert p.returncode == 2 and 'did you mean "status"?' in p.stderr
+
+
+def test_tissuectl_reset_cells_p0_seed():
+    with Server(cells=16, paused=True, v=0.07) as srv, Client(srv.control, timeout=30) as c:
+        p = ctl(srv, "reset", "--cells", 36, "--p0", 3.8, "--seed", 5)
+        assert p.returncode == 0, p.stderr
+        g = c.get()
+        assert g["fixed"]["n_cells"] == 36 and g["fixed"]["seed"] == 5
+        assert g["params"]["p0"] == pytest.approx(3.8)
+        assert g["params"]["v"] == pytest.approx(0.07)  # the rest of the server's scene kept
+        p = ctl(srv, "reset", "--p0", 3.85)
+        assert p.returncode == 0, p.stderr
+        g = c.get()
+        assert g["fixed"]["n_cells"] == 36 and g["params"]["p0"] == pytest.approx(3.85)
+        # the scene parser's own checks apply
+        p = ctl(srv, "reset", "--cells", 50)
+        assert p.returncode == 1 and "tissue.cells: must be k*k" in p.stderr, p.stderr
+        assert c.get()["fixed"]["n_cells"] == 36  # nothing lost
+        assert ctl(srv, "reset", "--p0", "fast").returncode == 2
+
+
+def _build_dir():
+    return os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(find_tissued()))))
+
+
+def test_live_refuses_a_port_it_did_not_bind():
+    """tools/live on a taken port: its own server's bind error, exit 2, and no watching."""
+    if not os.access(TISSUECTL, os.X_OK):
+        pytest.fail("tissuectl not built at %s" % TISSUECTL)
+    with Server(cells=16) as other:
+        env = dict(os.environ, BUILD_DIR=_build_dir(), CONTROL=other.control, STREAM="tcp://127.0.0.1:*")
+        p = subprocess.run([os.path.join(ROOT, "tools", "live")], env=env, capture_output=True, text=True,
+                           timeout=120, stdin=subprocess.DEVNULL)
+    assert p.returncode == 2, p.stderr
+    assert "cannot bind control socket" in p.stderr and "did not start" in p.stderr, p.stderr
+    assert "step" not in p.stdout  # it never watched the other server's stress
+
+
+def test_live_runs_on_free_ports_and_stops_on_ctrl_c():
+    env = dict(os.environ, BUILD_DIR=_build_dir(), CONTROL="tcp://127.0.0.1:*", STREAM="tcp://127.0.0.1:*")
+    scene = os.path.join(ROOT, "scenes", "quick.json")
+    p = subprocess.Popen([os.path.join(ROOT, "tools", "live"), scene], env=env, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        line = p.stdout.readline()  # watch's first line: the stress of our own server
+        assert "step" in line and "sxy" in line, line
+        os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert p.returncode == 0, err
+    assert "server stopped (exit 0)" in err and "server on tcp://127.0.0.1:" in err
