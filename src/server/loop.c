@@ -75,8 +75,9 @@ td_status td_server_bind(td_server *srv, td_error *err)
         srv_close_sockets(srv);
         return s;
     }
-    /* Connection events of the control socket, so that what ZeroMQ drops without a reply (a
-       message over ZMQ_MAXMSGSIZE closes its connection) still leaves a line in the log. */
+    /* Connection events of the control socket: a closed connection drops its waiters
+       (handle_monitor), and what ZeroMQ drops without a reply (a message over
+       ZMQ_MAXMSGSIZE closes its connection) leaves a debug line in the log. */
     if (zmq_socket_monitor(srv->control, "inproc://tissued-control-monitor",
                            ZMQ_EVENT_ACCEPTED | ZMQ_EVENT_DISCONNECTED) == 0) {
         srv->monitor = zmq_socket(srv->zctx, ZMQ_PAIR);
@@ -130,7 +131,7 @@ static bool handle_control(td_server *srv)
         zmq_msg_close(&idm);
         return false;
     }
-    srv_peer peer = {.valid = true};
+    srv_peer peer = {.valid = true, .fd = -1};
     size_t idlen = zmq_msg_size(&idm);
     if (idlen > sizeof peer.id)
         idlen = sizeof peer.id;
@@ -166,6 +167,7 @@ static bool handle_control(td_server *srv)
                              jr_error(NULL, JR_INVALID_REQUEST, "a request must be a single frame", data));
         return true;
     }
+    peer.fd = zmq_msg_get(&body, ZMQ_SRCFD); /* -1 when unknown */
     char *reply = srv_process(srv, &peer, zmq_msg_data(&body), zmq_msg_size(&body));
     zmq_msg_close(&body);
     if (reply) {
@@ -193,12 +195,23 @@ static bool handle_monitor(td_server *srv)
     if (n > 0)
         addr[n < (int)sizeof addr - 1 ? n : (int)sizeof addr - 1] = '\0';
     uint16_t event;
+    uint32_t value;
     memcpy(&event, ev, sizeof event);
-    if (event == ZMQ_EVENT_DISCONNECTED)
-        srv_log(&srv->log, TD_LOG_INFO,
-               "a control connection closed (client gone, or it sent a message over %d bytes)",
-               SRV_ZMQ_MAXMSGSIZE);
-    else
+    memcpy(&value, ev + 2, sizeof value);
+    if (event == ZMQ_EVENT_DISCONNECTED) {
+        /* Every client that exits closes its connection: routine, a debug line. What
+           matters is a client that went while waiting (Ctrl-C in run_until wait): its
+           wait is dropped so status shows no stale waiter. A message over
+           ZMQ_MAXMSGSIZE also closes a connection; that limit is in PROTOCOL.md. */
+        int fd = (int)value;
+        int dropped = srv_goal_drop_connection(srv, fd);
+        if (dropped > 0)
+            srv_log(&srv->log, TD_LOG_INFO,
+                    "a client closed its connection while waiting for %s; its wait is dropped "
+                    "(the goal stays)", srv->goal.origin ? srv->goal.origin : "a goal");
+        else
+            srv_log(&srv->log, TD_LOG_DEBUG, "a control connection closed (fd %d)", fd);
+    } else
         srv_log(&srv->log, TD_LOG_DEBUG, "control connection accepted on %s", addr);
     return true;
 }
@@ -242,6 +255,10 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
             srv_log(&srv->log, TD_LOG_ERROR, "zmq_poll: %s", zmq_strerror(zmq_errno()));
             break;
         }
+        /* Connection events first: a closed connection's waiters go before a request from
+           a new connection that may reuse its fd is read. */
+        while (handle_monitor(srv))
+            ;
         /* Stream messages made before a request's reply go out before it. */
         if (items[0].revents & ZMQ_POLLIN)
             srv_streams_flush(srv, true);
@@ -251,8 +268,6 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
         for (int k = 0; k < TD_MAX_REQUESTS_PER_ROUND; k++)
             if (!handle_subscription(srv))
                 break;
-        while (handle_monitor(srv))
-            ;
         /* Queued stream messages go out within SRV_STREAM_FLUSH_S, at once while paused. */
         srv_streams_flush(srv, !srv->running);
     }

@@ -115,6 +115,22 @@ bool srv_goal_add_waiter(td_server *srv, const srv_call *call)
     return true;
 }
 
+int srv_goal_drop_connection(td_server *srv, int fd)
+{
+    srv_goal *g = &srv->goal;
+    int kept = 0, dropped = 0;
+    for (int i = 0; i < g->n_waiters; i++) {
+        if (fd >= 0 && g->waiters[i].peer.valid && g->waiters[i].peer.fd == fd) {
+            cJSON_Delete(g->waiters[i].id);
+            dropped++;
+        } else {
+            g->waiters[kept++] = g->waiters[i];
+        }
+    }
+    g->n_waiters = kept;
+    return dropped;
+}
+
 /* Steps until the goal is reached with the parameters in force (INT64_MAX: not foreseeable). */
 static int64_t goal_steps_left(td_server *srv)
 {
@@ -187,6 +203,9 @@ void srv_schedule_clear(td_server *srv)
     srv->stages = NULL;
     srv->n_stages = 0;
     srv->schedule_loaded = false;
+    /* pause_at_end belongs to the protocol that asked for it: a reset's (or restore's)
+       protocol, like a fresh server's, does not pause at its end */
+    srv->pause_at_schedule_end = false;
     memset(&srv->cursor, 0, sizeof srv->cursor);
 }
 

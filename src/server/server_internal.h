@@ -43,6 +43,8 @@ typedef struct {
     size_t id_len;
     bool delimiter;
     bool valid; /* false: in-process call, replies are handed back, not sent */
+    int fd;     /* the connection's socket (ZMQ_SRCFD), -1 unknown: a waiter is dropped when
+                   its connection closes */
 } srv_peer;
 
 /* A client waiting for a goal ("wait": true). */

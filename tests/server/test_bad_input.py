@@ -32,7 +32,8 @@ def req(method, params=None, id_=1, **extra):
 
 
 def test_bad_input():
-    with h.Server() as s:
+    # debug: a closed connection is a debug line (a normal disconnect is no alarm)
+    with h.Server(args=["--log-level", "debug"]) as s:
         c = s.client()
         before = c.ok("get")["params"]
         step0 = c.ok("status")["step"]

@@ -104,7 +104,20 @@ class Client:
         if params is not None:
             req["params"] = params
         self._sock.send(json.dumps(req, allow_nan=False).encode("utf-8"))
-        return self._result(self._wait_reply(rid, method, timeout))
+        return self._result(self._wait_reply_interruptible(rid, method, timeout))
+
+    def _wait_reply_interruptible(self, rid, method, timeout):
+        """_wait_reply, where Ctrl-C (KeyboardInterrupt) closes the connection, so the
+        server drops a pending wait (no stale waiter in status), and opens a fresh one:
+        the client stays usable and a late reply cannot be mistaken for another."""
+        try:
+            return self._wait_reply(rid, method, timeout)
+        except KeyboardInterrupt:
+            self._sock.close(0)
+            self._connect()
+            raise KeyboardInterrupt(
+                "interrupted while waiting for the reply to %s; the connection was closed, "
+                "so the server forgets the wait (a goal stays: pause() stops the tissue)" % method) from None
 
     def notify(self, method, params=None):
         """Send a notification (no id): the server acts on it and sends nothing back."""
@@ -130,7 +143,7 @@ class Client:
                 r["params"] = params
             reqs.append(r)
         self._sock.send(json.dumps(reqs, allow_nan=False).encode("utf-8"))
-        replies = self._wait_reply(ids, "batch", timeout)
+        replies = self._wait_reply_interruptible(ids, "batch", timeout)
         if isinstance(replies, dict):  # the whole batch was refused
             raise error_from_reply(replies.get("error", {}))
         by_id = {r.get("id"): r for r in replies}
