@@ -829,10 +829,10 @@ static const ctl_command commands[] = {
     {"record", cmd_record, "record start FILE [every=N] [snapshot_every=N] [--overwrite] | record stop | record status",
      "Record observables and snapshots to an HDF5 file in the server's data directory.",
      "Layout: docs/HDF5_LAYOUT.md; read it with tissued_client.h5 or clients/render --h5 FILE.\n"},
-    {"reset", cmd_reset, "reset [--scene FILE | --scene-file SERVER_PATH] [--seed N] [--cells N] [--p0 X]",
+    {"reset", cmd_reset, "reset [--scene FILE | --scene-file NAME] [--seed N] [--cells N] [--p0 X]",
      "Build a new tissue (default: the current scene again).",
      "  --scene FILE         send the scene in FILE (docs/SCENE.md)\n"
-     "  --scene-file PATH    a scene file on the server's side\n"
+     "  --scene-file NAME    a scene file in the server's data directory\n"
      "  --seed N             override the scene's seed\n"
      "  --cells N            number of cells (k*k, k even), in FILE's scene or, without --scene,\n"
      "                       in the server's present one (its tissue and parameters, from get;\n"

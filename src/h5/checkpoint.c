@@ -2,9 +2,12 @@
  * Checkpoints: a td_state plus the scene and the protocol cursor in one
  * small HDF5 file (layout in docs/HDF5_LAYOUT.md, "Checkpoint files").
  *
- * Writing is atomic: the file is built as PATH.tmp in the same directory,
- * closed, fsync'ed, renamed over PATH, and the directory is fsync'ed, so
- * PATH is always either the previous complete checkpoint or the new one.
+ * Writing is atomic: the file is built under a fresh temporary name in the
+ * same directory, created exclusively (td_h5_create_temp: never through a
+ * planted link, never over someone's file), closed, fsync'ed, renamed over
+ * PATH, and the directory is fsync'ed, so PATH is always either the previous
+ * complete checkpoint or the new one, and a hard link elsewhere keeps the old
+ * contents instead of being truncated.
  *
  * Reading trusts nothing: the file must be HDF5, carry the format tag and a
  * known version, every array must have the shape its counts say, and the
@@ -208,6 +211,13 @@ static int write_contents(hid_t f, const td_state *st, const char *scene,
     return rc;
 }
 
+/* The last component of a path: what messages name (never the directory it lives in). */
+static const char *base_name(const char *path)
+{
+    const char *slash = strrchr(path, '/');
+    return slash ? slash + 1 : path;
+}
+
 static int fsync_path(const char *path, int flags)
 {
     int fd = open(path, flags);
@@ -238,40 +248,36 @@ td_status td_ckpt_write(const char *path, const td_state *st, const char *scene_
         return TD_ERR_INVALID;
     }
     char tmp[PATH_MAX];
-    if ((size_t)snprintf(tmp, sizeof tmp, "%s.tmp", path) >= sizeof tmp) {
-        td_h5_fail(err, TD_ERR_INVALID, "checkpoint: file name too long");
-        return TD_ERR_INVALID;
-    }
     td_h5_quiet q;
     td_h5_quiet_begin(&q);
     td_status s = TD_OK;
     hid_t fapl = H5Pcreate(H5P_FILE_ACCESS);
     H5Pset_libver_bounds(fapl, H5F_LIBVER_LATEST, H5F_LIBVER_LATEST);
-    hid_t f = H5Fcreate(tmp, H5F_ACC_TRUNC, H5P_DEFAULT, fapl);
+    /* a fresh, exclusively created temporary: never a planted link or someone's file */
+    hid_t f = td_h5_create_temp(path, fapl, tmp, sizeof tmp, "checkpoint", err);
     H5Pclose(fapl);
     if (f < 0) {
-        td_h5_fail(err, TD_ERR_INVALID, "checkpoint: cannot create '%s'", tmp);
         td_h5_quiet_end(&q);
         return TD_ERR_INVALID;
     }
     int rc = write_contents(f, st, scene, cur, (int64_t)time(NULL));
-    if (H5Fclose(f) < 0)
+    errno = 0;
+    if (td_h5_close_file(f) < 0)
         rc = -1;
     if (rc) {
-        td_h5_fail(err, TD_ERR_INVALID, "checkpoint: writing '%s' failed", tmp);
+        int e = errno;
+        td_h5_fail(err, TD_ERR_INVALID, "checkpoint: writing '%s' failed%s%s", base_name(path),
+                   e ? ": " : "", e ? strerror(e) : "");
         s = TD_ERR_INVALID;
     }
     td_h5_quiet_end(&q);
     if (s == TD_OK && fsync_path(tmp, O_RDONLY) < 0) {
-        td_h5_fail(err, TD_ERR_INVALID, "checkpoint: fsync of '%s' failed: %s", tmp,
+        td_h5_fail(err, TD_ERR_INVALID, "checkpoint: fsync of '%s' failed: %s", base_name(path),
                    strerror(errno));
         s = TD_ERR_INVALID;
     }
-    if (s == TD_OK && rename(tmp, path) < 0) {
-        td_h5_fail(err, TD_ERR_INVALID, "checkpoint: rename '%s' -> '%s' failed: %s", tmp, path,
-                   strerror(errno));
-        s = TD_ERR_INVALID;
-    }
+    if (s == TD_OK && td_h5_commit_temp(tmp, path, true, "checkpoint", err) < 0)
+        return TD_ERR_INVALID; /* the temporary is gone */
     if (s != TD_OK) {
         unlink(tmp);
         return s;

@@ -1,11 +1,19 @@
 /* Small HDF5 helpers: quiet error handling, attributes, strings, appendable datasets. */
+/* renameat2 and RENAME_NOREPLACE */
+#define _GNU_SOURCE
 #include "h5util.h"
 
+#include <errno.h>
+#include <fcntl.h>
 #include <stdarg.h>
 #include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
+#include <sys/random.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "tissued/h5.h"
 #include "tissued_build.h"
@@ -42,6 +50,14 @@ void td_h5_fail(td_error *err, td_status code, const char *fmt, ...)
     char inner[160] = "";
     H5Ewalk2(H5E_DEFAULT, H5E_WALK_UPWARD, keep_innermost, inner);
     H5Eclear2(H5E_DEFAULT);
+    /* HDF5's file-driver messages go on with the time, the absolute file name and the errno
+       (", filename = '/abs/...'"): the name a client gave and the errno text say it better */
+    static const char *const cut_at[] = {": time = ", ", filename = ", ", name = "};
+    for (size_t i = 0; i < sizeof cut_at / sizeof cut_at[0]; i++) {
+        char *c = strstr(inner, cut_at[i]);
+        if (c)
+            *c = '\0';
+    }
     if (inner[0]) {
         size_t len = strlen(err->msg);
         if (len + 10 < sizeof err->msg)
@@ -330,4 +346,111 @@ void td_h5_process_end(void)
 {
     if (H5Fget_obj_count(H5F_OBJ_ALL, H5F_OBJ_FILE) == 0)
         H5close();
+}
+
+hid_t td_h5_create_temp(const char *final_path, hid_t fapl, char *tmp, size_t tmp_size,
+                        const char *what, td_error *err)
+{
+    const char *slash = strrchr(final_path, '/');
+    int dlen = slash ? (int)(slash - final_path + 1) : 0;
+    const char *base = slash ? slash + 1 : final_path;
+    static const char digits[] = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789";
+    for (int attempt = 0; attempt < 64; attempt++) {
+        unsigned char rnd[8];
+        if (getrandom(rnd, sizeof rnd, 0) != (ssize_t)sizeof rnd) {
+            td_h5_fail(err, TD_ERR_INVALID, "%s: no random bytes for a temporary name: %s", what,
+                       strerror(errno));
+            return -1;
+        }
+        char suffix[9];
+        for (int i = 0; i < 8; i++)
+            suffix[i] = digits[rnd[i] % (sizeof digits - 1)];
+        suffix[8] = '\0';
+        if ((size_t)snprintf(tmp, tmp_size, "%.*s.%s.%s.tmp", dlen, final_path, base, suffix) >=
+            tmp_size) {
+            td_h5_fail(err, TD_ERR_INVALID, "%s: file name too long", what);
+            return -1;
+        }
+        errno = 0;
+        hid_t f = H5Fcreate(tmp, H5F_ACC_EXCL, H5P_DEFAULT, fapl);
+        if (f >= 0)
+            return f;
+        int e = errno;
+        struct stat sb;
+        if (lstat(tmp, &sb) == 0)
+            continue; /* the name was taken (by anything, a link included): draw another */
+        td_h5_fail(err, TD_ERR_INVALID, "%s: cannot create a file in the directory of '%s': %s",
+                   what, base, e ? strerror(e) : "HDF5 refused");
+        return -1;
+    }
+    td_h5_fail(err, TD_ERR_INVALID, "%s: no free temporary name next to '%s'", what, base);
+    return -1;
+}
+
+int td_h5_commit_temp(const char *tmp, const char *final_path, bool replace, const char *what,
+                      td_error *err)
+{
+    int rc = replace ? rename(tmp, final_path)
+                     : renameat2(AT_FDCWD, tmp, AT_FDCWD, final_path, RENAME_NOREPLACE);
+    if (rc != 0 && !replace && errno == EINVAL) {
+        /* a file system without RENAME_NOREPLACE: link() refuses an existing name too */
+        rc = link(tmp, final_path);
+        if (rc == 0)
+            unlink(tmp);
+    }
+    if (rc != 0) {
+        int e = errno;
+        const char *slash = strrchr(final_path, '/');
+        td_h5_fail(err, TD_ERR_INVALID, "%s: cannot put '%s' in place: %s", what,
+                   slash ? slash + 1 : final_path, strerror(e));
+        unlink(tmp);
+        return -1;
+    }
+    return 0;
+}
+
+/* Set once a file could not be closed: HDF5's own shutdown at exit would then walk a
+   half-closed file and crash or print "infinite loop closing library". */
+static volatile int broken_files;
+
+static void skip_hdf5_shutdown(int status, void *arg)
+{
+    (void)arg;
+    if (!broken_files)
+        return;
+    /* on_exit handlers run in reverse order of registration: this one, registered after
+       HDF5's, runs first; stdio is flushed by hand since exit's own flush is skipped too */
+    fflush(NULL);
+    _exit(status);
+}
+
+int td_h5_close_file(hid_t file)
+{
+    if (file < 0)
+        return 0;
+    errno = 0;
+    if (H5Fflush(file, H5F_SCOPE_LOCAL) >= 0 && H5Fclose(file) >= 0)
+        return 0;
+    int saved = errno;
+    /* The file is broken for HDF5 (1.10 cannot close a file after a failed flush). Point its
+       descriptor at a scratch memory file, so that nothing more reaches the disk file and the
+       descriptor no longer holds it, and try the close once more. */
+    if (H5Iis_valid(file) > 0) {
+        void *handle = NULL;
+        if (H5Fget_vfd_handle(file, H5P_DEFAULT, &handle) >= 0 && handle) {
+            int fd = *(int *)handle;
+            int scratch = memfd_create("tissued-discard", MFD_CLOEXEC);
+            if (scratch >= 0) {
+                dup2(scratch, fd);
+                close(scratch);
+            }
+        }
+        H5Fclose(file);
+    }
+    if (H5Iis_valid(file) > 0 && !broken_files) {
+        broken_files = 1;
+        on_exit(skip_hdf5_shutdown, NULL);
+    }
+    errno = saved;
+    return -1;
 }

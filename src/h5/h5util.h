@@ -6,7 +6,9 @@
 #define TD_H5UTIL_H
 
 #include <hdf5.h>
+#include <stdbool.h>
 #include <stdint.h>
+#include <stddef.h>
 
 #include "tissued/engine.h"
 
@@ -87,3 +89,32 @@ typedef struct {
 } td_h5_param_row;
 /* Compound type of td_h5_param_row (caller closes). */
 hid_t td_h5_param_row_type(void);
+
+/*
+ * Files are never written in place: a new file is created under a fresh
+ * temporary name next to its final one, exclusively (H5F_ACC_EXCL is
+ * open(O_CREAT | O_EXCL), which never follows a symbolic link and never
+ * reuses an existing file), then renamed over the final name. So a link
+ * planted at a predictable name leads nowhere, a hard link to a file outside
+ * the directory is replaced rather than truncated, and a failed write leaves
+ * nothing behind.
+ *
+ * td_h5_create_temp: create "DIR/.BASE.XXXXXX.tmp" for final_path; returns the
+ * file id (tmp receives its name) or -1 with err filled (errno text included).
+ * td_h5_commit_temp: rename tmp to final_path (replace: an existing file is
+ * replaced; else it is refused, atomically); on failure tmp is removed.
+ */
+hid_t td_h5_create_temp(const char *final_path, hid_t fapl, char *tmp, size_t tmp_size,
+                        const char *what, td_error *err);
+int td_h5_commit_temp(const char *tmp, const char *final_path, bool replace, const char *what,
+                      td_error *err);
+
+/*
+ * Close a file that is being written. When its data cannot reach the disk (disk full, a
+ * file-size limit), HDF5 would fail inside H5Fclose and leave a half-closed file behind that
+ * crashes or loops ("infinite loop closing library") when the library shuts down at exit; so
+ * a failed flush first points the file's descriptor at a scratch memory file (what HDF5 still
+ * writes is thrown away, what reached the disk stays) and the close then completes.
+ * Returns 0 when everything reached the file, -1 otherwise (errno kept from the failure).
+ */
+int td_h5_close_file(hid_t file);

@@ -5,6 +5,9 @@
  * objects later; after that the only changes are appends to chunked
  * datasets, which a SWMR reader sees after each flush.
  */
+#include <errno.h>
+#include <limits.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -32,6 +35,7 @@ static const char *const cell_field_names[CF_N_DOUBLE] = {
 
 struct td_rec {
     hid_t file;
+    bool close_failed; /* the file's last data did not reach the disk (td_h5_close_file) */
     char *path;
     int n_cells, n_vertices;
     int flush_every;
@@ -122,8 +126,8 @@ static void rec_close_ids(td_rec *r)
     if (r->last_flush_ds >= 0)
         H5Dclose(r->last_flush_ds);
     r->last_flush_ds = -1;
-    if (r->file >= 0)
-        H5Fclose(r->file);
+    if (r->file >= 0 && td_h5_close_file(r->file) < 0)
+        r->close_failed = true;
     r->file = -1;
 }
 
@@ -403,6 +407,10 @@ td_rec *td_rec_create(const char *path, const td_sim *sim, const td_rec_options 
     if (!author || !author[0])
         author = "unknown";
 
+    const char *slash = strrchr(path, '/');
+    const char *base = slash ? slash + 1 : path; /* messages name the file, not its directory */
+    char tmp[PATH_MAX];
+    tmp[0] = '\0';
     td_state st;
     td_error e2;
     if (td_sim_export_state(sim, &st, &e2) != TD_OK) {
@@ -441,22 +449,22 @@ td_rec *td_rec_create(const char *path, const td_sim *sim, const td_rec_options 
     }
     struct stat sb;
     if (lstat(path, &sb) == 0 && !S_ISREG(sb.st_mode)) {
-        td_h5_fail(err, TD_ERR_INVALID, "record: '%s' exists and is not a regular file", path);
+        td_h5_fail(err, TD_ERR_INVALID, "record: '%s' exists and is not a regular file", base);
         goto fail;
     }
-    if (!o.overwrite && access(path, F_OK) == 0) {
-        td_h5_fail(err, TD_ERR_INVALID, "record: '%s' exists; refusing to overwrite it", path);
+    if (!o.overwrite && lstat(path, &sb) == 0) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: '%s' exists; refusing to overwrite it", base);
         goto fail;
     }
-    r->file = H5Fcreate(path, o.overwrite ? H5F_ACC_TRUNC : H5F_ACC_EXCL, H5P_DEFAULT, fapl);
-    if (r->file < 0) {
-        td_h5_fail(err, TD_ERR_INVALID, "record: cannot create '%s'", path);
+    /* Laid out under an exclusive temporary, then renamed into place (h5util.h): an existing
+       file is replaced, never truncated through a hard link, and a failure leaves nothing. */
+    r->file = td_h5_create_temp(path, fapl, tmp, sizeof tmp, "record", err);
+    if (r->file < 0)
         goto fail;
-    }
     if (td_h5_write_h5md(r->file, author) < 0 || write_parameters(r->file, sim, &st) < 0 ||
         write_provenance(r, &o, &st) < 0 || create_observables(r) < 0 ||
         create_snapshots(r, &st, o.deflate < 0 ? -1 : o.deflate) < 0) {
-        td_h5_fail(err, TD_ERR_INVALID, "record: cannot lay out '%s'", path);
+        td_h5_fail(err, TD_ERR_INVALID, "record: cannot lay out '%s'", base);
         goto fail;
     }
     H5Pclose(fapl);
@@ -468,11 +476,16 @@ td_rec *td_rec_create(const char *path, const td_sim *sim, const td_rec_options 
         goto fail_after;
     td_h5_quiet_begin(&q);
     if (H5Fstart_swmr_write(r->file) < 0) {
-        td_h5_fail(err, TD_ERR_INVALID, "record: cannot start SWMR writing on '%s'", path);
+        td_h5_fail(err, TD_ERR_INVALID, "record: cannot start SWMR writing on '%s'", base);
         td_h5_quiet_end(&q);
         goto fail_after;
     }
     td_h5_quiet_end(&q);
+    /* the open file follows its inode: writing goes on under the final name */
+    if (td_h5_commit_temp(tmp, path, o.overwrite, "record", err) < 0) {
+        tmp[0] = '\0'; /* removed already */
+        goto fail_after;
+    }
     r->last_flush_wall = wall_now();
     return r;
 fail:
@@ -481,11 +494,15 @@ fail:
     td_state_free(&st);
     rec_free(r);
     td_h5_quiet_end(&q);
+    if (tmp[0])
+        unlink(tmp);
     return NULL;
 fail_after:
     td_h5_quiet_begin(&q);
     rec_free(r);
     td_h5_quiet_end(&q);
+    if (tmp[0])
+        unlink(tmp);
     return NULL;
 }
 
@@ -725,6 +742,11 @@ td_status td_rec_close(td_rec *r, td_error *err)
     td_h5_quiet_begin(&q);
     td_status s = do_flush(r, err);
     rec_close_ids(r);
+    if (s == TD_OK && r->close_failed) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: closing '%s' failed: %s", r->path,
+                   errno ? strerror(errno) : "HDF5 error");
+        s = TD_ERR_INVALID;
+    }
     td_h5_quiet_end(&q);
     rec_free(r);
     return s;

@@ -18,6 +18,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #include "tissued/h5.h"
 
@@ -29,7 +30,33 @@ struct srv_h5 {
     int64_t last_sample_step, last_snapshot_step;
     const td_sim *rec_sim; /* the tissue being recorded: a reset replaces it */
     int rec_cells;
+    dev_t rec_dev;         /* the recording's file, so that nothing else writes over it */
+    ino_t rec_ino;
 };
+
+/* Copy msg into out with every "<data dir>/" removed: replies name files as clients do. */
+static void relative_msg(const td_server *srv, const char *msg, char *out, size_t n)
+{
+    const char *dd = srv->h5->data_dir;
+    size_t dl = strlen(dd), k = 0;
+    while (*msg && k + 1 < n) {
+        if (strncmp(msg, dd, dl) == 0 && msg[dl] == '/') {
+            msg += dl + 1;
+            continue;
+        }
+        out[k++] = *msg++;
+    }
+    out[k] = '\0';
+}
+
+/* An error from the HDF5 layer, in the reply: relative names, control characters removed. */
+static void set_h5_error(td_server *srv, srv_rpc_error *err, int code, const char *msg)
+{
+    char rel[sizeof ((td_error *)0)->msg], clean[320];
+    relative_msg(srv, msg, rel, sizeof rel);
+    jr_sanitize(rel, clean, sizeof clean, 300);
+    srv_rpc_error_set(err, code, "%s", clean);
+}
 
 td_status srv_h5_init(td_server *srv, const char *data_dir, td_error *err)
 {
@@ -142,7 +169,22 @@ static bool resolve(td_server *srv, const cJSON *params, bool must_exist, char *
         srv_rpc_error_set(err, JR_INVALID_PARAMS, "%s", clean);
         return false;
     }
+    /* Nothing is written over the open recording (it would lose it and still report it
+       closed cleanly), whatever name leads to it. */
+    struct stat sb;
+    if (!must_exist && srv->h5->rec && stat(out, &sb) == 0 && sb.st_dev == srv->h5->rec_dev &&
+        sb.st_ino == srv->h5->rec_ino) {
+        char name[64];
+        jr_sanitize(file->valuestring, name, sizeof name, 48);
+        srv_rpc_error_set(err, TD_RPC_BUSY, "'%s' is being recorded; stop the recording first", name);
+        return false;
+    }
     return true;
+}
+
+td_status srv_h5_scene_path(td_server *srv, const char *name, char *out, size_t n, td_error *err)
+{
+    return td_h5_safe_path(srv->h5->data_dir, name, true, false, out, n, err);
 }
 
 /* ---- record ---- */
@@ -169,8 +211,15 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, srv
     td_error e = {0};
     h->rec = td_rec_create(path, srv->sim, &o, &e);
     if (!h->rec) {
-        srv_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
+        set_h5_error(srv, err, JR_INTERNAL_ERROR, e.msg);
         return -1;
+    }
+    struct stat sb;
+    h->rec_dev = 0;
+    h->rec_ino = 0;
+    if (stat(path, &sb) == 0) {
+        h->rec_dev = sb.st_dev;
+        h->rec_ino = sb.st_ino;
     }
     const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "file");
     snprintf(h->rec_name, sizeof h->rec_name, "%s", file->valuestring);
@@ -191,7 +240,7 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, srv
     h->last_sample_step = h->last_snapshot_step = v.step;
     if (s != TD_OK) {
         stop_recording(srv, NULL);
-        srv_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
+        set_h5_error(srv, err, JR_INTERNAL_ERROR, e.msg);
         return -1;
     }
     cJSON *r = cJSON_CreateObject();
@@ -367,7 +416,7 @@ int srv_cmd_checkpoint(td_server *srv, const cJSON *params, const srv_call *call
     td_status s = td_ckpt_write_sim(path, srv->sim, scene, &cur, &e);
     cJSON_free(scene);
     if (s != TD_OK) {
-        srv_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
+        set_h5_error(srv, err, JR_INTERNAL_ERROR, e.msg);
         return -1;
     }
     cJSON *r = cJSON_CreateObject();

@@ -26,6 +26,9 @@ int srv_cmd_checkpoint(struct td_server *srv, const cJSON *params, const srv_cal
                       cJSON **result, srv_rpc_error *err);
 int srv_cmd_restore(struct td_server *srv, const cJSON *params, const srv_call *call,
                    cJSON **result, srv_rpc_error *err);
+/* reset's scene_file: an existing regular file inside the data directory (td_h5_safe_path). */
+td_status srv_h5_scene_path(struct td_server *srv, const char *name, char *out, size_t n,
+                            td_error *err);
 extern const srv_arg td_record_args[];
 extern const srv_arg td_checkpoint_args[];
 extern const srv_arg td_restore_args[];

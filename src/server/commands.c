@@ -17,6 +17,7 @@
 #include "cmd_h5.h"
 
 #include <inttypes.h>
+#include <limits.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -616,13 +617,14 @@ static int cmd_reset(td_server *srv, const cJSON *params, const srv_call *call, 
         srv_rpc_error_set(err, JR_INVALID_PARAMS, "give scene or scene_file, not both");
         return -1;
     }
+    /* A scene file lives in the data directory like every other file a client names. */
+    char scene_path[PATH_MAX];
     if (file) {
-        /* Only regular files: never stdin ("-"), a FIFO or a device that could block the loop. */
-        struct stat sb;
-        if (strcmp(file->valuestring, "-") == 0 || stat(file->valuestring, &sb) != 0 || !S_ISREG(sb.st_mode)) {
-            char name[160];
-            jr_sanitize(file->valuestring, name, sizeof name, 150);
-            srv_rpc_error_set(err, TD_RPC_SCENE, "%s: not a readable regular file", name);
+        td_error pe = {0};
+        if (srv_h5_scene_path(srv, file->valuestring, scene_path, sizeof scene_path, &pe) != TD_OK) {
+            char clean[320];
+            jr_sanitize(pe.msg, clean, sizeof clean, 300);
+            srv_rpc_error_set(err, TD_RPC_SCENE, "%s", clean);
             return -1;
         }
     }
@@ -632,11 +634,23 @@ static int cmd_reset(td_server *srv, const cJSON *params, const srv_call *call, 
     if (scene)
         st = td_scene_from_cjson(scene, &sc, &e);
     else if (file)
-        st = td_scene_load_file(file->valuestring, &sc, &e);
+        st = td_scene_load_file(scene_path, &sc, &e);
     else
         st = td_scene_parse(srv->scene.json, &sc, &e);
     if (st != TD_OK) {
-        srv_rpc_error_set(err, TD_RPC_SCENE, "%s", e.msg);
+        if (file) {
+            /* say where, but never echo what the file holds ("(got string ...)") nor where the
+               data directory is */
+            char *got = strstr(e.msg, " (got ");
+            if (got)
+                *got = '\0';
+            char name[64];
+            jr_sanitize(file->valuestring, name, sizeof name, 48);
+            srv_rpc_error_set(err, TD_RPC_SCENE, "scene file '%s': %s", name,
+                              strstr(e.msg, scene_path) ? "cannot be read" : e.msg);
+        } else {
+            srv_rpc_error_set(err, TD_RPC_SCENE, "%s", e.msg);
+        }
         return -1;
     }
     if (seed)
@@ -781,7 +795,7 @@ static const srv_arg snapshot_args[] = {
 };
 static const srv_arg reset_args[] = {
     {"scene", SRV_ARG_OBJECT, false, NO_RANGE, "a scene document (default: the current scene)"},
-    {"scene_file", SRV_ARG_STRING, false, NO_RANGE, "path of a scene file on the server"},
+    {"scene_file", SRV_ARG_STRING, false, NO_RANGE, "name of a scene file in the data directory"},
     {"seed", SRV_ARG_INT, false, 0, 9007199254740992.0, "override the scene's seed"},
     {NULL, 0, false, 0, 0, NULL},
 };

@@ -1,5 +1,6 @@
 """The Python client library against a real `tissued serve`."""
 import json
+import os
 import time
 
 import numpy as np
@@ -159,10 +160,12 @@ def test_reset(client, server):
     assert r["fixed"]["seed"] == 11 and r["step"] == 0
     r = client.reset(scene={"tissue": {"cells": 36, "prepare": {"time": 0, "relax_time": 0}}})
     assert r["fixed"]["n_cells"] == 36 and client.snapshot().n_cells == 36
-    r = client.reset(scene_file=server.scene_path)
+    r = client.reset(scene_file=os.path.basename(server.scene_path))  # in the data directory
     assert r["fixed"]["n_cells"] == 16 and r["name"] == "client-test"
     with pytest.raises(tc.TissuedError):
-        client.reset(scene_file=server.scene_path + ".missing")
+        client.reset(scene_file=server.scene_path)  # absolute: outside the confinement
+    with pytest.raises(tc.TissuedError):
+        client.reset(scene_file="scene.json.missing")
     with pytest.raises(tc.InvalidParams):
         client.reset(scene={}, scene_file=server.scene_path)
     client.resume()

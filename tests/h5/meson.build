@@ -49,3 +49,10 @@ test('h5-server', test_server_h5, suite : 'h5', timeout : 60)
 
 # Not a test: per-operation recording costs for tools/h5_bench.py.
 h5_bench_ops = executable('h5_bench_ops', 'bench_ops.c', dependencies : [h5_dep])
+
+# Hostile file handling through the server (exclusive temporaries, the recorded file, reset's
+# scene_file): issue 13.
+test_server_files = executable('test_h5_server_files', 'test_server_files.c',
+  dependencies : [server_dep, h5_dep],
+  include_directories : test_inc)
+test('h5-server-files', test_server_files, suite : 'h5', timeout : 60)

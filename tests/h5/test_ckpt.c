@@ -3,12 +3,15 @@
  * replacement, and every kind of bad file refused with a message.
  *   test_ckpt roundtrip | restart | errors | flips
  */
+#include <dirent.h>
 #include <fcntl.h>
+#include <signal.h>
 #include <hdf5.h>
 #include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -339,16 +342,39 @@ static int test_errors(void)
     /* writing where it cannot: the old checkpoint is untouched */
     CHECK(td_ckpt_write("/nonexistent_dir/x.h5", &st, "", &cur, &err) != TD_OK,
           "write to a missing dir succeeded");
-    /* a write that fails half way (here: its temporary file cannot be created) leaves the
-       previous checkpoint in place, whole */
+    /* a planted file or link at the old fixed temporary name no longer matters: temporaries
+       are fresh, exclusive names, and what was planted is left alone */
     char tmpdir[300];
     snprintf(tmpdir, sizeof tmpdir, "%s.tmp", path_in("good.h5"));
     CHECK(mkdir(tmpdir, 0755) == 0, "mkdir");
-    td_sim *later = make_sim(6);
-    CHECK(td_ckpt_write_sim(path_in("good.h5"), later, "{}", &cur, &err) != TD_OK,
-          "a write through a blocked temporary file succeeded");
-    td_sim_free(later);
+    CHECK(td_ckpt_write(path_in("planted.h5"), &st, "", &cur, &err) == TD_OK,
+          "a directory at NAME.tmp blocked the write: %s", err.msg);
+    struct stat tsb;
+    CHECK(stat(tmpdir, &tsb) == 0 && S_ISDIR(tsb.st_mode), "the planted NAME.tmp was touched");
     rmdir(tmpdir);
+    /* a write that fails half way (here: the file-size limit, so write() fails with EFBIG)
+       leaves the previous checkpoint in place, whole, and no temporary file behind */
+    td_sim *later = make_sim(6);
+    struct rlimit old_fsize, small = {2048, 2048};
+    getrlimit(RLIMIT_FSIZE, &old_fsize);
+    small.rlim_max = old_fsize.rlim_max;
+    void (*old_xfsz)(int) = signal(SIGXFSZ, SIG_IGN);
+    CHECK(setrlimit(RLIMIT_FSIZE, &small) == 0, "setrlimit");
+    td_status ws = td_ckpt_write_sim(path_in("good.h5"), later, "{}", &cur, &err);
+    setrlimit(RLIMIT_FSIZE, &old_fsize);
+    signal(SIGXFSZ, old_xfsz);
+    CHECK(ws != TD_OK, "a write over the file-size limit succeeded");
+    CHECK(strstr(err.msg, "good.h5") && !strstr(err.msg, dir), "message '%s' should name the file "
+          "and not its directory", err.msg);
+    td_sim_free(later);
+    DIR *dd = opendir(dir);
+    int leftovers = 0;
+    for (struct dirent *de; dd && (de = readdir(dd));)
+        if (strstr(de->d_name, ".tmp"))
+            leftovers++, fprintf(stderr, "left behind: %s\n", de->d_name);
+    if (dd)
+        closedir(dd);
+    CHECK(leftovers == 0, "%d temporary files left behind by a failed write", leftovers);
     td_state again;
     td_ckpt_meta m3;
     CHECK(td_ckpt_read(path_in("good.h5"), &again, &m3, &err) == TD_OK, "old one: %s", err.msg);

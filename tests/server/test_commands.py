@@ -1,5 +1,7 @@
 """Every command of the server, against a real process, replies schema-checked."""
 import json
+import shutil
+import tempfile
 import math
 import os
 import sys
@@ -196,7 +198,8 @@ def test_snapshot_command():
 
 
 def test_reset_command():
-    with h.Server() as s:
+    data = tempfile.mkdtemp(prefix="tdreset-")
+    with h.Server(args=["--data-dir", data]) as s:
         c = s.client()
         time.sleep(0.05)
         assert c.ok("status")["step"] > 0
@@ -209,15 +212,19 @@ def test_reset_command():
         e = c.error("reset", {"scene": {"tissue": {"cells": 50}}}, code=-32004)
         assert "tissue.cells" in e["message"]
         c.error("reset", {"scene_file": "/nonexistent/scene.json"}, code=-32004)
-        for bad in ("-", "/dev/zero", "/tmp"):  # never stdin, a device or a directory
+        # never stdin, a device, a directory, or anything outside the data directory
+        os.mkdir(os.path.join(data, "sub"))
+        for bad in ("-", "/dev/zero", "/tmp", "sub", "missing.json", "../x.json", s.scene_path or "/etc/passwd"):
             c.error("reset", {"scene_file": bad}, code=-32004)
-        path = os.path.join(s.tmp, "other.json")
+        path = os.path.join(data, "other.json")
         with open(path, "w") as f:
             json.dump(dict(h.SMALL_SCENE, name="from_file"), f)
-        assert c.ok("reset", {"scene_file": path})["name"] == "from_file"
+        c.error("reset", {"scene_file": path}, code=-32004)  # absolute: refused even inside
+        assert c.ok("reset", {"scene_file": "other.json"})["name"] == "from_file"
         c.ok("reset", {"scene": scene})
         c.error("reset", {"scene": {}, "scene_file": "x"}, code=-32602)
         assert c.ok("status")["fixed"]["n_cells"] == 36  # a failed reset keeps the tissue
+    shutil.rmtree(data, ignore_errors=True)
 
 
 def test_stream_command():
