@@ -18,6 +18,7 @@ clients_tests = [
   ['h5', 'test_h5.py', 60],
   ['scripts', 'test_scripts.py', 120],
   ['daily', 'test_daily.py', 120],
+  ['steady', 'test_steady.py', 60],
 ]
 foreach t : clients_tests
   test(t[0], python3_debian,

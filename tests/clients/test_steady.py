@@ -1,0 +1,64 @@
+"""The steady-state rule (tissued_client.analysis.drift_test / steady_window) on synthetic
+series whose answer is known: white and correlated noise about a constant are steady, a
+ramp is not (and its drift is measured), a relaxation is steady only once its transient
+is dropped, and the mean of the window kept is the plateau."""
+import numpy as np
+import pytest
+
+from tissued_client.analysis import drift_test, steady_window
+
+N = 4000
+
+
+def test_white_noise_is_steady():
+    for seed in range(5):
+        x = 2.0 + 0.3 * np.random.default_rng(seed).normal(size=N)
+        d = drift_test(x)
+        assert d["steady"], d["reason"]
+        assert abs(d["mean"] - 2.0) < 3 * d["err"] and d["n_blocks"] == 10
+        w = steady_window(x)
+        assert w["steady"] and w["start"] == 0 and w["discarded"] == 0
+
+
+def test_correlated_noise_is_steady():
+    for seed in range(5):
+        rng = np.random.default_rng(100 + seed)
+        e = np.zeros(N)
+        for i in range(1, N):  # AR(1), correlation time ~50 samples
+            e[i] = 0.98 * e[i - 1] + 0.05 * rng.normal()
+        d = drift_test(1.0 + e)
+        assert d["steady"], d["reason"]
+
+
+def test_ramp_is_not_steady_and_its_drift_is_measured():
+    for seed in range(5):
+        x = np.linspace(0.5, 1.5, N) + 0.1 * np.random.default_rng(seed).normal(size=N)
+        d = drift_test(x)
+        assert not d["steady"] and d["reason"].startswith("NOT steady")
+        # 10 blocks: the block centres span 0.9 of the window, the fitted slope is the drift
+        assert d["drift"] == pytest.approx(1.0, abs=3 * d["drift_err"] + 0.01)
+        w = steady_window(x)
+        assert not w["steady"] and w["discarded"] == pytest.approx(0.5)
+
+
+def test_a_small_significant_drift_within_tolerance_is_steady():
+    # a 1 % drift of the mean, below rel_tol (2 %), with little noise: steady; 5 %: not
+    rng = np.random.default_rng(7)
+    noise = 0.001 * rng.normal(size=N)
+    assert drift_test(1.0 + np.linspace(0, 0.01, N) + noise)["steady"]
+    assert not drift_test(1.0 + np.linspace(0, 0.05, N) + noise)["steady"]
+
+
+def test_relaxation_is_steady_after_its_transient():
+    for seed in range(5):
+        t = np.arange(N)
+        x = 1.0 - np.exp(-t / 300.0) + 0.05 * np.random.default_rng(seed).normal(size=N)
+        assert not drift_test(x)["steady"]
+        w = steady_window(x)
+        assert w["steady"] and w["discarded"] >= 0.1
+        assert w["mean"] == pytest.approx(1.0, abs=0.01)  # the plateau, not the transient
+
+
+def test_too_short_is_not_called_steady():
+    d = drift_test([1.0, 1.0, 1.0])
+    assert not d["steady"] and "too few samples" in d["reason"]
