@@ -7,7 +7,7 @@ if sweep_py.found() and is_variable('tissued_exe')
   sweep_env.set('PYTHONDONTWRITEBYTECODE', '1')
   sweep_env.set('MPLBACKEND', 'Agg')
   sweep_env.set('MPLCONFIGDIR', meson.current_build_dir() / 'mplconfig')
-  foreach t : [['sweep-local', 'test_sweep.py', 240]]
+  foreach t : [['sweep-local', 'test_sweep.py', 240], ['sweep-slurm', 'test_slurm.py', 300]]
     test(t[0], sweep_py,
       args : ['-m', 'pytest', '-q', '-p', 'no:cacheprovider', files(t[1])],
       env : sweep_env,
