@@ -6,9 +6,9 @@
  * in alternation.
  *
  *   engine_compare_drv time N WINDOWS WINDOW_S [THREADS]
- *       prepares a tissue of about N cells, then prints the fastest of
- *       WINDOWS timing windows in us per step (full default physics, stress
- *       every 100 steps)
+ *       prepares a tissue of about N cells, then prints the cell count and
+ *       the fastest of WINDOWS timing windows in us per step, wall and
+ *       process CPU time (full default physics, stress every 100 steps)
  *   engine_compare_drv steps N STEPS [THREADS]
  *       runs STEPS steps (stress every 100) and prints a checksum; under
  *       callgrind --toggle-collect=td_sim_step --toggle-collect=td_sim_measure
@@ -29,6 +29,15 @@ static double now(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* CPU time of the process (all threads): with one thread, unlike wall time, it does
+   not count the time the scheduler gave to other work on a loaded machine. */
+static double cpu_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
@@ -91,19 +100,22 @@ int main(int argc, char **argv)
         td_sim *s = make(n, threads);
         td_view v;
         td_sim_view(s, &v);
-        double best = INFINITY;
+        double best = INFINITY, best_cpu = INFINITY;
         chunk(s); /* warm the caches */
         for (int w = 0; w < windows; w++) {
             long steps = 0;
-            double t0 = now(), t;
+            double t0 = now(), c0 = cpu_now(), t;
             do {
                 chunk(s);
                 steps += 100;
             } while ((t = now() - t0) < wlen);
+            double c = cpu_now() - c0;
             if (t / (double)steps < best)
                 best = t / (double)steps;
+            if (c / (double)steps < best_cpu)
+                best_cpu = c / (double)steps;
         }
-        printf("%d %.6f\n", v.n_cells, best * 1e6);
+        printf("%d %.6f %.6f\n", v.n_cells, best * 1e6, best_cpu * 1e6);
         td_sim_free(s);
         return 0;
     }

@@ -10,28 +10,33 @@
 
 typedef struct {
     double Lx, Ly, delta;
+    double iLx, iLy; /* 1/Lx, 1/Ly */
 } td_box;
 
-/* Minimum image of a separation vector (dx, dy) = r_b - r_a. */
+static inline td_box td_box_make(double Lx, double Ly, double delta)
+{
+    td_box b = {Lx, Ly, delta, 1.0 / Lx, 1.0 / Ly};
+    return b;
+}
+
+/* Nearest integer (ties to even) of |x| < 2^51 without a branch or a libm
+   call: adding 1.5 * 2^52 leaves no fraction bits. Needs strict IEEE double
+   arithmetic (no -ffast-math), which the engine's build guarantees. */
+static inline double td_round(double x)
+{
+    const double magic = 6755399441055744.0;
+    return (x + magic) - magic;
+}
+
+/* Minimum image of a separation vector (dx, dy) = r_b - r_a, branch-free so
+   that loops over edges vectorise: the image k boxes up is shifted by
+   k delta in x, then x is folded. A NaN stays NaN. */
 static inline void td_min_image(const td_box *b, double *dx, double *dy)
 {
-    if (*dy > 0.5 * b->Ly) {
-        *dy -= b->Ly;
-        *dx -= b->delta;
-    } else if (*dy < -0.5 * b->Ly) {
-        *dy += b->Ly;
-        *dx += b->delta;
-    }
-    /* |dx| < 2 Lx here for positions inside the box: two corrections suffice */
-    if (*dx >= 0.5 * b->Lx) {
-        *dx -= b->Lx;
-        if (*dx >= 0.5 * b->Lx)
-            *dx -= b->Lx;
-    } else if (*dx < -0.5 * b->Lx) {
-        *dx += b->Lx;
-        if (*dx < -0.5 * b->Lx)
-            *dx += b->Lx;
-    }
+    double ky = td_round(*dy * b->iLy);
+    *dy -= ky * b->Ly;
+    *dx -= ky * b->delta;
+    *dx -= td_round(*dx * b->iLx) * b->Lx;
 }
 
 /* Wrap a position that moved by less than a box length back into the box. */

@@ -11,17 +11,15 @@
 
 #include <math.h>
 
-static inline void td_sincos(double x, double *s, double *c)
+/* |x| < 1e6 only; branch-free (the quadrant is chosen by arithmetic), so a
+   loop over cells vectorises. */
+static inline void td_sincos_small(double x, double *s, double *c)
 {
-    if (!(fabs(x) < 1e6)) { /* huge or non-finite: leave it to libm */
-        *s = sin(x);
-        *c = cos(x);
-        return;
-    }
     const double two_over_pi = 0.63661977236758134308;
     const double pio2_hi = 1.57079632673412561417e+00; /* 33 bits: q * pio2_hi is exact */
     const double pio2_lo = 6.07710050650619224932e-11; /* pi/2 - pio2_hi */
-    double q = floor(x * two_over_pi + 0.5);
+    const double magic = 6755399441055744.0;           /* 1.5 * 2^52: rounds to an integer */
+    double q = (x * two_over_pi + magic) - magic;
     double r = (x - q * pio2_hi) - q * pio2_lo;
     double z = r * r;
     /* 1/n! for n = 3, 5, ..., 17 and n = 2, 4, ..., 16 */
@@ -31,13 +29,22 @@ static inline void td_sincos(double x, double *s, double *c)
     double cr = 1.0 + z * (-0.5 + z * (1.0 / 24 + z * (-1.0 / 720 + z * (1.0 / 40320 +
                 z * (-1.0 / 3628800 + z * (1.0 / 479001600.0 + z * (-1.0 / 87178291200.0 +
                 z * (1.0 / 20922789888000.0))))))));
-    long quadrant = (long)q & 3;
-    switch (quadrant) {
-    case 0: *s = sr; *c = cr; break;
-    case 1: *s = cr; *c = -sr; break;
-    case 2: *s = -sr; *c = -cr; break;
-    default: *s = -cr; *c = sr; break;
+    /* quadrant k: (sin, cos) = (sr, cr), (cr, -sr), (-sr, -cr), (-cr, sr) */
+    int k = (int)q & 3;
+    double ss = 1.0 - (double)(k & 2);         /* -1 in quadrants 2, 3 */
+    double sc = 1.0 - (double)((k + 1) & 2);   /* -1 in quadrants 1, 2 */
+    *s = ss * ((k & 1) ? cr : sr);
+    *c = sc * ((k & 1) ? sr : cr);
+}
+
+static inline void td_sincos(double x, double *s, double *c)
+{
+    if (!(fabs(x) < 1e6)) { /* huge or non-finite: leave it to libm */
+        *s = sin(x);
+        *c = cos(x);
+        return;
     }
+    td_sincos_small(x, s, c);
 }
 
 #endif

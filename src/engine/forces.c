@@ -79,74 +79,177 @@ static bool near_push(td_forces *f, int a, int b)
         f->near = grown;
         f->near_cap *= 2;
     }
-    f->near[2 * f->n_near] = a;
-    f->near[2 * f->n_near + 1] = b;
+    f->near[2 * f->n_near] = a < b ? a : b;
+    f->near[2 * f->n_near + 1] = a < b ? b : a;
     f->n_near++;
     return true;
 }
 
-int td_compute_forces(const td_sim *s, const double *x, const double *y, const td_box *box,
-                      td_forces *f, double *area, double *perim, double near_threshold)
+/* Pass 1, edges [e0, e1): minimum-image vector, length, inverse length. The
+   gather of the end points and the arithmetic are separate loops so that the
+   second one vectorises. */
+static void edge_pass(const td_sim *s, const double *x, const double *y, const td_box *box,
+                      int e0, int e1)
 {
-    size_t V = (size_t)s->n_vertices;
-    bool motile = s->p.v != 0.0;
-    memset(f->fx, 0, V * sizeof(double));
-    memset(f->fy, 0, V * sizeof(double));
-    if (motile) {
-        memset(f->mx, 0, V * sizeof(double));
-        memset(f->my, 0, V * sizeof(double));
-        memset(f->lsum, 0, V * sizeof(double));
+    const td_scratch *c = &s->sc;
+    const int *ev = s->edge_v;
+    double *restrict ex = c->ex, *restrict ey = c->ey;
+    double *restrict len = c->len, *restrict inv = c->inv;
+    for (int e = e0; e < e1; e++) {
+        int a = ev[2 * e], b = ev[2 * e + 1];
+        ex[e] = x[b] - x[a];
+        ey[e] = y[b] - y[a];
     }
+    const td_box bx = *box;
+    double *restrict exs = c->exs, *restrict eys = c->eys;
+    for (int e = e0; e < e1; e++) {
+        double dx = ex[e], dy = ey[e];
+        td_min_image(&bx, &dx, &dy);
+        double l = sqrt(dx * dx + dy * dy);
+        ex[e] = dx;
+        ey[e] = dy;
+        exs[2 * e] = dx; /* as the edge's left cell walks it, then its right */
+        exs[2 * e + 1] = -dx;
+        eys[2 * e] = dy;
+        eys[2 * e + 1] = -dy;
+        len[e] = l;
+        inv[e] = 1.0 / l;
+    }
+}
+
+/* Edges of [e0, e1) shorter than the threshold, into f's near list. */
+static void near_scan(const td_sim *s, td_forces *f, double threshold, int e0, int e1)
+{
+    const double *len = s->sc.len;
+    for (int e = e0; e < e1; e++)
+        if (len[e] < threshold && !near_push(f, s->edge_v[2 * e], s->edge_v[2 * e + 1]))
+            f->near_complete = false;
+}
+
+/*
+ * Pass 2, cells [c0, c1): area (chaining the cell's edge vectors from its
+ * first vertex), perimeter, -Pi, T and the polarity vector. Returns the
+ * first cell of the range without a positive finite area, or -1.
+ */
+static int cell_pass(const td_sim *s, double *area, double *perim, bool motile, int c0, int c1)
+{
+    const td_scratch *sc = &s->sc;
     const double kA = s->p.kA, kP = s->p.kP;
-    bool collect = near_threshold >= 0.0;
-    f->n_near = 0;
-    f->near_complete = collect;
+    const double *exs = sc->exs, *eys = sc->eys, *len = sc->len;
     int bad = -1;
-    cell_edges e;
-    for (int c = 0; c < s->n_cells; c++) {
-        const int *cv = s->cell_v + (size_t)c * (size_t)s->stride;
+    for (int c = c0; c < c1; c++) {
+        const int *ce = s->cell_e + (size_t)c * (size_t)s->stride;
         int m = s->cell_nv[c];
-        double P;
-        double A = cell_edges_at(s, c, x, y, box, &e, &P);
+        double X = 0, Y = 0, twiceA = 0, P = 0;
+        for (int i = 0; i < m; i++) {
+            int k = ce[i];
+            double dx = exs[k], dy = eys[k];
+            twiceA += X * dy - Y * dx;
+            X += dx;
+            Y += dy;
+            P += len[k >> 1];
+        }
+        double A = 0.5 * twiceA;
         area[c] = A;
         perim[c] = P;
         if (!(A > 0.0) || !isfinite(A) || !isfinite(P)) {
             if (bad < 0)
                 bad = c;
-            continue;
+            A = s->A0[c]; /* keep the forces finite; the evaluation is rejected anyway */
+            P = s->P0[c];
         }
-        double pa = kA * (A - s->A0[c]); /* -Pi */
-        double tp = kP * (P - s->P0[c]); /* T */
-        double nx = 0, ny = 0;
-        if (motile) {
-            td_sincos(s->theta[c], &ny, &nx);
-        }
-        int ip = m - 1;
-        double uxp = e.ux[ip], uyp = e.uy[ip];
-        for (int i = 0; i < m; i++) {
-            double ux = e.ux[i], uy = e.uy[i];
-            double dAx = 0.5 * (e.ey[ip] + e.ey[i]);
-            double dAy = -0.5 * (e.ex[ip] + e.ex[i]);
-            int v = cv[i];
-            /* each edge once: from the cell that walks it from lower to higher index */
-            if (collect && e.len[i] < near_threshold) {
-                int w = cv[i + 1 < m ? i + 1 : 0];
-                if (v < w && !near_push(f, v, w))
-                    f->near_complete = false;
-            }
-            f->fx[v] -= pa * dAx + tp * (uxp - ux);
-            f->fy[v] -= pa * dAy + tp * (uyp - uy);
-            if (motile) {
-                double l = e.len[ip] + e.len[i];
-                f->mx[v] += l * nx;
-                f->my[v] += l * ny;
-                f->lsum[v] += l;
-            }
-            ip = i;
-            uxp = ux;
-            uyp = uy;
+        sc->pa[c] = kA * (A - s->A0[c]);
+        sc->tp[c] = kP * (P - s->P0[c]);
+    }
+    if (motile) {
+        const double *th = s->theta;
+        double *restrict nx = sc->nx, *restrict ny = sc->ny;
+        double big = 0;
+        for (int c = c0; c < c1; c++)
+            big = fabs(th[c]) > big ? fabs(th[c]) : big;
+        if (big < 1e6) /* always, unless an imported angle is huge: the loop vectorises */
+            for (int c = c0; c < c1; c++)
+                td_sincos_small(th[c], &ny[c], &nx[c]);
+        else
+            for (int c = c0; c < c1; c++)
+                td_sincos(th[c], &ny[c], &nx[c]);
+    }
+    return bad;
+}
+
+/*
+ * Pass 3, edges [e0, e1): the force of the edge's two cells on its ends.
+ * Cell L walks a -> b (vector e, unit u), cell R walks b -> a; from
+ * F_i = -kA (A - A0) dA/dr_i - kP (P - P0) dP/dr_i with dA/dr_i summing half
+ * of each adjacent edge rotated by -90 degrees and dP/dr_i = u_{i-1} - u_i:
+ *   F_a = g + t, F_b = g - t,  g = (pa_R - pa_L)/2 (ey, -ex),  t = (T_L + T_R) u.
+ * Motility: the edge adds |e| to l_i of both its ends in both its cells.
+ */
+static void edge_force_pass(const td_sim *s, bool motile, int e0, int e1)
+{
+    const td_scratch *c = &s->sc;
+    const int *ec = s->edge_c;
+    const double *pa = c->pa, *tp = c->tp, *ex = c->ex, *ey = c->ey, *inv = c->inv;
+    double *restrict fex = c->fex, *restrict fey = c->fey;
+    for (int e = e0; e < e1; e++) {
+        int L = ec[2 * e], R = ec[2 * e + 1];
+        double hp = 0.5 * (pa[R] - pa[L]);
+        double t = (tp[L] + tp[R]) * inv[e];
+        double gx = hp * ey[e], gy = -hp * ex[e];
+        double tx = t * ex[e], ty = t * ey[e];
+        fex[2 * e] = gx + tx;
+        fey[2 * e] = gy + ty;
+        fex[2 * e + 1] = gx - tx;
+        fey[2 * e + 1] = gy - ty;
+    }
+    if (motile) {
+        const double *nx = c->nx, *ny = c->ny, *len = c->len;
+        double *restrict mlx = c->mlx, *restrict mly = c->mly;
+        for (int e = e0; e < e1; e++) {
+            int L = ec[2 * e], R = ec[2 * e + 1];
+            mlx[e] = len[e] * (nx[L] + nx[R]);
+            mly[e] = len[e] * (ny[L] + ny[R]);
         }
     }
+}
+
+/* Pass 4, vertices [v0, v1): sum of the three edges' terms, in slot order. */
+static void vertex_pass(const td_sim *s, td_forces *f, bool motile, int v0, int v1)
+{
+    const td_scratch *c = &s->sc;
+    const int *ve = s->vedge;
+    const double *fex = c->fex, *fey = c->fey;
+    double *restrict fx = f->fx, *restrict fy = f->fy;
+    for (int v = v0; v < v1; v++) {
+        int k0 = ve[3 * v], k1 = ve[3 * v + 1], k2 = ve[3 * v + 2];
+        fx[v] = fex[k0] + fex[k1] + fex[k2];
+        fy[v] = fey[k0] + fey[k1] + fey[k2];
+    }
+    if (motile) {
+        const double *mlx = c->mlx, *mly = c->mly, *len = c->len;
+        double *restrict mx = f->mx, *restrict my = f->my, *restrict ls = f->lsum;
+        for (int v = v0; v < v1; v++) {
+            int k0 = ve[3 * v] >> 1, k1 = ve[3 * v + 1] >> 1, k2 = ve[3 * v + 2] >> 1;
+            mx[v] = mlx[k0] + mlx[k1] + mlx[k2];
+            my[v] = mly[k0] + mly[k1] + mly[k2];
+            ls[v] = 2.0 * (len[k0] + len[k1] + len[k2]); /* each edge counts in both its cells */
+        }
+    }
+}
+
+int td_compute_forces(const td_sim *s, const double *x, const double *y, const td_box *box,
+                      td_forces *f, double *area, double *perim, double near_threshold)
+{
+    bool motile = s->p.v != 0.0;
+    int E = s->n_edges, V = s->n_vertices;
+    f->n_near = 0;
+    f->near_complete = near_threshold >= 0.0;
+    edge_pass(s, x, y, box, 0, E);
+    if (near_threshold >= 0.0)
+        near_scan(s, f, near_threshold, 0, E);
+    int bad = cell_pass(s, area, perim, motile, 0, s->n_cells);
+    edge_force_pass(s, motile, 0, E);
+    vertex_pass(s, f, motile, 0, V);
     return bad;
 }
 

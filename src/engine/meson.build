@@ -11,10 +11,21 @@ engine_src = files(
   'sim.c',
 )
 # -fno-math-errno lets sqrt compile to one instruction; the engine never reads errno.
+# -fno-trapping-math lets comparisons become selects (no FP exception flags are read; NaN and
+# infinity results are unchanged).
+# The per-edge, per-cell and per-vertex loops are written to vectorise; GCC 12's -O2 only
+# tries the "very cheap" cases, so the engine asks for the vectoriser with its normal cost
+# model. -Dcpu=native adds -march=native (AVX2/AVX-512 where the machine has them; the
+# binary then runs only on such machines). bench/engine_compare reads engine_c_args.
+engine_c_args = ['-fno-math-errno', '-fno-trapping-math', '-ftree-vectorize',
+                 '-fvect-cost-model=dynamic']
+if get_option('cpu') == 'native'
+  engine_c_args += cc.get_supported_arguments(['-march=native'])
+endif
 engine_lib = static_library('tissued_engine', engine_src,
-  c_args : ['-fno-math-errno'],
+  c_args : engine_c_args,
   include_directories : inc,
-  dependencies : [m_dep])
+  dependencies : [m_dep, threads_dep])
 engine_dep = declare_dependency(link_with : engine_lib,
   include_directories : inc,
-  dependencies : [m_dep])
+  dependencies : [m_dep, threads_dep])

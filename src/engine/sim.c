@@ -30,12 +30,40 @@ static bool forces_alloc(td_forces *f, int nv)
     return f->fx && f->fy && f->mx && f->my && f->lsum && f->near;
 }
 
+static void scratch_free(td_scratch *c)
+{
+    double **all[] = {&c->ex, &c->ey, &c->len, &c->inv, &c->fex, &c->fey, &c->exs, &c->eys,
+                      &c->mlx, &c->mly, &c->pa, &c->tp, &c->nx, &c->ny};
+    for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
+        free(*all[i]);
+}
+
+static bool scratch_alloc(td_scratch *c, size_t N, size_t E)
+{
+    double **edge[] = {&c->ex, &c->ey, &c->len, &c->inv, &c->mlx, &c->mly};
+    double **cell[] = {&c->pa, &c->tp, &c->nx, &c->ny};
+    bool ok = true;
+    for (size_t i = 0; i < sizeof edge / sizeof edge[0]; i++)
+        ok = (*edge[i] = calloc(E, sizeof(double))) && ok;
+    for (size_t i = 0; i < sizeof cell / sizeof cell[0]; i++)
+        ok = (*cell[i] = calloc(N, sizeof(double))) && ok;
+    ok = (c->fex = calloc(2 * E, sizeof(double))) && ok;
+    ok = (c->fey = calloc(2 * E, sizeof(double))) && ok;
+    ok = (c->exs = calloc(2 * E, sizeof(double))) && ok;
+    ok = (c->eys = calloc(2 * E, sizeof(double))) && ok;
+    return ok;
+}
+
 static void topo_backup_free(td_topo_backup *b)
 {
     free(b->cell_nv);
     free(b->cell_v);
     free(b->vnbr);
     free(b->vcell);
+    free(b->cell_e);
+    free(b->vedge);
+    free(b->edge_v);
+    free(b->edge_c);
     memset(b, 0, sizeof *b);
 }
 
@@ -47,6 +75,11 @@ void td_sim_free(td_sim *s)
     free(s->cell_v);
     free(s->vnbr);
     free(s->vcell);
+    free(s->edge_v);
+    free(s->edge_c);
+    free(s->vedge);
+    free(s->cell_e);
+    scratch_free(&s->sc);
     for (int i = 0; i < 2; i++) {
         free(s->xbuf[i]);
         free(s->ybuf[i]);
@@ -62,6 +95,7 @@ void td_sim_free(td_sim *s)
     free(s->perim_new);
     free(s->xp);
     free(s->yp);
+    free(s->move2);
     forces_free(&s->fpred);
     free(s->t1_pairs);
     free(s->vstamp);
@@ -84,7 +118,14 @@ td_sim *td_sim_alloc(int n_cells, int stride, td_error *err)
     s->cell_v = calloc(N * (size_t)stride, sizeof(int));
     s->vnbr = calloc(3 * V, sizeof(int));
     s->vcell = calloc(3 * V, sizeof(int));
-    bool ok = s->cell_nv && s->cell_v && s->vnbr && s->vcell;
+    s->n_edges = 3 * n_cells;
+    size_t E = (size_t)s->n_edges;
+    s->edge_v = calloc(2 * E, sizeof(int));
+    s->edge_c = calloc(2 * E, sizeof(int));
+    s->vedge = calloc(3 * V, sizeof(int));
+    s->cell_e = calloc(N * (size_t)stride, sizeof(int));
+    bool ok = s->cell_nv && s->cell_v && s->vnbr && s->vcell && s->edge_v && s->edge_c &&
+              s->vedge && s->cell_e && scratch_alloc(&s->sc, N, E);
     for (int i = 0; i < 2; i++) {
         s->xbuf[i] = calloc(V, sizeof(double));
         s->ybuf[i] = calloc(V, sizeof(double));
@@ -100,11 +141,12 @@ td_sim *td_sim_alloc(int n_cells, int stride, td_error *err)
     s->perim_new = calloc(N, sizeof(double));
     s->xp = calloc(V, sizeof(double));
     s->yp = calloc(V, sizeof(double));
+    s->move2 = calloc(V, sizeof(double));
     s->t1_cap = 64;
     s->t1_pairs = malloc(2 * (size_t)s->t1_cap * sizeof(int));
     s->vstamp = malloc(V * sizeof(int64_t));
     ok = ok && s->A0 && s->P0 && s->type && s->area && s->perim && s->area_new &&
-         s->perim_new && s->xp && s->yp && forces_alloc(&s->fpred, (int)V) && s->t1_pairs &&
+         s->perim_new && s->xp && s->yp && s->move2 && forces_alloc(&s->fpred, (int)V) && s->t1_pairs &&
          s->vstamp;
     if (!ok) {
         td_sim_free(s);
@@ -127,13 +169,22 @@ td_status td_sim_grow_stride(td_sim *s, int new_stride)
 {
     size_t N = (size_t)s->n_cells;
     int *nv = calloc(N * (size_t)new_stride, sizeof(int));
-    if (!nv)
+    int *ne = calloc(N * (size_t)new_stride, sizeof(int));
+    if (!nv || !ne) {
+        free(nv);
+        free(ne);
         return TD_ERR_NOMEM;
-    for (size_t c = 0; c < N; c++)
+    }
+    for (size_t c = 0; c < N; c++) {
         memcpy(nv + c * (size_t)new_stride, s->cell_v + c * (size_t)s->stride,
                (size_t)s->cell_nv[c] * sizeof(int));
+        memcpy(ne + c * (size_t)new_stride, s->cell_e + c * (size_t)s->stride,
+               (size_t)s->cell_nv[c] * sizeof(int));
+    }
     free(s->cell_v);
+    free(s->cell_e);
     s->cell_v = nv;
+    s->cell_e = ne;
     s->stride = new_stride;
     return TD_OK;
 }

@@ -33,7 +33,22 @@ typedef struct {
     bool valid;
     int stride;
     int *cell_nv, *cell_v, *vnbr, *vcell;
+    int *cell_e, *vedge, *edge_v, *edge_c;
 } td_topo_backup;
+
+/*
+ * Scratch of one force evaluation, so that each edge is computed once:
+ * per edge its minimum-image vector, length and inverse length, then the
+ * force it exerts on its two ends and its motility term; per cell -Pi, T and
+ * the polarity vector.
+ */
+typedef struct {
+    double *ex, *ey, *len, *inv;     /* edge a -> b */
+    double *exs, *eys;               /* [2e + r]: the edge as walked by its cell edge_c[2e + r] */
+    double *fex, *fey;               /* [2e + r]: force of the edge's two cells on its end r */
+    double *mlx, *mly;               /* |e| (n_left + n_right) */
+    double *pa, *tp, *nx, *ny;       /* per cell: kA (A - A0), kP (P - P0), polarity */
+} td_scratch;
 
 struct td_sim {
     int n_cells, n_vertices;
@@ -45,6 +60,14 @@ struct td_sim {
     int *cell_v;    /* cell c's CCW list at cell_v[c*stride ...] */
     int *vnbr;      /* 3 neighbouring vertices per vertex */
     int *vcell;     /* 3 cells per vertex */
+    /* Edges, kept through T1s: edge e joins edge_v[2e] = a to edge_v[2e+1] = b;
+       edge_c[2e] is the cell that walks a -> b in its CCW list (the edge's
+       left), edge_c[2e+1] the one that walks b -> a. vedge[3v+k] = 2e + r is
+       the edge to vnbr[3v+k], v being its end edge_v[2e+r]. cell_e[c*stride+i] = 2e + r is the edge from cell_v[i]
+       to cell_v[i+1] of cell c, r = 1 where the cell walks it b -> a. */
+    int n_edges;
+    int *edge_v, *edge_c, *vedge, *cell_e;
+    td_scratch sc;
 
     /* Positions and polarities are double-buffered: a step writes the other
        buffer and swaps, so a failed step leaves the last good state. */
@@ -62,6 +85,8 @@ struct td_sim {
     bool forces_valid;
     double *area, *perim;       /* geometry from the last force evaluation */
     double *area_new, *perim_new;
+
+    double *move2;  /* squared non-affine move of each vertex in the last move */
 
     /* Heun predictor scratch */
     double *xp, *yp;
@@ -89,8 +114,7 @@ td_status td_fail(td_error *err, td_status code, const char *fmt, ...)
 
 static inline td_box td_sim_box(const td_sim *s)
 {
-    td_box b = {s->Lx, s->Ly, s->delta};
-    return b;
+    return td_box_make(s->Lx, s->Ly, s->delta);
 }
 
 /* allocation of every array for n cells (topology stride given) */
@@ -98,8 +122,18 @@ td_sim *td_sim_alloc(int n_cells, int stride, td_error *err);
 /* grow the common cell-list capacity */
 td_status td_sim_grow_stride(td_sim *s, int new_stride);
 
-/* topology.c */
+/* topology.c: vertex adjacency and the edge arrays from the cell lists */
 td_status td_topology_build(td_sim *s, td_error *err);
+/* Sort vertex v's neighbour slots (vnbr, vedge) by neighbour index. Kept so
+   through T1s, this makes the order in which a vertex sums its three edges'
+   forces a function of the state alone, as a checkpoint stores it: a
+   restarted run continues bit for bit (per-edge terms do not depend on the
+   edge's numbering or direction: its vector changes sign exactly). */
+void td_vertex_slots_sort(td_sim *s, int v);
+/* cell c's edge list and its edges' cells from its vertex list and vedge */
+void td_cell_edges_derive(td_sim *s, int c);
+/* edge arrays against the cell lists and adjacency (part of td_sim_check_topology) */
+td_status td_edges_check(td_sim *s, td_error *err);
 
 /* forces.c: evaluate elastic forces, motility sums and geometry at (x, y).
    Returns -1 if every cell has a positive finite area, else the first bad

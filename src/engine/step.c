@@ -160,28 +160,99 @@ static inline bool place(const td_box *box, int i, double x, double y, double d2
 }
 
 /*
- * Write the moved positions into (xo, yo). Returns the largest non-affine
- * move (NaN when a position is not finite) and the vertex it belongs to.
+ * The largest non-affine move of the moves d2 = |dr|^2 of [v0, v1) and the
+ * vertex it belongs to (the first with a non-finite move if any): the slow
+ * path, only for the report of a move that fails the guard.
  */
-static move_report move_euler(const td_sim *s, double h, const td_box *box_new, double *xo,
-                              double *yo)
+static move_report worst_move(const double *d2, int v0, int v1)
 {
-    move_report r = {0, 0.0};
-    double max2 = 0.0, rate = s->p.shear_rate, half = 0.5 * s->Ly;
-    const td_forces *f = &s->fbuf[s->fcur];
-    for (int i = 0; i < s->n_vertices; i++) {
-        double ux, uy;
-        velocity(s, f, i, &ux, &uy);
-        double dx = h * ux, dy = h * uy;
-        double d2 = dx * dx + dy * dy;
-        double x = s->x[i] + dx, y = s->y[i] + dy;
-        if (rate != 0.0)
-            x += h * rate * (s->y[i] - half);
-        if (!place(box_new, i, x, y, d2, &max2, &r, xo, yo))
+    move_report r = {v0, 0.0};
+    double max2 = -1.0;
+    for (int i = v0; i < v1; i++) {
+        if (!isfinite(d2[i])) {
+            r.vertex = i;
+            r.move = NAN;
             return r;
+        }
+        if (d2[i] > max2) {
+            max2 = d2[i];
+            r.vertex = i;
+        }
     }
     r.move = sqrt(max2);
     return r;
+}
+
+/* Fold a position that moved by less than a box length back into the box,
+   branch-free (the y fold shifts x by the Lees-Edwards offset). */
+static inline void fold(double Lx, double Ly, double delta, double *x, double *y)
+{
+    double xn = *x, yn = *y;
+    double ky = (yn >= Ly ? 1.0 : 0.0) - (yn < 0.0 ? 1.0 : 0.0);
+    yn -= ky * Ly;
+    xn -= ky * delta;
+    xn -= Lx * ((xn >= Lx ? 1.0 : 0.0) - (xn < 0.0 ? 1.0 : 0.0));
+    xn -= Lx * ((xn >= Lx ? 1.0 : 0.0) - (xn < 0.0 ? 1.0 : 0.0)); /* x +- delta: a second fold */
+    /* rounding can leave x == Lx after x += Lx on a tiny negative x */
+    *x = xn >= Lx ? 0.0 : xn;
+    *y = yn >= Ly ? 0.0 : yn;
+}
+
+/*
+ * Euler move of vertices [v0, v1) into (xo, yo), wrapped into the new box,
+ * and each vertex's squared non-affine move into d2. Branch-free, so that it
+ * vectorises. Returns the number (as a double: one vector type) of vertices whose move is not below the
+ * limit lim2 (a NaN counts).
+ */
+static double move_euler_range(const td_sim *s, double h, const td_box *box_new, double *restrict xo,
+                            double *restrict yo, double *restrict d2, double lim2, int v0, int v1)
+{
+    const td_forces *f = &s->fbuf[s->fcur];
+    const double *fx = f->fx, *fy = f->fy, *mx = f->mx, *my = f->my, *ls = f->lsum;
+    const double *x = s->x, *y = s->y;
+    const double rate = h * s->p.shear_rate, half = 0.5 * s->Ly;
+    const double Lx = box_new->Lx, Ly = box_new->Ly, delta = box_new->delta;
+    const double hz = h / s->p.zeta, vw = s->p.v * s->p.motility_weight_sum;
+    double over = 0.0;
+    if (s->p.v != 0.0)
+        for (int i = v0; i < v1; i++) {
+            double scale = vw / ls[i];
+            double dx = hz * (fx[i] + scale * mx[i]), dy = hz * (fy[i] + scale * my[i]);
+            double m = dx * dx + dy * dy;
+            d2[i] = m;
+            over += m <= lim2 ? 0.0 : 1.0;
+            double xn = x[i] + dx + rate * (y[i] - half), yn = y[i] + dy;
+            fold(Lx, Ly, delta, &xn, &yn);
+            xo[i] = xn;
+            yo[i] = yn;
+        }
+    else
+        for (int i = v0; i < v1; i++) {
+            double dx = hz * fx[i], dy = hz * fy[i];
+            double m = dx * dx + dy * dy;
+            d2[i] = m;
+            over += m <= lim2 ? 0.0 : 1.0;
+            double xn = x[i] + dx + rate * (y[i] - half), yn = y[i] + dy;
+            fold(Lx, Ly, delta, &xn, &yn);
+            xo[i] = xn;
+            yo[i] = yn;
+        }
+    return over;
+}
+
+/*
+ * Write the moved positions into (xo, yo). Returns the largest non-affine
+ * move (NaN when a position is not finite) and the vertex it belongs to;
+ * the move is only computed when it fails the guard (else 0).
+ */
+static move_report move_euler(td_sim *s, double h, const td_box *box_new, double *xo, double *yo)
+{
+    double limit = s->p.max_move_fraction * s->p.l_T1;
+    if (move_euler_range(s, h, box_new, xo, yo, s->move2, limit * limit, 0, s->n_vertices) == 0.0) {
+        move_report r = {0, 0.0};
+        return r;
+    }
+    return worst_move(s->move2, 0, s->n_vertices);
 }
 
 /* Heun: predict with Euler, evaluate forces there, move with the average. */
@@ -260,7 +331,7 @@ static td_status advance(td_sim *s, double h, int64_t stepno, bool *too_far, dou
     *too_far = false;
     int other = 1 - s->cur;
     double gamma_new = s->gamma + s->p.shear_rate * h;
-    td_box box_new = {s->Lx, s->Ly, td_fold_offset(gamma_new, s->Lx, s->Ly)};
+    td_box box_new = td_box_make(s->Lx, s->Ly, td_fold_offset(gamma_new, s->Lx, s->Ly));
     move_report r = s->p.integrator == TD_INTEGRATOR_HEUN
                         ? move_heun(s, h, &box_new, s->xbuf[other], s->ybuf[other])
                         : move_euler(s, h, &box_new, s->xbuf[other], s->ybuf[other]);

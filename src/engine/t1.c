@@ -34,6 +34,20 @@ static void replace(int *three, int from, int to)
         }
 }
 
+static void replace2(int *two, int from, int to)
+{
+    if (two[0] == from)
+        two[0] = to;
+    else if (two[1] == from)
+        two[1] = to;
+}
+
+/* the edge joining neighbours a and b */
+static int edge_between(const td_sim *s, int a, int b)
+{
+    return s->vedge[3 * a + index_of(s->vnbr + 3 * a, 3, b)] >> 1;
+}
+
 static int *cell_list(td_sim *s, int c)
 {
     return s->cell_v + (size_t)c * (size_t)s->stride;
@@ -58,20 +72,30 @@ static void list_insert_before(td_sim *s, int c, int before, int value)
 
 /* What a T1 changes, so that it can be undone if it inverts a cell. */
 typedef struct {
-    int cells[4], nv[4], lists[4][TD_MAX_CELL_SIDES];
-    int verts[4], nbr[4][3], vc[4][3];
+    int cells[4], nv[4], lists[4][TD_MAX_CELL_SIDES], elists[4][TD_MAX_CELL_SIDES];
+    int verts[4], nbr[4][3], vc[4][3], ve[4][3];
+    int edges[3], ev[3][2], ec[3][2];
     double xa, ya, xb, yb;
 } t1_undo;
 
-static void undo_save(td_sim *s, t1_undo *u, const int cells[4], const int verts[4], int a, int b)
+static void undo_save(td_sim *s, t1_undo *u, const int cells[4], const int verts[4],
+                      const int edges[3], int a, int b)
 {
     for (int k = 0; k < 4; k++) {
         u->cells[k] = cells[k];
         u->nv[k] = s->cell_nv[cells[k]];
         memcpy(u->lists[k], cell_list(s, cells[k]), (size_t)u->nv[k] * sizeof(int));
+        memcpy(u->elists[k], s->cell_e + (size_t)cells[k] * (size_t)s->stride,
+               (size_t)u->nv[k] * sizeof(int));
         u->verts[k] = verts[k];
         memcpy(u->nbr[k], s->vnbr + 3 * verts[k], sizeof u->nbr[k]);
         memcpy(u->vc[k], s->vcell + 3 * verts[k], sizeof u->vc[k]);
+        memcpy(u->ve[k], s->vedge + 3 * verts[k], sizeof u->ve[k]);
+    }
+    for (int k = 0; k < 3; k++) {
+        u->edges[k] = edges[k];
+        memcpy(u->ev[k], s->edge_v + 2 * edges[k], sizeof u->ev[k]);
+        memcpy(u->ec[k], s->edge_c + 2 * edges[k], sizeof u->ec[k]);
     }
     u->xa = s->x[a];
     u->ya = s->y[a];
@@ -86,6 +110,13 @@ static void undo_apply(td_sim *s, const t1_undo *u, int a, int b)
         memcpy(cell_list(s, u->cells[k]), u->lists[k], (size_t)u->nv[k] * sizeof(int));
         memcpy(s->vnbr + 3 * u->verts[k], u->nbr[k], sizeof u->nbr[k]);
         memcpy(s->vcell + 3 * u->verts[k], u->vc[k], sizeof u->vc[k]);
+        memcpy(s->cell_e + (size_t)u->cells[k] * (size_t)s->stride, u->elists[k],
+               (size_t)u->nv[k] * sizeof(int));
+        memcpy(s->vedge + 3 * u->verts[k], u->ve[k], sizeof u->ve[k]);
+    }
+    for (int k = 0; k < 3; k++) {
+        memcpy(s->edge_v + 2 * u->edges[k], u->ev[k], sizeof u->ev[k]);
+        memcpy(s->edge_c + 2 * u->edges[k], u->ec[k], sizeof u->ec[k]);
     }
     s->x[a] = u->xa;
     s->y[a] = u->ya;
@@ -142,8 +173,12 @@ static bool t1_try(td_sim *s, int a, int b)
 
     int cells[4] = {alpha, beta, gamma, delta};
     int verts[4] = {a, b, a_next, b_next};
+    /* the edge itself, a-a_next (which becomes b-a_next) and b-b_next (a-b_next) */
+    int e_ab = edge_between(s, a, b), e1 = edge_between(s, a, a_next),
+        e2 = edge_between(s, b, b_next);
+    int edges[3] = {e_ab, e1, e2};
     t1_undo undo;
-    undo_save(s, &undo, cells, verts, a, b);
+    undo_save(s, &undo, cells, verts, edges, a, b);
 
     list_remove(s, alpha, b);
     list_remove(s, beta, a);
@@ -155,6 +190,15 @@ static bool t1_try(td_sim *s, int a, int b)
     replace(s->vnbr + 3 * b_next, b, a);
     replace(s->vcell + 3 * a, beta, delta);
     replace(s->vcell + 3 * b, alpha, gamma);
+    /* edges follow the neighbour slots; then the four cells' edge lists */
+    replace2(s->edge_v + 2 * e1, a, b);
+    replace2(s->edge_v + 2 * e2, b, a);
+    s->vedge[3 * a + index_of(s->vnbr + 3 * a, 3, b_next)] = 2 * e2 + (s->edge_v[2 * e2] == a ? 0 : 1);
+    s->vedge[3 * b + index_of(s->vnbr + 3 * b, 3, a_next)] = 2 * e1 + (s->edge_v[2 * e1] == b ? 0 : 1);
+    for (int k = 0; k < 4; k++) {
+        td_vertex_slots_sort(s, verts[k]);
+        td_cell_edges_derive(s, cells[k]);
+    }
 
     td_box box = td_sim_box(s);
     double dx = s->x[b] - s->x[a], dy = s->y[b] - s->y[a];
@@ -270,23 +314,33 @@ process:
 void td_topo_backup_take(td_sim *s)
 {
     td_topo_backup *bk = &s->topo_backup;
-    size_t N = (size_t)s->n_cells, V = (size_t)s->n_vertices;
+    size_t N = (size_t)s->n_cells, V = (size_t)s->n_vertices, E = (size_t)s->n_edges;
     if (!bk->cell_nv) {
         bk->cell_nv = malloc(N * sizeof(int));
         bk->vnbr = malloc(3 * V * sizeof(int));
         bk->vcell = malloc(3 * V * sizeof(int));
+        bk->vedge = malloc(3 * V * sizeof(int));
+        bk->edge_v = malloc(2 * E * sizeof(int));
+        bk->edge_c = malloc(2 * E * sizeof(int));
     }
-    if (bk->stride != s->stride || !bk->cell_v) {
+    if (bk->stride != s->stride || !bk->cell_v || !bk->cell_e) {
         free(bk->cell_v);
+        free(bk->cell_e);
         bk->cell_v = malloc(N * (size_t)s->stride * sizeof(int));
+        bk->cell_e = malloc(N * (size_t)s->stride * sizeof(int));
         bk->stride = s->stride;
     }
-    if (!bk->cell_nv || !bk->vnbr || !bk->vcell || !bk->cell_v)
+    if (!bk->cell_nv || !bk->vnbr || !bk->vcell || !bk->cell_v || !bk->cell_e || !bk->vedge ||
+        !bk->edge_v || !bk->edge_c)
         return; /* without memory for a backup, a later rollback keeps the new topology */
     memcpy(bk->cell_nv, s->cell_nv, N * sizeof(int));
     memcpy(bk->cell_v, s->cell_v, N * (size_t)s->stride * sizeof(int));
+    memcpy(bk->cell_e, s->cell_e, N * (size_t)s->stride * sizeof(int));
     memcpy(bk->vnbr, s->vnbr, 3 * V * sizeof(int));
     memcpy(bk->vcell, s->vcell, 3 * V * sizeof(int));
+    memcpy(bk->vedge, s->vedge, 3 * V * sizeof(int));
+    memcpy(bk->edge_v, s->edge_v, 2 * E * sizeof(int));
+    memcpy(bk->edge_c, s->edge_c, 2 * E * sizeof(int));
     bk->valid = true;
 }
 
@@ -295,12 +349,18 @@ void td_topo_backup_restore(td_sim *s)
     td_topo_backup *bk = &s->topo_backup;
     if (!bk->valid)
         return;
-    size_t N = (size_t)s->n_cells, V = (size_t)s->n_vertices;
+    size_t N = (size_t)s->n_cells, V = (size_t)s->n_vertices, E = (size_t)s->n_edges;
     memcpy(s->cell_nv, bk->cell_nv, N * sizeof(int));
-    for (size_t c = 0; c < N; c++)
+    for (size_t c = 0; c < N; c++) {
         memcpy(s->cell_v + c * (size_t)s->stride, bk->cell_v + c * (size_t)bk->stride,
                (size_t)bk->cell_nv[c] * sizeof(int));
+        memcpy(s->cell_e + c * (size_t)s->stride, bk->cell_e + c * (size_t)bk->stride,
+               (size_t)bk->cell_nv[c] * sizeof(int));
+    }
     memcpy(s->vnbr, bk->vnbr, 3 * V * sizeof(int));
     memcpy(s->vcell, bk->vcell, 3 * V * sizeof(int));
+    memcpy(s->vedge, bk->vedge, 3 * V * sizeof(int));
+    memcpy(s->edge_v, bk->edge_v, 2 * E * sizeof(int));
+    memcpy(s->edge_c, bk->edge_c, 2 * E * sizeof(int));
     bk->valid = false;
 }

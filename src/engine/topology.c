@@ -15,6 +15,14 @@ static bool add_unique(int *slots, int *count, int value)
     return true;
 }
 
+static int slot_of(const int *three, int value)
+{
+    for (int k = 0; k < 3; k++)
+        if (three[k] == value)
+            return k;
+    return -1;
+}
+
 td_status td_topology_build(td_sim *s, td_error *err)
 {
     int V = s->n_vertices;
@@ -49,7 +57,95 @@ td_status td_topology_build(td_sim *s, td_error *err)
                          i, ncell[i], nnbr[i]);
     free(ncell);
     free(nnbr);
-    return st;
+    if (st)
+        return st;
+    /* Edges: numbered in the order of their lower vertex, so that edge data
+       stays as local in memory as the vertices. */
+    int E = 0;
+    for (int i = 0; i < V; i++)
+        for (int k = 0; k < 3; k++) {
+            int j = s->vnbr[3 * i + k];
+            if (j < i)
+                continue;
+            int kj = slot_of(s->vnbr + 3 * j, i);
+            if (E >= s->n_edges || kj < 0)
+                return td_fail(err, TD_ERR_TOPOLOGY, "vertex %d: edge to %d is not mutual", i, j);
+            s->edge_v[2 * E] = i;
+            s->edge_v[2 * E + 1] = j;
+            s->edge_c[2 * E] = s->edge_c[2 * E + 1] = -1;
+            s->vedge[3 * i + k] = 2 * E;
+            s->vedge[3 * j + kj] = 2 * E + 1;
+            E++;
+        }
+    if (E != s->n_edges)
+        return td_fail(err, TD_ERR_TOPOLOGY, "%d edges, expected 3N = %d", E, s->n_edges);
+    for (int c = 0; c < s->n_cells; c++)
+        td_cell_edges_derive(s, c);
+    for (int i = 0; i < V; i++)
+        td_vertex_slots_sort(s, i);
+    for (int e = 0; e < E; e++)
+        if (s->edge_c[2 * e] < 0 || s->edge_c[2 * e + 1] < 0 || s->edge_c[2 * e] == s->edge_c[2 * e + 1])
+            return td_fail(err, TD_ERR_TOPOLOGY,
+                           "edge %d-%d is not walked once in each direction by two cells",
+                           s->edge_v[2 * e], s->edge_v[2 * e + 1]);
+    return TD_OK;
+}
+
+void td_vertex_slots_sort(td_sim *s, int v)
+{
+    int *nb = s->vnbr + 3 * v, *ve = s->vedge + 3 * v;
+    for (int i = 1; i < 3; i++)
+        for (int k = i; k > 0 && nb[k - 1] > nb[k]; k--) {
+            int t = nb[k];
+            nb[k] = nb[k - 1];
+            nb[k - 1] = t;
+            t = ve[k];
+            ve[k] = ve[k - 1];
+            ve[k - 1] = t;
+        }
+}
+
+void td_cell_edges_derive(td_sim *s, int c)
+{
+    const int *cv = s->cell_v + (size_t)c * (size_t)s->stride;
+    int *ce = s->cell_e + (size_t)c * (size_t)s->stride;
+    int m = s->cell_nv[c];
+    for (int i = 0; i < m; i++) {
+        int a = cv[i], b = cv[i + 1 < m ? i + 1 : 0];
+        int k = slot_of(s->vnbr + 3 * a, b);
+        int e = k < 0 ? 0 : s->vedge[3 * a + k] >> 1;
+        int r = s->edge_v[2 * e] == a ? 0 : 1;
+        ce[i] = 2 * e + r;
+        s->edge_c[2 * e + r] = c;
+    }
+}
+
+td_status td_edges_check(td_sim *s, td_error *err)
+{
+    for (int c = 0; c < s->n_cells; c++) {
+        const int *cv = s->cell_v + (size_t)c * (size_t)s->stride;
+        const int *ce = s->cell_e + (size_t)c * (size_t)s->stride;
+        int m = s->cell_nv[c];
+        for (int i = 0; i < m; i++) {
+            int a = cv[i], b = cv[i + 1 < m ? i + 1 : 0];
+            int e = ce[i] >> 1, r = ce[i] & 1;
+            if (e < 0 || e >= s->n_edges || s->edge_v[2 * e + r] != a ||
+                s->edge_v[2 * e + 1 - r] != b || s->edge_c[2 * e + r] != c)
+                return td_fail(err, TD_ERR_TOPOLOGY,
+                               "cell %d: edge list entry %d does not match vertices %d -> %d", c,
+                               i, a, b);
+        }
+    }
+    for (int v = 0; v < s->n_vertices; v++)
+        for (int k = 0; k < 3; k++) {
+            int e = s->vedge[3 * v + k] >> 1, r = s->vedge[3 * v + k] & 1;
+            int w = s->vnbr[3 * v + k];
+            if (e < 0 || e >= s->n_edges || s->edge_v[2 * e + r] != v ||
+                s->edge_v[2 * e + 1 - r] != w)
+                return td_fail(err, TD_ERR_TOPOLOGY, "vertex %d: edge slot %d does not join %d",
+                               v, k, w);
+        }
+    return TD_OK;
 }
 
 static int find_in(const int *list, int n, int value)
@@ -134,5 +230,5 @@ td_status td_sim_check_topology(td_sim *s, td_error *err)
     }
     if (edges != 3 * (int64_t)N)
         return td_fail(err, TD_ERR_TOPOLOGY, "E = %lld but 3N = %d", (long long)edges, 3 * N);
-    return TD_OK;
+    return td_edges_check(s, err);
 }
