@@ -43,31 +43,104 @@ typedef enum {
 } td_integrator;
 
 /*
- * Every parameter that can change between steps. Ranges are enforced by
- * td_params_validate; td_sim_set_params applies all or nothing.
+ * The parameter table: every parameter of the model, defined once, here.
+ *
+ * One row per field of td_params. The struct below, the engine's defaults and
+ * range checks (td_params_default, td_params_validate), the scene's keys, the
+ * server's get/set/help, the HDF5 compound type, the recording's /parameters,
+ * the checkpoint checksum and the generated docs all walk this list, so adding
+ * a parameter is one row here plus the physics that reads it. Only rules that
+ * tie several fields together stay hand-written (td_params_validate).
+ *
+ *   X(name, type, default, min, min_open, max, max_open, live, section, doc)
+ *
+ * type: DOUBLE (double), INT (int), INTEGRATOR (td_integrator, JSON "euler"/"heun").
+ * min_open/max_open: true means the bound itself is excluded. live: may change between
+ * steps (server `set`, a stage's "set"); section: the scene section holding the initial
+ * value ("tissue" or "dynamics"); doc: one line for `help`, SCENE.md and the HDF5 docs.
+ * Ranges are wide on purpose (users probe extremes); they exclude only values for
+ * which the model is undefined or a step cannot be taken.
  */
+#define TD_PARAM_ROWS(X)                                                                       \
+    X(p0, DOUBLE, 3.9, 0.0, true, 100.0, false, true, "tissue",                                \
+      "target shape index P0/sqrt(A0), same for every cell")                                   \
+    X(kA, DOUBLE, 0.5, 0.0, false, 1e6, false, true, "tissue", "area stiffness")               \
+    X(kP, DOUBLE, 1.0, 0.0, false, 1e6, false, true, "tissue", "perimeter stiffness")          \
+    X(v, DOUBLE, 0.12, 0.0, false, 1e4, false, true, "dynamics", "motility speed v0")          \
+    X(Dr, DOUBLE, 0.5, 0.0, false, 1e6, false, true, "dynamics",                               \
+      "rotational diffusion of the polarity angle")                                            \
+    X(l_T1, DOUBLE, 0.07, 0.0, true, 10.0, false, true, "dynamics",                            \
+      "edge length below which a T1 transition happens")                                       \
+    X(t1_new_length, DOUBLE, 0.105, 0.0, true, 10.0, false, true, "dynamics",                  \
+      "length of the edge a T1 creates (must exceed l_T1; default 1.5 l_T1, the paper is "     \
+      "silent)")                                                                               \
+    X(shear_rate, DOUBLE, 7.36e-5, -1e3, false, 1e3, false, true, "dynamics",                  \
+      "imposed shear rate d(gamma)/dt")                                                        \
+    X(dt, DOUBLE, 0.01, 0.0, true, 10.0, false, true, "dynamics", "time step")                 \
+    X(zeta, DOUBLE, 1.0, 0.0, true, 1e6, false, true, "dynamics", "drag coefficient")          \
+    X(motility_weight_sum, DOUBLE, 2.0 / 7.0, 0.0, false, 10.0, false, true, "dynamics",       \
+      "sum of the motility weights w_i at a vertex (2/7 reproduces the paper, "                \
+      "docs/VALIDATION.md; 1/6 is its literal formula)")                                       \
+    X(max_move_fraction, DOUBLE, 0.5, 0.0, true, 100.0, false, true, "dynamics",               \
+      "instability guard: a vertex may move at most this fraction of l_T1 per step")           \
+    X(max_substeps, INT, 1, 1.0, false, 1000.0, false, true, "dynamics",                       \
+      "1: a too-large move is an instability; >1: retry the step as up to this many "          \
+      "sub-steps")                                                                             \
+    X(integrator, INTEGRATOR, TD_INTEGRATOR_EULER, 0.0, false, 1.0, false, true, "dynamics",   \
+      "\"euler\" (explicit Euler, the paper's) or \"heun\" (predictor-corrector)")
+
+#define TD_PARAM_CTYPE_DOUBLE double
+#define TD_PARAM_CTYPE_INT int
+#define TD_PARAM_CTYPE_INTEGRATOR td_integrator
+#define TD_PARAM_FIELD(name, type, ...) TD_PARAM_CTYPE_##type name;
+
+/* The model's parameters (see TD_PARAM_ROWS); td_sim_set_params applies all or nothing. */
 typedef struct {
-    double p0;           /* target shape index P0/sqrt(A0), same for all cells */
-    double kA;           /* area stiffness */
-    double kP;           /* perimeter stiffness */
-    double v;            /* motility speed */
-    double Dr;           /* rotational diffusion of the polarity angle */
-    double l_T1;         /* edge length below which a T1 happens */
-    double t1_new_length;/* length of the edge a T1 creates; must exceed l_T1 (flip-back guard) */
-    double shear_rate;   /* imposed shear rate d(gamma)/dt */
-    double dt;           /* time step */
-    double zeta;         /* drag coefficient */
-    double motility_weight_sum; /* sum_i w_i of the motility weights (open convention; default 2/7, 1/6 literal) */
-    double max_move_fraction;   /* instability guard: a vertex's non-affine move in one step must stay below
-                                   max_move_fraction * l_T1 */
-    int max_substeps;    /* 1: a too-large move is an instability; >1: the step is retried as up to this
-                            many equal sub-steps before it is declared unstable */
-    td_integrator integrator;
+    TD_PARAM_ROWS(TD_PARAM_FIELD)
 } td_params;
 
-/* The paper's Table I with p0 = 3.9, v = 0.12, shear rate 7.36e-5. */
+typedef enum {
+    TD_PTYPE_DOUBLE = 0,     /* double field; JSON number */
+    TD_PTYPE_INT = 1,        /* int field; JSON number that is an integer */
+    TD_PTYPE_INTEGRATOR = 2, /* td_integrator field; JSON string "euler" or "heun" */
+    TD_PTYPE_UINT64 = 3      /* uint64_t field; JSON integer up to 2^53 */
+} td_param_type;
+
+/*
+ * One row of the table as data. Live rows are the fields of td_params (offset into
+ * td_params); the rows after them, live = false, are the quantities fixed when the
+ * tissue is built, fields of td_lattice (offset into td_lattice): changing one needs
+ * a new tissue (the server's reset), never a `set`.
+ */
+typedef struct {
+    const char *name;    /* JSON key and C field name, e.g. "shear_rate" */
+    size_t offset;       /* offsetof(td_params or td_lattice, field) */
+    int type;            /* td_param_type */
+    double def;          /* default (integrator: enum value) */
+    double min, max;     /* allowed range (integrator: enum values) */
+    bool min_open;       /* true: value must be > min (not >= min) */
+    bool max_open;       /* true: value must be < max */
+    bool live;           /* may change between steps; false: fixed with the tissue */
+    const char *section; /* scene section holding the value: "tissue" or "dynamics" */
+    const char *doc;     /* one line for `help`, docs/SCENE.md and HDF5_LAYOUT.md */
+} td_param_info;
+
+/* The whole table, live rows first; *n (if non-NULL) gets its length. Static. */
+const td_param_info *td_param_table(int *n);
+/* Number of live rows (the fields of td_params, rows 0 .. n_live-1). */
+int td_param_n_live(void);
+/* Row by name, NULL if none. */
+const td_param_info *td_param_find(const char *name);
+/* A row's value as a double; base is a td_params (live rows) or a td_lattice (fixed). */
+double td_param_get(const td_param_info *info, const void *base);
+/* Store a value (already checked) into its field; integers and enums are converted. */
+void td_param_put(const td_param_info *info, void *base, double value);
+/* The row's own range check (finite, bounds, integer-ness); message "name: ...". */
+td_status td_param_check(const td_param_info *info, double value, td_error *err);
+
+/* Every row's default. */
 void td_params_default(td_params *p);
-/* Range checks; the message names the offending field. */
+/* Each row's range, then the cross-field rules; the message names the offending field. */
 td_status td_params_validate(const td_params *p, td_error *err);
 
 /* The initial tissue: a lattice of regular hexagons of edge 1. */

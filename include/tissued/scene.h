@@ -33,45 +33,21 @@
 #define TD_SCENE_MAX_CELLS 4000000
 
 /* ------------------------------------------------------------------ */
-/* Live parameters: one row per field of td_params.                    */
+/* Parameters in JSON: the engine's table (engine.h, TD_PARAM_ROWS).    */
 /* ------------------------------------------------------------------ */
 
-typedef enum {
-    TD_PTYPE_DOUBLE = 0,     /* double field; JSON number */
-    TD_PTYPE_INT = 1,        /* int field; JSON number that is an integer */
-    TD_PTYPE_INTEGRATOR = 2  /* td_integrator field; JSON string "euler" or "heun" */
-} td_param_type;
-
-typedef struct {
-    const char *name;    /* JSON key, e.g. "shear_rate" (same as the td_params field) */
-    size_t offset;       /* offsetof(td_params, field) */
-    int type;            /* td_param_type */
-    double min, max;     /* allowed range (for TD_PTYPE_INTEGRATOR: enum values) */
-    bool min_open;       /* true: value must be > min (not >= min) */
-    bool max_open;       /* true: value must be < max */
-    bool live;           /* may be changed between steps (server `set`, protocol `set`) */
-    const char *section; /* scene section holding its initial value: "tissue" or "dynamics" */
-    const char *doc;     /* one line for `help` and docs/SCENE.md */
-} td_param_info;
-
-/* The whole table; *n (if non-NULL) receives its length. Static, never freed. */
-const td_param_info *td_param_table(int *n);
-/* Row by JSON name, NULL if no such parameter. */
-const td_param_info *td_param_find(const char *name);
-
 /*
- * Read one parameter from a JSON value into *p, checking type, finiteness and
- * the table's range. path is used in the message (e.g. "protocol[0].set.dt"
- * or "set dt"); on error *p is unchanged. The engine's td_params_validate
+ * Read one parameter from a JSON value into its field of *base (a td_params
+ * for live rows, a td_lattice for fixed ones), checking type, finiteness and
+ * the row's range. path is used in the message (e.g. "protocol[0].set.dt"
+ * or "set dt"); on error *base is unchanged. The engine's td_params_validate
  * remains the final word (cross-field rules such as t1_new_length > l_T1).
  */
 td_status td_param_from_json(const td_param_info *info, const cJSON *value, const char *path,
-                             td_params *p, td_error *err);
-/* The parameter's current value as a new JSON item (number or string). */
-cJSON *td_param_to_json(const td_param_info *info, const td_params *p);
-/* Numeric value of a parameter (integrator as 0/1). */
-double td_param_get(const td_param_info *info, const td_params *p);
-/* All parameters as a JSON object {name: value}; caller frees with cJSON_Delete. */
+                             void *base, td_error *err);
+/* The parameter's current value (base as above) as a new JSON item (number or string). */
+cJSON *td_param_to_json(const td_param_info *info, const void *base);
+/* All live parameters as a JSON object {name: value}; caller frees with cJSON_Delete. */
 cJSON *td_params_to_json(const td_params *p);
 
 /* ------------------------------------------------------------------ */

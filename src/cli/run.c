@@ -91,20 +91,17 @@ static void print_params(FILE *f)
 {
     int n;
     const td_param_info *tab = td_param_table(&n);
-    td_params def;
-    td_params_default(&def);
     fprintf(f, "%-20s %-9s %-15s %-10s %s\n", "name", "section", "range", "default", "meaning");
     for (int i = 0; i < n; i++) {
         const td_param_info *p = &tab[i];
         char range[48], value[32];
         if (p->type == TD_PTYPE_INTEGRATOR) {
             snprintf(range, sizeof range, "euler|heun");
-            snprintf(value, sizeof value, "%s",
-                     def.integrator == TD_INTEGRATOR_HEUN ? "heun" : "euler");
+            snprintf(value, sizeof value, "%s", p->def ? "heun" : "euler");
         } else {
-            snprintf(range, sizeof range, "%s%g, %g%s", p->min_open ? "(" : "[", p->min, p->max,
+            snprintf(range, sizeof range, "%s%.16g, %.16g%s", p->min_open ? "(" : "[", p->min, p->max,
                      p->max_open ? ")" : "]");
-            snprintf(value, sizeof value, "%.6g", td_param_get(p, &def));
+            snprintf(value, sizeof value, "%.6g", p->def);
         }
         fprintf(f, "%-20s %-9s %-15s %-10s %s\n", p->name, p->section, range, value, p->doc);
     }

@@ -1,27 +1,124 @@
 #include "sim_internal.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <string.h>
 
+#define LIVE_ROW(name, type, def, lo, lo_open, hi, hi_open, live, section, doc)              \
+    {#name, offsetof(td_params, name), TD_PTYPE_##type, (double)(def), lo, hi, lo_open, hi_open, \
+     live, section, doc},
+
+static const td_param_info table[] = {
+    TD_PARAM_ROWS(LIVE_ROW)
+    /* Fixed with the tissue (fields of td_lattice); cols and rows come from the scene's
+       "cells" or "lattice" key, which have their own rules (scene.c). */
+    {"bidispersity", offsetof(td_lattice, bidispersity), TD_PTYPE_DOUBLE, 1.4, 1.0, 10.0, false,
+     false, false, "tissue", "large/small target perimeter ratio (1: monodisperse)"},
+    {"seed", offsetof(td_lattice, seed), TD_PTYPE_UINT64, 1.0, 0.0, 9007199254740992.0, false,
+     false, false, "tissue",
+     "seeds the random generator (cell types, polarities, noise, T1 order)"},
+};
+
+#define N_ROWS ((int)(sizeof table / sizeof table[0]))
+#define N_LIVE_ROW(...) +1
+#define N_LIVE (0 TD_PARAM_ROWS(N_LIVE_ROW))
+
+/* A stage's set_mask (scene.h) has one bit per row. */
+_Static_assert(N_ROWS <= 32, "td_stage.set_mask has 32 bits");
+_Static_assert(sizeof(td_integrator) == sizeof(int), "integrator stored as an int");
+
+const td_param_info *td_param_table(int *n)
+{
+    if (n)
+        *n = N_ROWS;
+    return table;
+}
+
+int td_param_n_live(void)
+{
+    return N_LIVE;
+}
+
+const td_param_info *td_param_find(const char *name)
+{
+    if (!name)
+        return NULL;
+    for (int i = 0; i < N_ROWS; i++)
+        if (strcmp(table[i].name, name) == 0)
+            return &table[i];
+    return NULL;
+}
+
+double td_param_get(const td_param_info *info, const void *base)
+{
+    const char *at = (const char *)base + info->offset;
+    switch (info->type) {
+    case TD_PTYPE_INT:
+    case TD_PTYPE_INTEGRATOR: { /* an enum is stored as an int (asserted above) */
+        int v;
+        memcpy(&v, at, sizeof v);
+        return v;
+    }
+    case TD_PTYPE_UINT64: {
+        uint64_t v;
+        memcpy(&v, at, sizeof v);
+        return (double)v;
+    }
+    default: {
+        double v;
+        memcpy(&v, at, sizeof v);
+        return v;
+    }
+    }
+}
+
+void td_param_put(const td_param_info *info, void *base, double value)
+{
+    char *at = (char *)base + info->offset;
+    switch (info->type) {
+    case TD_PTYPE_INT:
+    case TD_PTYPE_INTEGRATOR: {
+        int v = (int)value;
+        memcpy(at, &v, sizeof v);
+        break;
+    }
+    case TD_PTYPE_UINT64: {
+        uint64_t v = (uint64_t)value;
+        memcpy(at, &v, sizeof v);
+        break;
+    }
+    default:
+        memcpy(at, &value, sizeof value);
+    }
+}
+
+td_status td_param_check(const td_param_info *info, double v, td_error *err)
+{
+    const char *name = info->name;
+    if (info->type == TD_PTYPE_INTEGRATOR) {
+        if (!(v >= info->min && v <= info->max))
+            return td_fail(err, TD_ERR_INVALID, "%s: unknown value %g", name, v);
+        return TD_OK;
+    }
+    if (!isfinite(v))
+        return td_fail(err, TD_ERR_INVALID, "%s: must be a finite number (got %g)", name, v);
+    if (info->type != TD_PTYPE_DOUBLE && v != floor(v))
+        return td_fail(err, TD_ERR_INVALID, "%s: must be an integer (got %g)", name, v);
+    if (info->min_open ? !(v > info->min) : !(v >= info->min))
+        return td_fail(err, TD_ERR_INVALID, "%s: must be %s %g (got %g)", name,
+                       info->min_open ? ">" : ">=", info->min, v);
+    if (info->max_open ? !(v < info->max) : !(v <= info->max))
+        return td_fail(err, TD_ERR_INVALID, "%s: must be %s %g (got %g)", name,
+                       info->max_open ? "<" : "<=", info->max, v);
+    return TD_OK;
+}
+
 void td_params_default(td_params *p)
 {
-    p->p0 = 3.9;
-    p->kA = 0.5;
-    p->kP = 1.0;
-    p->v = 0.12;
-    p->Dr = 0.5;
-    p->l_T1 = 0.07;
-    p->t1_new_length = 0.105; /* 1.5 * l_T1: docs/MODEL.md's default, the paper is silent */
-    p->shear_rate = 7.36e-5;
-    p->dt = 0.01;
-    p->zeta = 1.0;
-    /* 2/7: the sum measured to reproduce the paper's DST window and flow curves
-       (docs/VALIDATION.md); the literal w = l / (12 L_T) gives 1/6, still valid. */
-    p->motility_weight_sum = 2.0 / 7.0;
-    p->max_move_fraction = 0.5;
-    p->max_substeps = 1;
-    p->integrator = TD_INTEGRATOR_EULER;
+    memset(p, 0, sizeof *p);
+    for (int i = 0; i < N_LIVE; i++)
+        td_param_put(&table[i], p, table[i].def);
 }
 
 void td_prepare_default(td_prepare *p)
@@ -48,48 +145,18 @@ td_status td_fail(td_error *err, td_status code, const char *fmt, ...)
     return code;
 }
 
-/* One range rule: name, value, lower and upper bounds and whether they are open. */
-static td_status check_range(td_error *err, const char *name, double v, double lo, bool lo_open,
-                             double hi)
-{
-    if (!isfinite(v))
-        return td_fail(err, TD_ERR_INVALID, "%s: must be a finite number (got %g)", name, v);
-    if (lo_open ? !(v > lo) : !(v >= lo))
-        return td_fail(err, TD_ERR_INVALID, "%s: must be %s %g (got %g)", name,
-                       lo_open ? ">" : ">=", lo, v);
-    if (!(v <= hi))
-        return td_fail(err, TD_ERR_INVALID, "%s: must be <= %g (got %g)", name, hi, v);
-    return TD_OK;
-}
-
 td_status td_params_validate(const td_params *p, td_error *err)
 {
     td_status st;
-    /* Ranges are wide on purpose (users probe extremes); they exclude only
-       values for which the model is undefined or a step cannot be taken. */
-    if ((st = check_range(err, "p0", p->p0, 0.0, true, 100.0)) ||
-        (st = check_range(err, "kA", p->kA, 0.0, false, 1e6)) ||
-        (st = check_range(err, "kP", p->kP, 0.0, false, 1e6)) ||
-        (st = check_range(err, "v", p->v, 0.0, false, 1e4)) ||
-        (st = check_range(err, "Dr", p->Dr, 0.0, false, 1e6)) ||
-        (st = check_range(err, "l_T1", p->l_T1, 0.0, true, 10.0)) ||
-        (st = check_range(err, "t1_new_length", p->t1_new_length, 0.0, true, 10.0)) ||
-        (st = check_range(err, "shear_rate", p->shear_rate, -1e3, false, 1e3)) ||
-        (st = check_range(err, "dt", p->dt, 0.0, true, 10.0)) ||
-        (st = check_range(err, "zeta", p->zeta, 0.0, true, 1e6)) ||
-        (st = check_range(err, "motility_weight_sum", p->motility_weight_sum, 0.0, false, 10.0)) ||
-        (st = check_range(err, "max_move_fraction", p->max_move_fraction, 0.0, true, 100.0)))
-        return st;
+    for (int i = 0; i < N_LIVE; i++)
+        if ((st = td_param_check(&table[i], td_param_get(&table[i], p), err)) != TD_OK)
+            return st;
+    /* Cross-field rules. */
     if (p->t1_new_length <= p->l_T1)
         return td_fail(err, TD_ERR_INVALID,
                        "t1_new_length: must exceed l_T1 = %g (got %g), or the new edge would "
                        "flip straight back",
                        p->l_T1, p->t1_new_length);
-    if (p->max_substeps < 1 || p->max_substeps > 1000)
-        return td_fail(err, TD_ERR_INVALID, "max_substeps: must be in [1, 1000] (got %d)",
-                       p->max_substeps);
-    if (p->integrator != TD_INTEGRATOR_EULER && p->integrator != TD_INTEGRATOR_HEUN)
-        return td_fail(err, TD_ERR_INVALID, "integrator: unknown value %d", (int)p->integrator);
     return TD_OK;
 }
 

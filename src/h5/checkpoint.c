@@ -77,13 +77,15 @@ static void hash_state(fnv *f, const td_state *s)
     fnv_bytes(f, s->rng_extra, sizeof s->rng_extra);
     fnv_f64(f, s->bidispersity);
     fnv_bytes(f, &s->seed, sizeof s->seed);
-    const td_params *p = &s->params;
-    double d[] = {p->p0, p->kA, p->kP, p->v, p->Dr, p->l_T1, p->t1_new_length, p->shear_rate,
-                  p->dt, p->zeta, p->motility_weight_sum, p->max_move_fraction};
-    for (size_t i = 0; i < sizeof d / sizeof d[0]; i++)
-        fnv_f64(f, d[i]);
-    fnv_i64(f, p->max_substeps);
-    fnv_i64(f, (int64_t)p->integrator);
+    /* Every live row of the parameter table: the doubles in table order, then the integers
+       (the order of the first format's hash, which files already written carry). */
+    const td_param_info *t = td_param_table(NULL);
+    for (int i = 0; i < td_param_n_live(); i++)
+        if (t[i].type == TD_PTYPE_DOUBLE)
+            fnv_f64(f, td_param_get(&t[i], &s->params));
+    for (int i = 0; i < td_param_n_live(); i++)
+        if (t[i].type != TD_PTYPE_DOUBLE)
+            fnv_i64(f, (int64_t)td_param_get(&t[i], &s->params));
 }
 
 uint64_t td_state_checksum(const td_state *st)
@@ -380,10 +382,10 @@ static td_status get_params(rd *r, hid_t g, td_params *p)
         s = bad(r, "dataset '%s' is not a parameter record", "params");
         goto done;
     }
-    for (int i = 0; td_h5_params_members[i]; i++)
-        if (H5Tget_member_index(ft, td_h5_params_members[i]) < 0) {
-            s = bad(r, "the parameters lack '%s' (written by another program?)",
-                    td_h5_params_members[i]);
+    const td_param_info *t = td_param_table(NULL);
+    for (int i = 0; i < td_param_n_live(); i++)
+        if (H5Tget_member_index(ft, t[i].name) < 0) {
+            s = bad(r, "the parameters lack '%s' (written by another program?)", t[i].name);
             goto done;
         }
     memset(p, 0, sizeof *p);

@@ -78,7 +78,8 @@ int td_h5_write_h5md(hid_t file, const char *author);
  */
 int td_h5_params_insert(hid_t compound, size_t base_offset);
 /* Names of the td_params members (NULL-terminated) for checking a file's type. */
-extern const char *const td_h5_params_members[];
+/* The HDF5 type of one live row of the parameter table (a native type, not to be closed). */
+hid_t td_h5_param_type(const td_param_info *info);
 
 /* One row of the parameter-change log. */
 typedef struct {

@@ -171,14 +171,14 @@ static int write_parameters(hid_t f, const td_sim *sim, const td_state *st)
         return -1;
     td_params p;
     td_sim_get_params(sim, &p);
-    double d[] = {p.p0, p.kA, p.kP, p.v, p.Dr, p.l_T1, p.t1_new_length, p.shear_rate, p.dt,
-                  p.zeta, p.motility_weight_sum, p.max_move_fraction};
     int rc = 0;
-    for (int i = 0; i < 12; i++)
-        rc |= td_h5_attr_f64(g, td_h5_params_members[i], &d[i], 1);
-    int32_t ms = p.max_substeps, integ = (int32_t)p.integrator;
-    rc |= td_h5_attr_i32(g, "max_substeps", &ms, 1);
-    rc |= td_h5_attr_i32(g, "integrator", &integ, 1);
+    const td_param_info *t = td_param_table(NULL);
+    for (int i = 0; i < td_param_n_live(); i++) {
+        double d = td_param_get(&t[i], &p);
+        int32_t k = (int32_t)d;
+        rc |= t[i].type == TD_PTYPE_DOUBLE ? td_h5_attr_f64(g, t[i].name, &d, 1)
+                                           : td_h5_attr_i32(g, t[i].name, &k, 1);
+    }
     rc |= td_h5_attr_str(g, "integrator_name", p.integrator == TD_INTEGRATOR_HEUN ? "heun" : "euler");
     int64_t n[2] = {st->n_cells, st->n_vertices};
     rc |= td_h5_attr_i64(g, "n_cells", &n[0], 1);

@@ -20,8 +20,8 @@
 
 static const char *const root_keys[] = {"name", "description", "tissue", "dynamics",
                                         "protocol", "observe", NULL};
-static const char *const tissue_keys[] = {"cells", "lattice", "p0", "kA", "kP",
-                                          "bidispersity", "seed", "prepare", NULL};
+/* The tissue section's own keys; its parameters come from the table. */
+static const char *const tissue_keys[] = {"cells", "lattice", "prepare", NULL};
 static const char *const lattice_keys[] = {"cols", "rows", NULL};
 static const char *const prepare_keys[] = {"v", "Dr", "time", "relax_time",
                                            "motility_weight_sum", NULL};
@@ -124,8 +124,14 @@ static td_status parse_prepare(const cJSON *obj, td_prepare *prep, td_error *err
     return TD_OK;
 }
 
-/* Read the rows of the parameter table that live in this section. */
-static td_status parse_section_params(const cJSON *obj, const char *section, td_params *p,
+/* The parameter table's rows that live in this section: live rows into the params,
+   fixed rows into the lattice. */
+static void *row_base(const td_param_info *info, td_scene *sc)
+{
+    return info->live ? (void *)&sc->params : (void *)&sc->lattice;
+}
+
+static td_status parse_section_params(const cJSON *obj, const char *section, td_scene *sc,
                                       td_error *err)
 {
     int n;
@@ -137,36 +143,39 @@ static td_status parse_section_params(const cJSON *obj, const char *section, td_
         char path[SJ_PATH_MAX];
         sj_join(path, section, tab[i].name);
         td_status s;
-        if (it && (s = td_param_from_json(&tab[i], it, path, p, err)) != TD_OK)
+        if (it && (s = td_param_from_json(&tab[i], it, path, row_base(&tab[i], sc), err)) != TD_OK)
             return s;
     }
     return TD_OK;
 }
 
+/* A section's allowed keys: its own (may be NULL) and the table's rows in it. */
+static void section_keys(const char *section, const char *const *own, const char **keys, int cap)
+{
+    int n, k = 0;
+    const td_param_info *tab = td_param_table(&n);
+    for (; own && *own && k < cap - 1; own++)
+        keys[k++] = *own;
+    for (int i = 0; i < n && k < cap - 1; i++)
+        if (strcmp(tab[i].section, section) == 0)
+            keys[k++] = tab[i].name;
+    keys[k] = NULL;
+}
+
 static td_status parse_tissue(const cJSON *t, td_scene *sc, td_error *err)
 {
-    td_status s = sj_check_object(t, "tissue", tissue_keys, tissue_hint, err);
+    const char *keys[48];
+    section_keys("tissue", tissue_keys, keys, 48);
+    td_status s = sj_check_object(t, "tissue", keys, tissue_hint, err);
     if (s != TD_OK)
         return s;
     s = parse_lattice_cells(cJSON_GetObjectItemCaseSensitive(t, "cells"),
                             cJSON_GetObjectItemCaseSensitive(t, "lattice"), &sc->lattice, err);
     if (s != TD_OK)
         return s;
-    if ((s = parse_section_params(t, "tissue", &sc->params, err)) != TD_OK)
+    if ((s = parse_section_params(t, "tissue", sc, err)) != TD_OK)
         return s;
-    const cJSON *it = cJSON_GetObjectItemCaseSensitive(t, "bidispersity");
-    if (it && (s = sj_number_range(it, "tissue.bidispersity", 1.0, false, 10.0, false,
-                                   &sc->lattice.bidispersity, err)) != TD_OK)
-        return s;
-    it = cJSON_GetObjectItemCaseSensitive(t, "seed");
-    if (it) {
-        int64_t seed;
-        if ((s = sj_integer(it, "tissue.seed", 0, INT64_C(9007199254740992), &seed, err)) !=
-            TD_OK)
-            return s;
-        sc->lattice.seed = (uint64_t)seed;
-    }
-    it = cJSON_GetObjectItemCaseSensitive(t, "prepare");
+    const cJSON *it = cJSON_GetObjectItemCaseSensitive(t, "prepare");
     if (it && (s = parse_prepare(it, &sc->prepare, err)) != TD_OK)
         return s;
     return TD_OK;
@@ -174,17 +183,12 @@ static td_status parse_tissue(const cJSON *t, td_scene *sc, td_error *err)
 
 static td_status parse_dynamics(const cJSON *d, td_scene *sc, td_error *err)
 {
-    const char *keys[40];
-    int n, k = 0;
-    const td_param_info *tab = td_param_table(&n);
-    for (int i = 0; i < n; i++)
-        if (strcmp(tab[i].section, "dynamics") == 0)
-            keys[k++] = tab[i].name;
-    keys[k] = NULL;
+    const char *keys[48];
+    section_keys("dynamics", NULL, keys, 48);
     td_status s = sj_check_object(d, "dynamics", keys, dynamics_hint, err);
     if (s != TD_OK)
         return s;
-    return parse_section_params(d, "dynamics", &sc->params, err);
+    return parse_section_params(d, "dynamics", sc, err);
 }
 
 static td_status parse_observe(const cJSON *o, td_observe *obs, td_error *err)
@@ -216,8 +220,10 @@ static void set_defaults(td_scene *sc)
     memset(sc, 0, sizeof *sc);
     sc->lattice.cols = DEFAULT_SIDE;
     sc->lattice.rows = DEFAULT_SIDE;
-    sc->lattice.bidispersity = 1.4;
-    sc->lattice.seed = 1;
+    int n;
+    const td_param_info *tab = td_param_table(&n);
+    for (int i = td_param_n_live(); i < n; i++)
+        td_param_put(&tab[i], &sc->lattice, tab[i].def);
     td_prepare_default(&sc->prepare);
     td_params_default(&sc->params);
     sc->observe.every = 100;
@@ -249,11 +255,11 @@ static char *canonical_json(const td_scene *sc, const char *description)
     for (int i = 0; i < n; i++) {
         cJSON *sec = strcmp(tab[i].section, "tissue") == 0 ? t : d;
         if (sec)
-            cJSON_AddItemToObject(sec, tab[i].name, td_param_to_json(&tab[i], &sc->params));
+            cJSON_AddItemToObject(sec, tab[i].name,
+                                  td_param_to_json(&tab[i], tab[i].live ? (const void *)&sc->params
+                                                                        : (const void *)&sc->lattice));
     }
     if (t) {
-        cJSON_AddNumberToObject(t, "bidispersity", sc->lattice.bidispersity);
-        cJSON_AddNumberToObject(t, "seed", (double)sc->lattice.seed);
         cJSON *p = cJSON_AddObjectToObject(t, "prepare");
         cJSON_AddNumberToObject(p, "v", sc->prepare.v);
         cJSON_AddNumberToObject(p, "Dr", sc->prepare.Dr);

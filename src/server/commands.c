@@ -25,14 +25,18 @@
 
 #include "tissued_build.h"
 
-/* Quantities fixed by the scene: get reports them, set refuses them. */
-static const char *fixed_names[] = {"n_cells", "n_vertices", "cols", "rows", "bidispersity", "seed", "Lx", "Ly"};
-#define N_FIXED ((int)(sizeof fixed_names / sizeof fixed_names[0]))
+/* Quantities fixed with the tissue: the parameter table's fixed rows (bidispersity, seed)
+   and the sizes that follow from the lattice. get reports them, set refuses them. */
+static const char *derived_names[] = {"n_cells", "n_vertices", "cols", "rows", "Lx", "Ly"};
+#define N_DERIVED ((int)(sizeof derived_names / sizeof derived_names[0]))
 
 static bool is_fixed(const char *name)
 {
-    for (int i = 0; i < N_FIXED; i++)
-        if (strcmp(fixed_names[i], name) == 0)
+    const td_param_info *info = td_param_find(name);
+    if (info)
+        return !info->live;
+    for (int i = 0; i < N_DERIVED; i++)
+        if (strcmp(derived_names[i], name) == 0)
             return true;
     return false;
 }
@@ -42,14 +46,14 @@ static cJSON *fixed_json(const td_server *srv)
     td_view v;
     td_sim_view(srv->sim, &v);
     cJSON *o = cJSON_CreateObject();
-    cJSON_AddNumberToObject(o, "n_cells", v.n_cells);
-    cJSON_AddNumberToObject(o, "n_vertices", v.n_vertices);
-    cJSON_AddNumberToObject(o, "cols", srv->scene.lattice.cols);
-    cJSON_AddNumberToObject(o, "rows", srv->scene.lattice.rows);
-    cJSON_AddNumberToObject(o, "bidispersity", srv->scene.lattice.bidispersity);
-    cJSON_AddNumberToObject(o, "seed", (double)srv->scene.lattice.seed);
-    cJSON_AddNumberToObject(o, "Lx", v.Lx);
-    cJSON_AddNumberToObject(o, "Ly", v.Ly);
+    double derived[N_DERIVED] = {v.n_cells, v.n_vertices, srv->scene.lattice.cols,
+                                 srv->scene.lattice.rows, v.Lx, v.Ly};
+    for (int i = 0; i < N_DERIVED; i++)
+        cJSON_AddNumberToObject(o, derived_names[i], derived[i]);
+    int n;
+    const td_param_info *t = td_param_table(&n);
+    for (int i = td_param_n_live(); i < n; i++)
+        cJSON_AddItemToObject(o, t[i].name, td_param_to_json(&t[i], &srv->scene.lattice));
     return o;
 }
 
@@ -135,7 +139,7 @@ static cJSON *parameters_json(void)
     int n;
     const td_param_info *t = td_param_table(&n);
     cJSON *arr = cJSON_CreateArray();
-    static const char *types[] = {"number", "integer", "string"};
+    static const char *types[] = {"number", "integer", "string", "integer"};
     for (int i = 0; i < n; i++) {
         cJSON *p = cJSON_CreateObject();
         cJSON_AddStringToObject(p, "name", t[i].name);
@@ -151,15 +155,19 @@ static cJSON *parameters_json(void)
             cJSON_AddBoolToObject(p, "max_open", t[i].max_open);
         }
         cJSON_AddBoolToObject(p, "live", t[i].live);
+        cJSON_AddStringToObject(p, "section", t[i].section);
+        cJSON_AddItemToObject(p, "default", t[i].type == TD_PTYPE_INTEGRATOR
+                                                ? cJSON_CreateString(t[i].def ? "heun" : "euler")
+                                                : cJSON_CreateNumber(t[i].def));
         cJSON_AddStringToObject(p, "doc", t[i].doc);
         cJSON_AddItemToArray(arr, p);
     }
-    for (int i = 0; i < N_FIXED; i++) {
+    for (int i = 0; i < N_DERIVED; i++) {
         cJSON *p = cJSON_CreateObject();
-        cJSON_AddStringToObject(p, "name", fixed_names[i]);
+        cJSON_AddStringToObject(p, "name", derived_names[i]);
         cJSON_AddStringToObject(p, "type", "number");
         cJSON_AddBoolToObject(p, "live", false);
-        cJSON_AddStringToObject(p, "doc", "fixed by the scene; change it with reset");
+        cJSON_AddStringToObject(p, "doc", "follows from the scene's tissue size; change it with reset");
         cJSON_AddItemToArray(arr, p);
     }
     return arr;
@@ -356,7 +364,8 @@ static int cmd_set(td_server *srv, const cJSON *params, const srv_call *call, cJ
             return -1;
         }
         if (!info->live) {
-            srv_rpc_error_set(err, TD_RPC_NOT_LIVE, "%s cannot change live", name);
+            srv_rpc_error_set(err, TD_RPC_NOT_LIVE, "%s is fixed by the scene and cannot change live; use reset",
+                             name);
             err->data = cJSON_CreateObject();
             cJSON_AddStringToObject(err->data, "param", name);
             return -1;

@@ -26,6 +26,9 @@ def number(text):
     text = text.strip().strip("`").replace(" ", "")
     if "/" in text:
         return float(Fraction(text))
+    if "^" in text:
+        base, exp = text.split("^")
+        return float(int(base) ** int(exp))
     return float(text)
 
 
@@ -48,7 +51,7 @@ def doc_tables():
 
 
 def parse_range(text):
-    m = re.search(r"([\[(])\s*([-\d.e+ ]+?),\s*([-\d.e+ ]+?)\s*([\])])", text)
+    m = re.search(r"([\[(])\s*([-\d.e+^ ]+?),\s*([-\d.e+^ ]+?)\s*([\])])", text)
     if not m:
         return None
     return m.group(1), number(m.group(2)), number(m.group(3)), m.group(4)
@@ -76,7 +79,7 @@ for line in out.splitlines()[1:]:
           f"{section}.{name}: docs default {doc_default}, table {default}")
     check(parse_range(doc_range) == parse_range(rng),
           f"{section}.{name}: docs range {doc_range}, table {rng}")
-check(rows == 14, f"{rows} parameters listed, expected 14")
+check(rows == len(out.splitlines()) - 1 and rows >= 16, f"{rows} parameters understood")
 
 # The other documented defaults against the canonical empty scene.
 canon = json.loads(subprocess.run([EXE, "run", "--check", "-"], input="{}", capture_output=True,

@@ -225,33 +225,38 @@ static void test_load_file(void)
     remove(path);
 }
 
-/* Every field of td_params is in the table exactly once. */
+/* The table as data: live rows are distinct fields of td_params, fixed rows fields of
+   td_lattice; defaults are the rows' and pass the engine's validation. */
 static void test_table_covers_params(void)
 {
-    const size_t offsets[] = {
-        offsetof(td_params, p0),         offsetof(td_params, kA),
-        offsetof(td_params, kP),         offsetof(td_params, v),
-        offsetof(td_params, Dr),         offsetof(td_params, l_T1),
-        offsetof(td_params, t1_new_length), offsetof(td_params, shear_rate),
-        offsetof(td_params, dt),         offsetof(td_params, zeta),
-        offsetof(td_params, motility_weight_sum), offsetof(td_params, max_move_fraction),
-        offsetof(td_params, max_substeps), offsetof(td_params, integrator),
-    };
-    int n;
+    int n, n_live = td_param_n_live();
     const td_param_info *tab = td_param_table(&n);
-    CHECK_TRUE(n == (int)(sizeof offsets / sizeof offsets[0]));
-    for (size_t k = 0; k < sizeof offsets / sizeof offsets[0]; k++) {
-        int found = 0;
-        for (int i = 0; i < n; i++)
-            found += tab[i].offset == offsets[k];
-        CHECK_TRUE(found == 1);
-    }
+    CHECK(n_live >= 14 && n_live < n, "%d live of %d rows", n_live, n);
     for (int i = 0; i < n; i++) {
+        CHECK(tab[i].live == (i < n_live), "%s: live rows first", tab[i].name);
+        size_t limit = tab[i].live ? sizeof(td_params) : sizeof(td_lattice);
+        CHECK(tab[i].offset < limit, "%s: offset %zu", tab[i].name, tab[i].offset);
+        for (int k = 0; k < i; k++)
+            CHECK(tab[k].live != tab[i].live || tab[k].offset != tab[i].offset,
+                  "%s and %s share a field", tab[k].name, tab[i].name);
         CHECK_TRUE(td_param_find(tab[i].name) == &tab[i]);
         CHECK_TRUE(tab[i].doc && tab[i].doc[0]);
         CHECK_TRUE(strcmp(tab[i].section, "tissue") == 0 || strcmp(tab[i].section, "dynamics") == 0);
     }
     CHECK_TRUE(td_param_find("nope") == NULL);
+    td_params p;
+    td_error err = {0};
+    td_params_default(&p);
+    CHECK(td_params_validate(&p, &err) == TD_OK, "defaults: %s", err.msg);
+    for (int i = 0; i < n_live; i++)
+        CHECK(td_param_get(&tab[i], &p) == tab[i].def, "%s default", tab[i].name);
+    CHECK_TRUE(p.p0 == 3.9 && p.dt == 0.01 && p.max_substeps == 1 &&
+               p.integrator == TD_INTEGRATOR_EULER);
+    td_scene sc;
+    CHECK_TRUE(td_scene_default(&sc, &err) == TD_OK);
+    CHECK_TRUE(sc.lattice.bidispersity == td_param_find("bidispersity")->def &&
+               sc.lattice.seed == 1);
+    td_scene_free(&sc);
 }
 
 /* Set one row from a number through the table; returns the table's verdict. */
@@ -268,8 +273,8 @@ static td_status set_row(const td_param_info *info, double value, td_params *p)
    bounds themselves accepted by both (unless a cross-field rule applies). */
 static void test_table_matches_engine(void)
 {
-    int n;
-    const td_param_info *tab = td_param_table(&n);
+    int n = td_param_n_live();
+    const td_param_info *tab = td_param_table(NULL);
     for (int i = 0; i < n; i++) {
         const td_param_info *info = &tab[i];
         if (info->type == TD_PTYPE_INTEGRATOR)
