@@ -94,7 +94,7 @@ static void print_params(FILE *f)
     fprintf(f, "%-20s %-9s %-15s %-10s %s\n", "name", "section", "range", "default", "meaning");
     for (int i = 0; i < n; i++) {
         const td_param_info *p = &tab[i];
-        char range[48], value[32];
+        char range[80], value[32];
         if (p->type == TD_PTYPE_INTEGRATOR) {
             snprintf(range, sizeof range, "euler|heun");
             snprintf(value, sizeof value, "%s", p->def ? "heun" : "euler");
