@@ -186,3 +186,46 @@ def test_live_runs_on_free_ports_and_stops_on_ctrl_c():
             p.wait()
     assert p.returncode == 0, err
     assert "server stopped (exit 0)" in err and "server on tcp://127.0.0.1:" in err
+
+
+def script(name, *args, timeout=120):
+    env = dict(os.environ, MPLBACKEND="Agg", TISSUED=find_tissued())
+    env.pop("DISPLAY", None)
+    return subprocess.run([PY, os.path.join(ROOT, "clients", name)] + [str(a) for a in args],
+                          capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def test_flow_curve_marks_unsteady_points_and_takes_a_base_scene(tmp_path):
+    import csv
+    base = tmp_path / "base.json"
+    base.write_text(json.dumps({"tissue": {"p0": 3.8}, "dynamics": {"v": 0.1}}))
+    prefix = tmp_path / "fc"
+    p = script("flow_curve", "--quick", "--scene", base, "--set", "tissue.bidispersity=1.2",
+               "--set", "dynamics.Dr=0.4", "-o", prefix, "--quiet", "--jobs", "2")
+    assert p.returncode == 0, p.stderr
+    rows = list(csv.DictReader(open(str(prefix) + ".csv")))
+    j = json.load(open(str(prefix) + ".json"))
+    sc = j["settings"]["base_scene"]
+    assert sc["tissue"]["p0"] == 3.8 and sc["tissue"]["bidispersity"] == 1.2 and sc["dynamics"]["Dr"] == 0.4
+    assert [float(r["v"]) for r in rows] == [0.1] * 3  # the scene's v, not the script's default
+    unsteady = [r for r in rows if r["steady"] == "False"]
+    # --quick's windows (strain 0.1 on 16 cells) are far too short: flagged, loudly
+    assert unsteady, rows
+    assert "WARNING: %d of 3 points are NOT steady" % len(unsteady) in p.stderr
+    assert len(j["settings"]["unsteady_points"]) == len(unsteady)
+    for r in unsteady:
+        assert "rate %.4g: NOT STEADY" % float(r["rate"]) in p.stderr
+    # --set goes through the scene parser's own checks
+    p = script("flow_curve", "--quick", "--set", "tissue.kA=-1", "-o", prefix, "--quiet")
+    assert p.returncode == 2 and "tissue.kA: must be >= 0" in p.stderr, p.stderr
+    p = script("flow_curve", "--quick", "--set", "dynamics.speed=1", "-o", prefix, "--quiet")
+    assert p.returncode == 2 and "dynamics.speed: unknown key" in p.stderr, p.stderr
+
+
+def test_step_shear_says_whether_it_was_steady_before_the_step(tmp_path):
+    prefix = tmp_path / "ss"
+    p = script("step_shear", "--serve", "--quick", "--no-down", "-o", prefix, "--quiet")
+    assert p.returncode == 0, p.stderr
+    s = json.load(open(str(prefix) + ".json"))
+    assert isinstance(s["steady_before_step"], bool) and s["steady_rule"]
+    assert ("WARNING: the tissue was NOT steady before the step" in p.stderr) == (not s["steady_before_step"])

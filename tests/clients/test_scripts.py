@@ -195,7 +195,8 @@ def test_flow_curve_server_mode(server, tmp_path):
     p = script("flow_curve", "--quick", "--server", "-e", server.control, "-o", prefix, "--quiet")
     assert p.returncode == 0, p.stderr
     rows = list(csv.DictReader(open(str(prefix) + ".csv")))
-    assert len(rows) == 3 and all(int(r["n_samples"]) >= 90 for r in rows)
+    # n_samples: those averaged, after the steady-state rule dropped up to half as transient
+    assert len(rows) == 3 and all(int(r["n_samples"]) >= 90 * (1 - float(r["discarded"])) for r in rows)
     assert png_shape(str(prefix) + ".png")[:2] == (700, 750)
     with Client(server.control, timeout=5) as c:
         c.stream(topic="stress", every_steps=10)

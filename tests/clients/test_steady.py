@@ -59,6 +59,14 @@ def test_relaxation_is_steady_after_its_transient():
         assert w["mean"] == pytest.approx(1.0, abs=0.01)  # the plateau, not the transient
 
 
+def test_too_noisy_to_tell_is_not_steady():
+    # noise 3x the mean in 400 samples: the drift error exceeds half the mean
+    x = 0.1 + 0.3 * np.random.default_rng(11).normal(size=400)
+    d = drift_test(x)
+    assert not d["steady"] and "too noisy to tell" in d["reason"]
+    assert drift_test(0.1 + 0.3 * np.random.default_rng(11).normal(size=400000))["steady"]
+
+
 def test_too_short_is_not_called_steady():
     d = drift_test([1.0, 1.0, 1.0])
     assert not d["steady"] and "too few samples" in d["reason"]

@@ -78,9 +78,10 @@ def onsets(mid_rates, G, epsilon=0.2, delta=0.1):
 STEADY_BLOCKS = 10
 STEADY_Z = 2.0
 STEADY_REL_TOL = 0.02
+STEADY_RESOLVE = 0.5
 
 
-def drift_test(x, n_blocks=STEADY_BLOCKS, z=STEADY_Z, rel_tol=STEADY_REL_TOL):
+def drift_test(x, n_blocks=STEADY_BLOCKS, z=STEADY_Z, rel_tol=STEADY_REL_TOL, resolve=STEADY_RESOLVE):
     """Is the series x (evenly spaced samples of one window) steady? A drift test on
     block means.
 
@@ -89,10 +90,11 @@ def drift_test(x, n_blocks=STEADY_BLOCKS, z=STEADY_Z, rel_tol=STEADY_REL_TOL):
     change of the mean across the window, with its standard error from the scatter of
     the block means about the line. The window is steady when
 
-        |drift| <= z * drift_err + rel_tol * |mean|
+        |drift| <= z * drift_err + rel_tol * |mean|   and   z * drift_err <= resolve * |mean|
 
     i.e. any trend is either not significant (z standard errors) or smaller than
-    rel_tol of the mean. Block means, not samples, carry the errors because samples of
+    rel_tol of the mean, and the window is long enough to have seen a drift of
+    resolve (half) of the mean: a window too noisy to tell is not called steady. Block means, not samples, carry the errors because samples of
     a time series are correlated (blocks much longer than the correlation time are
     nearly independent). Returns a dict: steady, mean, err (block-average standard
     error), drift, drift_err, rel_drift (drift / |mean|), n_blocks, n, reason.
@@ -119,14 +121,20 @@ def drift_test(x, n_blocks=STEADY_BLOCKS, z=STEADY_Z, rel_tol=STEADY_REL_TOL):
     allowed = z * drift_err + rel_tol * abs(mean)
     out.update(mean=mean, err=err, drift=drift, drift_err=drift_err, n_blocks=nb,
                rel_drift=drift / abs(mean) if mean else math.inf)
-    out["steady"] = bool(abs(drift) <= allowed)
-    out["reason"] = ("steady: drift %.3g +- %.3g across the window (allowed %.3g)" if out["steady"] else
-                     "NOT steady: the mean drifts by %.3g +- %.3g across the window (allowed %.3g)") % (
-        drift, drift_err, allowed)
+    resolved = z * drift_err <= resolve * abs(mean)
+    out["steady"] = bool(abs(drift) <= allowed and resolved)
+    if not resolved:
+        out["reason"] = ("NOT steady: too noisy to tell (drift %.3g +- %.3g across the window, mean %.3g): "
+                         "a longer window is needed" % (drift, drift_err, mean))
+    else:
+        out["reason"] = ("steady: drift %.3g +- %.3g across the window (allowed %.3g)" if out["steady"] else
+                         "NOT steady: the mean drifts by %.3g +- %.3g across the window (allowed %.3g)") % (
+            drift, drift_err, allowed)
     return out
 
 
-def steady_window(x, n_blocks=STEADY_BLOCKS, z=STEADY_Z, rel_tol=STEADY_REL_TOL, max_discard=0.5, step=0.1):
+def steady_window(x, n_blocks=STEADY_BLOCKS, z=STEADY_Z, rel_tol=STEADY_REL_TOL, resolve=STEADY_RESOLVE,
+                  max_discard=0.5, step=0.1):
     """The steady part of a series: drop the first 0, 10, 20 ... 50 % (max_discard, step)
     of it until the rest passes drift_test; the earliest such start wins (the longest
     steady window). Returns drift_test's dict for that window plus start (the index of its
@@ -139,7 +147,7 @@ def steady_window(x, n_blocks=STEADY_BLOCKS, z=STEADY_Z, rel_tol=STEADY_REL_TOL,
     while True:
         frac = min(k * step, max_discard)
         start = int(round(frac * n))
-        res = drift_test(x[start:], n_blocks, z, rel_tol)
+        res = drift_test(x[start:], n_blocks, z, rel_tol, resolve)
         res["start"], res["discarded"] = start, frac
         if res["steady"] or frac >= max_discard - 1e-12:
             return res
