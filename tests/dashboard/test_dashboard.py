@@ -7,11 +7,10 @@ The tests run in file order: the last ones restart the gateway and the server.
 """
 import json
 import os
-import select
 import shutil
-import subprocess
 import sys
 import tempfile
+import threading
 import time
 
 import pytest
@@ -19,19 +18,17 @@ import pytest
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 sys.path.insert(0, os.path.join(ROOT, "clients", "python"))
+sys.path.insert(0, os.path.join(ROOT, "clients", "dashboard"))
 
 from tissued_client import Client, InvalidParams, TissuedError  # noqa: E402
 from tissued_client.local import LocalServer  # noqa: E402
 
-from selenium import webdriver  # noqa: E402
-from selenium.webdriver.chrome.service import Service  # noqa: E402
+from headless import Gateway, chromium, stats  # noqa: E402
 from selenium.webdriver.common.by import By  # noqa: E402
 from selenium.webdriver.common.keys import Keys  # noqa: E402
 from selenium.webdriver.support.ui import WebDriverWait  # noqa: E402
 
-DASHBOARD = os.path.join(ROOT, "clients", "dashboard", "dashboard")
 ARTIFACTS = os.environ.get("DASHBOARD_ARTIFACTS") or tempfile.gettempdir()
-CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
 WAIT = 40  # seconds: the bound on every wait, never a measured threshold
 
 SCENE = {"name": "dashboard-test",
@@ -41,53 +38,6 @@ SCENE = {"name": "dashboard-test",
          "observe": {"every": 20, "snapshot_every": 200}}
 
 TYPE_COLOURS = ((0x9e, 0xca, 0xe1), (0xfd, 0xae, 0x6b))  # tissue.js / tissued_client.draw
-
-
-class Gateway:
-    """clients/dashboard/dashboard as a subprocess; reads the URL it prints."""
-
-    def __init__(self, endpoint, port=0):
-        self.endpoint, self.port = endpoint, port
-        self.proc = None
-
-    def start(self):
-        self.proc = subprocess.Popen(["/usr/bin/python3", DASHBOARD, "--listen", "127.0.0.1:%d" % self.port,
-                                      "--endpoint", self.endpoint, "--status-hz", "5"],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        ready, _, _ = select.select([self.proc.stdout], [], [], WAIT)
-        line = self.proc.stdout.readline() if ready else ""
-        if not line.startswith("dashboard: http://"):
-            self.stop()
-            raise RuntimeError("the gateway did not start: %r %s" % (line, self.proc.stderr.read()))
-        self.url = line.split()[1]
-        self.port = int(self.url.rstrip("/").rsplit(":", 1)[1])
-        return self
-
-    def stop(self):
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        if self.proc is not None:
-            self.proc.stdout.close()
-            self.proc.stderr.close()
-
-
-def chromium(tmp):
-    o = webdriver.ChromeOptions()
-    for a in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-              "--disable-background-networking", "--disable-component-update", "--disable-sync",
-              "--disable-dev-shm-usage", "--window-size=1440,1000"):
-        o.add_argument(a)
-    o.add_argument("--user-data-dir=" + tempfile.mkdtemp(prefix="chromium-", dir=tmp))
-    return webdriver.Chrome(service=Service(CHROMEDRIVER), options=o)
-
-
-def stats(d):
-    return d.execute_script("return dashboard.stats()")
 
 
 def until(d, cond, what):
@@ -128,17 +78,32 @@ def env():
     tmp = tempfile.mkdtemp(prefix="dashboard-test-")
     srv = LocalServer(scene=SCENE)
     srv.start()
-    gw = Gateway(srv.control)
+    gw = Gateway(srv.control, extra_args=["--status-hz", "5", "--nice", "0"])
     browsers = []
     e = {"srv": srv, "gw": gw, "tmp": tmp, "browsers": browsers}
+    second = {}
+
+    def start_second():  # Chromium takes seconds to start: let it while the first tests run
+        try:
+            second["d"] = chromium(tmp)
+        except Exception as ex:  # reported by the test that needs it
+            second["error"] = ex
+
+    t = threading.Thread(target=start_second)
     try:
         gw.start()
         browsers.append(chromium(tmp))
         browsers[0].get(gw.url)
+        t.start()
         e["d"] = browsers[0]
         e["c"] = Client(srv.control, timeout=10)
+        e["second"] = lambda: (t.join(), second.get("d") or second["error"])[1]
         yield e
     finally:
+        if t.ident is not None:
+            t.join()
+            if "d" in second:
+                browsers.append(second["d"])
         if "c" in e:
             e["c"].close()
         for b in browsers:
@@ -238,8 +203,9 @@ def test_pause_step_resume(env):
 
 def test_second_browser_sees_the_same_state(env):
     d, c = env["d"], env["c"]
-    d2 = chromium(env["tmp"])
-    env["browsers"].append(d2)
+    d2 = env["second"]()
+    if isinstance(d2, Exception):
+        raise d2
     d2.get(env["gw"].url)
     st2 = until(d2, lambda s: s["framesDrawn"] >= 1 and s["samples"] > 0, "the second browser draws")
     assert st2["cellsDrawn"] == 36
@@ -293,7 +259,7 @@ def test_reconnects_after_gateway_restart(env):
     gw.stop()
     until(d, lambda s: s["ws"] != "open" and "reconnecting" in s["banner"], "the page says it reconnects")
     shot(d, "reconnecting")
-    env["gw"] = Gateway(gw.endpoint, gw.port).start()
+    env["gw"] = Gateway(gw.endpoint, gw.port, gw.extra_args).start()
     st = until(d, lambda s: s["ws"] == "open" and s["reconnects"] >= 1, "the page reconnected")
     assert st["banner"] in ("reconnected to the gateway", "live")
     f0 = st["framesDrawn"]

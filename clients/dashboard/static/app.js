@@ -7,6 +7,7 @@
 const $ = id => document.getElementById(id);
 const MAX_POINTS = 20000;   // stress samples kept; beyond, the older half is thinned
 const T1_WINDOW = 20;       // samples over which the T1 rate is measured
+const PLOT_MS = 200;        // the plots are redrawn at most this often
 
 // Everything the page knows, on window.dashboard for the curious (and the tests).
 const D = window.dashboard = {
@@ -19,6 +20,7 @@ const D = window.dashboard = {
 };
 
 let ws = null, nextId = 1, pendingFrame = null, drawScheduled = false, plotsDirty = false;
+let lastPlot = 0, plotTimer = null;
 const waiting = new Map();  // request id -> what it was, for the message line
 
 // ---- stress samples, column-wise ----
@@ -92,7 +94,11 @@ function render() {
       D.view.stats.cellsDrawn + " cells drawn, T1 count " + h.t1_count + "; frames drawn " +
       D.view.stats.frames + ", skipped " + D.framesSkipped;
   }
-  if (plotsDirty) drawPlots();
+  if (plotsDirty && !plotTimer) {
+    const wait = lastPlot + PLOT_MS - performance.now();
+    if (wait <= 0) { drawPlots(); lastPlot = performance.now(); }
+    else plotTimer = setTimeout(() => { plotTimer = null; schedule(); }, wait);
+  }
 }
 
 // ---- the connection ----
