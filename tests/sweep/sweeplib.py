@@ -54,7 +54,6 @@ def results(root):
 
 def identical(a, b):
     """The keys and every dataset of two results() bit for bit (NaN-free by design)."""
-    import numpy as np
     if sorted(a) != sorted(b):
         return False
     for k in a:

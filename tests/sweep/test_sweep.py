@@ -177,3 +177,45 @@ def test_slurm_print_only_writes_the_array_script(tmp_path):
                             if n.startswith("tasks-")][0]))
     assert sorted(len(t) for t in tasks["points"]) == [3, 3]
     assert not os.path.exists(d / "slurm" / "jobs.json")  # nothing submitted
+
+
+def test_collect_pools_seeds_and_reads_the_flow_curve(tmp_path):
+    import csv
+    import math
+
+    import h5py
+    import numpy as np
+    spec = tiny_spec(tmp_path / "s.json", rates=(1e-2, 3e-2, 1e-1), seeds=(1, 2, 3))
+    d = tmp_path / "d"
+    sweep("run", spec, "--dir", d, check=True)
+    p = sweep("collect", spec, "--dir", d, "--out", tmp_path / "c", check=True)
+    assert "9 of 9 points done; 3 pooled rows (pool: tissue.seed), 1 curves" in p.stdout, p.stdout
+    # the expected numbers, from the files directly: measurement stage (1), 10 blocks
+    per_rate = {}
+    for k in os.listdir(d / "points"):
+        pj = json.load(open(d / "points" / k / "point.json"))
+        with h5py.File(d / "points" / k / "run.h5", "r") as f:
+            st = f["observables/stage/value"][()]
+            x = f["observables/stress_xy/value"][()][st == 1]
+        size = len(x) // 10
+        blocks = x[:size * 10].reshape(10, size).mean(axis=1)
+        per_rate.setdefault(pj["axes"]["dynamics.shear_rate"], []).append(
+            (x.mean(), blocks.std(ddof=1) / math.sqrt(10)))
+    rows = list(csv.DictReader(open(tmp_path / "c.csv")))
+    assert [float(r["dynamics.shear_rate"]) for r in rows] == [1e-2, 3e-2, 1e-1]
+    means = []
+    for r in rows:
+        runs = per_rate[float(r["dynamics.shear_rate"])]
+        ms = [m for m, _ in runs]
+        m = sum(ms) / 3
+        spread = math.sqrt(sum((v - m) ** 2 for v in ms) / 2) / math.sqrt(3)
+        prop = math.sqrt(sum(e * e for _, e in runs)) / 3
+        assert float(r["mean"]) == pytest.approx(m, rel=1e-12)
+        assert float(r["err"]) == pytest.approx(max(spread, prop), rel=1e-9)
+        assert int(r["n_runs"]) == 3
+        means.append(m)
+    with h5py.File(tmp_path / "c.h5", "r") as f:
+        G = f["curves/0/G"][()]
+        assert np.allclose(f["table/mean"][()], means, rtol=1e-12)
+    assert np.allclose(G, np.diff(np.log(means)) / np.diff(np.log([1e-2, 3e-2, 1e-1])))
+    assert os.path.getsize(tmp_path / "c.png") > 1000

@@ -23,6 +23,7 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import flow  # noqa: E402
 import vlib  # noqa: E402
+from vlib import analysis  # noqa: E402
 
 SUM = 0.2857  # 2/7, section 3e
 SEEDS = (1, 2, 3)
@@ -222,87 +223,30 @@ def collect():
 
 
 def g_slopes(pts):
-    """[(rate_lo, rate_hi, G)] between neighbouring measured rates, G = dlog sxy/dlog rate."""
+    """[(rate_lo, rate_hi, G)] between neighbouring measured rates (analysis.log_slopes)."""
+    r, s, _ = _good(pts)
+    return [(a, b, float(g)) for a, b, g in zip(r, r[1:], analysis.log_slopes(r, s)[1])]
+
+
+def _good(pts):
     good = [p for p in pts if p.get("n") and p["sxy"] > 0]
-    return [(a["rate"], b["rate"], math.log(b["sxy"] / a["sxy"]) / math.log(b["rate"] / a["rate"]))
-            for a, b in zip(good, good[1:])]
+    return [p["rate"] for p in good], [p["sxy"] for p in good], [p["err"] for p in good]
 
 
 def newtonian_eta(pts, tol=0.2):
-    """The zero-shear viscosity: eta = sxy / rate at the lowest rate, accepted as
-    Newtonian when the slope G from the lowest rate to the next is within 1 +- tol;
-    with two such rates in a row, the mean of their eta. Returns (eta, err, rates) or
-    None (no Newtonian branch in the measured range)."""
-    good = [p for p in pts if p.get("n") and p["sxy"] > 0]
-    g = g_slopes(pts)
-    if len(good) < 2 or abs(g[0][2] - 1.0) > tol:
-        return None
-    etas = [(good[0]["sxy"] / good[0]["rate"], good[0]["err"] / good[0]["rate"])]
-    used = [good[0]["rate"]]
-    if len(g) > 1 and abs(g[1][2] - 1.0) <= tol:
-        etas.append((good[1]["sxy"] / good[1]["rate"], good[1]["err"] / good[1]["rate"]))
-        used.append(good[1]["rate"])
-    eta = sum(e for e, _ in etas) / len(etas)
-    err = math.sqrt(sum(x * x for _, x in etas)) / len(etas)
-    return eta, err, used
+    """analysis.newtonian_viscosity of a curve of points: (eta, err, rates) or None."""
+    return analysis.newtonian_viscosity(*_good(pts), tol=tol)
 
 
 def thick_thin(pts, eps=0.2, delta=0.1):
-    """The paper's rates: thick = first rate interval (from low rate) with G > 1 + eps,
-    thin = first interval after a Newtonian or thickening one with G < 1 - delta.
-    Each is reported as the geometric middle of its interval."""
-    g = g_slopes(pts)
-    thick = next((math.sqrt(a * b) for a, b, s in g if s > 1 + eps), None)
-    thin = None
-    seen_newtonian = False
-    for a, b, s in g:
-        if s >= 1 - delta:
-            seen_newtonian = True
-        elif seen_newtonian:
-            thin = math.sqrt(a * b)
-            break
-    gmax = max((s for _, _, s in g), default=None)
-    return thick, thin, gmax
+    """The paper's rates by analysis.onsets: (rate_thick, rate_thin, G_max)."""
+    r, s, _ = _good(pts)
+    on = analysis.onsets(*analysis.log_slopes(r, s), epsilon=eps, delta=delta)
+    return on["rate_thick"], on["rate_thin"], on["G_max"]
 
 
-def vft_fit(vs, etas):
-    """Fit log eta = a + 1 / (v - vc) (the paper's form, unit coefficient) and the
-    three-parameter log eta = a + b / (v - vc) by a scan over vc < min(v); returns
-    dicts with the parameters and the rms residual in log eta."""
-    out = {}
-    lv = [math.log(e) for e in etas]
-    vmin = min(vs)
-    for form in ("paper", "free"):
-        best = None
-        n = 4000
-        for i in range(1, n):
-            vc = vmin - 1.5 * (1 - i / n) - 1e-4
-            x = [1.0 / (v - vc) for v in vs]
-            if form == "paper":
-                b = 1.0
-                a = sum(l - xi for l, xi in zip(lv, x)) / len(x)
-            else:
-                mx, ml = sum(x) / len(x), sum(lv) / len(lv)
-                sxx = sum((xi - mx) ** 2 for xi in x)
-                if sxx <= 0:
-                    continue
-                b = sum((xi - mx) * (l - ml) for xi, l in zip(x, lv)) / sxx
-                a = ml - b * mx
-                if b <= 0:
-                    continue
-            res = math.sqrt(sum((a + b * xi - l) ** 2 for xi, l in zip(x, lv)) / len(x))
-            if best is None or res < best["rms"]:
-                best = {"vc": vc, "a": a, "b": b, "rms": res}
-        out[form] = best
-    return out
-
-
-def power_fit(xs, ys):
-    lx, ly = [math.log(x) for x in xs], [math.log(y) for y in ys]
-    mx, my = sum(lx) / len(lx), sum(ly) / len(ly)
-    sxx = sum((a - mx) ** 2 for a in lx)
-    k = sum((a - mx) * (b - my) for a, b in zip(lx, ly)) / sxx
-    return k, math.exp(my - k * mx)
+vft_fit = analysis.vft_fit
+power_fit = analysis.power_fit
 
 
 def table_curves(curves, p0):
@@ -537,16 +481,9 @@ def onset_text(curves, q, L):
     steep = []
     for (p0, v), pts in sorted(curves.items()):
         if p0 == q and v > 0:
-            good = [p for p in pts if p.get("n") and p["sxy"] > 0]
-            best = None
-            for x, y in zip(good, good[1:]):
-                lr = math.log(y["rate"] / x["rate"])
-                gv = math.log(y["sxy"] / x["sxy"]) / lr
-                se = math.hypot(x["err"] / x["sxy"], y["err"] / y["sxy"]) / lr
-                if gv - se > 1.2 and (best is None or gv > best[0]):
-                    best = (gv, math.sqrt(x["rate"] * y["rate"]))
-            if best:
-                steep.append((v, best[1]))
+            th = analysis.onset_steepest(*_good(pts), epsilon=0.2)
+            if th:
+                steep.append((v, th))
     if len(steep) >= 2:
         k, _ = power_fit([v for v, _ in steep], [t for _, t in steep])
         L.append("")

@@ -17,6 +17,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(os.path.dirname(HERE))
+sys.path.insert(0, os.path.join(REPO, "clients", "python"))
+from tissued_client import analysis  # noqa: E402  (the analysis code lives once, there)
 
 # Paper's Table I (docs/MODEL.md); every scene starts from this and overrides.
 TABLE_I = {"dt": 0.01, "Dr": 0.5, "l_T1": 0.07}
@@ -185,31 +187,14 @@ def steady_samples(res, skip_strain):
 
 def block_mean(xs, nblocks=8):
     """Mean and its standard error from nblocks contiguous block averages."""
-    n = len(xs)
-    if n == 0:
-        return float("nan"), float("nan")
-    m = sum(xs) / n
-    nb = min(nblocks, n)
-    if nb < 2:
-        return m, float("nan")
-    size = n // nb
-    blocks = [sum(xs[i * size:(i + 1) * size]) / size for i in range(nb)]
-    bm = sum(blocks) / nb
-    var = sum((b - bm) ** 2 for b in blocks) / (nb - 1)
-    return m, math.sqrt(var / nb)
+    m, e, _ = analysis.block_average(xs, nblocks)
+    return m, e
 
 
 def mean_err_over_seeds(values_errs):
-    """Combine per-seed (mean, err): mean of means, error = sd/sqrt(n) over seeds
-    (or the propagated block error if that is larger or there is one seed)."""
-    ms = [m for m, _ in values_errs]
-    n = len(ms)
-    m = sum(ms) / n
-    prop = math.sqrt(sum((e if math.isfinite(e) else 0.0) ** 2 for _, e in values_errs)) / n
-    if n > 1:
-        sd = math.sqrt(sum((x - m) ** 2 for x in ms) / (n - 1)) / math.sqrt(n)
-        return m, max(sd, prop)
-    return m, prop
+    """Combine per-seed (mean, err): analysis.pool_means."""
+    m, e, _ = analysis.pool_means(values_errs)
+    return m, e
 
 
 class Checks:

@@ -2,7 +2,10 @@
 
 block_average: mean and standard error from block means (correlated samples).
 log_slopes: G = dlog sigma / dlog rate between neighbouring rates.
-onsets: the paper's thickening / thinning onsets (epsilon = 0.2, delta = 0.1).
+onsets: the paper's thickening / thinning onsets (epsilon = 0.2, delta = 0.1);
+onset_steepest, newtonian_viscosity, flow_curve_summary: the rest of what a flow curve
+gives; pool_means: seeds pooled; power_fit, vft_fit: the paper's fits. Used by
+clients/sweep collect, clients/flow_curve and the validation suite.
 drift_test, steady_window: the steady-state rule of flow_curve and step_shear (a drift
 test on block means; clients/README.md "Steady state").
 """
@@ -52,23 +55,132 @@ def log_slopes(rates, sigma):
 
 def onsets(mid_rates, G, epsilon=0.2, delta=0.1):
     """The paper's onsets (Hertaeg, Fielding & Bi): thick = the first rate at which
-    G rises above 1 + epsilon; thin = the first rate after that at which G falls
-    below 1 - delta (shear thinning again). With no thickening, thin is the first
-    rate with G < 1 - delta. Returns a dict with rate_thick, rate_thin (None when
-    absent) and G_max."""
+    G rises above 1 + epsilon; thin = the first rate at which G falls below
+    1 - delta after an interval that was Newtonian or thickening (G >= 1 - delta), so
+    that a yield-stress plateau (G ~ 0 throughout) is not called thinning. Rates are the
+    interval midpoints of log_slopes. Returns a dict with rate_thick, rate_thin (None
+    when absent), G_max and thickening."""
     mid = np.asarray(mid_rates)
     G = np.asarray(G)
     out = {"epsilon": epsilon, "delta": delta, "rate_thick": None, "rate_thin": None,
            "G_max": float(G.max()) if len(G) else None,
            "thickening": bool(len(G) and G.max() > 1 + epsilon)}
-    start = 0
     above = np.nonzero(G > 1 + epsilon)[0]
     if len(above):
         out["rate_thick"] = float(mid[above[0]])
-        start = above[0] + 1
-    below = np.nonzero(G[start:] < 1 - delta)[0]
-    if len(below):
-        out["rate_thin"] = float(mid[start + below[0]])
+    seen = False
+    for m, g in zip(mid, G):
+        if g >= 1 - delta:
+            seen = True
+        elif seen:
+            out["rate_thin"] = float(m)
+            break
+    return out
+
+
+def onset_steepest(rates, sigma, err, epsilon=0.2):
+    """An onset less sensitive to noise on tiny stresses than the first crossing: the
+    midpoint of the steepest interval whose G exceeds 1 + epsilon by more than its own
+    standard error (from the two stresses' errors). None when no interval qualifies."""
+    best = None
+    pts = [(r, s, e) for r, s, e in zip(rates, sigma, err) if s > 0 and np.isfinite(s)]
+    for (r0, s0, e0), (r1, s1, e1) in zip(pts, pts[1:]):
+        lr = math.log(r1 / r0)
+        g = math.log(s1 / s0) / lr
+        se = math.hypot(_finite(e0) / s0, _finite(e1) / s1) / lr
+        if g - se > 1 + epsilon and (best is None or g > best[0]):
+            best = (g, math.sqrt(r0 * r1))
+    return best[1] if best else None
+
+
+def _finite(x):
+    return x if x is not None and np.isfinite(x) else 0.0
+
+
+def newtonian_viscosity(rates, sigma, err, tol=0.2):
+    """The zero-shear viscosity eta = sigma / rate at the lowest rate, accepted as
+    Newtonian when G from the lowest rate to the next is within 1 +- tol; with the next
+    interval Newtonian too, the mean of the two lowest rates' eta. Returns (eta, err,
+    [rates used]) or None (no Newtonian branch in the measured range)."""
+    pts = [(r, s, e) for r, s, e in zip(rates, sigma, err) if s > 0 and np.isfinite(s)]
+    if len(pts) < 2:
+        return None
+    _, G = log_slopes([p[0] for p in pts], [p[1] for p in pts])
+    if abs(G[0] - 1.0) > tol:
+        return None
+    use = pts[:2] if len(G) > 1 and abs(G[1] - 1.0) <= tol else pts[:1]
+    eta = sum(s / r for r, s, _ in use) / len(use)
+    e = math.sqrt(sum((_finite(x) / r) ** 2 for r, _, x in use)) / len(use)
+    return eta, e, [r for r, _, _ in use]
+
+
+def pool_means(per_run):
+    """Pool independent runs (seeds) of one point from their (mean, err): the mean of
+    the means, with the larger of the spread of the means / sqrt(n) and the propagated
+    errors (the spread alone is unreliable with 2 or 3 seeds). Returns (mean, err, n)."""
+    ms = [m for m, _ in per_run if np.isfinite(m)]
+    n = len(ms)
+    if n == 0:
+        return math.nan, math.nan, 0
+    m = sum(ms) / n
+    prop = math.sqrt(sum(_finite(e) ** 2 for mm, e in per_run if np.isfinite(mm))) / n
+    if n > 1:
+        sd = math.sqrt(sum((x - m) ** 2 for x in ms) / (n - 1)) / math.sqrt(n)
+        return m, max(sd, prop), n
+    return m, prop, n
+
+
+def flow_curve_summary(rates, sigma, err, epsilon=0.2, delta=0.1, newtonian_tol=0.2):
+    """Everything the paper reads off one flow curve (rates increasing): the slopes G
+    between neighbours with their midpoints, the onsets (first crossing and steepest),
+    and the Newtonian viscosity."""
+    mid, G = log_slopes(rates, sigma)
+    on = onsets(mid, G, epsilon, delta)
+    ne = newtonian_viscosity(rates, sigma, err, newtonian_tol)
+    return {"G_rates": [float(x) for x in mid], "G": [float(x) for x in G],
+            "rate_thick": on["rate_thick"], "rate_thin": on["rate_thin"], "G_max": on["G_max"],
+            "thickening": on["thickening"],
+            "rate_thick_steepest": onset_steepest(rates, sigma, err, epsilon),
+            "eta": ne[0] if ne else None, "eta_err": ne[1] if ne else None,
+            "eta_rates": ne[2] if ne else []}
+
+
+def power_fit(xs, ys):
+    """Least squares log y = log c + k log x; returns (k, c)."""
+    lx, ly = np.log(np.asarray(xs, float)), np.log(np.asarray(ys, float))
+    k, lc = np.polyfit(lx, ly, 1)
+    return float(k), float(math.exp(lc))
+
+
+def vft_fit(vs, etas):
+    """Fit log eta = a + 1 / (v - vc) (the paper's form, unit coefficient) and the
+    three-parameter log eta = a + b / (v - vc) by a scan over vc < min(v); returns
+    {"paper": {vc, a, b, rms}, "free": {...}} with the rms residual in log eta."""
+    out = {}
+    lv = np.log(np.asarray(etas, float))
+    v = np.asarray(vs, float)
+    vmin = float(v.min())
+    n = 4000
+    for form in ("paper", "free"):
+        best = None
+        for i in range(1, n):
+            vc = vmin - 1.5 * (1 - i / n) - 1e-4
+            x = 1.0 / (v - vc)
+            if form == "paper":
+                b = 1.0
+                a = float(np.mean(lv - x))
+            else:
+                sxx = float(np.sum((x - x.mean()) ** 2))
+                if sxx <= 0:
+                    continue
+                b = float(np.sum((x - x.mean()) * (lv - lv.mean())) / sxx)
+                a = float(lv.mean() - b * x.mean())
+                if b <= 0:
+                    continue
+            res = float(np.sqrt(np.mean((a + b * x - lv) ** 2)))
+            if best is None or res < best["rms"]:
+                best = {"vc": vc, "a": a, "b": b, "rms": res}
+        out[form] = best
     return out
 
 

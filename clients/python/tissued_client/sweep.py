@@ -667,3 +667,86 @@ def squeue_states(job_ids):
         if len(parts) == 2 and parts[0] in out:
             out[parts[0]].append(parts[1])
     return out
+
+
+# ---------------------------------------------------------------- collect
+
+def point_measurement(d, measure_stage, observable="stress_xy", n_blocks=10):
+    """The measured stage of a done point: block-average mean and error of the
+    observable, the drift test of analysis (is the window steady?), T1s per unit strain.
+    None if the point is not done."""
+    import h5py
+    import numpy as np
+    from . import analysis
+    if not verify(d)[0]:
+        return None
+    with h5py.File(os.path.join(d, RESULT), "r") as f:
+        stage = f["observables/stage/value"][()]
+        x = f["observables/%s/value" % observable][()]
+        strain = f["observables/strain/value"][()]
+        t1 = f["observables/t1_count/value"][()]
+    n = min(len(stage), len(x), len(strain), len(t1))
+    sel = stage[:n] == measure_stage
+    xs = x[:n][sel]
+    m, e, nb = analysis.block_average(xs, n_blocks)
+    dr = analysis.drift_test(xs, n_blocks=max(4, n_blocks))
+    s_sel, t_sel = strain[:n][sel], t1[:n][sel]
+    t1_rate = (float(t_sel[-1] - t_sel[0]) / float(s_sel[-1] - s_sel[0])
+               if len(s_sel) > 1 and s_sel[-1] != s_sel[0] else math.nan)
+    return {"mean": m, "err": e, "n_samples": int(len(xs)), "steady": bool(dr["steady"]),
+            "drift": dr["drift"], "t1_per_strain": t1_rate}
+
+
+def collect(root, spec, points, observable=None):
+    """Pool the points over the spec's pool axes (default tissue.seed) and build the flow
+    curves over its curve axis (default dynamics.shear_rate). Returns (rows, curves, info):
+    rows = one pooled point per group of axis values; curves = analysis.flow_curve_summary
+    per group of the remaining axes."""
+    from . import analysis
+    cfg = spec.get("collect", {})
+    axes = []
+    for pt in points:
+        for k in pt.axes:
+            if k not in axes:
+                axes.append(k)
+    pool = cfg.get("pool", ["tissue.seed"] if "tissue.seed" in axes else [])
+    curve = cfg.get("curve", "dynamics.shear_rate" if "dynamics.shear_rate" in axes else None)
+    obs = observable or cfg.get("observable", "stress_xy")
+    nb = int(cfg.get("blocks", 10))
+    keys = [k for k in axes if k not in pool]
+    groups, measured = {}, {}
+    for pt in points:
+        if pt.key not in measured:
+            measured[pt.key] = point_measurement(point_dir(root, pt), pt.measure_stage, obs, nb)
+        g = tuple(pt.axes.get(k) for k in keys)
+        groups.setdefault(g, {})[pt.key] = measured[pt.key]
+    rows = []
+    for g, runs in groups.items():
+        got = [r for r in runs.values() if r is not None]
+        m, e, n = analysis.pool_means([(r["mean"], r["err"]) for r in got])
+        row = dict(zip(keys, g))
+        row.update({"mean": m, "err": e, "n_runs": n, "n_points": len(runs),
+                    "steady": all(r["steady"] for r in got) if got else False,
+                    "t1_per_strain": (sum(r["t1_per_strain"] for r in got) / len(got)) if got else math.nan})
+        if curve == "dynamics.shear_rate" and row.get(curve):
+            row["viscosity"] = m / row[curve]
+        rows.append(row)
+    curves = []
+    if curve:
+        others = [k for k in keys if k != curve]
+        by = {}
+        for row in rows:
+            by.setdefault(tuple(row.get(k) for k in others), []).append(row)
+        for g, rs in sorted(by.items(), key=lambda kv: [json.dumps(x) for x in kv[0]]):
+            rs = sorted((r for r in rs if r["n_runs"]), key=lambda r: r[curve])
+            c = dict(zip(others, g))
+            c.update(analysis.flow_curve_summary([r[curve] for r in rs], [r["mean"] for r in rs],
+                                                 [r["err"] for r in rs]))
+            c["rates"] = [r[curve] for r in rs]
+            c["mean"] = [r["mean"] for r in rs]
+            c["err"] = [r["err"] for r in rs]
+            curves.append(c)
+        rows.sort(key=lambda r: [json.dumps(r.get(k)) for k in others] + [r.get(curve) or 0])
+    info = {"axes": keys, "pool": pool, "curve": curve, "observable": obs, "blocks": nb,
+            "points": len(measured), "done": sum(1 for v in measured.values() if v is not None)}
+    return rows, curves, info
