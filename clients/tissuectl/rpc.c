@@ -26,6 +26,7 @@ static const char *code_name(int code)
         {-32602, "invalid_params"}, {-32603, "internal_error"}, {-32000, "unstable"},
         {-32001, "busy"}, {-32002, "not_live_settable"}, {-32003, "cancelled"},
         {-32004, "scene_error"}, {-32005, "too_large"}, {-32006, "shutting_down"},
+        {-32007, "forbidden"},
     };
     for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
         if (names[i].code == code)

@@ -2,11 +2,13 @@
  * tissued: one executable, a small table of subcommands.
  *   tissued run [SCENE.json]    headless run of a scene, samples as JSON lines
  *   tissued serve ...           the steering daemon
+ *   tissued keygen NAME         a CURVE key pair for serve --curve-secret and clients
  */
 #include <stdio.h>
 #include <string.h>
 
 #include "commands.h"
+#include "keys.h"
 #include "tissued/engine.h"
 #include "tissued_build.h"
 #include "tissued/h5.h"
@@ -20,6 +22,7 @@ typedef struct {
 static const command commands[] = {
     {"run", tissued_run_main, "run a scene to the end without network; samples on stdout"},
     {"serve", tissued_serve_main, "start the steering daemon"},
+    {"keygen", tissued_keygen_main, "write a ZeroMQ CURVE key pair: NAME.key, NAME.key_secret"},
 };
 
 #define N_COMMANDS (sizeof commands / sizeof commands[0])

@@ -32,6 +32,12 @@ static void usage(FILE *out)
             "  --paused           start paused (resume or step to run)\n"
             "  --slice-ms MS      stepping between polls (default 1)\n"
             "  --data-dir DIR     where record/checkpoint/restore files live (default: .)\n"
+            "  --curve-secret F   CURVE: encrypt and authenticate both sockets with this server\n"
+            "                     key (F.key_secret from tissued keygen, mode 0600)\n"
+            "  --controllers DIR  CURVE: public keys (NAME.key) of clients that may do anything\n"
+            "  --observers DIR    CURVE: public keys of clients that may only read and subscribe\n"
+            "  --insecure         allow a non-loopback endpoint without CURVE (logged as a warning)\n"
+            "Without CURVE only loopback and ipc:// endpoints are allowed.\n"
             "Protocol: protocol/PROTOCOL.md. SIGINT/SIGTERM stop cleanly (exit 0).\n",
             TD_SERVER_DEFAULT_CONTROL, TD_SERVER_DEFAULT_STREAM);
 }
@@ -51,6 +57,14 @@ int tissued_serve_main(int argc, char **argv)
             cfg.scene_path = argv[++i];
         } else if (has_value && strcmp(a, "--data-dir") == 0) {
             cfg.data_dir = argv[++i];
+        } else if (has_value && strcmp(a, "--curve-secret") == 0) {
+            cfg.curve_secret = argv[++i];
+        } else if (has_value && strcmp(a, "--controllers") == 0) {
+            cfg.controllers_dir = argv[++i];
+        } else if (has_value && strcmp(a, "--observers") == 0) {
+            cfg.observers_dir = argv[++i];
+        } else if (strcmp(a, "--insecure") == 0) {
+            cfg.insecure = true;
         } else if (has_value && strcmp(a, "--control") == 0) {
             cfg.control_ep = argv[++i];
         } else if (has_value && strcmp(a, "--stream") == 0) {

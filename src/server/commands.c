@@ -181,7 +181,7 @@ static cJSON *error_codes_json(void)
         {JR_INTERNAL_ERROR, "internal_error"}, {TD_RPC_UNSTABLE, "unstable"}, {TD_RPC_BUSY, "busy"},
         {TD_RPC_NOT_LIVE, "not_live_settable"}, {TD_RPC_CANCELLED, "cancelled"},
         {TD_RPC_SCENE, "scene_error"}, {TD_RPC_TOO_LARGE, "too_large"},
-        {TD_RPC_SHUTTING_DOWN, "shutting_down"},
+        {TD_RPC_SHUTTING_DOWN, "shutting_down"}, {TD_RPC_FORBIDDEN, "forbidden"},
     };
     cJSON *arr = cJSON_CreateArray();
     for (size_t i = 0; i < sizeof codes / sizeof codes[0]; i++) {
@@ -817,29 +817,29 @@ static const srv_arg stream_args[] = {
 };
 
 static const srv_command commands[] = {
-    {"hello", cmd_hello, NULL, false, false, "server and protocol version, endpoints, topics, capabilities"},
-    {"help", cmd_help, help_args, false, false, "the commands, their params, the parameters and error codes"},
+    {"hello", cmd_hello, NULL, false, false, "server and protocol version, endpoints, topics, capabilities", SRV_ROLE_OBSERVER},
+    {"help", cmd_help, help_args, false, false, "the commands, their params, the parameters and error codes", SRV_ROLE_OBSERVER},
     {"status", cmd_status, NULL, false, false,
-     "running or paused, step, time, strain, parameters, T1 count, steps per second, subscribers"},
-    {"get", cmd_get, get_args, false, false, "read parameters (all, or the named ones)"},
+     "running or paused, step, time, strain, parameters, T1 count, steps per second, subscribers", SRV_ROLE_OBSERVER},
+    {"get", cmd_get, get_args, false, false, "read parameters (all, or the named ones)", SRV_ROLE_OBSERVER},
     {"set", cmd_set, NULL, true, true,
-     "set live parameters, all or nothing, from the next step; replies with the step it took effect"},
-    {"pause", cmd_pause, NULL, false, true, "stop stepping (idempotent)"},
-    {"resume", cmd_resume, NULL, false, true, "start stepping (idempotent)"},
-    {"step", cmd_step, step_args, false, true, "run n steps then pause"},
-    {"run_until", cmd_run_until, run_until_args, false, true, "run until a time, strain or step, then pause"},
-    {"protocol", cmd_protocol, protocol_args, false, true, "load, replace, inspect or clear the server-side protocol"},
-    {"snapshot", cmd_snapshot, snapshot_args, false, false, "the full configuration now, with sequence numbers"},
-    {"reset", cmd_reset, reset_args, false, true, "build a new tissue from a scene"},
-    {"shutdown", cmd_shutdown, NULL, false, true, "stop at the step boundary, close the sockets, exit 0"},
-    {"stream", cmd_stream, stream_args, false, true, "what each topic publishes and how often"},
+     "set live parameters, all or nothing, from the next step; replies with the step it took effect", SRV_ROLE_CONTROLLER},
+    {"pause", cmd_pause, NULL, false, true, "stop stepping (idempotent)", SRV_ROLE_CONTROLLER},
+    {"resume", cmd_resume, NULL, false, true, "start stepping (idempotent)", SRV_ROLE_CONTROLLER},
+    {"step", cmd_step, step_args, false, true, "run n steps then pause", SRV_ROLE_CONTROLLER},
+    {"run_until", cmd_run_until, run_until_args, false, true, "run until a time, strain or step, then pause", SRV_ROLE_CONTROLLER},
+    {"protocol", cmd_protocol, protocol_args, false, true, "load, replace, inspect or clear the server-side protocol", SRV_ROLE_CONTROLLER},
+    {"snapshot", cmd_snapshot, snapshot_args, false, false, "the full configuration now, with sequence numbers", SRV_ROLE_OBSERVER},
+    {"reset", cmd_reset, reset_args, false, true, "build a new tissue from a scene", SRV_ROLE_CONTROLLER},
+    {"shutdown", cmd_shutdown, NULL, false, true, "stop at the step boundary, close the sockets, exit 0", SRV_ROLE_CONTROLLER},
+    {"stream", cmd_stream, stream_args, false, true, "what each topic publishes and how often", SRV_ROLE_CONTROLLER},
     /* the HDF5 layer's commands (cmd_h5.c) */
     {"record", srv_cmd_record, td_record_args, false, true,
-     "record observables and snapshots to an HDF5 file in the data directory: start, stop, status"},
+     "record observables and snapshots to an HDF5 file in the data directory: start, stop, status", SRV_ROLE_CONTROLLER},
     {"checkpoint", srv_cmd_checkpoint, td_checkpoint_args, false, false,
-     "write the full state (exact restart) to an HDF5 file in the data directory"},
+     "write the full state (exact restart) to an HDF5 file in the data directory", SRV_ROLE_CONTROLLER},
     {"restore", srv_cmd_restore, td_restore_args, false, true,
-     "replace the tissue by a checkpoint's; it continues bit for bit"},
+     "replace the tissue by a checkpoint's; it continues bit for bit", SRV_ROLE_CONTROLLER},
 };
 
 const srv_command *srv_command_table(int *n)

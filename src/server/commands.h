@@ -3,6 +3,7 @@
 #define SRV_COMMANDS_H
 
 #include "server_internal.h"
+#include "zap.h"
 
 struct td_server;
 typedef struct srv_call srv_call;
@@ -35,6 +36,8 @@ typedef struct {
     bool open_params;    /* params are free-form names checked by the handler (set) */
     bool mutates;        /* changes the simulation or the server's configuration */
     const char *help;
+    srv_role role;       /* the least role that may call it (zap.h): omitted = controllers only;
+                            SRV_ROLE_OBSERVER = observers too */
 } srv_command;
 
 struct srv_call {

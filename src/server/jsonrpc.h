@@ -25,6 +25,7 @@
 #define TD_RPC_SCENE (-32004)         /* scene or protocol rejected (message says where) */
 #define TD_RPC_TOO_LARGE (-32005)     /* request larger than the server's limit */
 #define TD_RPC_SHUTTING_DOWN (-32006) /* the server is stopping */
+#define TD_RPC_FORBIDDEN (-32007)     /* the client's role (observer) may not call this command */
 
 /* An error to send back: code, message, optional data (owned). */
 typedef struct {

@@ -37,7 +37,9 @@ void srv_close_sockets(td_server *srv)
         zmq_close(srv->control);
     if (srv->stream)
         zmq_close(srv->stream);
-    srv->control = srv->stream = NULL;
+    if (srv->zap)
+        zmq_close(srv->zap);
+    srv->control = srv->stream = srv->zap = NULL;
     if (srv->zctx)
         zmq_ctx_term(srv->zctx);
     srv->zctx = NULL;
@@ -56,6 +58,30 @@ td_status td_server_bind(td_server *srv, td_error *err)
     }
     int linger = SRV_LINGER_MS, hwm = SRV_STREAM_SNDHWM, one = 1;
     int64_t maxmsg = SRV_ZMQ_MAXMSGSIZE;
+    if (srv->auth.curve) {
+        /* The ZAP handler must exist before the first handshake: bound first, answered in
+           the loop (zap.c). Both sockets are CURVE servers in the "tissued" domain. */
+        int zero = 0;
+        srv->zap = zmq_socket(srv->zctx, ZMQ_REP);
+        if (!srv->zap || zmq_setsockopt(srv->zap, ZMQ_LINGER, &zero, sizeof zero) != 0 ||
+            zmq_bind(srv->zap, "inproc://zeromq.zap.01") != 0) {
+            td_status s = zfail(err, "cannot start the ZAP handler", NULL);
+            srv_close_sockets(srv);
+            return s;
+        }
+        void *socks[2] = {srv->control, srv->stream};
+        for (int i = 0; i < 2; i++)
+            if (zmq_setsockopt(socks[i], ZMQ_CURVE_SERVER, &one, sizeof one) != 0 ||
+                zmq_setsockopt(socks[i], ZMQ_CURVE_SECRETKEY, srv->auth.server.secret_z85, 40) != 0 ||
+                zmq_setsockopt(socks[i], ZMQ_ZAP_DOMAIN, "tissued", 7) != 0) {
+                td_status s = zfail(err, "cannot switch CURVE on (libzmq without CURVE?)", NULL);
+                srv_close_sockets(srv);
+                return s;
+            }
+    }
+    /* IPv6 endpoints (tcp://[::1]:5555) work; IPv4 ones still do. */
+    zmq_setsockopt(srv->control, ZMQ_IPV6, &one, sizeof one);
+    zmq_setsockopt(srv->stream, ZMQ_IPV6, &one, sizeof one);
     if (zmq_setsockopt(srv->control, ZMQ_MAXMSGSIZE, &maxmsg, sizeof maxmsg) != 0 ||
         zmq_setsockopt(srv->control, ZMQ_LINGER, &linger, sizeof linger) != 0 ||
         zmq_setsockopt(srv->stream, ZMQ_LINGER, &linger, sizeof linger) != 0 ||
@@ -168,6 +194,13 @@ static bool handle_control(td_server *srv)
         return true;
     }
     peer.fd = zmq_msg_get(&body, ZMQ_SRCFD); /* -1 when unknown */
+    /* The role comes with every message: the ZAP handler tagged the connection (zap.c). */
+    const char *uid = srv->auth.curve ? zmq_msg_gets(&body, "User-Id") : NULL;
+    peer.role = srv_role_of_user(uid, srv->auth.curve);
+    if (uid)
+        snprintf(peer.who, sizeof peer.who, "%s", uid);
+    else
+        snprintf(peer.who, sizeof peer.who, "fd %d", peer.fd);
     char *reply = srv_process(srv, &peer, zmq_msg_data(&body), zmq_msg_size(&body));
     zmq_msg_close(&body);
     if (reply) {
@@ -236,12 +269,15 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
         srv_log(&srv->log, TD_LOG_ERROR, "td_server_run: sockets not bound");
         return 1;
     }
-    zmq_pollitem_t items[3] = {
+    zmq_pollitem_t items[4] = {
         {srv->control, 0, ZMQ_POLLIN, 0},
         {srv->stream, 0, ZMQ_POLLIN, 0},
-        {srv->monitor, 0, ZMQ_POLLIN, 0},
     };
-    int n_items = srv->monitor ? 3 : 2;
+    int n_items = 2;
+    if (srv->monitor)
+        items[n_items++] = (zmq_pollitem_t){srv->monitor, 0, ZMQ_POLLIN, 0};
+    if (srv->zap)
+        items[n_items++] = (zmq_pollitem_t){srv->zap, 0, ZMQ_POLLIN, 0};
     while (!srv->stop_requested && !(stop_flag && *stop_flag)) {
         if (srv->running)
             srv_run_slice(srv, srv->slice_s, INT64_MAX);
@@ -255,6 +291,10 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
             srv_log(&srv->log, TD_LOG_ERROR, "zmq_poll: %s", zmq_strerror(zmq_errno()));
             break;
         }
+        /* Handshakes wait for the ZAP handler: answer them every round. */
+        for (int k = 0; srv->zap && k < TD_MAX_REQUESTS_PER_ROUND; k++)
+            if (!srv_zap_handle(srv->zap, &srv->auth, &srv->log))
+                break;
         /* Connection events first: a closed connection's waiters go before a request from
            a new connection that may reuse its fd is read. */
         while (handle_monitor(srv))

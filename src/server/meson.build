@@ -10,10 +10,15 @@ server_src = files(
   'snapshot.c',
   'loop.c',
   'cmd_h5.c',  # record / checkpoint / restore (the HDF5 layer's)
+  'zap.c',     # CURVE: the ZAP handler and the roles
 )
+# ZeroMQ certificates: the server, `tissued keygen` and tissuectl read and write them.
+keys_lib = static_library('tissued_keys', 'keys.c', dependencies : [zmq_dep])
+keys_dep = declare_dependency(link_with : keys_lib, include_directories : include_directories('.'),
+  dependencies : [zmq_dep])
 server_lib = static_library('tissued_server', server_src,
   include_directories : [inc, build_inc],
-  dependencies : [scene_dep, engine_dep, h5_dep, cjson_dep, zmq_dep, m_dep, build_info_dep])
+  dependencies : [scene_dep, engine_dep, h5_dep, cjson_dep, zmq_dep, m_dep, build_info_dep, keys_dep])
 server_dep = declare_dependency(link_with : server_lib,
   include_directories : [inc, include_directories('.')],
-  dependencies : [scene_dep, engine_dep, h5_dep, cjson_dep, zmq_dep, m_dep])
+  dependencies : [scene_dep, engine_dep, h5_dep, cjson_dep, zmq_dep, m_dep, keys_dep])

@@ -36,6 +36,74 @@ static char *dup_or_null(const char *s)
     return d;
 }
 
+/* Only this machine can reach the endpoint: ipc://, inproc://, or tcp:// on a loopback
+   address or interface (127.0.0.0/8, ::1, localhost, lo). "*", 0.0.0.0 and the rest: no. */
+bool srv_endpoint_is_local(const char *ep)
+{
+    if (strncmp(ep, "ipc://", 6) == 0 || strncmp(ep, "inproc://", 9) == 0)
+        return true;
+    if (strncmp(ep, "tcp://", 6) != 0)
+        return false;
+    const char *host = ep + 6;
+    const char *colon = strrchr(host, ':');
+    if (!colon)
+        return false;
+    size_t n = (size_t)(colon - host);
+    if (n >= 2 && host[0] == '[' && host[n - 1] == ']') {
+        host++;
+        n -= 2;
+    }
+    if ((n == 3 && strncmp(host, "::1", 3) == 0) || (n == 9 && strncmp(host, "localhost", 9) == 0) ||
+        (n == 2 && strncmp(host, "lo", 2) == 0))
+        return true;
+    if (n < 4 || n > 15 || strncmp(host, "127.", 4) != 0)
+        return false;
+    for (size_t i = 0; i < n; i++)
+        if (!(host[i] == '.' || (host[i] >= '0' && host[i] <= '9')))
+            return false;
+    return true;
+}
+
+/* CURVE keys, or loopback only, or an explicit --insecure. */
+static td_status setup_auth(td_server *srv, const td_server_config *cfg, td_error *err)
+{
+    char msg[sizeof err->msg];
+    if (srv_auth_load(&srv->auth, cfg->curve_secret, cfg->controllers_dir, cfg->observers_dir, msg,
+                      sizeof msg) != 0) {
+        err->code = TD_ERR_INVALID;
+        snprintf(err->msg, sizeof err->msg, "%s", msg);
+        return TD_ERR_INVALID;
+    }
+    if (!cfg->curve_secret && cfg->observers_dir) {
+        err->code = TD_ERR_INVALID;
+        snprintf(err->msg, sizeof err->msg, "--observers goes with --curve-secret and --controllers");
+        return TD_ERR_INVALID;
+    }
+    srv->insecure = cfg->insecure;
+    const char *eps[2] = {srv->control_ep_cfg, srv->stream_ep_cfg};
+    for (int i = 0; i < 2; i++) {
+        if (srv->auth.curve || srv_endpoint_is_local(eps[i]))
+            continue;
+        if (cfg->insecure) {
+            srv_log(&srv->log, TD_LOG_WARN,
+                    "--insecure: %s is reachable from other machines, with no authentication and "
+                    "no encryption: anyone who reaches it can steer this server", eps[i]);
+            continue;
+        }
+        err->code = TD_ERR_INVALID;
+        snprintf(err->msg, sizeof err->msg,
+                 "refusing %.40s without CURVE (anyone reaching it could steer this server): "
+                 "make keys with tissued keygen server and tissued keygen NAME, put NAME.key in "
+                 "DIR, start with --curve-secret server.key_secret --controllers DIR; or keep "
+                 "loopback and use an SSH tunnel; --insecure overrides", eps[i]);
+        return TD_ERR_INVALID;
+    }
+    if (srv->auth.curve)
+        srv_log(&srv->log, TD_LOG_INFO, "CURVE on: server key %s, %d controller key(s), %d observer "
+                "key(s)", srv->auth.server.public_z85, srv->auth.controllers.n, srv->auth.observers.n);
+    return TD_OK;
+}
+
 static td_status load_scene(const td_server_config *cfg, td_scene *scene, td_error *err)
 {
     if (cfg->scene_json)
@@ -68,7 +136,7 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
         td_server_free(srv);
         return NULL;
     }
-    if (load_scene(cfg, &srv->scene, err) != TD_OK ||
+    if (setup_auth(srv, cfg, err) != TD_OK || load_scene(cfg, &srv->scene, err) != TD_OK ||
         srv_h5_init(srv, cfg->data_dir, err) != TD_OK) {
         td_server_free(srv);
         return NULL;
@@ -119,6 +187,7 @@ void td_server_free(td_server *srv)
     srv_streams_free(srv);
     td_sim_free(srv->sim);
     td_scene_free(&srv->scene);
+    srv_auth_free(&srv->auth);
     free(srv->control_ep_cfg);
     free(srv->stream_ep_cfg);
     free(srv);
@@ -236,6 +305,32 @@ static bool check_params(const srv_command *cmd, const cJSON *params, srv_rpc_er
     return true;
 }
 
+/* A mutating command is an INFO line naming its client (an audit trail), at most
+   SRV_COMMAND_LOG_PER_S a second: beyond that a flood costs one summary line a second, not
+   megabytes a minute. Reading commands are DEBUG lines. */
+#define SRV_COMMAND_LOG_PER_S 20
+static void log_command(td_server *srv, const srv_peer *peer, const srv_command *cmd)
+{
+    const char *who = peer && peer->who[0] ? peer->who : "in-process";
+    if (!cmd->mutates) {
+        srv_log(&srv->log, TD_LOG_DEBUG, "command %s from %s", cmd->name, who);
+        return;
+    }
+    double now = srv_now();
+    if (now - srv->cmdlog_window >= 1.0) {
+        if (srv->cmdlog_suppressed > 0)
+            srv_log(&srv->log, TD_LOG_INFO, "(%d more command lines in the last second not logged)",
+                    srv->cmdlog_suppressed);
+        srv->cmdlog_window = now;
+        srv->cmdlog_count = 0;
+        srv->cmdlog_suppressed = 0;
+    }
+    if (srv->cmdlog_count++ < SRV_COMMAND_LOG_PER_S)
+        srv_log(&srv->log, TD_LOG_INFO, "command %s from %s", cmd->name, who);
+    else
+        srv->cmdlog_suppressed++;
+}
+
 /* One request object; returns the reply, or NULL (notification, or deferred). */
 static cJSON *dispatch_one(td_server *srv, const srv_peer *peer, const cJSON *obj, bool in_batch)
 {
@@ -258,6 +353,16 @@ static cJSON *dispatch_one(td_server *srv, const srv_peer *peer, const cJSON *ob
         cJSON_AddStringToObject(data, "method", name);
         return jr_error(req.id, JR_METHOD_NOT_FOUND, "method not found", data);
     }
+    if (peer && peer->role == SRV_ROLE_OBSERVER && cmd->role != SRV_ROLE_OBSERVER) {
+        srv_log(&srv->log, TD_LOG_WARN, "%s refused: %s is an observer", cmd->name, peer->who);
+        if (notification)
+            return NULL;
+        cJSON *data = cJSON_CreateObject();
+        cJSON_AddStringToObject(data, "method", cmd->name);
+        cJSON_AddStringToObject(data, "role", srv_role_name(peer->role));
+        return jr_error(req.id, TD_RPC_FORBIDDEN, "forbidden: observers may not call this command",
+                        data);
+    }
     if (!check_params(cmd, req.params, &err)) {
         srv_log(&srv->log, TD_LOG_INFO, "%s: invalid params: %s", cmd->name, err.message);
         if (notification) {
@@ -271,7 +376,7 @@ static cJSON *dispatch_one(td_server *srv, const srv_peer *peer, const cJSON *ob
     const cJSON *params = req.params ? req.params : no_params;
     srv_call call = {.peer = peer, .id = req.id, .in_batch = in_batch};
     cJSON *result = NULL;
-    srv_log(&srv->log, cmd->mutates ? TD_LOG_INFO : TD_LOG_DEBUG, "command %s", cmd->name);
+    log_command(srv, peer, cmd);
     int rc = params ? cmd->handler(srv, params, &call, &result, &err)
                     : (srv_rpc_error_set(&err, JR_INTERNAL_ERROR, "out of memory"), -1);
     cJSON_Delete(no_params);

@@ -31,6 +31,13 @@ typedef struct {
     double slice_ms;         /* stepping time between polls; <= 0: 1 ms */
     int max_reset_cells;     /* largest tissue `reset` may build; <= 0: TD_SCENE_MAX_CELLS */
     const char *data_dir;    /* record/checkpoint/restore files live here (NULL: working dir) */
+    /* CURVE (zap.h): the server's secret certificate and the directories of the clients'
+       public ones. Without them only loopback (and ipc://) endpoints are allowed, unless
+       insecure is set (then a warning is logged at every start). */
+    const char *curve_secret;
+    const char *controllers_dir;
+    const char *observers_dir;
+    bool insecure;
 } td_server_config;
 
 typedef struct td_server td_server;

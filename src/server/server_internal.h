@@ -20,6 +20,7 @@
 #include "jsonrpc.h"
 #include "log.h"
 #include "server.h"
+#include "zap.h"
 #include "tissued/engine.h"
 #include "tissued/scene.h"
 
@@ -45,6 +46,8 @@ typedef struct {
     bool valid; /* false: in-process call, replies are handed back, not sent */
     int fd;     /* the connection's socket (ZMQ_SRCFD), -1 unknown: a waiter is dropped when
                    its connection closes */
+    srv_role role;  /* from the connection's CURVE key (zap.h); controller without CURVE */
+    char who[96];   /* for the log: "controller:alice" (CURVE) or "fd 12" */
 } srv_peer;
 
 /* A client waiting for a goal ("wait": true). */
@@ -131,6 +134,12 @@ struct td_server {
     /* Sockets (NULL in process). */
     void *zctx, *control, *stream;
     void *monitor; /* PAIR receiving the control socket's connection events (logged) */
+    void *zap;     /* REP on inproc://zeromq.zap.01 when CURVE is on (zap.c) */
+    srv_auth auth;
+    bool insecure;
+    /* rate limit of the per-command log lines (server.c) */
+    double cmdlog_window;
+    int cmdlog_count, cmdlog_suppressed;
 
     /* Throughput: steps and stepping seconds over the current window. */
     double ns_per_step;       /* moving estimate, sizes the step chunks */
@@ -149,6 +158,9 @@ double srv_now(void);
 /* Send (socket) or keep (in process) a reply object; takes it over. */
 void srv_send_reply(struct td_server *srv, const srv_peer *peer, cJSON *reply);
 char *srv_process(struct td_server *srv, const srv_peer *peer, const char *buf, size_t len);
+
+/* server.c: true when only this machine can reach the endpoint (ipc, loopback tcp). */
+bool srv_endpoint_is_local(const char *ep);
 
 /* loop.c: close both sockets and the context (idempotent). */
 void srv_close_sockets(struct td_server *srv);

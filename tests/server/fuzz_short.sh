@@ -70,4 +70,22 @@ if ! ./fuzz_server -max_total_time="$seconds" -max_len=4096 -timeout=10 -rss_lim
     exit 1
 fi
 grep -E "^stat::number_of_executed_units|^#[0-9]+.*DONE" "$work/fuzz.log" | tail -n 2 || true
+
+# The ZAP handler's decision (src/server/zap.c): a third of the time again.
+echo "fuzz_short: building the ZAP target"
+"$CLANG" -std=c17 -g -O1 -D_POSIX_C_SOURCE=200809L -DTISSUED_LIBFUZZER \
+    -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
+    -I"$root/src/server" "$root/src/server/zap.c" "$root/src/server/keys.c" \
+    "$root/src/server/log.c" "$here/fuzz_zap.c" \
+    $(pkg-config --cflags --libs libzmq) -o "$work/fuzz_zap"
+mkdir -p "$work/corpus_zap"
+cp "$here"/fuzz_corpus_zap/* "$work/corpus_zap/"
+if ! ./fuzz_zap -max_total_time=$(( (seconds + 2) / 3 )) -max_len=1024 -timeout=10 \
+        -print_final_stats=1 corpus_zap >"$work/fuzz_zap.log" 2>&1; then
+    keep=1
+    tail -n 60 "$work/fuzz_zap.log"
+    echo "fuzz_short: ZAP target FAILED; reproducer and log kept in $work (run ./fuzz_zap <crash-file>)"
+    exit 1
+fi
+grep -E "^stat::number_of_executed_units" "$work/fuzz_zap.log" | tail -n 1 || true
 echo "fuzz_short: OK"

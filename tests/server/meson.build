@@ -9,6 +9,7 @@ server_tests = [
   ['server_physics', 'test_physics.py', 60],
   ['server_lifecycle', 'test_lifecycle.py', 60],
   ['server_protocol_doc', 'test_protocol_doc.py', 60],
+  ['server_security', 'test_security.py', 90],  # CURVE keys and roles (issue 13)
 ]
 foreach t : server_tests
   test(t[0], python3_debian,
@@ -38,3 +39,11 @@ test('server_fuzz_replay', fuzz_server_replay,
 test('server_fuzz_short', find_program('fuzz_short.sh'),
   env : ['FUZZ_SECONDS=15'],
   suite : ['server', 'fuzz'], timeout : 300)
+
+# The ZAP handler's decision (CURVE keys and roles), fuzzed: replay here, libFuzzer in
+# fuzz_short.sh.
+fuzz_zap_replay = executable('fuzz_zap_replay', 'fuzz_zap.c', dependencies : [server_dep])
+test('server_fuzz_zap_replay', fuzz_zap_replay,
+  args : files('fuzz_corpus_zap/controller.bin', 'fuzz_corpus_zap/observer.bin',
+    'fuzz_corpus_zap/stranger.bin', 'fuzz_corpus_zap/plain.bin', 'fuzz_corpus_zap/bad_version.bin'),
+  suite : 'server', timeout : 60)

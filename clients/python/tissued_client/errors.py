@@ -19,6 +19,7 @@ CANCELLED = -32003
 SCENE_ERROR = -32004
 TOO_LARGE = -32005
 SHUTTING_DOWN = -32006
+FORBIDDEN = -32007
 
 
 class TissuedError(Exception):
@@ -98,6 +99,11 @@ class ShuttingDown(TissuedError):
     name = "shutting_down"
 
 
+class Forbidden(TissuedError):
+    """This client's key is an observer's: it may read and subscribe, not steer."""
+    name = "forbidden"
+
+
 class Timeout(TissuedError, TimeoutError):
     """No reply (or no stream message) within the timeout. code is None."""
     name = "timeout"
@@ -135,7 +141,7 @@ _BY_CODE = {
     METHOD_NOT_FOUND: MethodNotFound, INVALID_PARAMS: InvalidParams,
     INTERNAL_ERROR: InternalError, UNSTABLE: Unstable, BUSY: Busy,
     NOT_LIVE_SETTABLE: NotLiveSettable, CANCELLED: Cancelled, SCENE_ERROR: SceneError,
-    TOO_LARGE: TooLarge, SHUTTING_DOWN: ShuttingDown,
+    TOO_LARGE: TooLarge, SHUTTING_DOWN: ShuttingDown, FORBIDDEN: Forbidden,
 }
 
 

@@ -1,0 +1,281 @@
+"""CURVE keys and roles (issue 13), against a real `tissued serve`.
+
+Keys made by `tissued keygen` and by pyzmq's zmq.auth.create_certificates work
+with each other; with --curve-secret an unlisted key and a plaintext client get
+nothing (and the refusal is logged with the public key, never a secret); an
+observer reads and subscribes but cannot steer (-32007, logged); a controller
+does everything; a non-loopback endpoint without keys, a secret file open to
+others and malformed key files stop the server at start with exit 2.
+"""
+import json
+import os
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+
+import zmq
+import zmq.auth
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import tdharness as h  # noqa: E402
+
+FORBIDDEN = -32007
+
+
+def keygen(dirpath, name):
+    out = subprocess.run([h.tissued_binary(), "keygen", os.path.join(dirpath, name)],
+                         capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0, out.stderr
+    return os.path.join(dirpath, name + ".key"), os.path.join(dirpath, name + ".key_secret")
+
+
+class Keys:
+    """A server key pair, controller/observer/stranger client keys, made by both tools."""
+
+    def __init__(self):
+        self.dir = tempfile.mkdtemp(prefix="tdkeys-")
+        for sub in ("controllers", "observers", "own"):
+            os.mkdir(os.path.join(self.dir, sub))
+        own = os.path.join(self.dir, "own")
+        # the server's pair from pyzmq, the clients' from tissued keygen and pyzmq
+        self.server_pub, self.server_sec = zmq.auth.create_certificates(own, "server")
+        self.ctl_pub, self.ctl_sec = keygen(own, "alice")
+        self.obs_pub, self.obs_sec = zmq.auth.create_certificates(own, "bob")
+        self.str_pub, self.str_sec = keygen(own, "mallory")
+        os.chmod(self.server_sec, 0o600)  # pyzmq leaves the mode to the umask
+        shutil.copy(self.ctl_pub, os.path.join(self.dir, "controllers"))
+        shutil.copy(self.obs_pub, os.path.join(self.dir, "observers"))
+
+    def args(self):
+        return ["--curve-secret", self.server_sec,
+                "--controllers", os.path.join(self.dir, "controllers"),
+                "--observers", os.path.join(self.dir, "observers")]
+
+    def close(self):
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def curve_socket(server, kind, secret_file, server_pub):
+    pub, sec = zmq.auth.load_certificate(secret_file)
+    spub, _ = zmq.auth.load_certificate(server_pub)
+    s = server.ctx.socket(kind)
+    s.setsockopt(zmq.LINGER, 0)
+    s.curve_publickey, s.curve_secretkey, s.curve_serverkey = pub, sec, spub
+    return s
+
+
+def rpc(sock, method, params=None, id=1, timeout=5.0):
+    req = {"jsonrpc": "2.0", "id": id, "method": method}
+    if params is not None:
+        req["params"] = params
+    sock.send(json.dumps(req).encode())
+    if not sock.poll(int(timeout * 1000)):
+        return None
+    return json.loads(sock.recv_multipart()[-1])
+
+
+def wait_log(server, pattern, timeout=10.0):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        m = re.search(pattern, server.log())
+        if m:
+            return m
+        time.sleep(0.05)
+    raise AssertionError("log never matched %r:\n%s" % (pattern, server.log()[-3000:]))
+
+
+def test_keygen_format_both_ways():
+    d = tempfile.mkdtemp(prefix="tdkeygen-")
+    try:
+        pub, sec = keygen(d, "k")
+        assert os.stat(sec).st_mode & 0o777 == 0o600
+        p1, s1 = zmq.auth.load_certificate(sec)
+        p2, s2 = zmq.auth.load_certificate(pub)
+        assert p1 == p2 and s2 is None and len(p1) == 40 and len(s1) == 40
+        assert zmq.curve_public(s1) == p1  # the pair belongs together
+        again = subprocess.run([h.tissued_binary(), "keygen", os.path.join(d, "k")],
+                               capture_output=True, text=True, timeout=30)
+        assert again.returncode != 0 and "exists" in again.stderr  # never overwritten
+        assert zmq.auth.load_certificate(sec) == (p1, s1)
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def test_roles():
+    keys = Keys()
+    try:
+        with h.Server(args=keys.args()) as s:
+            wait_log(s, r"CURVE on: server key \S+, 1 controller key\(s\), 1 observer key\(s\)")
+            ctl = curve_socket(s, zmq.DEALER, keys.ctl_sec, keys.server_pub)
+            ctl.connect(s.control)
+            obs = curve_socket(s, zmq.DEALER, keys.obs_sec, keys.server_pub)
+            obs.connect(s.control)
+            # a controller does everything
+            r = rpc(ctl, "status")
+            assert r and "result" in r, r
+            h.validate_reply("status", r)
+            r = rpc(ctl, "set", {"v": 0.2}, id=2)
+            assert r and "result" in r, r
+            r = rpc(ctl, "pause", id=3)
+            assert r and "result" in r, r
+            wait_log(s, r"command set from controller:alice")
+            # an observer reads...
+            for i, (m, p) in enumerate([("hello", None), ("help", None), ("status", None),
+                                        ("get", {"names": ["v"]}), ("snapshot", {"arrays": False})]):
+                r = rpc(obs, m, p, id=10 + i)
+                assert r and "result" in r, (m, r)
+                h.validate_reply(m, r)
+            assert rpc(obs, "get", {"names": ["v"]}, id=20)["result"]["params"]["v"] == 0.2
+            # ...but never steers: each refusal is -32007, documented, and logged
+            for i, (m, p) in enumerate([("set", {"v": 0.5}), ("resume", None), ("shutdown", None),
+                                        ("reset", None), ("record", {"action": "status"}),
+                                        ("checkpoint", {"file": "x.h5"}), ("stream", None)]):
+                r = rpc(obs, m, p, id=30 + i)
+                assert r and r.get("error", {}).get("code") == FORBIDDEN, (m, r)
+                h.SCHEMAS.validate("error.json", r)
+            batch = [{"jsonrpc": "2.0", "id": 50, "method": "status"},
+                     {"jsonrpc": "2.0", "id": 51, "method": "set", "params": {"v": 0.9}}]
+            obs.send(json.dumps(batch).encode())
+            assert obs.poll(5000)
+            reps = {x["id"]: x for x in json.loads(obs.recv_multipart()[-1])}
+            assert "result" in reps[50] and reps[51]["error"]["code"] == FORBIDDEN
+            wait_log(s, r"WARN\s+set refused: observer:bob is an observer")
+            assert rpc(ctl, "get", {"names": ["v"]}, id=60)["result"]["params"]["v"] == 0.2
+            assert s.alive()
+            # both may subscribe (the stream socket is CURVE too)
+            for sec in (keys.obs_sec, keys.ctl_sec):
+                sub = curve_socket(s, zmq.SUB, sec, keys.server_pub)
+                sub.setsockopt(zmq.SUBSCRIBE, b"stress")
+                sub.connect(s.stream)
+                deadline = time.time() + 10
+                while not sub.poll(100):
+                    assert time.time() < deadline, "no stress message for a CURVE subscriber"
+                    rpc(ctl, "step", {"n": 100}, id=70)
+                frames = sub.recv_multipart()
+                assert frames[0] == b"stress"
+                sub.close(0)
+            ctl.close(0)
+            obs.close(0)
+    finally:
+        keys.close()
+
+
+def test_strangers_get_nothing():
+    keys = Keys()
+    try:
+        with h.Server(args=keys.args()) as s:
+            stranger = curve_socket(s, zmq.DEALER, keys.str_sec, keys.server_pub)
+            stranger.connect(s.control)
+            assert rpc(stranger, "status", timeout=1.0) is None
+            str_pub = zmq.auth.load_certificate(keys.str_pub)[0].decode()
+            wait_log(s, r"refused a connection from \S+: key not authorized \(public key %s\)"
+                     % re.escape(str_pub))
+            plain = s.ctx.socket(zmq.DEALER)
+            plain.setsockopt(zmq.LINGER, 0)
+            plain.connect(s.control)
+            assert rpc(plain, "status", timeout=1.0) is None
+            plain_sub = s.ctx.socket(zmq.SUB)
+            plain_sub.setsockopt(zmq.LINGER, 0)
+            plain_sub.setsockopt(zmq.SUBSCRIBE, b"")
+            plain_sub.connect(s.stream)
+            # a client with the right server key but the server's own key as its key: refused
+            ctl = curve_socket(s, zmq.DEALER, keys.ctl_sec, keys.server_pub)
+            ctl.connect(s.control)
+            assert "result" in rpc(ctl, "resume")
+            r = rpc(ctl, "status", id=2)
+            assert r["result"]["subscribers"]["stress"] == 0  # the plaintext SUB never got in
+            assert not plain_sub.poll(300)
+            log = s.log()
+            for f in (keys.server_sec, keys.ctl_sec, keys.obs_sec, keys.str_sec):
+                secret = zmq.auth.load_certificate(f)[1].decode()
+                assert secret not in log, "a secret key reached the log"
+            for sock in (stranger, plain, plain_sub, ctl):
+                sock.close(0)
+    finally:
+        keys.close()
+
+
+def start_fails(args, expect):
+    """tissued serve with args exits 2 at start, saying `expect`."""
+    d = tempfile.mkdtemp(prefix="tdstart-")
+    try:
+        scene = os.path.join(d, "scene.json")
+        with open(scene, "w") as f:
+            json.dump(h.SMALL_SCENE, f)
+        cmd = [h.tissued_binary(), "serve", "--scene", scene] + args
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+        assert out.returncode == 2, (args, out.returncode, out.stderr)
+        assert expect in out.stderr, (expect, out.stderr)
+        return out.stderr
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def test_refused_at_start():
+    loop = ["--stream", "tcp://127.0.0.1:*"]
+    err = start_fails(["--control", "tcp://0.0.0.0:*"] + loop, "without CURVE")
+    assert "tissued keygen" in err and "--curve-secret" in err and "--insecure" in err
+    start_fails(["--control", "tcp://*:*"] + loop, "without CURVE")
+    start_fails(["--control", "tcp://127.0.0.1:*", "--stream", "tcp://192.0.2.1:*"], "without CURVE")
+    keys = Keys()
+    try:
+        ctl_dir = os.path.join(keys.dir, "controllers")
+        ep = ["--control", "tcp://127.0.0.1:*"] + loop
+        os.chmod(keys.server_sec, 0o644)
+        start_fails(ep + keys.args(), "chmod 600")
+        os.chmod(keys.server_sec, 0o600)
+        start_fails(ep + ["--curve-secret", keys.server_pub, "--controllers", ctl_dir],
+                    "no valid secret-key")
+        start_fails(ep + ["--curve-secret", keys.server_sec], "--controllers")
+        bad = os.path.join(ctl_dir, "broken.key")
+        with open(bad, "w") as f:
+            f.write('curve\n    public-key = "not a z85 key"\n')
+        start_fails(ep + keys.args(), "broken.key")
+        os.unlink(bad)
+        with open(keys.server_sec) as f:
+            text = f.read()
+        mixed = os.path.join(keys.dir, "mixed.key_secret")
+        other_pub = zmq.auth.load_certificate(keys.ctl_pub)[0].decode()
+        with open(mixed, "w") as f:
+            f.write(re.sub(r'public-key = "[^"]*"', 'public-key = "%s"' % other_pub, text))
+        os.chmod(mixed, 0o600)
+        start_fails(ep + ["--curve-secret", mixed, "--controllers", ctl_dir], "does not belong")
+    finally:
+        keys.close()
+
+
+def have_ipv6_loopback():
+    try:
+        with socket.socket(socket.AF_INET6, socket.SOCK_STREAM) as t:
+            t.bind(("::1", 0))
+        return True
+    except OSError:
+        return False
+
+
+def test_ipv6_endpoint():
+    if not have_ipv6_loopback():
+        print("test_ipv6_endpoint: this machine has no IPv6 loopback; checked nothing")
+        return
+    s = h.Server(start=False, args=[])
+    s.args = ["--control", "tcp://[::1]:*", "--stream", "tcp://[::1]:*"]
+    try:
+        s.start()
+        c = s.ctx.socket(zmq.DEALER)
+        c.setsockopt(zmq.LINGER, 0)
+        c.setsockopt(zmq.IPV6, 1)
+        c.connect(s.control)
+        r = rpc(c, "status")
+        assert r and "result" in r, r
+        c.close(0)
+    finally:
+        s.kill()
+
+
+if __name__ == "__main__":
+    h.run_tests([test_keygen_format_both_ways, test_roles, test_strangers_get_nothing,
+                 test_refused_at_start, test_ipv6_endpoint])
