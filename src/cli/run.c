@@ -20,6 +20,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "commands.h"
 #include "run_h5.h"
@@ -43,6 +44,8 @@ typedef struct {
     bool check_only;        /* --check: validate, print the canonical scene, exit */
     bool quiet;             /* --quiet: no summary on stderr */
     run_h5_options h5;      /* --out, --restart, --checkpoint... (run_h5.c) */
+    run_edits edits;        /* --set, --strain, --time, --steps (run_edit.c) */
+    int progress;           /* --progress / --no-progress (1 / 0); -1: when stderr is a terminal */
 } run_options;
 
 typedef struct {
@@ -75,7 +78,17 @@ static void usage(FILE *f)
             "\n"
             "options:\n"
             "  --check     validate the scene, print it with every default filled, exit\n"
-            "  --quiet     no summary line on stderr\n"
+            "  --quiet, -q no summary line and no progress line on stderr\n"
+            "  --set KEY.PATH=VALUE  change one key of the scene, checked as if the file said it:\n"
+            "              --set tissue.p0=4.0 --set dynamics.v=0.08\n"
+            "              --set protocol[0].for.strain=0.5 --set dynamics.integrator=heun\n"
+            "              (VALUE is JSON, or a bare word taken as a string; repeatable)\n"
+            "  --strain S | --time T | --steps N\n"
+            "              the protocol's length: the last stage lasts S, T or N instead\n"
+            "              (one stage, the default, is the whole run)\n"
+            "  --progress / --no-progress\n"
+            "              a progress line on stderr (steps, strain, rate, time left);\n"
+            "              default: on when stderr is a terminal\n"
             "  --params    list the parameters (name, range, doc) and exit\n"
             "  --help      this text\n"
             "\n");
@@ -112,9 +125,13 @@ static int parse_args(int argc, char **argv, run_options *o)
 {
     memset(o, 0, sizeof *o);
     run_h5_options_init(&o->h5);
+    o->h5.edits = &o->edits;
+    o->progress = -1;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         int h5 = run_h5_parse_arg(&o->h5, argc, argv, &i);
+        if (h5 == 0)
+            h5 = run_edit_parse_arg(&o->edits, argc, argv, &i);
         if (h5 < 0)
             return RUN_BAD_SCENE;
         if (h5 > 0)
@@ -129,6 +146,10 @@ static int parse_args(int argc, char **argv, run_options *o)
             o->check_only = true;
         } else if (strcmp(a, "--quiet") == 0 || strcmp(a, "-q") == 0) {
             o->quiet = true;
+        } else if (strcmp(a, "--progress") == 0) {
+            o->progress = 1;
+        } else if (strcmp(a, "--no-progress") == 0) {
+            o->progress = 0;
         } else if (a[0] == '-' && a[1] != '\0') {
             fprintf(stderr, "tissued run: unknown option '%s' (see --help)\n", a);
             return RUN_BAD_SCENE;
@@ -216,6 +237,101 @@ static int64_t next_stop(const td_scene *sc, int64_t step, int n_cells)
     return n;
 }
 
+/* ---- the progress line (stderr, a terminal) ---- */
+
+typedef struct {
+    bool on;
+    int64_t first_step;
+    double total_steps; /* estimated steps from the start of the run to the protocol's end */
+    double t0, last;
+    int width;          /* characters of the last line drawn, to blank it */
+} progress;
+
+/* Steps a stage lasts with the parameters in force at its start (an estimate for later
+   stages: a stage that changes dt midway is counted at its entry dt). */
+static double stage_steps(const td_stage *st, const td_params *p)
+{
+    switch (st->kind) {
+    case TD_FOR_STEPS: return st->amount;
+    case TD_FOR_TIME: return ceil(st->amount / p->dt);
+    default: return fabs(p->shear_rate) * p->dt > 0 ? ceil(st->amount / (fabs(p->shear_rate) * p->dt))
+                                                     : 0;
+    }
+}
+
+static void progress_begin(progress *pg, bool on, const td_scene *sc, td_sim *sim,
+                           const td_schedule_cursor *cur)
+{
+    memset(pg, 0, sizeof *pg);
+    pg->on = on;
+    if (!on)
+        return;
+    td_view v;
+    td_sim_view(sim, &v);
+    pg->first_step = v.step;
+    int64_t left = td_schedule_steps_left(sim, sc->stages, sc->n_stages, cur);
+    double total = left > 0 ? (double)left : 0;
+    td_params p;
+    td_sim_get_params(sim, &p);
+    for (int k = cur->stage + 1; k < sc->n_stages; k++) {
+        td_stage_apply_set(&sc->stages[k], &p);
+        total += stage_steps(&sc->stages[k], &p);
+    }
+    pg->total_steps = total;
+    pg->t0 = pg->last = now_seconds();
+}
+
+static void progress_update(progress *pg, td_sim *sim, const td_schedule_cursor *cur, int n_stages,
+                            bool force)
+{
+    if (!pg->on)
+        return;
+    double now = now_seconds();
+    if (!force && now - pg->last < 0.25)
+        return;
+    pg->last = now;
+    td_view v;
+    td_sim_view(sim, &v);
+    double done = (double)(v.step - pg->first_step), el = now - pg->t0;
+    double rate = el > 0 ? done / el : 0;
+    double frac = pg->total_steps > 0 ? done / pg->total_steps : 1;
+    if (frac > 1)
+        frac = 1;
+    char left[32] = "";
+    if (rate > 0 && frac < 1) {
+        double s = (pg->total_steps - done) / rate;
+        if (s < 10)
+            snprintf(left, sizeof left, "~%.1f s left", s);
+        else if (s < 120)
+            snprintf(left, sizeof left, "~%.0f s left", s);
+        else if (s < 7200)
+            snprintf(left, sizeof left, "~%.0f min left", s / 60);
+        else
+            snprintf(left, sizeof left, "~%.1f h left", s / 3600);
+    }
+    char line[200];
+    int n = snprintf(line, sizeof line,
+                     "tissued run: %3.0f%%  step %lld of ~%.0f  strain %.4g  stage %d/%d  %.0f steps/s  %s",
+                     100 * frac, (long long)v.step, (double)pg->first_step + pg->total_steps, v.gamma,
+                     cur->stage < n_stages ? cur->stage + 1 : n_stages, n_stages, rate, left);
+    if (n < 0)
+        return;
+    if (n >= (int)sizeof line)
+        n = (int)sizeof line - 1;
+    fprintf(stderr, "\r%s%*s", line, pg->width > n ? pg->width - n : 0, "");
+    fflush(stderr);
+    pg->width = n;
+}
+
+/* Blank the progress line so the summary (or an error) starts on a clean line. */
+static void progress_end(progress *pg)
+{
+    if (pg->on && pg->width > 0) {
+        fprintf(stderr, "\r%*s\r", pg->width, "");
+        fflush(stderr);
+    }
+}
+
 static int exit_for(td_status st)
 {
     switch (st) {
@@ -253,6 +369,10 @@ static int run_scene(const run_options *opt, const td_scene *sc)
     int64_t first_step = v.step;
     if (st == TD_OK && sc->observe.every > 0)
         st = on_sample(&ctx, sim, &cur, &err);
+    progress pg;
+    progress_begin(&pg, st == TD_OK && !opt->quiet &&
+                            (opt->progress == 1 || (opt->progress == -1 && isatty(STDERR_FILENO))),
+                   sc, sim, &cur);
 
     while (st == TD_OK && !td_schedule_done(sc->n_stages, &cur) && !interrupted &&
            !ctx.write_failed) {
@@ -274,7 +394,9 @@ static int run_scene(const run_options *opt, const td_scene *sc)
             st = run_h5_after_advance(ctx.h5, sim, &cur, changed, finished, &err);
             write_failed = st != TD_OK;
         }
+        progress_update(&pg, sim, &cur, sc->n_stages, false);
     }
+    progress_end(&pg);
     fflush(ctx.out);
     {
         td_error cerr = {0};

@@ -194,6 +194,8 @@ static td_status parse_scene_text(run_h5_options *o, const char *text, td_scene 
         return td_scene_parse(text, sc, err); /* the scene layer words the syntax error */
     }
     td_status s = take_checkpoint_section(o, root, err);
+    if (s == TD_OK && o->edits)
+        s = run_edit_apply(o->edits, root, err); /* before the parser: its checks apply */
     if (s == TD_OK)
         s = td_scene_from_cjson(root, sc, err);
     cJSON_Delete(root);
@@ -205,6 +207,11 @@ td_status run_h5_load_scene(run_h5_options *o, const char *scene_path, td_scene 
 {
     memset(sc, 0, sizeof *sc);
     td_status s;
+    bool edited = o->edits && run_edit_any(o->edits);
+    if (o->restart_path && edited)
+        return fail(err, TD_ERR_INVALID, "%s",
+                    "--restart continues the checkpoint's own scene: --set, --strain, --time and "
+                    "--steps cannot change it");
     if (o->restart_path) {
         if (scene_path)
             return fail(err, TD_ERR_INVALID,
@@ -237,7 +244,8 @@ td_status run_h5_load_scene(run_h5_options *o, const char *scene_path, td_scene 
         if (s != TD_OK)
             return s;
     } else {
-        s = td_scene_default(sc, err);
+        /* the default scene is "{}": edits apply to it like to a file */
+        s = edited ? parse_scene_text(o, "{}", sc, err) : td_scene_default(sc, err);
         if (s != TD_OK)
             return s;
     }

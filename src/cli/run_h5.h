@@ -23,6 +23,7 @@
 
 #include "tissued/engine.h"
 #include "tissued/scene.h"
+#include "run_edit.h"
 
 typedef struct {
     const char *out_path;     /* --out F.h5 */
@@ -36,6 +37,7 @@ typedef struct {
     int64_t ckpt_every;
     double ckpt_minutes;
     char *scene_json;         /* scene JSON to store in files: canonical + "checkpoint" */
+    const run_edits *edits;   /* --set, --strain...: applied to the JSON before the parser */
 } run_h5_options;
 
 typedef struct run_h5 run_h5;

@@ -170,6 +170,92 @@ def test_blowup_names_p0():
     check(rc == 3 and "likely cause: p0 = 50" in err, f"p0 = 50 in preparation: {rc} {err!r}")
 
 
+def test_set_and_length_overrides():
+    """--set changes any key by path before the scene parser, which checks it as if the file
+    said it; --strain/--time/--steps set the last stage's length."""
+    quick = os.path.join(ROOT, "scenes", "quick.json")
+    rc, out, err = run(["--check", "--set", "tissue.p0=3.8", "--set", "dynamics.integrator=heun",
+                        "--set", 'tissue.prepare={"time": 0, "relax_time": 0}', quick])
+    check(rc == 0, f"--set --check: {rc} {err}")
+    if rc == 0:
+        d = json.loads(out)
+        check(d["tissue"]["p0"] == 3.8 and d["dynamics"]["integrator"] == "heun" and
+              d["tissue"]["prepare"]["time"] == 0, f"--set applied: {d['tissue']} {d['dynamics']}")
+    for args, msg in ((["--set", "tissue.cells=50"], "tissue.cells: must be k*k with k even"),
+                      (["--set", "dynamics.speed=1"], "dynamics.speed: unknown key"),
+                      (["--set", "dynamics.dt=-1"], "dynamics.dt: must be > 0 (got -1)"),
+                      (["--set", "dynamics.p0=4"], "dynamics.p0: unknown key (it belongs in tissue)"),
+                      (["--set", "protocol[5].for.time=1"], "the scene has no protocol"),
+                      (["--set", "tissue.p0"], "--set needs KEY.PATH=VALUE"),
+                      (["--steps", "0"], "protocol[0].for.steps: must be in [1,"),
+                      (["--strain", "1", "--time", "2"], "give one of --strain, --time, --steps"),
+                      (["--set", "dynamics.shear_rate=0", "--strain", "1"],
+                       "protocol[0].for.strain: the shear rate in this stage is 0")):
+        rc, out, err = run(args)
+        check(rc == 2 and msg in err and out == "", f"{args}: exit {rc}, {err.strip()!r} lacks {msg!r}")
+    # the length of the default scene's one stage, and of the last of several
+    small = ["--set", "tissue.cells=16", "--set", 'tissue.prepare={"time": 0, "relax_time": 0}',
+             "--set", "observe.every=0"]
+    rc, out, err = run(small + ["--steps", "250"])
+    s = samples(out)
+    check(rc == 0 and [x["step"] for x in s] == [250], f"--steps 250: {[x['step'] for x in s]} {err}")
+    rc, out, err = run(small + ["--set", "dynamics.shear_rate=1e-3", "--strain", "0.002"])
+    s = samples(out)
+    check(rc == 0 and len(s) == 1 and abs(s[0]["strain"] - 0.002) < 1e-9 and s[0]["step"] == 200,
+          f"--strain 0.002 at rate 1e-3, dt 0.01: {s}")
+    rc, out, err = run(small + ["--time", "1.5"])
+    s = samples(out)
+    check(rc == 0 and len(s) == 1 and s[0]["step"] == 150, f"--time 1.5: {s}")
+    two = json.dumps({"tissue": {"cells": 16, "prepare": {"time": 0, "relax_time": 0}},
+                      "protocol": [{"for": {"steps": 30}}, {"for": {"steps": 40}}],
+                      "observe": {"every": 0}})
+    rc, out, err = run(["--steps", "5", "-"], stdin=two)
+    check(rc == 0 and [x["step"] for x in samples(out)] == [30, 35], f"--steps: the last stage: {out}")
+    rc, out, err = run(["--set", "protocol[0].for.steps=10", "-"], stdin=two)
+    check(rc == 0 and [x["step"] for x in samples(out)] == [10, 50], f"--set protocol[0]: {out}")
+
+
+def run_in_pty(args):
+    """Run tissued with stderr on a pseudo-terminal; returns (exit status, what the terminal got)."""
+    import pty
+    master, slave = pty.openpty()
+    p = subprocess.Popen([EXE, "run"] + args, stdout=subprocess.PIPE, stderr=slave)
+    os.close(slave)
+    got = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # EIO: the child closed its end
+            break
+        if not chunk:
+            break
+        got += chunk
+    p.stdout.read()
+    p.wait(timeout=120)
+    os.close(master)
+    return p.returncode, got.decode("utf-8", "replace")
+
+
+def test_progress_line_on_a_terminal():
+    # enough steps that the line is drawn more than once (it refreshes every 0.25 s of work)
+    args = ["--set", "tissue.cells=36", "--set", 'tissue.prepare={"time": 0, "relax_time": 0}',
+            "--set", "observe.every=0", "--steps", "400000"]
+    rc, tty = run_in_pty(args)
+    lines = [x for x in tty.split("\r") if x.startswith("tissued run: ") and "steps/s" in x and "%" in x]
+    check(rc == 0 and len(lines) >= 1, f"progress line on a terminal: {rc} {tty[:300]!r}")
+    for x in lines:
+        check("step " in x and "of ~400000" in x and "strain " in x and ("left" in x or "100%" in x),
+              f"progress line fields: {x!r}")
+    check(any("left" in x for x in lines[:-1]) or len(lines) == 1, f"time left shown: {lines}")
+    check("tissued run: done:" in tty, "the summary follows on the terminal")
+    rc, tty = run_in_pty(args + ["-q"])
+    check(rc == 0 and tty == "", f"-q silences the terminal: {tty[:200]!r}")
+    rc, out, err = run(args)  # stderr a pipe: no progress line, the summary only
+    check(rc == 0 and "%" not in err and err.count("\n") == 1 and "done:" in err, f"no tty: {err!r}")
+    rc, out, err = run(args + ["--progress"])  # asked for: drawn on a pipe too
+    check(rc == 0 and "% " in err and "of ~400000" in err, f"--progress on a pipe: {err[:200]!r}")
+
+
 def test_example_scenes():
     d = os.path.join(ROOT, "scenes")
     names = sorted(f for f in os.listdir(d) if f.endswith(".json"))
@@ -227,7 +313,8 @@ def test_interrupt():
 
 
 for t in [test_usage, test_write_error, test_interrupt, test_bad_scenes, test_determinism, test_sample_fields_and_boundaries,
-          test_blowup, test_blowup_names_p0, test_example_scenes]:
+          test_blowup, test_blowup_names_p0, test_set_and_length_overrides, test_progress_line_on_a_terminal,
+          test_example_scenes]:
     t()
 if failures:
     print(f"{len(failures)} failure(s)", file=sys.stderr)
