@@ -162,7 +162,9 @@ def test_live_refuses_a_port_it_did_not_bind():
     if not os.access(TISSUECTL, os.X_OK):
         pytest.fail("tissuectl not built at %s" % TISSUECTL)
     with Server(cells=16) as other:
-        env = dict(os.environ, BUILD_DIR=_build_dir(), CONTROL=other.control, STREAM="tcp://127.0.0.1:*")
+        port = other.control.rsplit(":", 1)[1]  # (the server may report an IPv4-mapped address)
+        env = dict(os.environ, BUILD_DIR=_build_dir(), CONTROL="tcp://127.0.0.1:" + port,
+                   STREAM="tcp://127.0.0.1:*")
         p = subprocess.run([os.path.join(ROOT, "tools", "live")], env=env, capture_output=True, text=True,
                            timeout=120, stdin=subprocess.DEVNULL)
     assert p.returncode == 2, p.stderr
@@ -185,7 +187,7 @@ def test_live_runs_on_free_ports_and_stops_on_ctrl_c():
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
     assert p.returncode == 0, err
-    assert "server stopped (exit 0)" in err and "server on tcp://127.0.0.1:" in err
+    assert "server stopped (exit 0)" in err and "tools/live: server on tcp://" in err
 
 
 def script(name, *args, timeout=120):
