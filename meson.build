@@ -39,6 +39,7 @@ build_h = vcs_tag(input : build_h_in, output : 'tissued_build.h',
 build_inc = include_directories('.')
 build_info_dep = declare_dependency(sources : build_h, include_directories : build_inc)
 
+subdir('src/pool')     # pool_dep: worker threads (engine passes, later ensembles)
 subdir('src/engine')   # engine_dep: the physics library, no I/O
 subdir('src/scene')    # scene_dep: scene JSON, protocol stages, sampling
 subdir('src/h5')       # h5_dep: HDF5 recording and checkpoints

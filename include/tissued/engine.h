@@ -277,6 +277,21 @@ td_status td_sim_export_state(const td_sim *sim, td_state *out, td_error *err);
 void td_state_free(td_state *st);
 td_sim *td_sim_from_state(const td_state *st, td_error *err);
 
+/*
+ * Threads for one large tissue. td_sim_set_threads gives the sim its own
+ * pool of that many threads in all (1: none; [1, 256], else TD_ERR_INVALID);
+ * td_sim_attach_pool makes it use a pool the caller owns and frees after the
+ * sim (NULL: none), e.g. one pool shared by an ensemble's sims. Tissues
+ * below a measured size run on the calling thread whatever the count.
+ * Results are bit-identical for every thread count: each pass is split in
+ * fixed ranges, no element's arithmetic depends on the split, and no sum
+ * runs across ranges.
+ */
+struct td_pool;
+td_status td_sim_set_threads(td_sim *sim, int threads, td_error *err);
+void td_sim_attach_pool(td_sim *sim, struct td_pool *pool);
+int td_sim_threads(const td_sim *sim);
+
 /* Human-readable name of a status code. */
 const char *td_status_name(td_status s);
 

@@ -237,6 +237,46 @@ static void vertex_pass(const td_sim *s, td_forces *f, bool motile, int v0, int 
     }
 }
 
+/* Start of part k of nparts equal ranges of [0, n). */
+static inline int part_start(int n, int k, int nparts)
+{
+    return (int)((int64_t)n * k / nparts);
+}
+
+/* One pass of a force evaluation, split in fixed ranges over a pool. */
+typedef struct {
+    const td_sim *s;
+    const double *x, *y;
+    const td_box *box;
+    td_forces *f;
+    double *area, *perim;
+    bool motile;
+    int pass, nparts;
+    int bad[TD_POOL_MAX_THREADS];
+} force_job;
+
+static void force_part(void *arg, int k)
+{
+    force_job *j = arg;
+    const td_sim *s = j->s;
+    int E = s->n_edges, N = s->n_cells, V = s->n_vertices;
+    switch (j->pass) {
+    case 0:
+        edge_pass(s, j->x, j->y, j->box, part_start(E, k, j->nparts), part_start(E, k + 1, j->nparts));
+        break;
+    case 1:
+        j->bad[k] = cell_pass(s, j->area, j->perim, j->motile, part_start(N, k, j->nparts),
+                              part_start(N, k + 1, j->nparts));
+        break;
+    case 2:
+        edge_force_pass(s, j->motile, part_start(E, k, j->nparts), part_start(E, k + 1, j->nparts));
+        break;
+    default:
+        vertex_pass(s, j->f, j->motile, part_start(V, k, j->nparts), part_start(V, k + 1, j->nparts));
+        break;
+    }
+}
+
 int td_compute_forces(const td_sim *s, const double *x, const double *y, const td_box *box,
                       td_forces *f, double *area, double *perim, double near_threshold)
 {
@@ -244,6 +284,26 @@ int td_compute_forces(const td_sim *s, const double *x, const double *y, const t
     int E = s->n_edges, V = s->n_vertices;
     f->n_near = 0;
     f->near_complete = near_threshold >= 0.0;
+    int nparts = td_sim_parts(s);
+    if (nparts > 1) {
+        /* Every pass writes only its own elements' data, and every element's
+           arithmetic is the same whichever part holds it: results do not
+           depend on the number of parts. */
+        force_job j = {s, x, y, box, f, area, perim, motile, 0, nparts, {0}};
+        td_pool_run(s->pool, force_part, &j, nparts);
+        if (near_threshold >= 0.0)
+            near_scan(s, f, near_threshold, 0, E);
+        j.pass = 1;
+        td_pool_run(s->pool, force_part, &j, nparts);
+        j.pass = 2;
+        td_pool_run(s->pool, force_part, &j, nparts);
+        j.pass = 3;
+        td_pool_run(s->pool, force_part, &j, nparts);
+        for (int k = 0; k < nparts; k++)
+            if (j.bad[k] >= 0)
+                return j.bad[k]; /* the lowest bad cell, as in one part */
+        return -1;
+    }
     edge_pass(s, x, y, box, 0, E);
     if (near_threshold >= 0.0)
         near_scan(s, f, near_threshold, 0, E);

@@ -25,7 +25,7 @@ endif
 engine_lib = static_library('tissued_engine', engine_src,
   c_args : engine_c_args,
   include_directories : inc,
-  dependencies : [m_dep, threads_dep])
+  dependencies : [m_dep, pool_dep])
 engine_dep = declare_dependency(link_with : engine_lib,
   include_directories : inc,
-  dependencies : [m_dep, threads_dep])
+  dependencies : [m_dep, pool_dep])

@@ -100,7 +100,35 @@ void td_sim_free(td_sim *s)
     free(s->t1_pairs);
     free(s->vstamp);
     topo_backup_free(&s->topo_backup);
+    td_pool_free(s->own_pool);
     free(s);
+}
+
+td_status td_sim_set_threads(td_sim *s, int threads, td_error *err)
+{
+    char msg[200];
+    if (threads < 1 || threads > TD_POOL_MAX_THREADS)
+        return td_fail(err, TD_ERR_INVALID, "threads: must be an integer in [1, %d] (got %d)",
+                       TD_POOL_MAX_THREADS, threads);
+    td_pool *p = NULL;
+    if (threads > 1 && !(p = td_pool_create(threads, msg, (int)sizeof msg)))
+        return td_fail(err, TD_ERR_NOMEM, "%s", msg);
+    td_pool_free(s->own_pool);
+    s->own_pool = p;
+    s->pool = p;
+    return TD_OK;
+}
+
+void td_sim_attach_pool(td_sim *s, td_pool *pool)
+{
+    td_pool_free(s->own_pool);
+    s->own_pool = NULL;
+    s->pool = pool;
+}
+
+int td_sim_threads(const td_sim *s)
+{
+    return td_pool_threads(s->pool);
 }
 
 td_sim *td_sim_alloc(int n_cells, int stride, td_error *err)
@@ -161,6 +189,7 @@ td_sim *td_sim_alloc(int n_cells, int stride, td_error *err)
     s->theta = s->thbuf[0];
     s->fcur = 0;
     s->forces_valid = false;
+    s->threads_min_cells = TD_THREADS_MIN_CELLS;
     td_ziggurat_init(&s->zig);
     return s;
 }

@@ -3,6 +3,7 @@
 #define TD_SIM_INTERNAL_H
 
 #include "tissued/engine.h"
+#include "tissued/pool.h"
 #include "box.h"
 #include "rng.h"
 
@@ -12,6 +13,10 @@
 #define TD_PI 3.141592653589793238462643383280
 /* Sub-steps the preparation may take for a step whose move is too large. */
 #define TD_PREPARE_SUBSTEPS 64
+/* Below this many cells a step runs on the calling thread alone, whatever the
+   thread count: the fork-joins of a step cost more than they save (measured,
+   docs/BENCHMARKS.md). */
+#define TD_THREADS_MIN_CELLS 4096
 /* Largest cell a T1 may create; keeps per-cell scratch on the stack. */
 #define TD_MAX_CELL_SIDES 64
 
@@ -100,6 +105,11 @@ struct td_sim {
     double bidispersity;
     uint64_t seed;
 
+    /* Threads: the pool the passes run on (NULL: the calling thread alone);
+       own_pool is the one td_sim_set_threads made, freed with the sim. */
+    td_pool *pool, *own_pool;
+    int threads_min_cells; /* TD_THREADS_MIN_CELLS; tests lower it */
+
     /* T1 scratch */
     int *t1_pairs;      /* candidate (a, b) pairs */
     int t1_cap;
@@ -107,6 +117,14 @@ struct td_sim {
     int64_t t1_pass_id;
     td_topo_backup topo_backup;
 };
+
+/* Parts a pass is split into: the pool's threads for a large tissue, else 1. */
+static inline int td_sim_parts(const td_sim *s)
+{
+    if (!s->pool || s->n_cells < s->threads_min_cells)
+        return 1;
+    return td_pool_threads(s->pool);
+}
 
 /* error helpers */
 td_status td_fail(td_error *err, td_status code, const char *fmt, ...)

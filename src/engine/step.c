@@ -245,10 +245,37 @@ static double move_euler_range(const td_sim *s, double h, const td_box *box_new,
  * move (NaN when a position is not finite) and the vertex it belongs to;
  * the move is only computed when it fails the guard (else 0).
  */
+typedef struct {
+    const td_sim *s;
+    double h, lim2;
+    const td_box *box;
+    double *xo, *yo;
+    int nparts;
+    double over[TD_POOL_MAX_THREADS];
+} move_job;
+
+static void move_part(void *arg, int k)
+{
+    move_job *j = arg;
+    int V = j->s->n_vertices;
+    int v0 = (int)((int64_t)V * k / j->nparts), v1 = (int)((int64_t)V * (k + 1) / j->nparts);
+    j->over[k] = move_euler_range(j->s, j->h, j->box, j->xo, j->yo, j->s->move2, j->lim2, v0, v1);
+}
+
 static move_report move_euler(td_sim *s, double h, const td_box *box_new, double *xo, double *yo)
 {
     double limit = s->p.max_move_fraction * s->p.l_T1;
-    if (move_euler_range(s, h, box_new, xo, yo, s->move2, limit * limit, 0, s->n_vertices) == 0.0) {
+    double over = 0.0;
+    int nparts = td_sim_parts(s);
+    if (nparts > 1) {
+        move_job j = {s, h, limit * limit, box_new, xo, yo, nparts, {0}};
+        td_pool_run(s->pool, move_part, &j, nparts);
+        for (int k = 0; k < nparts; k++)
+            over += j.over[k];
+    } else {
+        over = move_euler_range(s, h, box_new, xo, yo, s->move2, limit * limit, 0, s->n_vertices);
+    }
+    if (over == 0.0) {
         move_report r = {0, 0.0};
         return r;
     }

@@ -10,6 +10,11 @@ test_internal = executable('test_engine_internal', 'test_internal.c',
   include_directories : test_inc,
   dependencies : [engine_dep],
   c_args : ['-Wno-pedantic'])
-foreach t : ['t1_near_list', 'sincos', 'ziggurat']
+foreach t : ['t1_near_list', 'sincos', 'ziggurat', 'threads']
   test('engine-' + t, test_internal, args : [t], suite : 'engine', timeout : 120)
 endforeach
+
+test_pool = executable('test_pool', 'test_pool.c',
+  include_directories : test_inc,
+  dependencies : [pool_dep])
+test('engine-pool', test_pool, suite : 'engine', timeout : 120)

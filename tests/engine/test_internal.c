@@ -6,6 +6,7 @@
 #include "../../src/engine/sim_internal.h"
 
 #include <math.h>
+#include <stdbool.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -83,6 +84,88 @@ static void test_ziggurat(void)
           tail4, p4 * n);
 }
 
+/* The full state as bytes that must match: positions, polarities, cell lists, counters. */
+static bool same_state(td_sim *a, td_sim *b, const char *what)
+{
+    td_state sa, sb;
+    td_error err;
+    CHECK(td_sim_export_state(a, &sa, &err) == TD_OK, "%s", err.msg);
+    CHECK(td_sim_export_state(b, &sb, &err) == TD_OK, "%s", err.msg);
+    bool same = sa.n_cells == sb.n_cells && sa.n_cell_entries == sb.n_cell_entries &&
+                sa.step == sb.step && sa.t1_count == sb.t1_count &&
+                memcmp(&sa.gamma, &sb.gamma, sizeof sa.gamma) == 0 &&
+                memcmp(sa.x, sb.x, sa.n_vertices * sizeof(double)) == 0 &&
+                memcmp(sa.y, sb.y, sa.n_vertices * sizeof(double)) == 0 &&
+                memcmp(sa.theta, sb.theta, sa.n_cells * sizeof(double)) == 0 &&
+                memcmp(sa.cell_offsets, sb.cell_offsets, (sa.n_cells + 1) * sizeof(int)) == 0 &&
+                memcmp(sa.cell_indices, sb.cell_indices, sa.n_cell_entries * sizeof(int)) == 0 &&
+                memcmp(sa.rng_state, sb.rng_state, sizeof sa.rng_state) == 0;
+    CHECK(same, "%s: states differ", what);
+    td_observables oa, ob;
+    CHECK(td_sim_measure(a, &oa, &err) == TD_OK && td_sim_measure(b, &ob, &err) == TD_OK, "%s",
+          err.msg);
+    CHECK(memcmp(&oa, &ob, sizeof oa) == 0, "%s: observables differ (sxy %.17g vs %.17g)", what,
+          oa.sxy, ob.sxy);
+    td_state_free(&sa);
+    td_state_free(&sb);
+    return same;
+}
+
+/*
+ * Results identical for any thread count: a sheared active tissue with T1s
+ * stepped on 1, 2 and 3 threads (3 does not divide the element counts
+ * evenly) must give the same state bytes. The size threshold for threads is
+ * lowered so that a 20 x 20 tissue takes the threaded passes (the test stays
+ * fast under valgrind). Bad thread counts are refused with a message.
+ */
+static void test_threads(void)
+{
+    td_params p;
+    td_params_default(&p);
+    p.p0 = 3.85;
+    p.v = 1.0;
+    p.shear_rate = 0.2;
+    td_sim *s[3];
+    td_error err;
+    for (int t = 0; t < 3; t++) {
+        td_lattice lat = {20, 20, 1.4, 11};
+        s[t] = td_sim_create(&lat, &p, &err);
+        CHECK(s[t] != NULL, "%s", err.msg);
+        if (!s[t])
+            return;
+        s[t]->threads_min_cells = 0;
+        CHECK(td_sim_set_threads(s[t], t + 1, &err) == TD_OK, "%s", err.msg);
+        CHECK(td_sim_threads(s[t]) == t + 1, "threads %d", td_sim_threads(s[t]));
+    }
+    for (int k = 0; k < 4; k++)
+        for (int t = 0; t < 3; t++)
+            CHECK(td_sim_step(s[t], 100, &err) == TD_OK, "%d threads: %s", t + 1, err.msg);
+    td_view v;
+    td_sim_view(s[0], &v);
+    CHECK(td_sim_parts(s[2]) == 3, "the threaded passes are not taken");
+    CHECK(v.t1_count > 10, "needs T1s to compare (got %lld)", (long long)v.t1_count);
+    printf("%lld T1s\n", (long long)v.t1_count);
+    same_state(s[0], s[1], "1 vs 2 threads");
+    same_state(s[0], s[2], "1 vs 3 threads");
+    /* changing the count mid-run changes nothing either */
+    CHECK(td_sim_set_threads(s[1], 1, &err) == TD_OK, "%s", err.msg);
+    CHECK(td_sim_set_threads(s[2], 2, &err) == TD_OK, "%s", err.msg);
+    for (int t = 0; t < 3; t++)
+        CHECK(td_sim_step(s[t], 20, &err) == TD_OK, "%s", err.msg);
+    same_state(s[0], s[1], "after switching 2 -> 1 threads");
+    same_state(s[0], s[2], "after switching 3 -> 2 threads");
+    int bad[] = {0, -1, 257, 100000};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        err.msg[0] = 0;
+        CHECK(td_sim_set_threads(s[0], bad[i], &err) == TD_ERR_INVALID, "threads %d accepted",
+              bad[i]);
+        CHECK(strstr(err.msg, "threads") != NULL, "message: %s", err.msg);
+    }
+    CHECK(td_sim_threads(s[0]) == 1, "a refused count must leave the sim as it was");
+    for (int t = 0; t < 3; t++)
+        td_sim_free(s[t]);
+}
+
 int main(int argc, char **argv)
 {
     const char *only = argc > 1 ? argv[1] : NULL;
@@ -92,6 +175,8 @@ int main(int argc, char **argv)
         test_sincos();
     if (!only || !strcmp(only, "ziggurat"))
         test_ziggurat();
+    if (!only || !strcmp(only, "threads"))
+        test_threads();
     printf("%s\n", check_failures ? "FAIL" : "ok");
     return check_failures ? 1 : 0;
 }

@@ -1,0 +1,39 @@
+/*
+ * tissued worker pool: a fixed set of threads that run a function over
+ * numbered parts, fork-join. Its own small library (src/pool/), no global
+ * state: whoever creates a pool passes it to what should use it. The engine
+ * runs a large tissue's passes on one (td_sim_set_threads, td_sim_attach_pool);
+ * an ensemble layer can run replicas on the same pool (one part per replica)
+ * and give each sim none.
+ *
+ * td_pool_run(pool, fn, arg, nparts) calls fn(arg, k) once for each part
+ * k in [0, nparts), spread over the pool's threads and the calling thread,
+ * and returns when all have returned. Which thread runs which part is not
+ * fixed: callers that want results independent of the thread count make
+ * each part's work depend on k alone (the engine's parts are fixed ranges).
+ * One run at a time per pool; fn must not call td_pool_run on the same pool.
+ */
+#ifndef TISSUED_POOL_H
+#define TISSUED_POOL_H
+
+/* Most threads a pool may have; more is an error, not a silent cap. */
+#define TD_POOL_MAX_THREADS 256
+
+typedef struct td_pool td_pool;
+typedef void (*td_pool_fn)(void *arg, int part);
+
+/*
+ * A pool of nthreads threads in all, the caller's included (so nthreads - 1
+ * are started; 1 starts none). Returns NULL with a message in msg (of size
+ * msg_size) when nthreads is out of [1, TD_POOL_MAX_THREADS] or threads
+ * cannot be started.
+ */
+td_pool *td_pool_create(int nthreads, char *msg, int msg_size);
+void td_pool_free(td_pool *pool);
+int td_pool_threads(const td_pool *pool);
+void td_pool_run(td_pool *pool, td_pool_fn fn, void *arg, int nparts);
+
+/* Processors available to this process (sched affinity), at least 1. */
+int td_pool_cpu_count(void);
+
+#endif

@@ -1,0 +1,178 @@
+/*
+ * Fork-join worker pool (pthreads). A run publishes (fn, arg, nparts) and
+ * bumps a generation counter; every worker takes part in every generation:
+ * it claims parts from a shared counter until none are left, then checks
+ * out. The caller claims parts too and returns once every worker has
+ * checked out, so the next run cannot overlap this one.
+ *
+ * Waiting spins briefly (a step of a large tissue is a few fork-joins
+ * hundreds of microseconds apart, and waking a sleeping thread costs tens
+ * of microseconds), then sleeps on a condition variable, so an idle pool
+ * uses no CPU.
+ */
+#define _GNU_SOURCE
+#include "tissued/pool.h"
+
+#include <pthread.h>
+#include <sched.h>
+#include <stdatomic.h>
+#include <stdbool.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Spins before sleeping (each a load and a pause: some tens of microseconds). */
+#define POOL_SPINS 2000
+
+struct td_pool {
+    int n;                  /* threads in all, the caller's included */
+    pthread_t *threads;     /* n - 1 workers */
+    int started;
+    pthread_mutex_t mu;
+    pthread_cond_t wake, done;
+    atomic_uint gen;        /* bumped by each run */
+    atomic_int next;        /* next unclaimed part */
+    atomic_int active;      /* workers not yet checked out of this generation */
+    td_pool_fn fn;
+    void *arg;
+    int nparts;
+    bool stop;
+};
+
+static inline void cpu_relax(void)
+{
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#endif
+}
+
+static void claim_parts(td_pool *p)
+{
+    for (;;) {
+        int k = atomic_fetch_add(&p->next, 1);
+        if (k >= p->nparts)
+            return;
+        p->fn(p->arg, k);
+    }
+}
+
+static void *worker(void *arg)
+{
+    td_pool *p = arg;
+    unsigned seen = 0;
+    for (;;) {
+        int spins = 0;
+        while (atomic_load(&p->gen) == seen && spins < POOL_SPINS) {
+            cpu_relax();
+            spins++;
+        }
+        pthread_mutex_lock(&p->mu);
+        while (atomic_load(&p->gen) == seen && !p->stop)
+            pthread_cond_wait(&p->wake, &p->mu);
+        bool stop = p->stop;
+        pthread_mutex_unlock(&p->mu);
+        if (stop)
+            return NULL;
+        seen = atomic_load(&p->gen);
+        claim_parts(p);
+        if (atomic_fetch_sub(&p->active, 1) == 1) {
+            pthread_mutex_lock(&p->mu);
+            pthread_cond_signal(&p->done);
+            pthread_mutex_unlock(&p->mu);
+        }
+    }
+}
+
+td_pool *td_pool_create(int nthreads, char *msg, int msg_size)
+{
+    if (nthreads < 1 || nthreads > TD_POOL_MAX_THREADS) {
+        snprintf(msg, (size_t)msg_size, "threads: must be in [1, %d] (got %d)",
+                 TD_POOL_MAX_THREADS, nthreads);
+        return NULL;
+    }
+    td_pool *p = calloc(1, sizeof *p);
+    if (!p || (nthreads > 1 && !(p->threads = calloc((size_t)nthreads - 1, sizeof(pthread_t))))) {
+        free(p);
+        snprintf(msg, (size_t)msg_size, "threads: out of memory for a pool of %d", nthreads);
+        return NULL;
+    }
+    p->n = nthreads;
+    pthread_mutex_init(&p->mu, NULL);
+    pthread_cond_init(&p->wake, NULL);
+    pthread_cond_init(&p->done, NULL);
+    atomic_init(&p->gen, 0);
+    atomic_init(&p->next, 0);
+    atomic_init(&p->active, 0);
+    for (int i = 0; i < nthreads - 1; i++) {
+        int rc = pthread_create(&p->threads[i], NULL, worker, p);
+        if (rc) {
+            snprintf(msg, (size_t)msg_size, "threads: could not start thread %d of %d: %s",
+                     i + 2, nthreads, strerror(rc));
+            td_pool_free(p);
+            return NULL;
+        }
+        p->started++;
+    }
+    return p;
+}
+
+void td_pool_free(td_pool *p)
+{
+    if (!p)
+        return;
+    pthread_mutex_lock(&p->mu);
+    p->stop = true;
+    pthread_cond_broadcast(&p->wake);
+    pthread_mutex_unlock(&p->mu);
+    for (int i = 0; i < p->started; i++)
+        pthread_join(p->threads[i], NULL);
+    pthread_mutex_destroy(&p->mu);
+    pthread_cond_destroy(&p->wake);
+    pthread_cond_destroy(&p->done);
+    free(p->threads);
+    free(p);
+}
+
+int td_pool_threads(const td_pool *p)
+{
+    return p ? p->n : 1;
+}
+
+void td_pool_run(td_pool *p, td_pool_fn fn, void *arg, int nparts)
+{
+    if (!p || p->n == 1 || nparts <= 1) {
+        for (int k = 0; k < nparts; k++)
+            fn(arg, k);
+        return;
+    }
+    p->fn = fn;
+    p->arg = arg;
+    p->nparts = nparts;
+    atomic_store(&p->next, 0);
+    atomic_store(&p->active, p->n - 1);
+    pthread_mutex_lock(&p->mu);
+    atomic_fetch_add(&p->gen, 1);
+    pthread_cond_broadcast(&p->wake);
+    pthread_mutex_unlock(&p->mu);
+    claim_parts(p);
+    int spins = 0;
+    while (atomic_load(&p->active) != 0 && spins < POOL_SPINS) {
+        cpu_relax();
+        spins++;
+    }
+    pthread_mutex_lock(&p->mu);
+    while (atomic_load(&p->active) != 0)
+        pthread_cond_wait(&p->done, &p->mu);
+    pthread_mutex_unlock(&p->mu);
+}
+
+int td_pool_cpu_count(void)
+{
+    cpu_set_t set;
+    if (sched_getaffinity(0, sizeof set, &set) == 0) {
+        int n = CPU_COUNT(&set);
+        if (n >= 1)
+            return n;
+    }
+    return 1;
+}
