@@ -28,6 +28,6 @@ endif
 tissuectl_exe = executable('tissuectl',
   files('tissuectl/main.c', 'tissuectl/rpc.c', 'tissuectl/commands.c', 'tissuectl/watch.c',
         'tissuectl/print.c'),
-  include_directories : [build_inc],
+  include_directories : [inc, build_inc],
   dependencies : [cjson_dep, zmq_dep, m_dep, build_info_dep],
   install : true)

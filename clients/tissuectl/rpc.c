@@ -12,6 +12,8 @@
 
 #include <zmq.h>
 
+#include "tissued/rpc_errors.h"
+
 static double now_s(void)
 {
     struct timespec ts;
@@ -21,17 +23,7 @@ static double now_s(void)
 
 static const char *code_name(int code)
 {
-    static const struct { int code; const char *name; } names[] = {
-        {-32700, "parse_error"}, {-32600, "invalid_request"}, {-32601, "method_not_found"},
-        {-32602, "invalid_params"}, {-32603, "internal_error"}, {-32000, "unstable"},
-        {-32001, "busy"}, {-32002, "not_live_settable"}, {-32003, "cancelled"},
-        {-32004, "scene_error"}, {-32005, "too_large"}, {-32006, "shutting_down"},
-        {-32007, "forbidden"},
-    };
-    for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
-        if (names[i].code == code)
-            return names[i].name;
-    return "error";
+    return td_rpc_error_name(code);
 }
 
 static int connect_once(ctl *c)

@@ -115,6 +115,7 @@ static cJSON *command_json(const srv_command *c)
     cJSON *o = cJSON_CreateObject();
     cJSON_AddStringToObject(o, "name", c->name);
     cJSON_AddBoolToObject(o, "mutates", c->mutates);
+    cJSON_AddStringToObject(o, "role", c->role == SRV_ROLE_OBSERVER ? "observer" : "controller");
     cJSON_AddStringToObject(o, "help", c->help);
     cJSON *ps = cJSON_AddArrayToObject(o, "params");
     for (const srv_arg *a = c->args; a && a->name; a++) {
@@ -175,19 +176,12 @@ static cJSON *parameters_json(void)
 
 static cJSON *error_codes_json(void)
 {
-    static const struct { int code; const char *name; } codes[] = {
-        {JR_PARSE_ERROR, "parse_error"}, {JR_INVALID_REQUEST, "invalid_request"},
-        {JR_METHOD_NOT_FOUND, "method_not_found"}, {JR_INVALID_PARAMS, "invalid_params"},
-        {JR_INTERNAL_ERROR, "internal_error"}, {TD_RPC_UNSTABLE, "unstable"}, {TD_RPC_BUSY, "busy"},
-        {TD_RPC_NOT_LIVE, "not_live_settable"}, {TD_RPC_CANCELLED, "cancelled"},
-        {TD_RPC_SCENE, "scene_error"}, {TD_RPC_TOO_LARGE, "too_large"},
-        {TD_RPC_SHUTTING_DOWN, "shutting_down"}, {TD_RPC_FORBIDDEN, "forbidden"},
-    };
     cJSON *arr = cJSON_CreateArray();
-    for (size_t i = 0; i < sizeof codes / sizeof codes[0]; i++) {
+    for (size_t i = 0; i < TD_RPC_N_ERRORS; i++) {
         cJSON *c = cJSON_CreateObject();
-        cJSON_AddNumberToObject(c, "code", codes[i].code);
-        cJSON_AddStringToObject(c, "name", codes[i].name);
+        cJSON_AddNumberToObject(c, "code", td_rpc_error_table[i].code);
+        cJSON_AddStringToObject(c, "name", td_rpc_error_table[i].name);
+        cJSON_AddStringToObject(c, "doc", td_rpc_error_table[i].doc);
         cJSON_AddItemToArray(arr, c);
     }
     return arr;

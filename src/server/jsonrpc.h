@@ -10,22 +10,8 @@
 
 #include <cjson/cJSON.h>
 
-/* The specification's codes. */
-#define JR_PARSE_ERROR (-32700)
-#define JR_INVALID_REQUEST (-32600)
-#define JR_METHOD_NOT_FOUND (-32601)
-#define JR_INVALID_PARAMS (-32602)
-#define JR_INTERNAL_ERROR (-32603)
-
-/* Server codes (the -32000..-32099 range the spec reserves for servers); PROTOCOL.md lists them. */
-#define TD_RPC_UNSTABLE (-32000)      /* numerical instability: the sim paused at its last good state */
-#define TD_RPC_BUSY (-32001)          /* conflicts with something in progress */
-#define TD_RPC_NOT_LIVE (-32002)      /* the parameter exists but cannot change while running */
-#define TD_RPC_CANCELLED (-32003)     /* a waited-for goal was replaced, reset or shut down */
-#define TD_RPC_SCENE (-32004)         /* scene or protocol rejected (message says where) */
-#define TD_RPC_TOO_LARGE (-32005)     /* request larger than the server's limit */
-#define TD_RPC_SHUTTING_DOWN (-32006) /* the server is stopping */
-#define TD_RPC_FORBIDDEN (-32007)     /* the client's role (observer) may not call this command */
+/* The error codes (JR_* from the specification, TD_RPC_* the server's): one table. */
+#include "tissued/rpc_errors.h"
 
 /* An error to send back: code, message, optional data (owned). */
 typedef struct {

@@ -9,6 +9,9 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import tdharness as h  # noqa: E402
 
+sys.path.insert(0, os.path.join(h.ROOT, "clients", "python"))
+from tissued_client import errors  # noqa: E402
+
 DOC = os.path.join(h.ROOT, "protocol", "PROTOCOL.md")
 H5_COMMANDS = {"record", "checkpoint", "restore"}  # documented by the HDF5 layer
 
@@ -66,6 +69,18 @@ def test_doc_matches_server():
             assert "`%s`" % name in text, name
         documented = {int(m) for m in re.findall(r"^\| (-32\d\d\d) \|", text, re.M)}
         assert documented == {e["code"] for e in hp["error_codes"]}, documented
+        # the error table (include/tissued/rpc_errors.h) is the one source: PROTOCOL.md's rows
+        # say the same name and meaning, and the Python client knows every code by that name
+        for e in hp["error_codes"]:
+            row = "| %d | %s | %s |" % (e["code"], e["name"], e["doc"])
+            assert row in text, "PROTOCOL.md lacks the row " + row
+            cls = errors._BY_CODE.get(e["code"])
+            assert cls is not None and cls.name == e["name"], (e, cls)
+        assert set(errors._BY_CODE) == {e["code"] for e in hp["error_codes"]}
+        # observers (read-only connections) may call only commands that change nothing
+        for cmd in hp["commands"]:
+            assert cmd["role"] in ("observer", "controller"), cmd
+            assert cmd["role"] == "controller" or not cmd["mutates"], cmd["name"]
         schema_codes = set(h.SCHEMAS.by_name["error.json"]["properties"]["error"]["properties"]["code"]["enum"])
         assert schema_codes == documented
         for p in hp["parameters"]:
