@@ -3,6 +3,7 @@
 Makes the tissued_client package importable from the source tree, and gives
 the scripts the same connection options and progress line.
 """
+import argparse
 import os
 import sys
 import time
@@ -13,6 +14,15 @@ sys.path.insert(0, os.path.join(_HERE, "python"))
 import tissued_client  # noqa: E402,F401
 
 
+class _KeyToEnv(argparse.Action):
+    """--server-key / --key: every Client the script makes reads them from the environment
+    (TISSUED_SERVER_KEY, TISSUED_KEY), subscriptions included."""
+
+    def __call__(self, parser, namespace, value, option_string=None):
+        os.environ[self.const] = value
+        setattr(namespace, self.dest, value)
+
+
 def add_connection_args(p):
     g = p.add_argument_group("server")
     g.add_argument("--endpoint", "-e", default=os.environ.get("TISSUED_ENDPOINT") or "tcp://127.0.0.1:5555",
@@ -20,6 +30,10 @@ def add_connection_args(p):
     g.add_argument("--stream-endpoint", default=os.environ.get("TISSUED_STREAM_ENDPOINT"),
                    help="stream endpoint (default: the one the server reports)")
     g.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for a reply (default %(default)s)")
+    g.add_argument("--server-key", action=_KeyToEnv, const="TISSUED_SERVER_KEY", metavar="FILE",
+                   help="a CURVE server's public key, server.key (default: $TISSUED_SERVER_KEY)")
+    g.add_argument("--key", action=_KeyToEnv, const="TISSUED_KEY", metavar="FILE",
+                   help="your secret key, NAME.key_secret (default: $TISSUED_KEY)")
     return g
 
 

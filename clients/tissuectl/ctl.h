@@ -23,6 +23,8 @@ enum {
     CTL_BAD_REPLY = 5     /* the reply was not valid JSON-RPC */
 };
 
+#include "keys.h"
+
 #define CTL_DEFAULT_ENDPOINT "tcp://127.0.0.1:5555"
 
 typedef struct {
@@ -31,6 +33,8 @@ typedef struct {
     double timeout_s;            /* per reply */
     bool timeout_given;          /* --timeout on the command line */
     bool json;                   /* machine-readable output */
+    bool curve;                  /* --server-key/--key given: CURVE on both sockets */
+    td_cert server_key, key;     /* the server's public certificate, ours (secret) */
     void *zctx;                  /* ZeroMQ context */
     void *sock;                  /* DEALER, connected on first use */
     int next_id;
@@ -43,6 +47,9 @@ typedef struct {
  * their status. params is taken over (may be NULL). timeout_s < 0: the ctl's.
  */
 int ctl_call(ctl *c, const char *method, cJSON *params, double timeout_s, cJSON **result);
+
+/* Make sock a CURVE client with the ctl's keys (nothing without them); IPv6 on. */
+void ctl_secure_socket(const ctl *c, void *sock);
 void ctl_close(ctl *c);
 
 /* Read a whole file ("-": stdin) as a NUL-terminated string; NULL and a message on failure. */

@@ -65,6 +65,10 @@ static void usage(FILE *out)
             "  --endpoint EP, -e EP   control endpoint (default $TISSUED_ENDPOINT or %s)\n"
             "  --stream-endpoint EP   stream endpoint for watch (default: the one the server reports)\n"
             "  --timeout S            seconds to wait for a reply (default 5; 0: forever)\n"
+            "  --server-key FILE      a CURVE server's public key, server.key (default\n"
+            "                         $TISSUED_SERVER_KEY); needs --key\n"
+            "  --key FILE             your secret key, NAME.key_secret, mode 0600 (default\n"
+            "                         $TISSUED_KEY); tissued keygen NAME makes one\n"
             "  --json                 machine-readable output: the server's result as one JSON line\n"
             "  --version              print the version\n"
             "  --help, -h             this help; COMMAND --help for a command's own\n\n"
@@ -94,6 +98,7 @@ int main(int argc, char **argv)
     c.stream_endpoint = getenv("TISSUED_STREAM_ENDPOINT");
     if (c.stream_endpoint && !*c.stream_endpoint)
         c.stream_endpoint = NULL;
+    const char *server_key = getenv("TISSUED_SERVER_KEY"), *key = getenv("TISSUED_KEY");
     int i = 1;
     for (; i < argc && argv[i][0] == '-'; i++) {
         const char *a = argv[i];
@@ -110,6 +115,10 @@ int main(int argc, char **argv)
             c.endpoint = argv[++i];
         } else if (has_value && strcmp(a, "--stream-endpoint") == 0) {
             c.stream_endpoint = argv[++i];
+        } else if (has_value && strcmp(a, "--server-key") == 0) {
+            server_key = argv[++i];
+        } else if (has_value && strcmp(a, "--key") == 0) {
+            key = argv[++i];
         } else if (has_value && strcmp(a, "--timeout") == 0) {
             char *end;
             c.timeout_s = strtod(argv[++i], &end);
@@ -122,6 +131,24 @@ int main(int argc, char **argv)
             fprintf(stderr, "tissuectl: unknown option %s (tissuectl --help)\n", a);
             return CTL_USAGE;
         }
+    }
+    if (server_key && !*server_key)
+        server_key = NULL;
+    if (key && !*key)
+        key = NULL;
+    if (server_key || key) {
+        char msg[512];
+        if (!server_key || !key) {
+            fprintf(stderr, "tissuectl: CURVE needs both --server-key (the server's server.key) and "
+                            "--key (your NAME.key_secret), or TISSUED_SERVER_KEY and TISSUED_KEY\n");
+            return CTL_USAGE;
+        }
+        if (td_cert_load(server_key, false, &c.server_key, msg, sizeof msg) != 0 ||
+            td_cert_load(key, true, &c.key, msg, sizeof msg) != 0) {
+            fprintf(stderr, "tissuectl: %s\n", msg);
+            return CTL_USAGE;
+        }
+        c.curve = true;
     }
     if (i >= argc) {
         usage(stderr);

@@ -26,6 +26,17 @@ static const char *code_name(int code)
     return td_rpc_error_name(code);
 }
 
+void ctl_secure_socket(const ctl *c, void *sock)
+{
+    int one = 1;
+    zmq_setsockopt(sock, ZMQ_IPV6, &one, sizeof one);
+    if (!c->curve)
+        return;
+    zmq_setsockopt(sock, ZMQ_CURVE_SERVERKEY, c->server_key.public_z85, 40);
+    zmq_setsockopt(sock, ZMQ_CURVE_PUBLICKEY, c->key.public_z85, 40);
+    zmq_setsockopt(sock, ZMQ_CURVE_SECRETKEY, c->key.secret_z85, 40);
+}
+
 static int connect_once(ctl *c)
 {
     if (c->sock)
@@ -39,6 +50,7 @@ static int connect_once(ctl *c)
     }
     int linger = 0;
     zmq_setsockopt(c->sock, ZMQ_LINGER, &linger, sizeof linger);
+    ctl_secure_socket(c, c->sock);
     if (zmq_connect(c->sock, c->endpoint) != 0) {
         fprintf(stderr, "tissuectl: bad endpoint %s: %s\n", c->endpoint, zmq_strerror(zmq_errno()));
         return CTL_USAGE;

@@ -213,9 +213,22 @@ int ctl_watch(ctl *c, int argc, char **argv)
     }
     if (!c->zctx)
         c->zctx = zmq_ctx_new();
+    /* a server bound to every address reports tcp://0.0.0.0:PORT: use the control host */
+    static const char *const wild[] = {"tcp://0.0.0.0:", "tcp://*:", "tcp://[::]:"};
+    for (int w = 0; w < 3; w++) {
+        size_t wl = strlen(wild[w]);
+        const char *colon = strrchr(c->endpoint, ':');
+        if (strncmp(ep, wild[w], wl) == 0 && strncmp(c->endpoint, "tcp://", 6) == 0 && colon) {
+            char port[64];
+            snprintf(port, sizeof port, "%s", ep + wl);
+            snprintf(ep, sizeof ep, "%.*s:%s", (int)(colon - c->endpoint), c->endpoint, port);
+            break;
+        }
+    }
     void *sub = zmq_socket(c->zctx, ZMQ_SUB);
     int linger = 0;
     zmq_setsockopt(sub, ZMQ_LINGER, &linger, sizeof linger);
+    ctl_secure_socket(c, sub);
     if (zmq_connect(sub, ep) != 0) {
         fprintf(stderr, "tissuectl: bad stream endpoint %s: %s\n", ep, zmq_strerror(zmq_errno()));
         zmq_close(sub);

@@ -79,9 +79,12 @@ td_status td_server_bind(td_server *srv, td_error *err)
                 return s;
             }
     }
-    /* IPv6 endpoints (tcp://[::1]:5555) work; IPv4 ones still do. */
-    zmq_setsockopt(srv->control, ZMQ_IPV6, &one, sizeof one);
-    zmq_setsockopt(srv->stream, ZMQ_IPV6, &one, sizeof one);
+    /* IPv6 endpoints (tcp://[::1]:5555) need ZMQ_IPV6; it is set only for them, since on
+       an IPv4 endpoint it makes the bound address read tcp://[::ffff:127.0.0.1]:5555. */
+    if (strchr(srv->control_ep_cfg, '['))
+        zmq_setsockopt(srv->control, ZMQ_IPV6, &one, sizeof one);
+    if (strchr(srv->stream_ep_cfg, '['))
+        zmq_setsockopt(srv->stream, ZMQ_IPV6, &one, sizeof one);
     if (zmq_setsockopt(srv->control, ZMQ_MAXMSGSIZE, &maxmsg, sizeof maxmsg) != 0 ||
         zmq_setsockopt(srv->control, ZMQ_LINGER, &linger, sizeof linger) != 0 ||
         zmq_setsockopt(srv->stream, ZMQ_LINGER, &linger, sizeof linger) != 0 ||

@@ -14,8 +14,8 @@ server_tests = [
 foreach t : server_tests
   test(t[0], python3_debian,
     args : [files(t[1])],
-    env : ['TISSUED=' + tissued_exe.full_path()],
-    depends : tissued_exe,
+    env : ['TISSUED=' + tissued_exe.full_path(), 'TISSUECTL=' + tissuectl_exe.full_path()],
+    depends : [tissued_exe, tissuectl_exe],
     suite : 'server', timeout : t[2])
 endforeach
 

@@ -23,6 +23,9 @@ import zmq.auth
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import tdharness as h  # noqa: E402
 
+sys.path.insert(0, os.path.join(h.ROOT, "clients", "python"))
+import tissued_client as tc  # noqa: E402
+
 FORBIDDEN = -32007
 
 
@@ -199,6 +202,81 @@ def test_strangers_get_nothing():
         keys.close()
 
 
+def test_python_client_keys():
+    keys = Keys()
+    try:
+        with h.Server(args=keys.args()) as s:
+            with tc.Client(s.control, s.stream, timeout=5, server_key=keys.server_pub,
+                           client_key=keys.ctl_sec) as ctl:
+                ctl.set(v=0.3)
+                assert ctl.get()["params"]["v"] == 0.3
+            # the environment variables, and subscriptions through the same keys
+            os.environ["TISSUED_SERVER_KEY"] = keys.server_pub
+            os.environ["TISSUED_KEY"] = keys.obs_sec
+            try:
+                with tc.Client(s.control, s.stream, timeout=5) as obs:
+                    assert obs.status()["params"]["v"] == 0.3
+                    try:
+                        obs.set(v=0.9)
+                        raise AssertionError("an observer could set")
+                    except tc.Forbidden as e:
+                        assert e.code == FORBIDDEN
+                    with obs.subscribe("stress", timeout=10) as sub:
+                        with tc.Client(s.control, s.stream, timeout=5, server_key=keys.server_pub,
+                                       client_key=keys.ctl_sec) as ctl:
+                            ctl.resume()
+                            msg = next(iter(sub))
+                        assert "sxy" in msg
+            finally:
+                del os.environ["TISSUED_SERVER_KEY"], os.environ["TISSUED_KEY"]
+            try:
+                tc.Client(s.control, server_key=keys.server_pub)
+                raise AssertionError("a server key without a client key was accepted")
+            except ValueError as e:
+                assert "TISSUED_KEY" in str(e)
+            with tc.Client(s.control, timeout=1, server_key=keys.server_pub,
+                           client_key=keys.str_sec) as stranger:
+                try:
+                    stranger.status()
+                    raise AssertionError("an unlisted key got an answer")
+                except tc.Timeout:
+                    pass
+    finally:
+        keys.close()
+
+
+def test_tissuectl_keys():
+    ctl_exe = os.environ.get("TISSUECTL") or os.path.join(
+        os.path.dirname(os.path.dirname(os.path.dirname(h.tissued_binary()))), "clients", "tissuectl")
+    keys = Keys()
+    try:
+        with h.Server(args=keys.args()) as s:
+            def run(args, env=None):
+                e = dict(os.environ)
+                e.pop("TISSUED_SERVER_KEY", None)
+                e.pop("TISSUED_KEY", None)
+                e.update(env or {})
+                return subprocess.run([ctl_exe, "-e", s.control, "--timeout", "2"] + args,
+                                      capture_output=True, text=True, timeout=30, env=e)
+            with_keys = ["--server-key", keys.server_pub, "--key", keys.ctl_sec]
+            r = run(with_keys + ["set", "v=0.25"])
+            assert r.returncode == 0, r.stderr
+            os.chmod(keys.obs_sec, 0o600)
+            r = run(["get", "v"], env={"TISSUED_SERVER_KEY": keys.server_pub,
+                                       "TISSUED_KEY": keys.obs_sec})
+            assert r.returncode == 0 and "0.25" in r.stdout, (r.stdout, r.stderr)
+            r = run(["pause"], env={"TISSUED_SERVER_KEY": keys.server_pub, "TISSUED_KEY": keys.obs_sec})
+            assert r.returncode == 1 and "forbidden" in r.stderr, (r.returncode, r.stderr)
+            r = run(["status"])  # plaintext: no answer (exit 3)
+            assert r.returncode == 3, (r.returncode, r.stderr)
+            r = run(["--server-key", keys.server_pub, "--key", keys.server_pub, "status"])
+            assert r.returncode == 2 and "secret-key" in r.stderr, r.stderr
+            r = run(["--server-key", keys.server_pub, "status"])
+            assert r.returncode == 2 and "--key" in r.stderr, r.stderr
+    finally:
+        keys.close()
+
+
 def start_fails(args, expect):
     """tissued serve with args exits 2 at start, saying `expect`."""
     d = tempfile.mkdtemp(prefix="tdstart-")
@@ -278,4 +356,5 @@ def test_ipv6_endpoint():
 
 if __name__ == "__main__":
     h.run_tests([test_keygen_format_both_ways, test_roles, test_strangers_get_nothing,
-                 test_refused_at_start, test_ipv6_endpoint])
+                 test_python_client_keys, test_tissuectl_keys, test_refused_at_start,
+                 test_ipv6_endpoint])

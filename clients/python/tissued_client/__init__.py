@@ -13,7 +13,8 @@ recordings with tissued_client.h5).
 from .client import DEFAULT_ENDPOINT, DEFAULT_STREAM_ENDPOINT, Client
 from .errors import (Busy, Cancelled, InternalError, InvalidParams, InvalidRequest,
                      MethodNotFound, NotLiveSettable, ParseError, ProtocolError, SceneError,
-                     SequenceGap, ShuttingDown, Timeout, TissuedError, TooLarge, Unstable)
+                     SequenceGap, ShuttingDown, Timeout, TissuedError, TooLarge, Unstable,
+                     Forbidden)
 from .snapshot import Snapshot
 from .stream import TOPICS, Gap, Subscription, decode, to_arrays
 
@@ -24,5 +25,5 @@ __all__ = [
     "DEFAULT_ENDPOINT", "DEFAULT_STREAM_ENDPOINT",
     "TissuedError", "ParseError", "InvalidRequest", "MethodNotFound", "InvalidParams",
     "InternalError", "Unstable", "Busy", "NotLiveSettable", "Cancelled", "SceneError",
-    "TooLarge", "ShuttingDown", "Timeout", "ProtocolError", "SequenceGap",
+    "TooLarge", "ShuttingDown", "Timeout", "ProtocolError", "SequenceGap", "Forbidden",
 ]

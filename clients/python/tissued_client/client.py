@@ -12,11 +12,22 @@ import os
 import zmq
 
 from .errors import ProtocolError, Timeout, error_from_reply
+from .keys import apply_curve, curve_credentials
 from .snapshot import Snapshot
 from .stream import Subscription
 
 DEFAULT_ENDPOINT = "tcp://127.0.0.1:5555"
 DEFAULT_STREAM_ENDPOINT = "tcp://127.0.0.1:5556"
+
+
+def _reachable(stream_ep, control_ep):
+    """A server bound to every address reports tcp://0.0.0.0:PORT: use the host the
+    control endpoint reached instead."""
+    for wild in ("tcp://0.0.0.0:", "tcp://*:", "tcp://[::]:"):
+        if stream_ep.startswith(wild) and control_ep.startswith("tcp://"):
+            host = control_ep[len("tcp://"):].rsplit(":", 1)[0]
+            return "tcp://%s:%s" % (host, stream_ep[len(wild):])
+    return stream_ep
 
 
 def _params(**kw):
@@ -26,13 +37,17 @@ def _params(**kw):
 class Client:
     """A connection to ``tissued serve``.
 
-    Client(endpoint=None, stream_endpoint=None, timeout=10.0)
+    Client(endpoint=None, stream_endpoint=None, timeout=10.0, server_key=None, client_key=None)
 
     endpoint: the control endpoint (default $TISSUED_ENDPOINT or
     tcp://127.0.0.1:5555); stream_endpoint: the stream endpoint (default
     $TISSUED_STREAM_ENDPOINT, else the one the server reports in ``hello``,
     else tcp://127.0.0.1:5556); timeout: seconds to wait for each reply
     (None: forever). Every method takes an optional ``timeout=`` too.
+    server_key, client_key: for a CURVE server (``tissued serve --curve-secret``):
+    the server's public certificate (server.key) and your secret one
+    (NAME.key_secret), files or Z85 strings; default $TISSUED_SERVER_KEY and
+    $TISSUED_KEY. Subscriptions use them too. See tissued_client.keys.
 
     Errors from the server raise TissuedError subclasses carrying the code,
     the server's message and data; no reply in time raises Timeout.
@@ -44,8 +59,10 @@ class Client:
                 print(s["strain"], s["sxy"])
     """
 
-    def __init__(self, endpoint=None, stream_endpoint=None, timeout=10.0, context=None):
+    def __init__(self, endpoint=None, stream_endpoint=None, timeout=10.0, context=None,
+                 server_key=None, client_key=None):
         self.endpoint = endpoint or os.environ.get("TISSUED_ENDPOINT") or DEFAULT_ENDPOINT
+        self._curve = curve_credentials(server_key, client_key)
         self._stream_endpoint = stream_endpoint or os.environ.get("TISSUED_STREAM_ENDPOINT")
         self.timeout = timeout
         self._own_context = context is None
@@ -58,6 +75,8 @@ class Client:
     def _connect(self):
         self._sock = self._ctx.socket(zmq.DEALER)
         self._sock.setsockopt(zmq.LINGER, 0)
+        self._sock.setsockopt(zmq.IPV6, 1)
+        apply_curve(self._sock, self._curve)
         self._sock.connect(self.endpoint)
 
     # ---- lifetime ----
@@ -371,7 +390,8 @@ class Client:
         """The stream endpoint: given, or as the server reports it in hello."""
         if self._stream_endpoint is None:
             try:
-                self._stream_endpoint = self.hello()["endpoints"]["stream"]
+                self._stream_endpoint = _reachable(self.hello()["endpoints"]["stream"],
+                                                   self.endpoint)
             except Exception:
                 self._stream_endpoint = DEFAULT_STREAM_ENDPOINT
         return self._stream_endpoint
@@ -387,6 +407,6 @@ class Client:
         if not topics:
             topics = ("stress",)
         sub = Subscription(self._ctx, self.stream_endpoint, topics, timeout=timeout,
-                           on_gap=on_gap, rcvhwm=rcvhwm)
+                           on_gap=on_gap, rcvhwm=rcvhwm, curve=self._curve)
         self._subs = [s for s in self._subs if not s.closed] + [sub]
         return sub

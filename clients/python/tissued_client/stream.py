@@ -13,6 +13,7 @@ import warnings
 import zmq
 
 from .errors import ProtocolError, SequenceGap, Timeout
+from .keys import apply_curve
 from .snapshot import Snapshot
 
 TOPICS = ("stress", "snapshot", "event")
@@ -66,7 +67,7 @@ class Subscription:
     """
 
     def __init__(self, context, endpoint, topics, timeout=None, on_gap="record", rcvhwm=None,
-                 connect_wait=0.2):
+                 connect_wait=0.2, curve=None):
         if on_gap not in ("record", "warn", "raise"):
             raise ValueError("on_gap must be record, warn or raise")
         for t in topics:
@@ -83,6 +84,8 @@ class Subscription:
         self._pending = None
         self._sock = context.socket(zmq.SUB)
         self._sock.setsockopt(zmq.LINGER, 0)
+        self._sock.setsockopt(zmq.IPV6, 1)
+        apply_curve(self._sock, curve)  # (client public, secret, server public) or None
         if rcvhwm is not None:
             self._sock.setsockopt(zmq.RCVHWM, int(rcvhwm))
         for t in self.topics:
