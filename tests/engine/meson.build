@@ -2,7 +2,8 @@ test_engine = executable('test_engine', 'test_engine.c',
   include_directories : test_inc,
   dependencies : [engine_dep])
 foreach t : ['hexagon', 'forces_fd', 'sheared_active_run', 'stress', 'lees_edwards',
-             'determinism', 'state_roundtrip', 'blowup', 'collapse', 'params', 'prepare', 'heun']
+             'determinism', 'state_roundtrip', 'blowup', 'collapse', 'params', 'prepare', 'heun',
+             'stress_energy', 't1_geometry', 'pinned']
   test('engine-' + t, test_engine, args : [t], suite : 'engine', timeout : 120)
 endforeach
 

@@ -498,30 +498,64 @@ static void test_prepare(void)
     td_sim_free(s);
 }
 
+/* Final positions of a deterministic sheared relaxation run to time 2 at dt. */
+static void relax_positions(double dt, td_integrator integ, double *x, double *y, int *nv)
+{
+    td_params p;
+    td_params_default(&p);
+    p.v = 0;
+    p.p0 = 3.65;
+    p.shear_rate = 1e-2;
+    p.dt = dt;
+    p.integrator = integ;
+    td_sim *s = make(4, 4, 1.4, 8, &p);
+    uint64_t rs = 5;
+    disorder(s, &rs, 0.1);
+    td_error err;
+    CHECK(td_sim_step(s, (int64_t)llround(2.0 / dt), &err) == TD_OK, "%s", err.msg);
+    td_view v;
+    td_sim_view(s, &v);
+    CHECK(v.t1_count == 0, "the convergence run must stay smooth (no T1)");
+    memcpy(x, v.x, sizeof(double) * (size_t)v.n_vertices);
+    memcpy(y, v.y, sizeof(double) * (size_t)v.n_vertices);
+    *nv = v.n_vertices;
+    td_sim_free(s);
+}
+
+static double rms_distance(const double *x, const double *y, const double *rx, const double *ry,
+                           int n)
+{
+    double sum = 0;
+    for (int i = 0; i < n; i++) {
+        double dx = x[i] - rx[i], dy = y[i] - ry[i];
+        dx -= 4 * sqrt(3.0) * round(dx / (4 * sqrt(3.0))); /* 4 x 4 box: Lx = 4 sqrt 3, Ly = 6 */
+        dy -= 6.0 * round(dy / 6.0);
+        sum += dx * dx + dy * dy;
+    }
+    return sqrt(sum / n);
+}
+
 static void test_heun(void)
 {
-    /* deterministic relaxation: Heun at dt is closer to a fine Euler run than Euler at dt */
-    double res[3];
-    for (int k = 0; k < 3; k++) {
-        td_params p;
-        td_params_default(&p);
-        p.v = 0;
-        p.p0 = 3.65;
-        p.shear_rate = 1e-2;
-        p.dt = k == 0 ? 0.0005 : 0.01;
-        p.integrator = k == 2 ? TD_INTEGRATOR_HEUN : TD_INTEGRATOR_EULER;
-        td_sim *s = make(4, 4, 1.4, 8, &p);
-        uint64_t rs = 5;
-        disorder(s, &rs, 0.1);
-        td_error err;
-        CHECK(td_sim_step(s, (int64_t)llround(2.0 / p.dt), &err) == TD_OK, "%s", err.msg);
-        td_observables o;
-        td_sim_measure(s, &o, &err);
-        res[k] = o.sxy;
-        td_sim_free(s);
+    /* The order of each integrator from the ratio of its errors at dt and dt/2, against a
+       fine Heun reference: Euler is first order (ratio 2), Heun second order (ratio 4). */
+    enum { NV = 32 };
+    double rx[NV], ry[NV], x[NV], y[NV];
+    int nv;
+    relax_positions(0.0003125, TD_INTEGRATOR_HEUN, rx, ry, &nv);
+    CHECK(nv == NV, "%d vertices", nv);
+    const td_integrator integ[2] = {TD_INTEGRATOR_EULER, TD_INTEGRATOR_HEUN};
+    const double order[2] = {1, 2};
+    for (int k = 0; k < 2; k++) {
+        double e[2];
+        for (int h = 0; h < 2; h++) {
+            relax_positions(h == 0 ? 0.005 : 0.0025, integ[k], x, y, &nv);
+            e[h] = rms_distance(x, y, rx, ry, nv);
+        }
+        double ratio = e[0] / e[1], expect = pow(2.0, order[k]);
+        CHECK(fabs(ratio / expect - 1) < 0.15, "%s: error ratio dt/(dt/2) = %g (errors %g, %g), "
+              "order %g expects %g", k ? "heun" : "euler", ratio, e[0], e[1], order[k], expect);
     }
-    double e_euler = fabs(res[1] - res[0]), e_heun = fabs(res[2] - res[0]);
-    CHECK(e_heun < e_euler, "Heun error %g should be below Euler error %g", e_heun, e_euler);
 
     /* the predictor is an Euler step and is held to the same move guard */
     td_params p;
@@ -574,6 +608,152 @@ static void test_collapse(void)
           "collapse time independent of dt: %g (dt 0.01) vs %g (dt 0.002)", t_fail[0], t_fail[1]);
 }
 
+/* Passive tissue under an affine shear: the area-weighted stress times the box area is the
+   strain derivative of the energy, Lx Ly sigma_xy_aw = dE/dgamma (central difference). The
+   stress is computed from forces and positions, the energy from areas and perimeters: two
+   independent routes, so a sign, factor or Lees-Edwards slip in either shows here. */
+static void test_stress_energy(void)
+{
+    td_params p;
+    td_params_default(&p);
+    p.v = 0;
+    p.shear_rate = 0;
+    const double p0s[2] = {3.6, 3.95}; /* a solid and a soft tissue */
+    for (int k = 0; k < 2; k++) {
+        p.p0 = p0s[k];
+        td_sim *s = make(6, 6, 1.4, 4 + (uint64_t)k, &p);
+        uint64_t rs = 17 + (uint64_t)k;
+        disorder(s, &rs, 0.2);
+        td_sim_affine_shear(s, 0.13); /* away from gamma = 0: the offset delta is in play */
+        td_view v;
+        td_sim_view(s, &v);
+        td_observables o;
+        td_error err;
+        CHECK(td_sim_measure(s, &o, &err) == TD_OK, "%s", err.msg);
+        const double h = 1e-5;
+        td_sim_affine_shear(s, h);
+        double ep = td_sim_energy(s);
+        td_sim_affine_shear(s, -2 * h);
+        double em = td_sim_energy(s);
+        td_sim_affine_shear(s, h);
+        double dE = (ep - em) / (2 * h);
+        double lhs = v.Lx * v.Ly * o.sxy_aw;
+        CHECK(fabs(dE) > 1e-3, "p0 = %g: dE/dgamma = %g should not vanish here", p.p0, dE);
+        CHECK(fabs(lhs - dE) < 1e-6 * fmax(1.0, fabs(dE)),
+              "p0 = %g: Lx Ly sxy_aw = %.12g, dE/dgamma = %.12g", p.p0, lhs, dE);
+        td_sim_free(s);
+    }
+}
+
+/* One T1 made on purpose: shorten one edge of the regular lattice below l_T1, take one tiny
+   step. The new edge joins the same two vertex indices, has length t1_new_length, is
+   perpendicular to the old edge and centred on its midpoint. */
+static void test_t1_geometry(void)
+{
+    td_params p;
+    td_params_default(&p);
+    p.v = 0;
+    p.shear_rate = 0;
+    p.dt = 1e-7; /* the step's motion is ~1e-7: the T1's geometry is what is measured */
+    td_sim *s = make(4, 4, 1.0, 1, &p);
+    td_view v;
+    td_sim_view(s, &v);
+    int a = 5, b = v.vertex_neighbors[3 * a];
+    double ax = v.x[a], ay = v.y[a];
+    double dx = v.x[b] - ax, dy = v.y[b] - ay;
+    dx -= v.Lx * round(dx / v.Lx); /* no shear: plain minimum image */
+    dy -= v.Ly * round(dy / v.Ly);
+    double len = hypot(dx, dy), ux = dx / len, uy = dy / len;
+    double mx = ax + 0.5 * dx, my = ay + 0.5 * dy;
+    double half = 0.5 * 0.5 * p.l_T1; /* new old-edge length: l_T1 / 2 */
+    td_sim_set_vertex(s, a, mx - half * ux, my - half * uy);
+    td_sim_set_vertex(s, b, mx + half * ux, my + half * uy);
+    td_error err;
+    CHECK(td_sim_step(s, 1, &err) == TD_OK, "%s", err.msg);
+    td_sim_view(s, &v);
+    CHECK(v.t1_count == 1, "one T1 expected, got %lld", (long long)v.t1_count);
+    CHECK(td_sim_check_topology(s, &err) == TD_OK, "%s", err.msg);
+    bool joined = false;
+    for (int k = 0; k < 3; k++)
+        joined |= v.vertex_neighbors[3 * a + k] == b;
+    CHECK(joined, "a and b stay neighbours across the new edge");
+    double nx = v.x[b] - v.x[a], ny = v.y[b] - v.y[a];
+    nx -= v.Lx * round(nx / v.Lx);
+    ny -= v.Ly * round(ny / v.Ly);
+    double nlen = hypot(nx, ny);
+    CHECK(fabs(nlen - p.t1_new_length) < 1e-5, "new edge length %.9g, t1_new_length %g", nlen,
+          p.t1_new_length);
+    CHECK(fabs((nx * ux + ny * uy) / nlen) < 1e-5, "new edge not perpendicular: cos = %g",
+          (nx * ux + ny * uy) / nlen);
+    double cx = v.x[a] + 0.5 * nx - mx, cy = v.y[a] + 0.5 * ny - my;
+    cx -= v.Lx * round(cx / v.Lx);
+    cy -= v.Ly * round(cy / v.Ly);
+    CHECK(hypot(cx, cy) < 1e-5, "new edge centred %g from the old midpoint", hypot(cx, cy));
+    td_sim_free(s);
+}
+
+/*
+ * A pinned reference trajectory: a few numbers of a short active, sheared run with T1s,
+ * recorded once. It fails when anything changes the numbers: the use of the random
+ * generator, the order of a summation, the T1 order, a default. Such a change may be
+ * right (a faster summation order); then look at why the numbers moved, and re-pin:
+ *     build/tests/engine/test_engine pinned --print
+ * prints the new PINNED lines to paste here, with the commit that changed them named in
+ * the comment below.
+ * Pinned at: the parameter table commit (engine of 040c49b, summation per edge).
+ */
+static const double PINNED[] = {
+    1390.0553688126968, 1003.633298002477, 1.3559482256964455, 0.0052824815679378447,
+    0.020815536338266348, 14,
+};
+
+static void pinned_values(double out[6])
+{
+    td_params p;
+    td_params_default(&p);
+    p.v = 0.8;
+    p.shear_rate = 0.02;
+    td_sim *s = make(6, 6, 1.4, 11, &p);
+    td_error err;
+    CHECK(td_sim_step(s, 1500, &err) == TD_OK, "%s", err.msg);
+    td_view v;
+    td_sim_view(s, &v);
+    double sx = 0, sy = 0, st = 0;
+    for (int i = 0; i < v.n_vertices; i++) {
+        sx += v.x[i] * (1 + i % 7);
+        sy += v.y[i] * (1 + i % 5);
+    }
+    for (int c = 0; c < v.n_cells; c++)
+        st += v.theta[c];
+    td_observables o;
+    CHECK(td_sim_measure(s, &o, &err) == TD_OK, "%s", err.msg);
+    double vals[6] = {sx, sy, st, o.energy, o.sxy, (double)v.t1_count};
+    memcpy(out, vals, sizeof vals);
+    td_sim_free(s);
+}
+
+static bool print_pinned;
+
+static void test_pinned(void)
+{
+    double got[6];
+    pinned_values(got);
+    if (print_pinned) {
+        printf("static const double PINNED[] = {\n   ");
+        for (int i = 0; i < 6; i++)
+            printf(" %.17g,", got[i]);
+        printf("\n};\n");
+    }
+    static const char *names[6] = {"weighted sum x", "weighted sum y", "sum theta", "energy",
+                                   "sxy", "t1_count"};
+    for (int i = 0; i < 6; i++)
+        CHECK(fabs(got[i] - PINNED[i]) <= 1e-12 * fmax(1.0, fabs(PINNED[i])),
+              "%s: %.17g, pinned %.17g (re-pin with `test_engine pinned --print` if the change "
+              "is meant)",
+              names[i], got[i], PINNED[i]);
+    CHECK(PINNED[5] > 0, "the pinned run must include T1s");
+}
+
 typedef struct {
     const char *name;
     void (*fn)(void);
@@ -592,10 +772,14 @@ static const test_case TESTS[] = {
     {"params", test_params},
     {"prepare", test_prepare},
     {"heun", test_heun},
+    {"stress_energy", test_stress_energy},
+    {"t1_geometry", test_t1_geometry},
+    {"pinned", test_pinned},
 };
 
 int main(int argc, char **argv)
 {
+    print_pinned = argc > 2 && strcmp(argv[2], "--print") == 0;
     int ran = 0;
     for (size_t i = 0; i < sizeof TESTS / sizeof TESTS[0]; i++) {
         if (argc > 1 && strcmp(argv[1], TESTS[i].name) != 0)
