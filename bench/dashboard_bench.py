@@ -146,10 +146,17 @@ def main():
             gw.stop()
         shutil.rmtree(tmp, ignore_errors=True)
     ratios = [on[i] / ((off[i] + off[i + 1]) / 2) for i in range(len(on))]
+    # The server's own CPU per step: what the gateway costs the server itself, whatever share
+    # of the machine the scheduler gives it (a shared machine moves the step rate far more).
+    per_step = lambda rate, cpu: cpu[0] / rate if rate > 0 else float("nan")  # noqa: E731
+    cpu_ratios = [per_step(on[i], cpu_on[i]) / ((per_step(off[i], cpu_off[i]) + per_step(off[i + 1], cpu_off[i + 1])) / 2)
+                  for i in range(len(on))]
     load1 = os.getloadavg()
     print("\nratios on/off (each on window over the mean of its two off neighbours): %s" %
           " ".join("%.3f" % r for r in ratios))
     print("median ratio %.3f  (min %.3f, max %.3f)" % (statistics.median(ratios), min(ratios), max(ratios)))
+    print("server CPU per step, on/off: %s; median %.3f" % (" ".join("%.3f" % r for r in cpu_ratios),
+                                                             statistics.median(cpu_ratios)))
     print("step rate: off median %.0f, on median %.0f steps/s; %d cells, snapshot every %d steps"
           % (statistics.median(off), statistics.median(on), args.cells, args.snapshot_every))
     allf = [x for row in fps for x in row]
