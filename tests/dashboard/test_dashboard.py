@@ -269,14 +269,16 @@ def test_reconnects_after_gateway_restart(env):
 def test_reconnects_after_server_restart(env):
     d, srv = env["d"], env["srv"]
     env["c"].close()
-    control, stream = srv.control, srv.stream
+    # the same ports again (the server reports IPv4-mapped addresses; bind loopback)
+    control, stream = ("tcp://127.0.0.1:" + ep.rsplit(":", 1)[1] for ep in (srv.control, srv.stream))
     srv.stop()
     until(d, lambda s: s["serverOk"] is False and "server not answering" in s["banner"],
           "the page says the server is gone")
     srv2 = LocalServer(scene=SCENE, extra_args=["--control", control, "--stream", stream])
     srv2.start()
     env["srv"] = srv2
-    assert (srv2.control, srv2.stream) == (control, stream)
+    assert [ep.rsplit(":", 1)[1] for ep in (srv2.control, srv2.stream)] == \
+        [ep.rsplit(":", 1)[1] for ep in (control, stream)]
     env["c"] = Client(control, timeout=10)
     until(d, lambda s: s["serverOk"] is True, "the page sees the server again")
     WebDriverWait(d, WAIT).until(lambda drv: "server restarted" in drv.find_element(By.ID, "events").text)
