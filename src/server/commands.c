@@ -15,6 +15,7 @@
 #include "streams.h"
 #include "server_internal.h"
 #include "cmd_h5.h"
+#include "reset.h"
 
 #include <inttypes.h>
 #include <limits.h>
@@ -616,6 +617,34 @@ static int cmd_reset(td_server *srv, const cJSON *params, const srv_call *call, 
     const cJSON *scene = cJSON_GetObjectItemCaseSensitive(params, "scene");
     const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "scene_file");
     const cJSON *seed = cJSON_GetObjectItemCaseSensitive(params, "seed");
+    const cJSON *cancel = cJSON_GetObjectItemCaseSensitive(params, "cancel");
+    if (cJSON_IsTrue(cancel)) {
+        if (scene || file || seed) {
+            srv_rpc_error_set(err, JR_INVALID_PARAMS, "\"cancel\" goes alone");
+            return -1;
+        }
+        bool had = srv_reset_pending(srv);
+        srv_reset_abandon(srv, TD_RPC_CANCELLED, "the reset was cancelled");
+        cJSON *r = cJSON_CreateObject();
+        srv_add_state(r, srv);
+        cJSON_AddStringToObject(r, "state", state_name(srv));
+        cJSON_AddItemToObject(r, "fixed", fixed_json(srv));
+        cJSON_AddNumberToObject(r, "t1_during_prepare", 0);
+        cJSON_AddStringToObject(r, "name", srv->scene.name ? srv->scene.name : "");
+        cJSON_AddBoolToObject(r, "cancelled", had);
+        *result = r;
+        return 0;
+    }
+    if (srv_reset_pending(srv)) {
+        srv_rpc_error_set(err, TD_RPC_BUSY, "a new tissue is being built; wait for its reply, or "
+                          "reset {\"cancel\": true}");
+        return -1;
+    }
+    if (call->in_batch && call->peer && call->peer->valid) {
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "reset is not allowed inside a batch (its reply "
+                          "comes when the new tissue is built)");
+        return -1;
+    }
     if (scene && file) {
         srv_rpc_error_set(err, JR_INVALID_PARAMS, "give scene or scene_file, not both");
         return -1;
@@ -664,6 +693,14 @@ static int cmd_reset(td_server *srv, const cJSON *params, const srv_call *call, 
         td_scene_free(&sc);
         return -1;
     }
+    if (call->peer && call->peer->valid) {
+        /* Over a socket the tissue is built off the loop; the reply comes when it is in. */
+        if (!srv_reset_start(srv, &sc, call, err)) {
+            td_scene_free(&sc);
+            return -1;
+        }
+        return SRV_HANDLER_DEFERRED;
+    }
     int64_t t1 = 0;
     td_sim *sim = td_scene_build(&sc, &t1, &e);
     if (!sim) {
@@ -671,32 +708,7 @@ static int cmd_reset(td_server *srv, const cJSON *params, const srv_call *call, 
         srv_rpc_error_set(err, e.code == TD_ERR_UNSTABLE ? TD_RPC_UNSTABLE : TD_RPC_SCENE, "%s", e.msg);
         return -1;
     }
-    /* The new tissue replaces the old one only once it exists. */
-    srv_goal_cancel(srv, TD_RPC_CANCELLED, "the tissue was reset");
-    srv_schedule_clear(srv);
-    td_sim_free(srv->sim);
-    td_scene_free(&srv->scene);
-    srv->sim = sim;
-    srv->scene = sc;
-    srv->unstable = false;
-    srv->last_error[0] = '\0';
-    if (sc.n_stages > 0) {
-        td_stage *copy = malloc(sizeof(td_stage) * (size_t)sc.n_stages);
-        if (copy) {
-            memcpy(copy, sc.stages, sizeof(td_stage) * (size_t)sc.n_stages);
-            if (srv_schedule_install(srv, copy, sc.n_stages, &e) != TD_OK)
-                srv_warn(srv, "scene protocol not started: %s", e.msg);
-        }
-    }
-    srv_streams_reschedule(srv);
-    cJSON *r = cJSON_CreateObject();
-    srv_add_state(r, srv);
-    cJSON_AddStringToObject(r, "state", state_name(srv));
-    cJSON_AddItemToObject(r, "fixed", fixed_json(srv));
-    cJSON_AddNumberToObject(r, "t1_during_prepare", (double)t1);
-    cJSON_AddStringToObject(r, "name", sc.name ? sc.name : "");
-    srv_stream_event(srv, "reset", NULL, cJSON_Duplicate(r, 1));
-    *result = r;
+    *result = srv_reset_install(srv, &sc, sim, t1);
     return 0;
 }
 
@@ -800,6 +812,7 @@ static const srv_arg reset_args[] = {
     {"scene", SRV_ARG_OBJECT, false, NO_RANGE, "a scene document (default: the current scene)"},
     {"scene_file", SRV_ARG_STRING, false, NO_RANGE, "name of a scene file in the data directory"},
     {"seed", SRV_ARG_INT, false, 0, 9007199254740992.0, "override the scene's seed"},
+    {"cancel", SRV_ARG_BOOL, false, NO_RANGE, "abandon the reset being built (its caller gets -32003)"},
     {NULL, 0, false, 0, 0, NULL},
 };
 static const srv_arg stream_args[] = {

@@ -7,6 +7,7 @@
 #include "run.h"
 #include "streams.h"
 #include "server_internal.h"
+#include "reset.h"
 
 #include <errno.h>
 #include <stdint.h>
@@ -294,6 +295,8 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
             srv_log(&srv->log, TD_LOG_ERROR, "zmq_poll: %s", zmq_strerror(zmq_errno()));
             break;
         }
+        /* A tissue built off the loop (reset.c) goes in at a step boundary. */
+        srv_reset_poll(srv);
         /* Handshakes wait for the ZAP handler: answer them every round. */
         for (int k = 0; srv->zap && k < TD_MAX_REQUESTS_PER_ROUND; k++)
             if (!srv_zap_handle(srv->zap, &srv->auth, &srv->log))
@@ -320,6 +323,7 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
     td_sim_view(srv->sim, &v);
     srv_log(&srv->log, TD_LOG_INFO, "stopped at step %lld; closing sockets", (long long)v.step);
     srv_goal_cancel(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
+    srv_reset_abandon(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
     srv_stream_event(srv, "shutdown", NULL, NULL);
     srv_streams_flush(srv, true);
     srv_close_sockets(srv);

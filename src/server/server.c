@@ -6,6 +6,7 @@
 #include "run.h"
 #include "streams.h"
 #include "server_internal.h"
+#include "reset.h"
 #include "cmd_h5.h"
 
 #include <inttypes.h>
@@ -187,6 +188,7 @@ void td_server_free(td_server *srv)
     srv_streams_free(srv);
     td_sim_free(srv->sim);
     td_scene_free(&srv->scene);
+    srv_reset_abandon(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
     srv_auth_free(&srv->auth);
     free(srv->control_ep_cfg);
     free(srv->stream_ep_cfg);

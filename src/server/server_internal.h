@@ -137,6 +137,7 @@ struct td_server {
     void *zap;     /* REP on inproc://zeromq.zap.01 when CURVE is on (zap.c) */
     srv_auth auth;
     bool insecure;
+    struct srv_reset_job *reset_job; /* a tissue being built off the loop (reset.c) */
     /* rate limit of the per-command log lines (server.c) */
     double cmdlog_window;
     int cmdlog_count, cmdlog_suppressed;

@@ -10,6 +10,7 @@ server_tests = [
   ['server_lifecycle', 'test_lifecycle.py', 60],
   ['server_protocol_doc', 'test_protocol_doc.py', 60],
   ['server_security', 'test_security.py', 90],  # CURVE keys and roles (issue 13)
+  ['server_responsive', 'test_responsive.py', 90],  # reset off the loop (issue 13)
 ]
 foreach t : server_tests
   test(t[0], python3_debian,

@@ -1,0 +1,172 @@
+/*
+ * Building a new tissue off the loop (reset.h).
+ *
+ * The job is shared by the loop and the worker: two references, each side drops
+ * its own, the last one frees it. The worker only touches the job (its own copy
+ * of the scene and the sim it builds), never the server.
+ */
+#include "reset.h"
+
+#include <pthread.h>
+#include <signal.h>
+#include <stdatomic.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "run.h"
+#include "streams.h"
+
+struct srv_reset_job {
+    pthread_t thread;
+    atomic_int done;  /* the worker finished */
+    atomic_int refs;  /* 2: the loop's and the worker's */
+    td_scene scene;
+    td_sim *sim;
+    int64_t t1;
+    td_error err;
+    srv_peer peer;    /* who asked, and the request id to answer */
+    cJSON *id;
+};
+
+static void job_release(srv_reset_job *j)
+{
+    if (atomic_fetch_sub(&j->refs, 1) != 1)
+        return;
+    td_sim_free(j->sim);
+    td_scene_free(&j->scene);
+    cJSON_Delete(j->id);
+    free(j);
+}
+
+static void *build(void *arg)
+{
+    srv_reset_job *j = arg;
+    j->sim = td_scene_build(&j->scene, &j->t1, &j->err);
+    atomic_store(&j->done, 1);
+    job_release(j);
+    return NULL;
+}
+
+cJSON *srv_reset_install(td_server *srv, td_scene *sc, td_sim *sim, int64_t t1)
+{
+    td_error e = {0};
+    /* The new tissue replaces the old one only once it exists. */
+    srv_goal_cancel(srv, TD_RPC_CANCELLED, "the tissue was reset");
+    srv_schedule_clear(srv);
+    td_sim_free(srv->sim);
+    td_scene_free(&srv->scene);
+    srv->sim = sim;
+    srv->scene = *sc;
+    memset(sc, 0, sizeof *sc);
+    srv->unstable = false;
+    srv->last_error[0] = '\0';
+    if (srv->scene.n_stages > 0) {
+        td_stage *copy = malloc(sizeof(td_stage) * (size_t)srv->scene.n_stages);
+        if (copy) {
+            memcpy(copy, srv->scene.stages, sizeof(td_stage) * (size_t)srv->scene.n_stages);
+            if (srv_schedule_install(srv, copy, srv->scene.n_stages, &e) != TD_OK)
+                srv_warn(srv, "scene protocol not started: %s", e.msg);
+        }
+    }
+    srv_streams_reschedule(srv);
+    cJSON *r = cJSON_CreateObject();
+    srv_add_state(r, srv);
+    cJSON_AddStringToObject(r, "state", srv->running ? "running" : "paused");
+    td_view v;
+    td_sim_view(srv->sim, &v);
+    cJSON *fixed = cJSON_AddObjectToObject(r, "fixed");
+    cJSON_AddNumberToObject(fixed, "n_cells", v.n_cells);
+    cJSON_AddNumberToObject(fixed, "n_vertices", v.n_vertices);
+    cJSON_AddNumberToObject(fixed, "cols", srv->scene.lattice.cols);
+    cJSON_AddNumberToObject(fixed, "rows", srv->scene.lattice.rows);
+    cJSON_AddNumberToObject(fixed, "bidispersity", srv->scene.lattice.bidispersity);
+    cJSON_AddNumberToObject(fixed, "seed", (double)srv->scene.lattice.seed);
+    cJSON_AddNumberToObject(fixed, "Lx", v.Lx);
+    cJSON_AddNumberToObject(fixed, "Ly", v.Ly);
+    cJSON_AddNumberToObject(r, "t1_during_prepare", (double)t1);
+    cJSON_AddStringToObject(r, "name", srv->scene.name ? srv->scene.name : "");
+    srv_stream_event(srv, "reset", NULL, cJSON_Duplicate(r, 1));
+    return r;
+}
+
+bool srv_reset_start(td_server *srv, td_scene *sc, const srv_call *call, srv_rpc_error *err)
+{
+    srv_reset_job *j = calloc(1, sizeof *j);
+    cJSON *id = call->id ? cJSON_Duplicate(call->id, 1) : NULL;
+    if (!j || (call->id && !id)) {
+        free(j);
+        cJSON_Delete(id);
+        srv_rpc_error_set(err, JR_INTERNAL_ERROR, "out of memory");
+        return false;
+    }
+    j->scene = *sc;
+    j->peer = *call->peer;
+    j->id = id;
+    atomic_init(&j->done, 0);
+    atomic_init(&j->refs, 2);
+    /* signals stay with the loop's thread (its poll wakes with EINTR) */
+    sigset_t all, old;
+    sigfillset(&all);
+    pthread_sigmask(SIG_SETMASK, &all, &old);
+    pthread_attr_t attr;
+    pthread_attr_init(&attr);
+    pthread_attr_setdetachstate(&attr, PTHREAD_CREATE_DETACHED);
+    int rc = pthread_create(&j->thread, &attr, build, j);
+    pthread_attr_destroy(&attr);
+    pthread_sigmask(SIG_SETMASK, &old, NULL);
+    if (rc != 0) {
+        cJSON_Delete(j->id);
+        free(j); /* the scene stays the caller's */
+        srv_rpc_error_set(err, JR_INTERNAL_ERROR, "cannot start a thread to build the tissue");
+        return false;
+    }
+    memset(sc, 0, sizeof *sc);
+    srv->reset_job = j;
+    srv_log(&srv->log, TD_LOG_INFO, "building a new tissue (%d x %d cells) for %s",
+            j->scene.lattice.cols, j->scene.lattice.rows, j->peer.who[0] ? j->peer.who : "a client");
+    return true;
+}
+
+bool srv_reset_pending(const td_server *srv)
+{
+    return srv->reset_job != NULL;
+}
+
+static void answer(td_server *srv, srv_reset_job *j, cJSON *reply)
+{
+    if (j->id)
+        srv_send_reply(srv, &j->peer, reply);
+    else
+        cJSON_Delete(reply); /* a notification */
+}
+
+void srv_reset_poll(td_server *srv)
+{
+    srv_reset_job *j = srv->reset_job;
+    if (!j || !atomic_load(&j->done))
+        return;
+    srv->reset_job = NULL;
+    if (!j->sim) {
+        srv_log(&srv->log, TD_LOG_INFO, "reset failed: %s", j->err.msg);
+        answer(srv, j, jr_error(j->id, j->err.code == TD_ERR_UNSTABLE ? TD_RPC_UNSTABLE : TD_RPC_SCENE,
+                                j->err.msg, NULL));
+    } else {
+        td_sim *sim = j->sim;
+        j->sim = NULL;
+        cJSON *r = srv_reset_install(srv, &j->scene, sim, j->t1);
+        srv_log(&srv->log, TD_LOG_INFO, "reset: new tissue installed");
+        answer(srv, j, jr_result(j->id, r));
+    }
+    job_release(j);
+}
+
+void srv_reset_abandon(td_server *srv, int code, const char *why)
+{
+    srv_reset_job *j = srv->reset_job;
+    if (!j)
+        return;
+    srv->reset_job = NULL;
+    answer(srv, j, jr_error(j->id, code, why, NULL));
+    srv_log(&srv->log, TD_LOG_INFO, "reset abandoned: %s", why);
+    job_release(j); /* the worker frees what it built when it ends */
+}
