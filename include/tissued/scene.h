@@ -146,6 +146,8 @@ typedef struct {
     td_observe observe;
     char *name;          /* "name" key, "" by default */
     char *json;          /* canonical JSON of the whole scene with defaults filled */
+    int threads;         /* "threads" key: threads stepping the tissue, [1, TD_POOL_MAX_THREADS];
+                            0 (key absent): the machine's cores. Results do not depend on it. */
 } td_scene;
 
 /* The built-in default scene (same as parsing "{}"). */
@@ -167,6 +169,12 @@ void td_scene_free(td_scene *s);
 /* td_sim_create + td_sim_prepare with the scene's lattice, params and preparation.
    *t1_during_prepare may be NULL. */
 td_sim *td_scene_build(const td_scene *s, int64_t *t1_during_prepare, td_error *err);
+/* The thread count a scene asks for: its "threads" key, else the machine's cores. */
+int td_scene_threads(const td_scene *s);
+/* Check a thread count from a flag or a key ("--threads" or "threads" in the message). */
+td_status td_threads_check(long threads, const char *what, td_error *err);
+/* A thread count from a command-line value (a whole decimal integer, checked as above). */
+td_status td_threads_parse(const char *text, const char *what, int *out, td_error *err);
 
 /*
  * The sample object printed by `tissued run` and reused by the server's

@@ -46,6 +46,7 @@ typedef struct {
     run_h5_options h5;      /* --out, --restart, --checkpoint... (run_h5.c) */
     run_edits edits;        /* --set, --strain, --time, --steps (run_edit.c) */
     int progress;           /* --progress / --no-progress (1 / 0); -1: when stderr is a terminal */
+    int threads;            /* --threads N (wins over the scene's "threads"); 0: the scene's */
 } run_options;
 
 typedef struct {
@@ -89,6 +90,8 @@ static void usage(FILE *f)
             "  --progress / --no-progress\n"
             "              a progress line on stderr (steps, strain, rate, time left);\n"
             "              default: on when stderr is a terminal\n"
+            "  --threads N threads stepping a large tissue (default: the scene's \"threads\",\n"
+            "              else the machine's cores; results do not depend on it)\n"
             "  --params    list the parameters (name, range, doc) and exit\n"
             "  --help      this text\n"
             "\n");
@@ -150,6 +153,16 @@ static int parse_args(int argc, char **argv, run_options *o)
             o->progress = 1;
         } else if (strcmp(a, "--no-progress") == 0) {
             o->progress = 0;
+        } else if (strcmp(a, "--threads") == 0) {
+            td_error e;
+            if (i + 1 >= argc) {
+                fprintf(stderr, "tissued run: --threads needs a value (see --help)\n");
+                return RUN_BAD_SCENE;
+            }
+            if (td_threads_parse(argv[++i], "--threads", &o->threads, &e) != TD_OK) {
+                fprintf(stderr, "tissued run: %s\n", e.msg);
+                return RUN_BAD_SCENE;
+            }
         } else if (a[0] == '-' && a[1] != '\0') {
             fprintf(stderr, "tissued run: unknown option '%s' (see --help)\n", a);
             return RUN_BAD_SCENE;
@@ -357,6 +370,13 @@ static int run_scene(const run_options *opt, const td_scene *sc)
                : err.code == TD_ERR_UNSTABLE ? RUN_UNSTABLE
                                              : RUN_ERROR;
     }
+    /* a restart builds its sim from the checkpoint: give it the threads too */
+    if (td_sim_threads(sim) != td_scene_threads(sc) &&
+        td_sim_set_threads(sim, td_scene_threads(sc), &err) != TD_OK) {
+        fprintf(stderr, "tissued run: %s\n", err.msg);
+        td_sim_free(sim);
+        return RUN_ERROR;
+    }
     double t_run = now_seconds();
     bool write_failed = false;
 
@@ -465,6 +485,8 @@ int tissued_run_main(int argc, char **argv)
         run_h5_options_free(&opt.h5);
         return st == TD_ERR_INVALID ? RUN_BAD_SCENE : RUN_ERROR;
     }
+    if (opt.threads > 0)
+        sc.threads = opt.threads; /* the flag wins over the scene's "threads" */
     if (opt.check_only) {
         printf("%s\n", sc.json);
         td_scene_free(&sc);

@@ -10,6 +10,7 @@
 #include <string.h>
 
 #include "commands.h"
+#include "tissued/scene.h"
 #include "server.h"
 
 static volatile sig_atomic_t stop_flag = 0;
@@ -25,12 +26,15 @@ static void usage(FILE *out)
     fprintf(out,
             "usage: tissued serve [--scene FILE] [--control ENDPOINT] [--stream ENDPOINT]\n"
             "                     [--paused] [--log-level debug|info|warn|error] [--slice-ms MS]\n"
+            "                     [--threads N]\n"
             "  --scene FILE       scene to build (default: the built-in default scene)\n"
             "  --control ENDPOINT JSON-RPC 2.0 commands, ROUTER (default %s)\n"
             "  --stream ENDPOINT  stress/snapshot/event streams, XPUB (default %s)\n"
             "                     a port of * picks a free one; the log says which\n"
             "  --paused           start paused (resume or step to run)\n"
             "  --slice-ms MS      stepping between polls (default 1)\n"
+            "  --threads N        threads stepping a large tissue (default: the scene's\n"
+            "                     \"threads\", else the machine's cores); wins over every scene\n"
             "  --data-dir DIR     where record/checkpoint/restore files live (default: .)\n"
             "  --curve-secret F   CURVE: encrypt and authenticate both sockets with this server\n"
             "                     key (F.key_secret from tissued keygen, mode 0600)\n"
@@ -74,6 +78,12 @@ int tissued_serve_main(int argc, char **argv)
             cfg.slice_ms = strtod(argv[++i], &end);
             if (*end || !(cfg.slice_ms > 0 && cfg.slice_ms <= 1000)) {
                 fprintf(stderr, "tissued serve: --slice-ms needs a number in (0, 1000]\n");
+                return 2;
+            }
+        } else if (has_value && strcmp(a, "--threads") == 0) {
+            td_error e;
+            if (td_threads_parse(argv[++i], "--threads", &cfg.threads, &e) != TD_OK) {
+                fprintf(stderr, "tissued serve: %s\n", e.msg);
                 return 2;
             }
         } else if (has_value && strcmp(a, "--log-level") == 0) {

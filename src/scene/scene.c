@@ -13,13 +13,14 @@
 #include <sys/stat.h>
 
 #include "scene_json.h"
+#include "tissued/pool.h"
 
 #define DEFAULT_SIDE 10 /* 100 cells, the paper's N */
 #define MAX_PREPARE_TIME 1e7
 #define MAX_SCENE_BYTES (64L << 20)
 
 static const char *const root_keys[] = {"name", "description", "tissue", "dynamics",
-                                        "protocol", "observe", NULL};
+                                        "protocol", "observe", "threads", NULL};
 /* The tissue section's own keys; its parameters come from the table. */
 static const char *const tissue_keys[] = {"cells", "lattice", "prepare", NULL};
 static const char *const lattice_keys[] = {"cols", "rows", NULL};
@@ -276,6 +277,9 @@ static char *canonical_json(const td_scene *sc, const char *description)
         cJSON_AddNumberToObject(o, "snapshot_every", sc->observe.snapshot_every);
         cJSON_AddBoolToObject(o, "stage_ends", sc->observe.stage_ends);
     }
+    /* only when given: its default is the machine's, and it changes no result */
+    if (sc->threads > 0)
+        cJSON_AddNumberToObject(root, "threads", sc->threads);
     char *text = cJSON_PrintUnformatted(root);
     cJSON_Delete(root);
     return text;
@@ -327,6 +331,18 @@ td_status td_scene_from_cjson(const cJSON *root, td_scene *out, td_error *err)
     if ((it = cJSON_GetObjectItemCaseSensitive(root, "observe")) &&
         (s = parse_observe(it, &sc.observe, err)) != TD_OK)
         return s;
+
+    if ((it = cJSON_GetObjectItemCaseSensitive(root, "threads"))) {
+        if (!cJSON_IsNumber(it))
+            return sj_fail(err, "threads", "must be an integer in [1, %d] (got a %s)",
+                           TD_POOL_MAX_THREADS, cJSON_IsString(it) ? "string" : "non-number");
+        if (it->valuedouble != floor(it->valuedouble) || !(fabs(it->valuedouble) < 1e9))
+            return sj_fail(err, "threads", "must be an integer in [1, %d] (got %g)",
+                           TD_POOL_MAX_THREADS, it->valuedouble);
+        if ((s = td_threads_check((long)it->valuedouble, "threads", err)) != TD_OK)
+            return s;
+        sc.threads = (int)it->valuedouble;
+    }
 
     it = cJSON_GetObjectItemCaseSensitive(root, "protocol");
     if (it) {
@@ -481,11 +497,53 @@ void td_scene_free(td_scene *s)
     memset(s, 0, sizeof *s);
 }
 
+td_status td_threads_check(long threads, const char *what, td_error *err)
+{
+    if (threads < 1 || threads > TD_POOL_MAX_THREADS) {
+        if (err) {
+            err->code = TD_ERR_INVALID;
+            snprintf(err->msg, sizeof err->msg, "%s: must be an integer in [1, %d] (got %ld)",
+                     what, TD_POOL_MAX_THREADS, threads);
+        }
+        return TD_ERR_INVALID;
+    }
+    return TD_OK;
+}
+
+td_status td_threads_parse(const char *text, const char *what, int *out, td_error *err)
+{
+    char *end = NULL;
+    errno = 0;
+    long v = strtol(text, &end, 10);
+    if (!*text || *end || errno) {
+        if (err) {
+            err->code = TD_ERR_INVALID;
+            snprintf(err->msg, sizeof err->msg, "%s: must be an integer in [1, %d] (got '%.40s')",
+                     what, TD_POOL_MAX_THREADS, text);
+        }
+        return TD_ERR_INVALID;
+    }
+    td_status st = td_threads_check(v, what, err);
+    if (st == TD_OK)
+        *out = (int)v;
+    return st;
+}
+
+int td_scene_threads(const td_scene *s)
+{
+    return s->threads > 0 ? s->threads : td_pool_cpu_count();
+}
+
 td_sim *td_scene_build(const td_scene *s, int64_t *t1_during_prepare, td_error *err)
 {
     td_sim *sim = td_sim_create(&s->lattice, &s->params, err);
     if (!sim)
         return NULL;
+    /* before the preparation, which is most of the steps of a short run */
+    if (td_sim_set_threads(sim, td_scene_threads(s), err) != TD_OK) {
+        td_sim_free(sim);
+        return NULL;
+    }
     if (td_sim_prepare(sim, &s->prepare, t1_during_prepare, err) != TD_OK) {
         td_sim_free(sim);
         return NULL;

@@ -481,6 +481,14 @@ int srv_cmd_restore(td_server *srv, const cJSON *params, const srv_call *call, c
         } else if (!(sim = td_sim_from_state(&st, &e))) {
             td_scene_free(&sc);
             s = TD_ERR_STATE;
+        } else {
+            if (srv->threads_flag)
+                sc.threads = srv->threads_flag;
+            if ((s = td_sim_set_threads(sim, td_scene_threads(&sc), &e)) != TD_OK) {
+                td_sim_free(sim);
+                sim = NULL;
+                td_scene_free(&sc);
+            }
         }
     }
     td_state_free(&st);

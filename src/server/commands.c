@@ -702,6 +702,8 @@ static int cmd_reset(td_server *srv, const cJSON *params, const srv_call *call, 
         return SRV_HANDLER_DEFERRED;
     }
     int64_t t1 = 0;
+    if (srv->threads_flag)
+        sc.threads = srv->threads_flag; /* tissued serve --threads wins over the scene */
     td_sim *sim = td_scene_build(&sc, &t1, &e);
     if (!sim) {
         td_scene_free(&sc);

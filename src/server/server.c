@@ -127,6 +127,7 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
     srv->stream_ep_cfg = dup_or_null(cfg->stream_ep ? cfg->stream_ep : TD_SERVER_DEFAULT_STREAM);
     srv->slice_s = (cfg->slice_ms > 0 ? cfg->slice_ms : 1.0) * 1e-3;
     srv->max_reset_cells = cfg->max_reset_cells > 0 ? cfg->max_reset_cells : TD_SCENE_MAX_CELLS;
+    srv->threads_flag = cfg->threads > 0 ? cfg->threads : 0;
     srv->ns_per_step = 1e4;
     srv->started_at = srv_now();
     srv->rate_window_start = srv->started_at;
@@ -146,6 +147,8 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
            srv->scene.lattice.cols, srv->scene.lattice.rows, srv->scene.prepare.time,
            srv->scene.prepare.relax_time);
     int64_t t1_prep = 0;
+    if (srv->threads_flag)
+        srv->scene.threads = srv->threads_flag;
     srv->sim = td_scene_build(&srv->scene, &t1_prep, err);
     if (!srv->sim) {
         td_server_free(srv);

@@ -30,6 +30,7 @@ typedef struct {
     bool start_paused;
     double slice_ms;         /* stepping time between polls; <= 0: 1 ms */
     int max_reset_cells;     /* largest tissue `reset` may build; <= 0: TD_SCENE_MAX_CELLS */
+    int threads;             /* --threads: wins over every scene's "threads" key; 0: the scene's */
     const char *data_dir;    /* record/checkpoint/restore files live here (NULL: working dir) */
     /* CURVE (zap.h): the server's secret certificate and the directories of the clients'
        public ones. Without them only loopback (and ipc://) endpoints are allowed, unless

@@ -103,6 +103,7 @@ struct td_server {
     char control_ep[256], stream_ep[256]; /* as bound */
     double slice_s;
     int max_reset_cells;
+    int threads_flag;        /* --threads (0: each scene's own "threads" or the cores) */
 
     td_scene scene;     /* the scene the current sim was built from */
     td_sim *sim;

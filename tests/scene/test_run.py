@@ -114,6 +114,29 @@ def test_determinism():
     check(out1 != out3, "different seed -> different stdout")
 
 
+def test_threads():
+    """--threads and the "threads" key: bad values are refused (exit 2, the key or flag
+    named), the flag wins over the key, and a tissue large enough for the threaded
+    passes prints byte-identical samples on 1 and 2 threads."""
+    for bad in ["0", "-1", "257", "abc", "2.5", ""]:
+        rc, _, err = run(["--threads", bad, "--check"])
+        check(rc == 2 and "--threads: must be an integer in [1, 256]" in err,
+              f"--threads {bad!r} -> 2: {err}")
+    rc, _, err = run(["-"], stdin=scene({"threads": 0}))
+    check(rc == 2 and "threads: must be an integer in [1, 256] (got 0)" in err, "threads 0: " + err)
+    rc, _, err = run(["-", "--threads", "2"], stdin=scene({"threads": 1000}))
+    check(rc == 2 and "threads" in err, "a bad key is refused even with the flag: " + err)
+    big = json.dumps({"tissue": {"cells": 4096, "prepare": {"time": 0.3, "relax_time": 0}},
+                      "dynamics": {"v": 1.0, "shear_rate": 0.05},
+                      "protocol": [{"for": {"steps": 200}}], "observe": {"every": 50},
+                      "threads": 1})
+    r1, out1, e1 = run(["-", "-q"], stdin=big)
+    r2, out2, e2 = run(["-", "-q", "--threads", "2"], stdin=big)
+    check(r1 == r2 == 0, f"threaded runs: {e1} {e2}")
+    check(len(samples(out1)) == 5 and out1 == out2,
+          "1 and 2 threads (the flag over the key) give byte-identical samples")
+
+
 def test_sample_fields_and_boundaries():
     sc = scene({"protocol": [{"set": {"shear_rate": 1e-3}, "for": {"steps": 250}},
                              {"set": {"shear_rate": 2e-3}, "for": {"steps": 100}}],
@@ -312,7 +335,7 @@ def test_interrupt():
     check(len(s) >= 1 and s[0]["step"] == 0, "interrupt: samples printed")
 
 
-for t in [test_usage, test_write_error, test_interrupt, test_bad_scenes, test_determinism, test_sample_fields_and_boundaries,
+for t in [test_usage, test_write_error, test_interrupt, test_bad_scenes, test_determinism, test_threads, test_sample_fields_and_boundaries,
           test_blowup, test_blowup_names_p0, test_set_and_length_overrides, test_progress_line_on_a_terminal,
           test_example_scenes]:
     t()

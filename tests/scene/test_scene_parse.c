@@ -36,6 +36,21 @@ static void test_defaults(void)
     CHECK_TRUE(s.stages[0].set_mask == 0);
     CHECK_TRUE(s.observe.every == 100 && s.observe.snapshot_every == 0 && s.observe.stage_ends);
     CHECK_TRUE(s.json && strstr(s.json, "\"p0\":3.9"));
+    /* no "threads": the machine's cores, and the canonical JSON leaves it out */
+    CHECK_TRUE(s.threads == 0 && td_scene_threads(&s) >= 1 && !strstr(s.json, "threads"));
+    td_scene t;
+    CHECK_TRUE(td_scene_parse("{\"threads\": 3}", &t, &err) == TD_OK);
+    CHECK_TRUE(t.threads == 3 && td_scene_threads(&t) == 3 && strstr(t.json, "\"threads\":3"));
+    td_sim *sim = td_scene_build(&t, NULL, &err);
+    CHECK(sim && td_sim_threads(sim) == 3, "%s", err.msg);
+    td_sim_free(sim);
+    td_scene_free(&t);
+    int n = 0;
+    CHECK_TRUE(td_threads_parse("7", "--threads", &n, &err) == TD_OK && n == 7);
+    CHECK_TRUE(td_threads_parse("0", "--threads", &n, &err) == TD_ERR_INVALID && n == 7 &&
+               strstr(err.msg, "--threads: must be an integer in [1, 256] (got 0)"));
+    CHECK_TRUE(td_threads_parse("2x", "--threads", &n, &err) == TD_ERR_INVALID);
+    CHECK_TRUE(td_threads_parse("", "--threads", &n, &err) == TD_ERR_INVALID);
 
     /* The default scene and "{}" are the same. */
     td_scene d;
@@ -134,6 +149,12 @@ static const struct {
     {"{\"tissue\": {\"cells\": 81}}", "tissue.cells: must be k*k with k even"},
     {"{\"tissue\": {\"cells\": 16.5}}", "tissue.cells: must be an integer"},
     {"{\"tissue\": {\"cells\": 0}}", "tissue.cells: must be in [4, 4000000]"},
+    {"{\"threads\": 0}", "threads: must be an integer in [1, 256] (got 0)"},
+    {"{\"threads\": -4}", "threads: must be an integer in [1, 256] (got -4)"},
+    {"{\"threads\": 257}", "threads: must be an integer in [1, 256] (got 257)"},
+    {"{\"threads\": 1e300}", "threads: must be an integer in [1, 256] (got 1e+300)"},
+    {"{\"threads\": 2.5}", "threads: must be an integer in [1, 256] (got 2.5)"},
+    {"{\"threads\": \"all\"}", "threads: must be an integer in [1, 256] (got a string)"},
     {"{\"tissue\": {\"cells\": 16000000}}", "tissue.cells: must be in [4, 4000000]"},
     {"{\"tissue\": {\"cells\": 16, \"lattice\": {\"cols\": 4, \"rows\": 4}}}",
      "tissue: give either cells or lattice, not both"},
