@@ -86,7 +86,9 @@ td_status td_server_bind(td_server *srv, td_error *err)
         zmq_setsockopt(srv->control, ZMQ_IPV6, &one, sizeof one);
     if (strchr(srv->stream_ep_cfg, '['))
         zmq_setsockopt(srv->stream, ZMQ_IPV6, &one, sizeof one);
+    int ctl_hwm = SRV_CONTROL_SNDHWM;
     if (zmq_setsockopt(srv->control, ZMQ_MAXMSGSIZE, &maxmsg, sizeof maxmsg) != 0 ||
+        zmq_setsockopt(srv->control, ZMQ_SNDHWM, &ctl_hwm, sizeof ctl_hwm) != 0 ||
         zmq_setsockopt(srv->control, ZMQ_LINGER, &linger, sizeof linger) != 0 ||
         zmq_setsockopt(srv->stream, ZMQ_LINGER, &linger, sizeof linger) != 0 ||
         zmq_setsockopt(srv->stream, ZMQ_SNDHWM, &hwm, sizeof hwm) != 0 ||

@@ -402,6 +402,12 @@ static cJSON *dispatch_one(td_server *srv, const srv_peer *peer, const cJSON *ob
     return jr_result(req.id, result);
 }
 
+/* Print without freeing (NULL for no reply). */
+static char *print_and_free_keep(const cJSON *reply)
+{
+    return reply ? srv_json_print(reply, true) : NULL;
+}
+
 static char *print_and_free(cJSON *reply)
 {
     if (!reply)
@@ -409,6 +415,105 @@ static char *print_and_free(cJSON *reply)
     char *text = srv_json_print(reply, true);
     cJSON_Delete(reply);
     return text;
+}
+
+/* The reply's id (for an error in its place), as far as the request had a usable one. */
+static const cJSON *reply_id(const cJSON *reply)
+{
+    const cJSON *id = reply ? cJSON_GetObjectItemCaseSensitive(reply, "id") : NULL;
+    return (cJSON_IsString(id) || cJSON_IsNumber(id)) ? id : NULL;
+}
+
+static cJSON *too_large(const cJSON *id, size_t bytes, const char *why)
+{
+    cJSON *data = cJSON_CreateObject();
+    cJSON_AddNumberToObject(data, "limit_bytes", SRV_MAX_REPLY_BYTES);
+    if (bytes)
+        cJSON_AddNumberToObject(data, "reply_bytes", (double)bytes);
+    return jr_error(id, TD_RPC_TOO_LARGE, why, data);
+}
+
+/* Print a reply; one longer than budget becomes a too_large error in its place. */
+static char *bounded_text(td_server *srv, cJSON *reply, size_t budget, bool *replaced)
+{
+    char *text = print_and_free_keep(reply);
+    if (text && strlen(text) > budget) {
+        if (replaced)
+            *replaced = true;
+        size_t n = strlen(text);
+        free(text);
+        srv_log(&srv->log, TD_LOG_WARN, "a reply of %zu bytes replaced by too_large (limit %d)", n,
+                SRV_MAX_REPLY_BYTES);
+        cJSON *e = too_large(reply_id(reply), n,
+                             "reply too large (for big tissues: snapshot {\"arrays\": false}, or the "
+                             "binary snapshot stream)");
+        text = srv_json_print(e, true);
+        cJSON_Delete(e);
+    }
+    cJSON_Delete(reply);
+    return text;
+}
+
+/*
+ * A batch: the replies are printed one by one into one array, at most SRV_MAX_REPLY_BYTES
+ * in all. Once that is used up the remaining requests are not run (a batch of 256
+ * snapshots of a big tissue took 646 MB and 70 s): each gets a too_large error, so the
+ * client knows which to send again.
+ */
+static char *process_batch(td_server *srv, const srv_peer *peer, const cJSON *doc)
+{
+    size_t cap = 4096, len = 1;
+    char *out = malloc(cap);
+    if (!out)
+        return NULL;
+    out[0] = '[';
+    int n_replies = 0, refused = 0;
+    bool full = false; /* a reply did not fit: nothing more is run */
+    for (const cJSON *e = doc->child; e; e = e->next) {
+        char *t;
+        if (!full) {
+            t = bounded_text(srv, dispatch_one(srv, peer, e, true), SRV_MAX_REPLY_BYTES - len, &full);
+        } else {
+            const cJSON *id = cJSON_IsObject(e) ? cJSON_GetObjectItemCaseSensitive(e, "id") : NULL;
+            if (!id && cJSON_IsObject(e))
+                continue; /* a notification: no reply either way */
+            refused++;
+            cJSON *r = too_large((cJSON_IsString(id) || cJSON_IsNumber(id)) ? id : NULL, 0,
+                                 "not run: this batch's replies reached the reply limit; send it "
+                                 "again in a later request");
+            t = srv_json_print(r, true);
+            cJSON_Delete(r);
+        }
+        if (!t)
+            continue;
+        size_t tl = strlen(t);
+        if (len + tl + 2 > cap) {
+            while (len + tl + 2 > cap)
+                cap *= 2;
+            char *g = realloc(out, cap);
+            if (!g) {
+                free(t);
+                free(out);
+                return NULL;
+            }
+            out = g;
+        }
+        if (n_replies++)
+            out[len++] = ',';
+        memcpy(out + len, t, tl);
+        len += tl;
+        free(t);
+    }
+    if (refused)
+        srv_log(&srv->log, TD_LOG_WARN, "batch: %d request(s) not run, the reply limit (%d bytes) "
+                "was reached", refused, SRV_MAX_REPLY_BYTES);
+    if (n_replies == 0) {
+        free(out); /* all notifications: nothing to send */
+        return NULL;
+    }
+    out[len++] = ']';
+    out[len] = '\0';
+    return out;
 }
 
 char *srv_process(td_server *srv, const srv_peer *peer, const char *buf, size_t len)
@@ -448,19 +553,10 @@ char *srv_process(td_server *srv, const srv_peer *peer, const char *buf, size_t 
             cJSON_AddNumberToObject(data, "limit", TD_MAX_BATCH);
             text = print_and_free(jr_error(NULL, JR_INVALID_REQUEST, "batch too long", data));
         } else {
-            cJSON *replies = cJSON_CreateArray();
-            for (const cJSON *e = doc->child; e; e = e->next) {
-                cJSON *r = dispatch_one(srv, peer, e, true);
-                if (r)
-                    cJSON_AddItemToArray(replies, r);
-            }
-            if (cJSON_GetArraySize(replies) == 0)
-                cJSON_Delete(replies); /* all notifications: nothing to send */
-            else
-                text = print_and_free(replies);
+            text = process_batch(srv, peer, doc);
         }
     } else {
-        text = print_and_free(dispatch_one(srv, peer, doc, false));
+        text = bounded_text(srv, dispatch_one(srv, peer, doc, false), SRV_MAX_REPLY_BYTES, NULL);
     }
     cJSON_Delete(doc);
     return text;

@@ -27,6 +27,12 @@
 /* Requests larger than this get a TD_RPC_TOO_LARGE reply; ZMQ drops far larger ones. */
 #define SRV_MAX_REQUEST_BYTES (1 << 20)
 #define SRV_ZMQ_MAXMSGSIZE (16 << 20)
+/* A reply (a whole batch's together) longer than this is refused with TD_RPC_TOO_LARGE;
+   a batch's requests after the limit is reached are not run. */
+#define SRV_MAX_REPLY_BYTES (32 << 20)
+/* Replies queued for a client that does not read them (ZMQ_SNDHWM of the control socket):
+   with the limit above, at most 64 x 32 MiB per client; then replies are dropped. */
+#define SRV_CONTROL_SNDHWM 64
 /* Stream messages queued per subscriber before the newest are dropped. */
 #define SRV_STREAM_SNDHWM 1000
 #define SRV_LINGER_MS 200

@@ -57,5 +57,34 @@ def test_sigterm_during_reset():
         s.kill()
 
 
+def test_batch_reply_bounded():
+    """256 snapshots of a 10 000-cell tissue in one batch: 646 MB and 70 s before; now the
+    replies stop at the 32 MiB limit and the rest are refused, each by its id."""
+    big = {"name": "big", "tissue": {"cells": 10000, "seed": 1, "prepare": {"time": 0, "relax_time": 0}},
+           "protocol": [{"for": {"time": 1e9}}]}
+    with h.Server(scene=big, args=["--paused"]) as s:
+        c = s.client()
+        batch = [{"jsonrpc": "2.0", "id": i, "method": "snapshot"} for i in range(255)]
+        batch.append({"jsonrpc": "2.0", "method": "snapshot"})  # a notification: never answered
+        c.send_raw(json.dumps(batch))
+        if not c.sock.poll(60000):
+            raise TimeoutError("no reply to the batch")
+        raw = c.sock.recv_multipart()[-1]
+        assert len(raw) <= 32 * 2**20, len(raw)
+        reps = json.loads(raw)
+        assert isinstance(reps, list), raw[:500]
+        assert [r["id"] for r in reps] == list(range(255))
+        ok = [r for r in reps if "result" in r]
+        refused = [r for r in reps if "error" in r]
+        assert 1 <= len(ok) < 255 and len(ok) + len(refused) == 255
+        assert all(r["error"]["code"] == -32005 for r in refused)
+        assert all(r["id"] > ok[-1]["id"] for r in refused)  # in order: the first ones ran
+        h.SCHEMAS.validate("error.json", refused[0])
+        assert ok[0]["result"]["n_cells"] == 10000 and len(ok[0]["result"]["x"]) > 0
+        assert c.ok("status")["fixed"]["n_cells"] == 10000
+        print("batch: %d snapshots answered, %d refused, %.1f MB" % (len(ok), len(refused), len(raw) / 1e6))
+
+
 if __name__ == "__main__":
-    h.run_tests([test_status_and_cancel_during_reset, test_sigterm_during_reset])
+    h.run_tests([test_status_and_cancel_during_reset, test_sigterm_during_reset,
+                 test_batch_reply_bounded])
