@@ -111,7 +111,7 @@ def main():
             c.resume()
             groups = [lambda: [srv.proc.pid], lambda: [gw.proc.pid] if gw is not None else [],
                       lambda: [d.service.process.pid for d in browsers]]
-            off, on, fps, cpu_off, cpu_on = [], [], [], [], []
+            off, on, fps, cpu_off, cpu_on, ms = [], [], [], [], [], []
             for k in range(2 * args.pairs + 1):
                 if k % 2 == 0:  # off: no gateway
                     if gw is not None:
@@ -135,6 +135,7 @@ def main():
                     on.append(rate)
                     cpu_on.append(cpu)
                     fps.append([(stats(d)["framesDrawn"] - f) / dt for d, f in zip(browsers, f0)])
+                    ms.append([(stats(d)["tissueMs"], stats(d)["plotMs"]) for d in browsers])
                     print("on   %9.0f steps/s   CPU (cores) server %.2f, gateway %.2f, pages %.2f;"
                           "  frames/s per page: %s" % (rate, cpu[0], cpu[1], cpu[2],
                                                        " ".join("%.1f" % x for x in fps[-1])), flush=True)
@@ -162,6 +163,9 @@ def main():
     allf = [x for row in fps for x in row]
     print("frames drawn per page per second while on: median %.1f (min %.1f, max %.1f), cap %g"
           % (statistics.median(allf), min(allf), max(allf), args.fps))
+    print("JavaScript time per draw in a page (running mean, median over pages and windows): "
+          "tissue %.1f ms, plots %.1f ms" % (statistics.median(x[0] for row in ms for x in row),
+                                             statistics.median(x[1] for row in ms for x in row)))
     med = lambda rows, k: statistics.median(r[k] for r in rows)  # noqa: E731
     print("CPU (cores, median): server off %.2f / on %.2f; gateway on %.2f; pages off %.2f / on %.2f"
           % (med(cpu_off, 0), med(cpu_on, 0), med(cpu_on, 1), med(cpu_off, 2), med(cpu_on, 2)))

@@ -82,9 +82,10 @@ function schedule() {
 function render() {
   drawScheduled = false;
   if (pendingFrame) {
-    const f = decodeFrame(pendingFrame);
+    const t0 = performance.now(), f = decodeFrame(pendingFrame);
     pendingFrame = null;
     D.view.draw(f);
+    D.tissueMs = 0.9 * (D.tissueMs || 0) + 0.1 * (performance.now() - t0);  // a running mean
     const seq = f.head.seq;  // frames the server published that this tab never drew
     if (seq !== null && D.lastFrameSeq !== null && seq > D.lastFrameSeq) D.framesSkipped += seq - D.lastFrameSeq - 1;
     if (seq !== null) D.lastFrameSeq = seq;
@@ -96,7 +97,12 @@ function render() {
   }
   if (plotsDirty && !plotTimer) {
     const wait = lastPlot + PLOT_MS - performance.now();
-    if (wait <= 0) { drawPlots(); lastPlot = performance.now(); }
+    if (wait <= 0) {
+      const t0 = performance.now();
+      drawPlots();
+      lastPlot = performance.now();
+      D.plotMs = 0.9 * (D.plotMs || 0) + 0.1 * (lastPlot - t0);
+    }
     else plotTimer = setTimeout(() => { plotTimer = null; schedule(); }, wait);
   }
 }
@@ -384,6 +390,7 @@ D.stats = () => ({
   frameCells: D.view.stats.nCells, maxExtent: D.view.stats.maxExtent, frameStep: D.view.stats.step,
   samples: D.cols.step ? D.cols.step.length : 0,
   lastStep: D.cols.step && D.cols.step.length ? D.cols.step[D.cols.step.length - 1] : null, plotPoints: D.stressPlot.points || 0,
+  tissueMs: D.tissueMs || 0, plotMs: D.plotMs || 0,
   state: D.status ? D.status.state : null, params: D.status ? D.status.params : null,
   step: D.status ? D.status.step : null, events: D.events.length,
 });
