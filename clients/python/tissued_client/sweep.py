@@ -325,8 +325,49 @@ def find_tissued(explicit=None):
     raise SpecError("tissued: executable not found (pass --tissued PATH or set TISSUED)")
 
 
-def check_scene(tissued, scene):
-    """(canonical scene, None) or (None, tissued's error message)."""
+_BINARY_DIGEST = {}
+
+
+def _binary_digest(path):
+    if path not in _BINARY_DIGEST:
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            h.update(f.read())
+        _BINARY_DIGEST[path] = h.hexdigest()[:16]
+    return _BINARY_DIGEST[path]
+
+
+def check_scene(tissued, scene, cache=None, new=None):
+    """(canonical scene, None) or (None, tissued's error message). With a cache
+    directory, the binary's answer is kept there, keyed by the scene and the binary's
+    content (a start of tissued costs a few ms on an idle machine, much more on a busy
+    one, and big specs have thousands of points)."""
+    path = None
+    if cache:
+        blob = json.dumps(scene, sort_keys=True) + "|" + _binary_digest(tissued)
+        path = os.path.join(cache, hashlib.sha256(blob.encode()).hexdigest()[:32] + ".json")
+        try:
+            with open(path) as f:
+                got = json.load(f)
+            return got["canon"], got["error"]
+        except (OSError, ValueError, KeyError):
+            pass
+    canon, err = _check_scene(tissued, scene)
+    if path and new is not None:
+        new.append((path, {"canon": canon, "error": err}))
+    return canon, err
+
+
+def write_checks(new):
+    for path, answer in new:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        tmp = "%s.%d.tmp" % (path, os.getpid())
+        with open(tmp, "w") as f:
+            json.dump(answer, f)
+        os.replace(tmp, path)
+
+
+def _check_scene(tissued, scene):
     p = subprocess.run([tissued, "run", "--check", "-"], input=json.dumps(scene),
                        capture_output=True, text=True)
     if p.returncode != 0:
@@ -364,33 +405,39 @@ def _apply_rules(pt, canon):
     return sc
 
 
-def validate(points, tissued):
+def validate(points, tissued, jobs=8, cache=None):
     """Canonicalise every point through the binary; raises SpecError naming the first
-    bad point (by its axis values) with tissued's message (which starts with the key
-    path). Fills pt.canon, pt.key, pt.steps, pt.n_cells."""
-    bad = []
-    for pt in points:
-        canon, err = check_scene(tissued, pt.scene)
+    bad points (by their axis values) with tissued's message (which starts with the key
+    path). Fills pt.canon, pt.key, pt.steps, pt.n_cells. The checks run `jobs` at a time
+    (each is a short process)."""
+    from concurrent.futures import ThreadPoolExecutor
+    new = []
+
+    def one(pt):
+        canon, err = check_scene(tissued, pt.scene, cache, new)
         if canon is not None:
             try:
                 pt.scene = _apply_rules(pt, canon)
             except SpecError as e:
-                bad.append("point %d (%s): %s" % (pt.index, pt.label(), e))
-                continue
+                return "point %d (%s): %s" % (pt.index, pt.label(), e)
             if pt.rules:
-                canon, err = check_scene(tissued, pt.scene)
+                canon, err = check_scene(tissued, pt.scene, cache, new)
         if canon is None:
-            bad.append("point %d (%s): %s" % (pt.index, pt.label(), err))
-            continue
+            return "point %d (%s): %s" % (pt.index, pt.label(), err)
         pt.canon = canon
         pt.key = scene_key(canon)
         pt.steps = scene_steps(canon)
         t = canon["tissue"]
         lat = t.get("lattice")
         pt.n_cells = lat["cols"] * lat["rows"] if lat else t["cells"]
+        return None
+
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        bad = [b for b in pool.map(one, points) if b]
     if bad:
         more = "" if len(bad) <= 5 else "\n... and %d more bad points" % (len(bad) - 5)
         raise SpecError("\n".join(bad[:5]) + more)
+    write_checks(new)
     return points
 
 
