@@ -17,6 +17,7 @@ tissued_client_py = files(
   'python/tissued_client/errors.py',
   'python/tissued_client/h5.py',
   'python/tissued_client/keys.py',
+  'python/tissued_client/plot.py',
   'python/tissued_client/snapshot.py',
   'python/tissued_client/stream.py',
   'python/tissued_client/sweep.py',

@@ -19,6 +19,7 @@ clients_tests = [
   ['scripts', 'test_scripts.py', 120],
   ['daily', 'test_daily.py', 120],
   ['steady', 'test_steady.py', 60],
+  ['plots', 'test_plots.py', 120],
 ]
 foreach t : clients_tests
   test(t[0], python3_debian,

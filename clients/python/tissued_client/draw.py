@@ -27,11 +27,24 @@ def _images(snap, poly):
     return out
 
 
+def lighten(rgba, amount):
+    """A colour mixed with white (amount 0: unchanged, 1: white), alpha kept."""
+    r, g, b, a = rgba
+    return (r + (1 - r) * amount, g + (1 - g) * amount, b + (1 - b) * amount, a)
+
+
 def draw_tissue(ax, snap, color_by="type", tension=True, tile=False, max_width=4.0, min_width=0.3,
-                cmap="viridis", edge_color="#202020", clim=None, show_box=True):
+                cmap="viridis", edge_color="#202020", clim=None, show_box=True, tension_max=None,
+                face_lighten=None):
     """Draw snap on a matplotlib Axes. Returns a dict: n_polygons (cells drawn, not
     counting images), n_drawn (patches including images), mappable (for a colorbar or
-    None), max_tension."""
+    None), max_tension (the largest edge tension in this snapshot), tension_scale (the
+    tension drawn max_width wide: tension_max when given, so that frames compare, else
+    max_tension; larger tensions are drawn max_width wide too).
+
+    Shape colouring mixes the colour map with white (face_lighten, default 0.45) so the
+    dark tension lines of the force chains stay visible on every cell; the colorbar shows
+    the same lightened colours."""
     from matplotlib.collections import LineCollection, PolyCollection
     from matplotlib.patches import Rectangle
 
@@ -44,7 +57,10 @@ def draw_tissue(ax, snap, color_by="type", tension=True, tile=False, max_width=4
         if hi <= lo:
             hi = lo + 1e-6
         norm = mcolors.Normalize(lo, hi)
-        cmap_obj = cm.get_cmap(cmap)
+        import matplotlib
+        base = matplotlib.colormaps[cmap] if isinstance(cmap, str) else cmap
+        amount = 0.45 if face_lighten is None else float(face_lighten)
+        cmap_obj = mcolors.ListedColormap([lighten(base(x), amount) for x in np.linspace(0, 1, 256)])
         faces = [cmap_obj(norm(v)) for v in values]
         mappable = cm.ScalarMappable(norm=norm, cmap=cmap_obj)
         mappable.set_array(values)
@@ -60,11 +76,15 @@ def draw_tissue(ax, snap, color_by="type", tension=True, tile=False, max_width=4
         allt = np.concatenate(edge_t)
         tmax = float(np.max(allt)) if len(allt) else 0.0
 
+    scale = float(tension_max) if tension_max is not None else tmax
+    if tension_max is not None and not scale > 0:
+        raise ValueError("tension_max must be > 0")
+
     def widths(t):
-        if tmax <= 0:
+        if scale <= 0:
             return np.full(len(t), min_width)
-        # proportional to the tension; the floor only keeps compressed edges visible
-        return np.maximum(min_width, max_width * np.clip(t, 0, None) / tmax)
+        # proportional to the tension up to the scale; the floor only keeps compressed edges visible
+        return np.maximum(min_width, max_width * np.clip(t, 0, scale) / scale)
 
     clip = None
     if tile:
@@ -105,4 +125,20 @@ def draw_tissue(ax, snap, color_by="type", tension=True, tile=False, max_width=4
         ax.set_xlim(min(0, allp[:, 0].min()) - pad, max(snap.Lx, allp[:, 0].max()) + pad)
         ax.set_ylim(min(0, allp[:, 1].min()) - pad, max(snap.Ly, allp[:, 1].max()) + pad)
     ax.set_aspect("equal")
-    return {"n_polygons": len(polys), "n_drawn": drawn, "mappable": mappable, "max_tension": tmax}
+    return {"n_polygons": len(polys), "n_drawn": drawn, "mappable": mappable, "max_tension": tmax,
+            "tension_scale": scale}
+
+
+def tension_legend(ax, scale, max_width=4.0, min_width=0.3, edge_color="#202020", loc="lower right",
+                   fractions=(0.25, 0.5, 1.0), saturates=False):
+    """A legend of edge widths: what tension T_a + T_b a line of each width carries
+    (saturates: the scale is fixed and larger tensions are drawn as wide as it)."""
+    from matplotlib.lines import Line2D
+    if not scale > 0:
+        return None
+    handles = [Line2D([], [], color=edge_color, lw=max(min_width, max_width * f),
+                      label=("T = %.3g" % (f * scale)) + (" or more" if f == 1.0 and saturates else ""))
+               for f in fractions]
+    leg = ax.legend(handles=handles, loc=loc, fontsize=7, framealpha=0.85, title="edge tension",
+                    title_fontsize=7)
+    return leg

@@ -129,6 +129,30 @@ class Recording:
                 out[alias] = out[k]
         return out
 
+    # ---- plots ----
+
+    def run(self, label=None):
+        """The time series as a tissued_client.plot.Run: numpy arrays (step, time, strain,
+        sxx, sxy, syy, t1_count, ...) and the parameters that stay the same over the run."""
+        import os
+        from .plot import Run
+        series = self.observables()
+        params = dict(self.parameters)
+        try:
+            log = self.parameter_log
+        except KeyError:
+            log = []
+        for k in list(params):  # a parameter the protocol or a client changed is not one value
+            if any(k in r and r[k] != params[k] for r in log):
+                del params[k]
+        return Run(series, params, label or os.path.basename(self.path))
+
+    def plot(self, x="strain", title=None, fig=None):
+        """sxy, N1 = sxx - syy and the T1 rate against strain (or time), with the run's
+        parameters in the title: a matplotlib Figure (tissued_client.plot.plot_runs)."""
+        from .plot import plot_runs
+        return plot_runs([self.run()], x=x, title=title, fig=fig)
+
     # ---- snapshots ----
 
     @property

@@ -141,6 +141,22 @@ class Snapshot:
         """Vertex indices of cell i, counter-clockwise."""
         return self.cell_indices[self.cell_offsets[i]:self.cell_offsets[i + 1]]
 
+    def plot(self, ax=None, color_by="type", tension=True, tension_max=None, title=None, **kw):
+        """Draw the tissue on a matplotlib Axes (a new figure when ax is None): cells coloured
+        by type or shape index (color_by="shape"), edges as wide as their tension (a fixed
+        scale with tension_max). Returns the Axes; the draw_tissue summary is ax.tissue_info."""
+        from .draw import draw_tissue
+        if ax is None:
+            import matplotlib.pyplot as plt
+            _, ax = plt.subplots(figsize=(6, 6 * self.Ly / self.Lx), dpi=100)
+        info = draw_tissue(ax, self, color_by=color_by, tension=tension, tension_max=tension_max, **kw)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_title(title if title is not None else
+                     "step %d, strain %.4g, %d cells" % (self.step, self.strain, self.n_cells), fontsize=9)
+        ax.tissue_info = info
+        return ax
+
     def __repr__(self):
         return "<Snapshot step=%d time=%g strain=%g cells=%d vertices=%d source=%s>" % (
             self.step, self.time, self.strain, self.n_cells, self.n_vertices, self.source)
