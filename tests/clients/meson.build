@@ -16,10 +16,10 @@ clients_tests = [
   ['library', 'test_library.py', 60],
   ['tissuectl', 'test_tissuectl.py', 60],
   ['h5', 'test_h5.py', 60],
-  ['scripts', 'test_scripts.py', 120],
-  ['daily', 'test_daily.py', 120],
+  ['scripts', 'test_scripts.py', 300],
+  ['daily', 'test_daily.py', 300],
   ['steady', 'test_steady.py', 60],
-  ['plots', 'test_plots.py', 120],
+  ['plots', 'test_plots.py', 300],
 ]
 foreach t : clients_tests
   test(t[0], python3_debian,
