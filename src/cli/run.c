@@ -93,6 +93,7 @@ static void usage(FILE *f)
             "  --threads N threads stepping a large tissue (default: the scene's \"threads\",\n"
             "              else the machine's cores; results do not depend on it)\n"
             "  --params    list the parameters (name, range, doc) and exit\n"
+            "  --params-json  the same table as JSON\n"
             "  --help      this text\n"
             "\n");
     run_h5_usage(f);
@@ -123,6 +124,34 @@ static void print_params(FILE *f)
     }
 }
 
+/* The parameter table as JSON, for tools/gen_tables.py (schemas and docs made from it). */
+static void print_params_json(FILE *f)
+{
+    static const char *types[] = {"number", "integer", "integrator", "integer"};
+    int n;
+    const td_param_info *tab = td_param_table(&n);
+    cJSON *arr = cJSON_CreateArray();
+    for (int i = 0; arr && i < n; i++) {
+        cJSON *r = cJSON_CreateObject();
+        cJSON_AddStringToObject(r, "name", tab[i].name);
+        cJSON_AddStringToObject(r, "type", types[tab[i].type]);
+        cJSON_AddBoolToObject(r, "live", tab[i].live);
+        cJSON_AddStringToObject(r, "section", tab[i].section);
+        cJSON_AddNumberToObject(r, "default", tab[i].def);
+        cJSON_AddNumberToObject(r, "min", tab[i].min);
+        cJSON_AddNumberToObject(r, "max", tab[i].max);
+        cJSON_AddBoolToObject(r, "min_open", tab[i].min_open);
+        cJSON_AddBoolToObject(r, "max_open", tab[i].max_open);
+        cJSON_AddStringToObject(r, "doc", tab[i].doc);
+        cJSON_AddItemToArray(arr, r);
+    }
+    char *text = cJSON_Print(arr);
+    if (text)
+        fprintf(f, "%s\n", text);
+    free(text);
+    cJSON_Delete(arr);
+}
+
 /* Returns -1 to go on, else an exit status. */
 static int parse_args(int argc, char **argv, run_options *o)
 {
@@ -144,6 +173,9 @@ static int parse_args(int argc, char **argv, run_options *o)
             return RUN_OK;
         } else if (strcmp(a, "--params") == 0) {
             print_params(stdout);
+            return RUN_OK;
+        } else if (strcmp(a, "--params-json") == 0) {
+            print_params_json(stdout);
             return RUN_OK;
         } else if (strcmp(a, "--check") == 0) {
             o->check_only = true;

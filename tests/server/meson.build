@@ -48,3 +48,8 @@ test('server_fuzz_zap_replay', fuzz_zap_replay,
   args : files('fuzz_corpus_zap/controller.bin', 'fuzz_corpus_zap/observer.bin',
     'fuzz_corpus_zap/stranger.bin', 'fuzz_corpus_zap/plain.bin', 'fuzz_corpus_zap/bad_version.bin'),
   suite : 'server', timeout : 60)
+
+# The schema parts made from the parameter table (tools/gen_tables.py) are current.
+test('schemas_generated', python3_debian,
+  args : [files('../../tools/gen_tables.py'), '--check', tissued_exe, meson.project_source_root()],
+  suite : 'server', timeout : 30)
