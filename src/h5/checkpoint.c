@@ -31,6 +31,10 @@
 #include "tissued/h5.h"
 #include "tissued_build.h"
 
+/* Parameter-table rows the first checkpoint format had (p0 .. integrator); rows after them
+   were added later and are optional in a file (see hash_state and get_params). */
+#define CKPT_V1_PARAMS 14
+
 _Static_assert(sizeof(int) == 4, "cell indices are stored as 32-bit integers");
 
 /* Upper bounds that keep a hostile header from asking for absurd allocations. */
@@ -77,15 +81,24 @@ static void hash_state(fnv *f, const td_state *s)
     fnv_bytes(f, s->rng_extra, sizeof s->rng_extra);
     fnv_f64(f, s->bidispersity);
     fnv_bytes(f, &s->seed, sizeof s->seed);
-    /* Every live row of the parameter table: the doubles in table order, then the integers
-       (the order of the first format's hash, which files already written carry). */
+    /* The first CKPT_V1_PARAMS rows of the parameter table: the doubles in table order,
+       then the integers (the order of the first format's hash, which files already written
+       carry). A row added since is hashed, with its name, only when it is not at its
+       default, so files written before it still verify. */
     const td_param_info *t = td_param_table(NULL);
-    for (int i = 0; i < td_param_n_live(); i++)
+    for (int i = 0; i < CKPT_V1_PARAMS; i++)
         if (t[i].type == TD_PTYPE_DOUBLE)
             fnv_f64(f, td_param_get(&t[i], &s->params));
-    for (int i = 0; i < td_param_n_live(); i++)
+    for (int i = 0; i < CKPT_V1_PARAMS; i++)
         if (t[i].type != TD_PTYPE_DOUBLE)
             fnv_i64(f, (int64_t)td_param_get(&t[i], &s->params));
+    for (int i = CKPT_V1_PARAMS; i < td_param_n_live(); i++) {
+        double v = td_param_get(&t[i], &s->params);
+        if (v != t[i].def) {
+            fnv_bytes(f, t[i].name, strlen(t[i].name));
+            fnv_f64(f, v);
+        }
+    }
 }
 
 uint64_t td_state_checksum(const td_state *st)
@@ -382,14 +395,21 @@ static td_status get_params(rd *r, hid_t g, td_params *p)
         s = bad(r, "dataset '%s' is not a parameter record", "params");
         goto done;
     }
+    /* Rows of the first format must be there; a row added since that the file lacks takes
+       its default (which is how the program that wrote the file ran). */
     const td_param_info *t = td_param_table(NULL);
-    for (int i = 0; i < td_param_n_live(); i++)
+    td_params_default(p);
+    int rc = 0;
+    for (int i = 0; i < td_param_n_live(); i++) {
         if (H5Tget_member_index(ft, t[i].name) < 0) {
+            if (i >= CKPT_V1_PARAMS)
+                continue;
             s = bad(r, "the parameters lack '%s' (written by another program?)", t[i].name);
             goto done;
         }
-    memset(p, 0, sizeof *p);
-    if (td_h5_params_insert(mt, 0) < 0 || H5Dread(d, mt, H5S_ALL, H5S_ALL, H5P_DEFAULT, p) < 0)
+        rc |= H5Tinsert(mt, t[i].name, t[i].offset, td_h5_param_type(&t[i])) < 0;
+    }
+    if (rc || H5Dread(d, mt, H5S_ALL, H5S_ALL, H5P_DEFAULT, p) < 0)
         s = bad(r, "cannot read dataset '%s'", "params");
 done:
     if (mt >= 0)

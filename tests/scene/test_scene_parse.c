@@ -341,7 +341,7 @@ static void test_param_json(void)
     td_params_default(&p);
     cJSON *all = td_params_to_json(&p);
     CHECK_TRUE(all != NULL);
-    CHECK_TRUE(cJSON_GetArraySize(all) == 14);
+    CHECK_TRUE(cJSON_GetArraySize(all) == td_param_n_live());
     const cJSON *integ = cJSON_GetObjectItemCaseSensitive(all, "integrator");
     CHECK_TRUE(cJSON_IsString(integ) && strcmp(integ->valuestring, "euler") == 0);
     CHECK_TRUE(cJSON_GetObjectItemCaseSensitive(all, "dt")->valuedouble == 0.01);
