@@ -87,7 +87,10 @@ typedef enum {
       "1: a too-large move is an instability; >1: retry the step as up to this many "          \
       "sub-steps")                                                                             \
     X(integrator, INTEGRATOR, TD_INTEGRATOR_EULER, 0.0, false, 1.0, false, true, "dynamics",   \
-      "\"euler\" (explicit Euler, the paper's) or \"heun\" (predictor-corrector)")
+      "\"euler\" (explicit Euler, the paper's) or \"heun\" (predictor-corrector)")            \
+    X(vertex_temperature, DOUBLE, 0.0, 0.0, false, 1e3, false, true, "dynamics",               \
+      "translational noise on the vertices (Brownian vertex dynamics): each coordinate "       \
+      "diffuses with D = vertex_temperature / zeta; 0: none, at no cost")
 
 #define TD_PARAM_CTYPE_DOUBLE double
 #define TD_PARAM_CTYPE_INT int

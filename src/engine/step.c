@@ -349,6 +349,54 @@ static td_status ensure_forces(td_sim *s, td_error *err)
 }
 
 /*
+ * Brownian vertex dynamics (vertex_temperature T > 0): every coordinate gets a kick
+ * sqrt(2 D h) xi, D = T / zeta, xi a standard normal deviate drawn serially vertex by
+ * vertex (x then y), so results do not depend on the thread count. The vertex's whole
+ * non-affine move (forces, motility and kick) is held to the move guard, which keeps the
+ * near-T1 edge list complete; a too-large kick is a too-large move (sub-stepped if
+ * allowed). On failure the generator is restored and the state untouched.
+ */
+static td_status add_vertex_noise(td_sim *s, double h, const td_box *box, double *xo, double *yo,
+                                  int64_t stepno, bool *too_far, double *move, td_error *err)
+{
+    const double amp = sqrt(2.0 * s->p.vertex_temperature / s->p.zeta * h);
+    const double limit = s->p.max_move_fraction * s->p.l_T1;
+    const double rate = h * s->p.shear_rate, half = 0.5 * s->Ly;
+    td_rng saved = s->rng;
+    for (int i = 0; i < s->n_vertices; i++) {
+        double xn = xo[i] + amp * td_rng_normal_zig(&s->rng, &s->zig);
+        double yn = yo[i] + amp * td_rng_normal_zig(&s->rng, &s->zig);
+        /* the non-affine move from the old position, by minimum image in the new box */
+        double dx = xn - (s->x[i] + rate * (s->y[i] - half)), dy = yn - s->y[i];
+        if (dy > half) {
+            dy -= box->Ly;
+            dx -= box->delta;
+        } else if (dy < -half) {
+            dy += box->Ly;
+            dx += box->delta;
+        }
+        dx -= box->Lx * floor(dx / box->Lx + 0.5);
+        double m = hypot(dx, dy);
+        if (!(m <= limit)) {
+            s->rng = saved;
+            *too_far = isfinite(m);
+            *move = m;
+            return td_fail(err, TD_ERR_UNSTABLE,
+                           "step %lld: vertex %d would move %.3g in one step with its thermal "
+                           "kick (limit %.3g = max_move_fraction %g x l_T1 %g); likely cause: "
+                           "vertex_temperature = %g too large for dt = %g; try a smaller dt or "
+                           "max_substeps > 1",
+                           (long long)stepno, i, m, limit, s->p.max_move_fraction, s->p.l_T1,
+                           s->p.vertex_temperature, h);
+        }
+        fold(box->Lx, box->Ly, box->delta, &xn, &yn);
+        xo[i] = xn;
+        yo[i] = yn;
+    }
+    return TD_OK;
+}
+
+/*
  * One move of length h. On a too-large move, returns TD_ERR_UNSTABLE with
  * *too_far set and the state untouched, so the caller may sub-step.
  */
@@ -370,6 +418,12 @@ static td_status advance(td_sim *s, double h, int64_t stepno, bool *too_far, dou
     }
 
     step_undo u = {s->cur, s->theta, s->gamma, s->delta, s->time, s->t1_count, s->rng};
+    if (s->p.vertex_temperature != 0.0) {
+        td_status st = add_vertex_noise(s, h, &box_new, s->xbuf[other], s->ybuf[other], stepno,
+                                        too_far, move, err);
+        if (st)
+            return st;
+    }
     bool noise = s->p.v != 0.0 && s->p.Dr != 0.0;
     if (noise) {
         double *th_new = s->theta == s->thbuf[0] ? s->thbuf[1] : s->thbuf[0];

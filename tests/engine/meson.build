@@ -3,7 +3,7 @@ test_engine = executable('test_engine', 'test_engine.c',
   dependencies : [engine_dep])
 foreach t : ['hexagon', 'forces_fd', 'sheared_active_run', 'stress', 'lees_edwards',
              'determinism', 'state_roundtrip', 'blowup', 'collapse', 'params', 'prepare', 'heun',
-             'stress_energy', 't1_geometry', 'pinned']
+             'stress_energy', 't1_geometry', 'pinned', 'vertex_noise']
   test('engine-' + t, test_engine, args : [t], suite : 'engine', timeout : 120)
 endforeach
 

@@ -754,6 +754,77 @@ static void test_pinned(void)
     CHECK(PINNED[5] > 0, "the pinned run must include T1s");
 }
 
+/* Brownian vertex dynamics: with no elastic forces (kA = kP = 0), no motility and no shear,
+   each vertex coordinate is a free random walk, so its mean-square displacement over a time
+   t is 2 D t with D = vertex_temperature / zeta. 10 windows x 512 vertices x 2 coordinates
+   give the mean to 1.4% (one sigma); it is checked to 6%. A kick too large for the move
+   guard is an instability that names vertex_temperature. */
+static void test_vertex_noise(void)
+{
+    td_params p;
+    td_params_default(&p);
+    p.kA = 0;
+    p.kP = 0;
+    p.v = 0;
+    p.shear_rate = 0;
+    p.l_T1 = 1e-3; /* free walkers: no T1 should move them */
+    p.t1_new_length = 2e-3;
+    p.max_move_fraction = 100; /* a guard of 0.1, far above the kicks (~0.006) */
+    p.zeta = 2.0;
+    p.vertex_temperature = 4e-3; /* D = 2e-3 */
+    const double D = p.vertex_temperature / p.zeta, window = 1.0;
+    td_sim *s = make(16, 16, 1.0, 21, &p);
+    td_view v;
+    td_sim_view(s, &v);
+    int V = v.n_vertices;
+    double *x0 = malloc(sizeof(double) * (size_t)V), *y0 = malloc(sizeof(double) * (size_t)V);
+    double sum = 0;
+    int samples = 0;
+    td_error err;
+    for (int w = 0; w < 10; w++) {
+        td_sim_view(s, &v);
+        memcpy(x0, v.x, sizeof(double) * (size_t)V);
+        memcpy(y0, v.y, sizeof(double) * (size_t)V);
+        CHECK(td_sim_step(s, (int64_t)llround(window / p.dt), &err) == TD_OK, "%s", err.msg);
+        td_sim_view(s, &v);
+        for (int i = 0; i < V; i++) {
+            double dx = v.x[i] - x0[i], dy = v.y[i] - y0[i];
+            dx -= v.Lx * round(dx / v.Lx);
+            dy -= v.Ly * round(dy / v.Ly);
+            sum += dx * dx + dy * dy;
+            samples += 2;
+        }
+    }
+    double msd = sum / samples;
+    CHECK(fabs(msd / (2 * D * window) - 1) < 0.06, "per-coordinate MSD %g over t = %g, 2 D t = %g",
+          msd, window, 2 * D * window);
+    CHECK(v.t1_count == 0, "free walkers had %lld T1s", (long long)v.t1_count);
+    free(x0);
+    free(y0);
+    td_sim_free(s);
+
+    /* at zero temperature the same run does not move at all (and draws nothing) */
+    p.vertex_temperature = 0;
+    s = make(4, 4, 1.0, 21, &p);
+    td_sim_view(s, &v);
+    double x1 = v.x[3];
+    CHECK(td_sim_step(s, 10, &err) == TD_OK, "%s", err.msg);
+    td_sim_view(s, &v);
+    CHECK(v.x[3] == x1, "no forces, no noise: vertex moved from %.17g to %.17g", x1, v.x[3]);
+    td_sim_free(s);
+
+    p.vertex_temperature = 50; /* kicks of ~0.7 against a guard of 0.5 l_T1 */
+    p.l_T1 = 0.07;
+    p.t1_new_length = 0.105;
+    p.max_move_fraction = 0.5;
+    s = make(4, 4, 1.0, 21, &p);
+    td_status st = td_sim_step(s, 1, &err);
+    CHECK(st == TD_ERR_UNSTABLE && strstr(err.msg, "vertex_temperature"), "%d %s", st, err.msg);
+    td_sim_view(s, &v);
+    CHECK(v.step == 0 && v.x[3] == x1, "a refused kick leaves the state as it was");
+    td_sim_free(s);
+}
+
 typedef struct {
     const char *name;
     void (*fn)(void);
@@ -775,6 +846,7 @@ static const test_case TESTS[] = {
     {"stress_energy", test_stress_energy},
     {"t1_geometry", test_t1_geometry},
     {"pinned", test_pinned},
+    {"vertex_noise", test_vertex_noise},
 };
 
 int main(int argc, char **argv)
