@@ -42,7 +42,10 @@
       "a waiter was still waiting when the server stopped")                                      \
     X(TD_RPC_FORBIDDEN, -32007, "forbidden",                                                     \
       "an observer (CURVE key in `--observers`) called a command only controllers may call "     \
-      "(see [Authentication and roles](#authentication-and-roles))")
+      "(see [Authentication and roles](#authentication-and-roles))")                             \
+    X(TD_RPC_RATE_LIMITED, -32008, "rate_limited",                                               \
+      "this connection sent requests faster than its share (500 a second, bursts of 1000; a "    \
+      "batch entry counts as one); not run; `data.retry_after_ms`")
 
 #define TD_RPC_ERROR_ENUM(sym, code, name, doc) sym = (code),
 enum { TD_RPC_ERROR_ROWS(TD_RPC_ERROR_ENUM) };

@@ -12,6 +12,7 @@ server_src = files(
   'cmd_h5.c',  # record / checkpoint / restore (the HDF5 layer's)
   'zap.c',     # CURVE: the ZAP handler and the roles
   'reset.c',   # reset builds the new tissue on a worker thread
+  'ratelimit.c',  # per-connection request rate
 )
 # ZeroMQ certificates: the server, `tissued keygen` and tissuectl read and write them.
 keys_lib = static_library('tissued_keys', 'keys.c', dependencies : [zmq_dep])

@@ -7,6 +7,7 @@
 #include "streams.h"
 #include "server_internal.h"
 #include "reset.h"
+#include "ratelimit.h"
 #include "cmd_h5.h"
 
 #include <inttypes.h>
@@ -193,6 +194,7 @@ void td_server_free(td_server *srv)
     td_scene_free(&srv->scene);
     srv_reset_abandon(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
     srv_auth_free(&srv->auth);
+    free(srv->buckets);
     free(srv->control_ep_cfg);
     free(srv->stream_ep_cfg);
     free(srv);
@@ -542,6 +544,28 @@ char *srv_process(td_server *srv, const srv_peer *peer, const char *buf, size_t 
     if (!doc) {
         srv_log(&srv->log, TD_LOG_INFO, "parse error in a request of %zu bytes", len);
         return print_and_free(jr_error(NULL, JR_PARSE_ERROR, "parse error", NULL));
+    }
+    /* Fairness: each request (each batch entry) takes from the connection's bucket. */
+    int n_req = cJSON_IsArray(doc) ? cJSON_GetArraySize(doc) : 1;
+    double retry_ms = 0;
+    if (n_req > 0 && n_req <= TD_MAX_BATCH && !srv_limits_take(srv, peer, n_req, &retry_ms)) {
+        cJSON_Delete(doc);
+        double now = srv_now();
+        if (now - srv->ratelog_window >= 1.0) {
+            srv_log(&srv->log, TD_LOG_WARN, "rate limit: %s sends faster than %g requests a second "
+                    "(%d refusals in the last second)", peer->who[0] ? peer->who : "a client",
+                    SRV_PEER_RATE, srv->ratelog_count + 1);
+            srv->ratelog_window = now;
+            srv->ratelog_count = 0;
+        } else {
+            srv->ratelog_count++;
+        }
+        cJSON *data = cJSON_CreateObject();
+        cJSON_AddNumberToObject(data, "retry_after_ms", ceil(retry_ms));
+        cJSON_AddNumberToObject(data, "limit_per_s", SRV_PEER_RATE);
+        cJSON_AddNumberToObject(data, "burst", SRV_PEER_BURST);
+        return print_and_free(jr_error(NULL, TD_RPC_RATE_LIMITED, "rate limited: this connection "
+                                       "sends requests faster than its share", data));
     }
     char *text = NULL;
     if (cJSON_IsArray(doc)) {

@@ -9,6 +9,7 @@ tissue.
 """
 import json
 import os
+import re
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -85,6 +86,33 @@ def test_batch_reply_bounded():
         print("batch: %d snapshots answered, %d refused, %.1f MB" % (len(ok), len(refused), len(raw) / 1e6))
 
 
+def test_rate_limit_per_connection():
+    """A connection sending far more than its share (20 batches of 256 at once) gets
+    -32008 for what exceeds its bucket; another connection is served as usual."""
+    with h.Server() as s:
+        flood, other = s.client(), s.client()
+        batch = [{"jsonrpc": "2.0", "id": i, "method": "get", "params": {"names": ["v"]}}
+                 for i in range(256)]
+        for _ in range(20):
+            flood.send_raw(json.dumps(batch))
+        assert "fixed" in other.ok("status")
+        served = limited = 0
+        for _ in range(20):
+            rep = flood.recv_json(30)
+            if isinstance(rep, list):
+                served += 1
+                assert all("result" in r for r in rep)
+            else:
+                limited += 1
+                assert rep["error"]["code"] == -32008, rep
+                assert rep["error"]["data"]["retry_after_ms"] > 0
+                h.SCHEMAS.validate("error.json", rep)
+        assert served >= 3 and limited >= 1, (served, limited)
+        assert "fixed" in other.ok("status")
+        assert re.search(r"WARN\s+rate limit: fd \d+ sends faster than 500 requests a second", s.log())
+        print("flood: %d batches served, %d refused" % (served, limited))
+
+
 if __name__ == "__main__":
     h.run_tests([test_status_and_cancel_during_reset, test_sigterm_during_reset,
-                 test_batch_reply_bounded])
+                 test_batch_reply_bounded, test_rate_limit_per_connection])

@@ -20,6 +20,7 @@ SCENE_ERROR = -32004
 TOO_LARGE = -32005
 SHUTTING_DOWN = -32006
 FORBIDDEN = -32007
+RATE_LIMITED = -32008
 
 
 class TissuedError(Exception):
@@ -104,6 +105,11 @@ class Forbidden(TissuedError):
     name = "forbidden"
 
 
+class RateLimited(TissuedError):
+    """This connection sent requests faster than its share; data["retry_after_ms"]."""
+    name = "rate_limited"
+
+
 class Timeout(TissuedError, TimeoutError):
     """No reply (or no stream message) within the timeout. code is None."""
     name = "timeout"
@@ -142,6 +148,7 @@ _BY_CODE = {
     INTERNAL_ERROR: InternalError, UNSTABLE: Unstable, BUSY: Busy,
     NOT_LIVE_SETTABLE: NotLiveSettable, CANCELLED: Cancelled, SCENE_ERROR: SceneError,
     TOO_LARGE: TooLarge, SHUTTING_DOWN: ShuttingDown, FORBIDDEN: Forbidden,
+    RATE_LIMITED: RateLimited,
 }
 
 
