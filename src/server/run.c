@@ -287,6 +287,59 @@ static void slice_done(td_server *srv, double started)
         srv->slice_max_window = took;
 }
 
+/*
+ * The server's periodic duties, one row each: how many steps until it is next due
+ * (INT64_MAX: not due) and what it does after every chunk of steps (true: end the slice).
+ * srv_run_slice steps to the nearest due row and then runs every row's after_steps in this
+ * order (a stream message due at a stage's last step goes out before the stage event
+ * reschedules the cadences; a goal is checked last). A new duty (say, periodic checkpoints)
+ * is one row.
+ */
+typedef struct {
+    const char *name;
+    int64_t (*steps_to_due)(td_server *srv);
+    bool (*after_steps)(td_server *srv, bool stage_changed);
+} srv_duty;
+
+static bool streams_after(td_server *srv, bool stage_changed)
+{
+    srv_streams_publish_due(srv);
+    return false;
+}
+
+static int64_t schedule_steps_to_due(td_server *srv)
+{
+    if (!srv->schedule_loaded || td_schedule_done(srv->n_stages, &srv->cursor))
+        return INT64_MAX;
+    int64_t left = td_schedule_steps_left(srv->sim, srv->stages, srv->n_stages, &srv->cursor);
+    return left < 0 ? INT64_MAX : left; /* -1: a strain stage at shear rate 0 never ends */
+}
+
+static bool schedule_after(td_server *srv, bool stage_changed)
+{
+    if (stage_changed)
+        stage_event(srv);
+    return false;
+}
+
+static bool recorder_after(td_server *srv, bool stage_changed)
+{
+    srv_h5_after_steps(srv, stage_changed);
+    return false;
+}
+
+static bool goal_after(td_server *srv, bool stage_changed)
+{
+    return srv_goal_check(srv);
+}
+
+static const srv_duty duties[] = {
+    {"streams", srv_streams_steps_to_due, streams_after},
+    {"schedule", schedule_steps_to_due, schedule_after},
+    {"recorder", srv_h5_steps_to_due, recorder_after},
+    {"goal", goal_steps_left, goal_after},
+};
+
 void srv_run_slice(td_server *srv, double budget_s, int64_t max_steps)
 {
     double started = srv_now();
@@ -300,13 +353,12 @@ void srv_run_slice(td_server *srv, double budget_s, int64_t max_steps)
         double remain = deadline - srv_now();
         if (remain <= 0)
             break;
-        int64_t limit = srv_streams_steps_to_due(srv);
-        int64_t g = goal_steps_left(srv);
-        if (g < limit)
-            limit = g;
-        int64_t rec = srv_h5_steps_to_due(srv);
-        if (rec < limit)
-            limit = rec;
+        int64_t limit = INT64_MAX;
+        for (size_t d = 0; d < sizeof duties / sizeof duties[0]; d++) {
+            int64_t due = duties[d].steps_to_due(srv);
+            if (due < limit)
+                limit = due;
+        }
         if (limit < 1)
             limit = 1;
         double want = remain * 1e9 / (srv->ns_per_step > 1 ? srv->ns_per_step : 1);
@@ -336,12 +388,10 @@ void srv_run_slice(td_server *srv, double budget_s, int64_t max_steps)
             on_failure(srv, st, &err);
             break;
         }
-        /* Publish what is due at this step before the stage event reschedules the cadences. */
-        srv_streams_publish_due(srv);
-        if (stage_changed)
-            stage_event(srv);
-        srv_h5_after_steps(srv, stage_changed);
-        if (srv_goal_check(srv))
+        bool stop = false;
+        for (size_t d = 0; d < sizeof duties / sizeof duties[0]; d++)
+            stop |= duties[d].after_steps(srv, stage_changed);
+        if (stop)
             break;
     }
     slice_done(srv, started);
