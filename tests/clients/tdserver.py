@@ -17,6 +17,15 @@ from tissued_client.local import LocalServer  # noqa: E402
 from tissued_client.local import find_tissued as _find_tissued  # noqa: E402
 
 
+def run_script(name, *args, timeout=120, cwd=None):
+    """Run clients/NAME with the Debian python, Agg backend and no display; a CompletedProcess."""
+    import subprocess
+    env = dict(os.environ, MPLBACKEND="Agg", TISSUED=find_tissued())
+    env.pop("DISPLAY", None)
+    return subprocess.run(["/usr/bin/python3", os.path.join(ROOT, "clients", name)] + [str(a) for a in args],
+                          capture_output=True, text=True, timeout=timeout, env=env, cwd=cwd)
+
+
 def find_tissued():
     """$TISSUED (meson sets it), else the source tree's build dirs."""
     return _find_tissued(None)

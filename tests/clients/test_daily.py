@@ -5,14 +5,12 @@ tools/live refusing to watch a server that is not its own."""
 import json
 import os
 import signal
-import socket
 import subprocess
-import sys
 import time
 
 import pytest
 
-from tdserver import ROOT, Server, find_tissued, small_scene
+from tdserver import ROOT, Server, find_tissued, run_script, small_scene
 from tissued_client import Client
 
 TISSUECTL = os.environ.get("TISSUECTL") or os.path.join(ROOT, "build", "clients", "tissuectl")
@@ -190,11 +188,7 @@ def test_live_runs_on_free_ports_and_stops_on_ctrl_c():
     assert "server stopped (exit 0)" in err and "tools/live: server on tcp://" in err
 
 
-def script(name, *args, timeout=120):
-    env = dict(os.environ, MPLBACKEND="Agg", TISSUED=find_tissued())
-    env.pop("DISPLAY", None)
-    return subprocess.run([PY, os.path.join(ROOT, "clients", name)] + [str(a) for a in args],
-                          capture_output=True, text=True, timeout=timeout, env=env)
+script = run_script
 
 
 def test_flow_curve_marks_unsteady_points_and_takes_a_base_scene(tmp_path):

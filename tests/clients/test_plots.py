@@ -8,7 +8,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from tdserver import ROOT, find_tissued
+from tdserver import ROOT, find_tissued, run_script
 
 CLIENTS = os.path.join(ROOT, "clients")
 PY = "/usr/bin/python3"
@@ -18,11 +18,7 @@ SCENE = {"tissue": {"cells": 36, "seed": 2, "prepare": {"time": 1.0, "relax_time
          "observe": {"every": 50, "snapshot_every": 1000}}
 
 
-def script(name, *args, cwd=None, timeout=120):
-    env = dict(os.environ, MPLBACKEND="Agg", TISSUED=find_tissued())
-    env.pop("DISPLAY", None)
-    return subprocess.run([PY, os.path.join(CLIENTS, name)] + [str(a) for a in args], capture_output=True,
-                          text=True, timeout=timeout, env=env, cwd=cwd)
+script = run_script
 
 
 @pytest.fixture(scope="module")

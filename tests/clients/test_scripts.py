@@ -8,7 +8,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from tdserver import ROOT, find_tissued
+from tdserver import ROOT, find_tissued, run_script
 from tissued_client import Client
 from tissued_client.analysis import block_average, log_slopes, onsets
 
@@ -17,11 +17,7 @@ PY = "/usr/bin/python3"
 
 
 def script(name, *args, timeout=60):
-    env = dict(os.environ, MPLBACKEND="Agg", TISSUED=find_tissued())
-    env.pop("DISPLAY", None)
-    p = subprocess.run([PY, os.path.join(CLIENTS, name)] + [str(a) for a in args], capture_output=True,
-                       text=True, timeout=timeout, env=env)
-    return p
+    return run_script(name, *args, timeout=timeout)
 
 
 def png_shape(path):
