@@ -14,6 +14,12 @@
  *       callgrind --toggle-collect=td_sim_step --toggle-collect=td_sim_measure
  *       this counts the instructions of the steps alone
  *
+ *   engine_compare_drv stat N SEED SHEAR_RATE STRAIN DISCARD
+ *       the paper's Table I at v = 0.12 with motility weight sum 2/7 (prepared
+ *       at 1/6, the paper's protocol), sheared to STRAIN; prints the mean
+ *       sxy after strain DISCARD, its standard error from 10 block means, and
+ *       the T1 rate per cell and unit time (used by bench/engine_agreement)
+ *
  * THREADS is used only when the engine has td_sim_set_threads (compiled with
  * -DTD_COMPARE_THREADS); otherwise it must be 1.
  */
@@ -91,6 +97,71 @@ static double chunk(td_sim *s)
     return o.sxy;
 }
 
+/* Mean stress of a steady sheared run, for the statistical agreement of two engines. */
+static int stat_run(int n, uint64_t seed, double rate, double strain, double discard)
+{
+    int k = (int)lround(sqrt((double)n));
+    if (k % 2)
+        k++;
+    td_params p;
+    td_params_default(&p);
+    p.p0 = 3.9;
+    p.v = 0.12;
+    p.shear_rate = rate;
+    p.motility_weight_sum = 1.0 / 6.0; /* the preparation's, in engines old and new alike */
+    td_lattice lat = {k, k, 1.4, seed};
+    td_error err;
+    td_sim *s = td_sim_create(&lat, &p, &err);
+    if (!s)
+        die("create", &err);
+    td_prepare prep;
+    td_prepare_default(&prep); /* the paper's 14.5 + 5.5 */
+    if (td_sim_prepare(s, &prep, NULL, &err))
+        die("prepare", &err);
+    p.motility_weight_sum = 2.0 / 7.0;
+    if (td_sim_set_params(s, &p, &err))
+        die("params", &err);
+    long total = lround(strain / (rate * p.dt)), skip = lround(discard / (rate * p.dt));
+    long every = 100, nsamp = 0;
+    double sum[10] = {0};
+    long cnt[10] = {0};
+    long nkeep = (total - skip) / every;
+    td_view v;
+    td_sim_view(s, &v);
+    int64_t t1_at_skip = 0;
+    for (long step = 0; step < total; step += every) {
+        if (step == skip) {
+            td_sim_view(s, &v);
+            t1_at_skip = v.t1_count;
+        }
+        if (td_sim_step(s, every, &err))
+            die("step", &err);
+        if (step + every > skip) {
+            td_observables o;
+            if (td_sim_measure(s, &o, &err))
+                die("measure", &err);
+            int b = (int)(nsamp * 10 / (nkeep > 0 ? nkeep : 1));
+            if (b > 9)
+                b = 9;
+            sum[b] += o.sxy;
+            cnt[b]++;
+            nsamp++;
+        }
+    }
+    td_sim_view(s, &v);
+    double m = 0, m2 = 0;
+    for (int b = 0; b < 10; b++) {
+        double bm = cnt[b] ? sum[b] / (double)cnt[b] : 0;
+        m += bm / 10;
+        m2 += bm * bm / 10;
+    }
+    double se = sqrt(fmax(m2 - m * m, 0.0) / 9.0);
+    double t1_rate = (double)(v.t1_count - t1_at_skip) / (double)v.n_cells / ((strain - discard) / rate);
+    printf("%.10g %.10g %.10g\n", m, se, t1_rate);
+    td_sim_free(s);
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     if (argc >= 5 && strcmp(argv[1], "time") == 0) {
@@ -133,7 +204,10 @@ int main(int argc, char **argv)
         td_sim_free(s);
         return 0;
     }
-    fprintf(stderr, "usage: %s time N WINDOWS WINDOW_S [THREADS] | steps N STEPS [THREADS]\n",
-            argv[0]);
+    if (argc >= 7 && strcmp(argv[1], "stat") == 0)
+        return stat_run(atoi(argv[2]), strtoull(argv[3], NULL, 10), atof(argv[4]), atof(argv[5]),
+                        atof(argv[6]));
+    fprintf(stderr, "usage: %s time N WINDOWS WINDOW_S [THREADS] | steps N STEPS [THREADS] | "
+            "stat N SEED SHEAR_RATE STRAIN DISCARD\n", argv[0]);
     return 2;
 }

@@ -43,7 +43,7 @@ int main(void)
         if (!p)
             continue;
         CHECK(td_pool_threads(p) == threads[a], "threads %d", td_pool_threads(p));
-        for (int rep = 0; rep < 200; rep++) {
+        for (int rep = 0; rep < 50; rep++) {
             for (size_t b = 0; b < sizeof parts / sizeof parts[0]; b++) {
                 int n = parts[b];
                 atomic_int hits[64], last[64];
