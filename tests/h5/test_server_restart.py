@@ -38,12 +38,20 @@ with tempfile.TemporaryDirectory() as d:
         check(r["recording"] and r["file"] == "a.h5", "record start: %s" % r)
         # run freely for a moment and follow the file with a SWMR reader
         c.ok("resume")
-        time.sleep(0.5)
+
+        def grown_past(ds, n, timeout=30.0):
+            """Refresh the SWMR dataset until it holds more than n rows (bounded wait)."""
+            deadline = time.time() + timeout
+            while True:
+                ds.refresh()
+                if ds.shape[0] > n or time.time() > deadline:
+                    return ds.shape[0]
+                time.sleep(0.05)
+
         with h5py.File(os.path.join(d, "a.h5"), "r", libver="latest", swmr=True) as f:
-            n1 = f["observables/stress_xy/value"].shape[0]
-            time.sleep(1.5)
-            f["observables/stress_xy/value"].refresh()
-            n2 = f["observables/stress_xy/value"].shape[0]
+            ds = f["observables/stress_xy/value"]
+            n1 = grown_past(ds, 0)
+            n2 = grown_past(ds, n1)
             check(n2 > n1 > 0, "live recording not growing (%d -> %d)" % (n1, n2))
         c.ok("pause")
         st = c.ok("status")
@@ -71,7 +79,7 @@ with tempfile.TemporaryDirectory() as d:
     with tdharness.Server(scene=other, args=["--data-dir", d, "--paused"]) as b:
         c = b.client()
         sub = b.subscriber("event")
-        time.sleep(0.3)  # let the subscription reach the server
+        tdharness.wait_subscribed(c, "event")
         r = c.ok("restore", {"file": "mid.h5"})
         # the event validates against protocol/schemas/streams/event.json (the harness checks)
         _, ev, _ = sub.recv_until(lambda t, h, f: h["type"] == "restored", timeout=10)

@@ -9,6 +9,7 @@ server_tests = [
   ['server_physics', 'test_physics.py', 60],
   ['server_lifecycle', 'test_lifecycle.py', 60],
   ['server_protocol_doc', 'test_protocol_doc.py', 60],
+  ['server_promises', 'test_promises.py', 60],
   ['server_security', 'test_security.py', 90],  # CURVE keys and roles (issue 13)
   ['server_responsive', 'test_responsive.py', 90],  # reset off the loop (issue 13)
 ]

@@ -59,8 +59,11 @@ def test_nothing_published_without_subscribers():
     with h.Server() as s:
         c = s.client()
         c.ok("stream", {"topic": "stress", "every_steps": 1})
-        time.sleep(0.3)
-        st = c.ok("status")
+        # wait (bounded) until a thousand steps have run, however slow the machine
+        for _ in range(3000):
+            st = c.ok("status")
+            if st["step"] > 1000:
+                break
         assert st["step"] > 1000 and st["sequences"] == {"stress": 0, "snapshot": 0, "event": 0}
         sub = s.subscriber("stress")
         h.wait_subscribed(c, "stress")
