@@ -35,7 +35,7 @@ SCENE = {"name": "dashboard-test",
          "tissue": {"cells": 36, "seed": 4, "prepare": {"time": 0, "relax_time": 0}},
          "dynamics": {"shear_rate": 1e-3, "v": 0.12},
          "protocol": [{"for": {"steps": 10 ** 10}}],
-         "observe": {"every": 20, "snapshot_every": 200}}
+         "observe": {"every": 50, "snapshot_every": 200}}
 
 TYPE_COLOURS = ((0x9e, 0xca, 0xe1), (0xfd, 0xae, 0x6b))  # tissue.js / tissued_client.draw
 
@@ -141,17 +141,21 @@ def test_tissue_drawn_from_snapshots(env):
 def test_stress_plot_grows_with_the_servers_samples(env):
     d, srv = env["d"], env["srv"]
     with Client(srv.control, timeout=10) as c2, c2.subscribe("stress", timeout=10) as sub:
-        direct = {m["step"]: m for m in sub.collect(n=5)}
-    assert len(direct) == 5
+        direct = {m["step"]: m for m in sub.collect(n=100)}
+    assert len(direct) == 100
     last = max(direct)
     st = until(d, lambda s: s["lastStep"] is not None and s["lastStep"] >= last, "the page has the server's samples")
     cols = d.execute_script("return {step: dashboard.cols.step, sxy: dashboard.cols.sxy, "
                             "strain: dashboard.cols.strain, sxx: dashboard.cols.sxx}")
     page = {s: (x, g, xx) for s, x, g, xx in zip(cols["step"], cols["sxy"], cols["strain"], cols["sxx"])}
-    for step, m in direct.items():  # the same numbers, bit for bit, in the right fields
+    # the page keeps every stride-th sample of a long trace (stride << 100 here)
+    common = [s for s in direct if s in page]
+    assert st["stride"] < 25 and len(common) >= 2
+    for step in common:  # the same numbers, bit for bit, in the right fields
+        m = direct[step]
         assert page[step] == (m["sxy"], m["strain"], m["sxx"])
-    n0 = st["plotPoints"]
-    until(d, lambda s: s["plotPoints"] > n0 + 30, "the stress plot grows")
+    x0 = st["plotXmax"] if st["plotXmax"] is not None else float("-inf")
+    until(d, lambda s: s["plotXmax"] is not None and s["plotXmax"] > x0, "the stress plot grows")
 
 
 def test_typed_value_and_slider_reach_the_server(env):
@@ -196,6 +200,8 @@ def test_pause_step_resume(env):
                  "the step goal")
     assert c.status()["step"] == s0 + 50
     until(d, lambda s: s["step"] == s0 + 50, "the page shows the step")
+    # and the tissue as it is now, off the snapshot cadence (the gateway asks for it)
+    until(d, lambda s: s["frameStep"] == s0 + 50, "the page draws the paused tissue")
     d.find_element(By.ID, "resume").click()
     server_until(lambda: c.status()["state"] == "running", "running")
     until(d, lambda s: s["state"] == "running", "the page shows running")
@@ -251,6 +257,31 @@ def test_protocol_record_checkpoint(env):
     d.find_element(By.ID, "checkpoint").click()
     WebDriverWait(d, WAIT).until(lambda drv: message(drv)[1].startswith("wrote checkpoint.h5"))
     assert os.path.getsize(os.path.join(srv.dir, "checkpoint.h5")) > 0
+
+
+def test_error_band_only_when_samples_carry_sxy_se(env):
+    d = env["d"]
+    band = "Math.abs(d[i] - 199) + Math.abs(d[i + 1] - 221) + Math.abs(d[i + 2] - 236) < 8"
+    count = """const c = document.getElementById('stress'), d = c.getContext('2d')
+                   .getImageData(0, 0, c.width, c.height).data;
+               let n = 0; for (let i = 0; i < d.length; i += 4) if (%s) n++; return n;""" % band
+    assert "band" not in d.find_element(By.ID, "stress-info").text
+    no_band = d.execute_script(count)
+    # an ensemble's samples (a later issue): sxy with its standard error, as the gateway
+    # forwards them; the page must draw the band around sxy (#1f77b4 at 25% on white)
+    d.execute_script("""
+        const f = dashboard.fields, rows = [], s0 = dashboard.stats().lastStep + 1,
+              g0 = dashboard.cols.strain[dashboard.cols.strain.length - 1] + 1;
+        for (let k = 0; k < 400; k++) {
+          const r = f.map(() => null);
+          r[f.indexOf('step')] = s0 + k; r[f.indexOf('time')] = k; r[f.indexOf('strain')] = g0 + 0.1 * k;
+          r[f.indexOf('sxy')] = 0.05; r[f.indexOf('sxy_se')] = 0.05;
+          rows.push(r);
+        }
+        dashboard.addRows(rows);""")
+    WebDriverWait(d, WAIT).until(lambda drv: "band" in drv.find_element(By.ID, "stress-info").text)
+    WebDriverWait(d, WAIT).until(lambda drv: drv.execute_script(count) > no_band + 1000)
+    shot(d, "band")
 
 
 def test_reconnects_after_gateway_restart(env):

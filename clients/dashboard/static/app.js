@@ -5,14 +5,14 @@
 "use strict";
 
 const $ = id => document.getElementById(id);
-const MAX_POINTS = 20000;   // stress samples kept; beyond, the older half is thinned
+const MAX_POINTS = 20000;   // stress samples kept; beyond, every other one is dropped (uniformly)
 const T1_WINDOW = 20;       // samples over which the T1 rate is measured
 const PLOT_MS = 200;        // the plots are redrawn at most this often
 
 // Everything the page knows, on window.dashboard for the curious (and the tests).
 const D = window.dashboard = {
   conn: {ws: "connecting", opened: 0, reconnects: 0, serverOk: null, note: ""},
-  fields: [], cols: {}, thinned: 0, status: null, params: {}, events: [],
+  fields: [], cols: {}, seen: 0, stride: 1, kept: [], dropped: 0, status: null, params: {}, events: [],
   lastReply: null, framesReceived: 0, framesSkipped: 0, lastFrameSeq: null,
   view: new TissueView($("tissue")),
   stressPlot: new Plot($("stress"), "strain \u03b3", "stress"),
@@ -28,16 +28,26 @@ const waiting = new Map();  // request id -> what it was, for the message line
 function clearSamples() {
   D.cols = {};
   for (const f of D.fields) D.cols[f] = [];
+  D.seen = 0;        // rows received since the last clear
+  D.stride = 1;      // only rows whose number is a multiple of this are kept
+  D.kept = [];       // the numbers of the rows kept
   plotsDirty = true;
 }
 
+// Keep the whole trace at one resolution: past MAX_POINTS the stride doubles, for the rows
+// already kept and for those to come, so that old and new parts are equally dense.
 function addRows(rows) {
   const names = D.fields;
-  for (const r of rows) for (let i = 0; i < names.length; i++) D.cols[names[i]].push(r[i]);
-  const n = D.cols.step ? D.cols.step.length : 0;
-  if (n > MAX_POINTS) {
-    const half = n >> 1;
-    for (const f of names) D.cols[f] = D.cols[f].filter((v, i) => i >= half || i % 2 === 0);
+  for (const r of rows) {
+    if (D.seen++ % D.stride) continue;
+    D.kept.push(D.seen - 1);
+    for (let i = 0; i < names.length; i++) D.cols[names[i]].push(r[i]);
+  }
+  if (D.kept.length > MAX_POINTS) {
+    D.stride *= 2;
+    const keep = D.kept.map(k => k % D.stride === 0);
+    for (const f of names) D.cols[f] = D.cols[f].filter((v, i) => keep[i]);
+    D.kept = D.kept.filter((v, i) => keep[i]);
   }
   plotsDirty = true;
   schedule();
@@ -66,7 +76,8 @@ function drawPlots() {
   const rate = t1Rate();
   D.t1Plot.draw([{name: "T1 rate", colour: "#9467bd", x, y: rate}]);
   const n = x.length;
-  $("stress-info").textContent = n ? n + " samples" + (D.thinned ? ", " + D.thinned + " thinned" : "") +
+  $("stress-info").textContent = n ? n + " samples" + (D.stride > 1 ? " (1 in " + D.stride + ")" : "") +
+    (D.dropped ? ", " + D.dropped + " thinned on the way" : "") +
     (series[0].band ? ", band: \u00b1 standard error" : "") : "";
   const last = rate.length ? rate[rate.length - 1] : null;
   $("t1-info").textContent = last !== null ? "now " + last.toPrecision(3) : "";
@@ -210,7 +221,7 @@ function onMessage(m) {
       showConn();
       break;
     case "stress":
-      D.thinned = m.thinned;
+      D.dropped = m.thinned;
       addRows(m.rows);
       break;
     case "clear":
@@ -383,12 +394,14 @@ $("show-tension").onchange = () => { D.view.showTension = $("show-tension").chec
 $("tile").onchange = () => { D.view.tile = $("tile").checked; D.view.draw(); };
 $("show-normal").onchange = $("log-scale").onchange = () => { plotsDirty = true; schedule(); };
 
+D.addRows = addRows;  // samples as the gateway sends them (rows of D.fields), for the tests
 // What the tests read: plain numbers, no DOM digging.
 D.stats = () => ({
   ws: D.conn.ws, reconnects: D.conn.reconnects, serverOk: D.conn.serverOk, banner: D.conn.shown,
   framesReceived: D.framesReceived, framesDrawn: D.view.stats.frames, cellsDrawn: D.view.stats.cellsDrawn,
   frameCells: D.view.stats.nCells, maxExtent: D.view.stats.maxExtent, frameStep: D.view.stats.step,
-  samples: D.cols.step ? D.cols.step.length : 0,
+  samples: D.cols.step ? D.cols.step.length : 0, received: D.seen, stride: D.stride,
+  plotXmax: D.stressPlot.xmax === undefined ? null : D.stressPlot.xmax,
   lastStep: D.cols.step && D.cols.step.length ? D.cols.step[D.cols.step.length - 1] : null, plotPoints: D.stressPlot.points || 0,
   tissueMs: D.tissueMs || 0, plotMs: D.plotMs || 0,
   state: D.status ? D.status.state : null, params: D.status ? D.status.params : null,

@@ -50,6 +50,7 @@ class Plot {
       }
     }
     this.points = n;
+    this.xmax = n ? x1 : undefined;
     ctx.strokeStyle = "#999";
     ctx.strokeRect(m.l, m.t, pw, ph);
     ctx.fillStyle = "#444";
