@@ -204,39 +204,41 @@ static inline void fold(double Lx, double Ly, double delta, double *x, double *y
  * vectorises. Returns the number (as a double: one vector type) of vertices whose move is not below the
  * limit lim2 (a NaN counts).
  */
+/* What the move loops share: vertex i moves by (dx, dy) plus the affine flow. */
+typedef struct {
+    const double *x, *y;
+    double *xo, *yo, *d2;
+    double rate, half, Lx, Ly, delta, lim2;
+} move_ctx;
+
+static inline double move_one(const move_ctx *c, int i, double dx, double dy)
+{
+    double m = dx * dx + dy * dy;
+    c->d2[i] = m;
+    double xn = c->x[i] + dx + c->rate * (c->y[i] - c->half), yn = c->y[i] + dy;
+    fold(c->Lx, c->Ly, c->delta, &xn, &yn);
+    c->xo[i] = xn;
+    c->yo[i] = yn;
+    return m <= c->lim2 ? 0.0 : 1.0;
+}
+
 static double move_euler_range(const td_sim *s, double h, const td_box *box_new, double *restrict xo,
-                            double *restrict yo, double *restrict d2, double lim2, int v0, int v1)
+                               double *restrict yo, double *restrict d2, double lim2, int v0, int v1)
 {
     const td_forces *f = &s->fbuf[s->fcur];
     const double *fx = f->fx, *fy = f->fy, *mx = f->mx, *my = f->my, *ls = f->lsum;
-    const double *x = s->x, *y = s->y;
-    const double rate = h * s->p.shear_rate, half = 0.5 * s->Ly;
-    const double Lx = box_new->Lx, Ly = box_new->Ly, delta = box_new->delta;
+    const move_ctx c = {s->x, s->y, xo, yo, d2, h * s->p.shear_rate, 0.5 * s->Ly,
+                        box_new->Lx, box_new->Ly, box_new->delta, lim2};
     const double hz = h / s->p.zeta, vw = s->p.v * s->p.motility_weight_sum;
     double over = 0.0;
     if (s->p.v != 0.0)
         for (int i = v0; i < v1; i++) {
             double scale = vw / ls[i];
-            double dx = hz * (fx[i] + scale * mx[i]), dy = hz * (fy[i] + scale * my[i]);
-            double m = dx * dx + dy * dy;
-            d2[i] = m;
-            over += m <= lim2 ? 0.0 : 1.0;
-            double xn = x[i] + dx + rate * (y[i] - half), yn = y[i] + dy;
-            fold(Lx, Ly, delta, &xn, &yn);
-            xo[i] = xn;
-            yo[i] = yn;
+            over += move_one(&c, i, hz * (fx[i] + scale * mx[i]), hz * (fy[i] + scale * my[i]));
         }
     else
-        for (int i = v0; i < v1; i++) {
-            double dx = hz * fx[i], dy = hz * fy[i];
-            double m = dx * dx + dy * dy;
-            d2[i] = m;
-            over += m <= lim2 ? 0.0 : 1.0;
-            double xn = x[i] + dx + rate * (y[i] - half), yn = y[i] + dy;
-            fold(Lx, Ly, delta, &xn, &yn);
-            xo[i] = xn;
-            yo[i] = yn;
-        }
+        for (int i = v0; i < v1; i++)
+            over += move_one(&c, i, hz * fx[i], hz * fy[i]);
     return over;
 }
 
