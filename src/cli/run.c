@@ -323,7 +323,8 @@ static void progress_begin(progress *pg, bool on, const td_scene *sc, td_sim *si
         total += stage_steps(&sc->stages[k], &p);
     }
     pg->total_steps = total;
-    pg->t0 = pg->last = now_seconds();
+    pg->t0 = now_seconds();
+    pg->last = pg->t0 - 1.0; /* the first update draws at once */
 }
 
 static void progress_update(progress *pg, td_sim *sim, const td_schedule_cursor *cur, int n_stages,

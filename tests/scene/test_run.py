@@ -260,23 +260,23 @@ def run_in_pty(args):
 
 
 def test_progress_line_on_a_terminal():
-    # enough steps that the line is drawn more than once (it refreshes every 0.25 s of work)
-    args = ["--set", "tissue.cells=36", "--set", 'tissue.prepare={"time": 0, "relax_time": 0}',
-            "--set", "observe.every=0", "--steps", "400000"]
+    # the first chunk (1000 steps: one sample) draws the line at once, then every 0.25 s
+    args = ["--set", "tissue.cells=16", "--set", 'tissue.prepare={"time": 0, "relax_time": 0}',
+            "--set", "observe.every=1000", "--steps", "20000"]
     rc, tty = run_in_pty(args)
     lines = [x for x in tty.split("\r") if x.startswith("tissued run: ") and "steps/s" in x and "%" in x]
     check(rc == 0 and len(lines) >= 1, f"progress line on a terminal: {rc} {tty[:300]!r}")
     for x in lines:
-        check("step " in x and "of ~400000" in x and "strain " in x and ("left" in x or "100%" in x),
+        check("step " in x and "of ~20000" in x and "strain " in x and ("left" in x or "100%" in x),
               f"progress line fields: {x!r}")
-    check(any("left" in x for x in lines[:-1]) or len(lines) == 1, f"time left shown: {lines}")
+    check(bool(lines) and "left" in lines[0] and "  5%" in lines[0], f"the first line, at 5 %, says the time left: {lines[:1]}")
     check("tissued run: done:" in tty, "the summary follows on the terminal")
     rc, tty = run_in_pty(args + ["-q"])
     check(rc == 0 and tty == "", f"-q silences the terminal: {tty[:200]!r}")
     rc, out, err = run(args)  # stderr a pipe: no progress line, the summary only
     check(rc == 0 and "%" not in err and err.count("\n") == 1 and "done:" in err, f"no tty: {err!r}")
     rc, out, err = run(args + ["--progress"])  # asked for: drawn on a pipe too
-    check(rc == 0 and "% " in err and "of ~400000" in err, f"--progress on a pipe: {err[:200]!r}")
+    check(rc == 0 and "% " in err and "of ~20000" in err, f"--progress on a pipe: {err[:200]!r}")
 
 
 def test_example_scenes():
