@@ -18,8 +18,8 @@ import sys
 
 
 def param_schema(row):
-    if row["type"] == "integrator":
-        return {"enum": ["euler", "heun"]}
+    if "enum" in row:
+        return {"enum": row["enum"]}
     return {"type": row["type"]}
 
 

@@ -47,6 +47,9 @@ td_status td_param_from_json(const td_param_info *info, const cJSON *value, cons
                              void *base, td_error *err);
 /* The parameter's current value (base as above) as a new JSON item (number or string). */
 cJSON *td_param_to_json(const td_param_info *info, const void *base);
+/* A row of the table itself (name, type, range or enum, live, section, default, doc) as
+   JSON: what the server's help and `tissued run --params-json` print. */
+cJSON *td_param_info_json(const td_param_info *info);
 /* All live parameters as a JSON object {name: value}; caller frees with cJSON_Delete. */
 cJSON *td_params_to_json(const td_params *p);
 

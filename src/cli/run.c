@@ -127,24 +127,11 @@ static void print_params(FILE *f)
 /* The parameter table as JSON, for tools/gen_tables.py (schemas and docs made from it). */
 static void print_params_json(FILE *f)
 {
-    static const char *types[] = {"number", "integer", "integrator", "integer"};
     int n;
     const td_param_info *tab = td_param_table(&n);
     cJSON *arr = cJSON_CreateArray();
-    for (int i = 0; arr && i < n; i++) {
-        cJSON *r = cJSON_CreateObject();
-        cJSON_AddStringToObject(r, "name", tab[i].name);
-        cJSON_AddStringToObject(r, "type", types[tab[i].type]);
-        cJSON_AddBoolToObject(r, "live", tab[i].live);
-        cJSON_AddStringToObject(r, "section", tab[i].section);
-        cJSON_AddNumberToObject(r, "default", tab[i].def);
-        cJSON_AddNumberToObject(r, "min", tab[i].min);
-        cJSON_AddNumberToObject(r, "max", tab[i].max);
-        cJSON_AddBoolToObject(r, "min_open", tab[i].min_open);
-        cJSON_AddBoolToObject(r, "max_open", tab[i].max_open);
-        cJSON_AddStringToObject(r, "doc", tab[i].doc);
-        cJSON_AddItemToArray(arr, r);
-    }
+    for (int i = 0; arr && i < n; i++)
+        cJSON_AddItemToArray(arr, td_param_info_json(&tab[i]));
     char *text = cJSON_Print(arr);
     if (text)
         fprintf(f, "%s\n", text);

@@ -73,3 +73,30 @@ cJSON *td_params_to_json(const td_params *p)
     }
     return obj;
 }
+
+cJSON *td_param_info_json(const td_param_info *info)
+{
+    static const char *types[] = {"number", "integer", "string", "integer"};
+    cJSON *p = cJSON_CreateObject();
+    if (!p)
+        return NULL;
+    cJSON_AddStringToObject(p, "name", info->name);
+    cJSON_AddStringToObject(p, "type", types[info->type]);
+    if (info->type == TD_PTYPE_INTEGRATOR) {
+        cJSON *e = cJSON_AddArrayToObject(p, "enum");
+        for (int i = 0; e && i < (int)(sizeof integrator_names / sizeof *integrator_names); i++)
+            cJSON_AddItemToArray(e, cJSON_CreateString(integrator_names[i]));
+    } else {
+        cJSON_AddNumberToObject(p, "min", info->min);
+        cJSON_AddNumberToObject(p, "max", info->max);
+        cJSON_AddBoolToObject(p, "min_open", info->min_open);
+        cJSON_AddBoolToObject(p, "max_open", info->max_open);
+    }
+    cJSON_AddBoolToObject(p, "live", info->live);
+    cJSON_AddStringToObject(p, "section", info->section);
+    cJSON_AddItemToObject(p, "default", info->type == TD_PTYPE_INTEGRATOR
+                                            ? cJSON_CreateString(integrator_names[info->def != 0])
+                                            : cJSON_CreateNumber(info->def));
+    cJSON_AddStringToObject(p, "doc", info->doc);
+    return p;
+}

@@ -141,29 +141,8 @@ static cJSON *parameters_json(void)
     int n;
     const td_param_info *t = td_param_table(&n);
     cJSON *arr = cJSON_CreateArray();
-    static const char *types[] = {"number", "integer", "string", "integer"};
-    for (int i = 0; i < n; i++) {
-        cJSON *p = cJSON_CreateObject();
-        cJSON_AddStringToObject(p, "name", t[i].name);
-        cJSON_AddStringToObject(p, "type", types[t[i].type]);
-        if (t[i].type == TD_PTYPE_INTEGRATOR) {
-            cJSON *e = cJSON_AddArrayToObject(p, "enum");
-            cJSON_AddItemToArray(e, cJSON_CreateString("euler"));
-            cJSON_AddItemToArray(e, cJSON_CreateString("heun"));
-        } else {
-            cJSON_AddNumberToObject(p, "min", t[i].min);
-            cJSON_AddNumberToObject(p, "max", t[i].max);
-            cJSON_AddBoolToObject(p, "min_open", t[i].min_open);
-            cJSON_AddBoolToObject(p, "max_open", t[i].max_open);
-        }
-        cJSON_AddBoolToObject(p, "live", t[i].live);
-        cJSON_AddStringToObject(p, "section", t[i].section);
-        cJSON_AddItemToObject(p, "default", t[i].type == TD_PTYPE_INTEGRATOR
-                                                ? cJSON_CreateString(t[i].def ? "heun" : "euler")
-                                                : cJSON_CreateNumber(t[i].def));
-        cJSON_AddStringToObject(p, "doc", t[i].doc);
-        cJSON_AddItemToArray(arr, p);
-    }
+    for (int i = 0; i < n; i++)
+        cJSON_AddItemToArray(arr, td_param_info_json(&t[i]));
     for (int i = 0; i < N_DERIVED; i++) {
         cJSON *p = cJSON_CreateObject();
         cJSON_AddStringToObject(p, "name", derived_names[i]);
