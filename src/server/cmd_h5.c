@@ -516,20 +516,14 @@ int srv_cmd_restore(td_server *srv, const cJSON *params, const srv_call *call, c
         cJSON *rec = cJSON_AddObjectToObject(r, "recording_stopped");
         stop_recording(srv, rec);
     }
-    srv_goal_cancel(srv, TD_RPC_CANCELLED, "the tissue was restored from a checkpoint");
-    srv_schedule_clear(srv);
-    td_sim_free(srv->sim);
-    td_scene_free(&srv->scene);
-    srv->sim = sim;
-    srv->scene = sc;
-    srv->unstable = false;
-    srv->last_error[0] = '\0';
+    int n_stages = sc.n_stages;
+    srv_replace_tissue(srv, sim, &sc, "the tissue was restored from a checkpoint");
+    /* the checkpoint's place in its schedule, not a fresh start of it */
     srv->stages = stages;
-    srv->n_stages = sc.n_stages;
+    srv->n_stages = n_stages;
     srv->cursor = meta.cursor;
-    srv->schedule_loaded = sc.n_stages > 0;
+    srv->schedule_loaded = n_stages > 0;
     td_ckpt_meta_free(&meta);
-    srv_streams_reschedule(srv);
     const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "file");
     cJSON_AddStringToObject(r, "file", file->valuestring);
     srv_add_state(r, srv);

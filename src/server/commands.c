@@ -42,7 +42,7 @@ static bool is_fixed(const char *name)
     return false;
 }
 
-static cJSON *fixed_json(const td_server *srv)
+cJSON *srv_fixed_json(const td_server *srv)
 {
     td_view v;
     td_sim_view(srv->sim, &v);
@@ -257,7 +257,7 @@ static int cmd_status(td_server *srv, const cJSON *params, const srv_call *call,
     else
         cJSON_AddNullToObject(r, "last_error");
     cJSON_AddItemToObject(r, "params", td_params_to_json(&p));
-    cJSON_AddItemToObject(r, "fixed", fixed_json(srv));
+    cJSON_AddItemToObject(r, "fixed", srv_fixed_json(srv));
     cJSON *subs = cJSON_AddObjectToObject(r, "subscribers");
     for (int i = 0; i < SRV_N_TOPICS; i++)
         cJSON_AddNumberToObject(subs, srv->topics[i].name, srv->topics[i].subscribers);
@@ -277,7 +277,7 @@ static int cmd_get(td_server *srv, const cJSON *params, const srv_call *call, cJ
     td_params p;
     td_sim_get_params(srv->sim, &p);
     cJSON *all = td_params_to_json(&p);
-    cJSON *fixed = fixed_json(srv);
+    cJSON *fixed = srv_fixed_json(srv);
     cJSON *r = cJSON_CreateObject();
     srv_add_state(r, srv);
     if (!names) {
@@ -607,7 +607,7 @@ static int cmd_reset(td_server *srv, const cJSON *params, const srv_call *call, 
         cJSON *r = cJSON_CreateObject();
         srv_add_state(r, srv);
         cJSON_AddStringToObject(r, "state", state_name(srv));
-        cJSON_AddItemToObject(r, "fixed", fixed_json(srv));
+        cJSON_AddItemToObject(r, "fixed", srv_fixed_json(srv));
         cJSON_AddNumberToObject(r, "t1_during_prepare", 0);
         cJSON_AddStringToObject(r, "name", srv->scene.name ? srv->scene.name : "");
         cJSON_AddBoolToObject(r, "cancelled", had);

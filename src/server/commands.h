@@ -49,6 +49,9 @@ struct srv_call {
 const srv_command *srv_command_table(int *n);
 const srv_command *srv_command_find(const char *name);
 
+/* The quantities fixed with the tissue (the parameter table's fixed rows and the sizes)
+   as a new JSON object: get, status and reset replies share it. */
+cJSON *srv_fixed_json(const struct td_server *srv);
 /* Add the tissue's step, time and strain to a reply object. */
 void srv_add_state(cJSON *o, const struct td_server *srv);
 

@@ -13,6 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "commands.h"
 #include "run.h"
 #include "streams.h"
 
@@ -51,15 +52,7 @@ cJSON *srv_reset_install(td_server *srv, td_scene *sc, td_sim *sim, int64_t t1)
 {
     td_error e = {0};
     /* The new tissue replaces the old one only once it exists. */
-    srv_goal_cancel(srv, TD_RPC_CANCELLED, "the tissue was reset");
-    srv_schedule_clear(srv);
-    td_sim_free(srv->sim);
-    td_scene_free(&srv->scene);
-    srv->sim = sim;
-    srv->scene = *sc;
-    memset(sc, 0, sizeof *sc);
-    srv->unstable = false;
-    srv->last_error[0] = '\0';
+    srv_replace_tissue(srv, sim, sc, "the tissue was reset");
     if (srv->scene.n_stages > 0) {
         td_stage *copy = malloc(sizeof(td_stage) * (size_t)srv->scene.n_stages);
         if (copy) {
@@ -72,17 +65,7 @@ cJSON *srv_reset_install(td_server *srv, td_scene *sc, td_sim *sim, int64_t t1)
     cJSON *r = cJSON_CreateObject();
     srv_add_state(r, srv);
     cJSON_AddStringToObject(r, "state", srv->running ? "running" : "paused");
-    td_view v;
-    td_sim_view(srv->sim, &v);
-    cJSON *fixed = cJSON_AddObjectToObject(r, "fixed");
-    cJSON_AddNumberToObject(fixed, "n_cells", v.n_cells);
-    cJSON_AddNumberToObject(fixed, "n_vertices", v.n_vertices);
-    cJSON_AddNumberToObject(fixed, "cols", srv->scene.lattice.cols);
-    cJSON_AddNumberToObject(fixed, "rows", srv->scene.lattice.rows);
-    cJSON_AddNumberToObject(fixed, "bidispersity", srv->scene.lattice.bidispersity);
-    cJSON_AddNumberToObject(fixed, "seed", (double)srv->scene.lattice.seed);
-    cJSON_AddNumberToObject(fixed, "Lx", v.Lx);
-    cJSON_AddNumberToObject(fixed, "Ly", v.Ly);
+    cJSON_AddItemToObject(r, "fixed", srv_fixed_json(srv));
     cJSON_AddNumberToObject(r, "t1_during_prepare", (double)t1);
     cJSON_AddStringToObject(r, "name", srv->scene.name ? srv->scene.name : "");
     srv_stream_event(srv, "reset", NULL, cJSON_Duplicate(r, 1));

@@ -195,6 +195,22 @@ bool srv_goal_check(td_server *srv)
     return false;
 }
 
+/* ---- tissue replacement (reset and restore) ---- */
+
+void srv_replace_tissue(td_server *srv, td_sim *sim, td_scene *sc, const char *why)
+{
+    srv_goal_cancel(srv, TD_RPC_CANCELLED, why);
+    srv_schedule_clear(srv);
+    td_sim_free(srv->sim);
+    td_scene_free(&srv->scene);
+    srv->sim = sim;
+    srv->scene = *sc;
+    memset(sc, 0, sizeof *sc);
+    srv->unstable = false;
+    srv->last_error[0] = '\0';
+    srv_streams_reschedule(srv);
+}
+
 /* ---- stage schedule ---- */
 
 void srv_schedule_clear(td_server *srv)
