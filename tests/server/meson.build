@@ -12,6 +12,7 @@ server_tests = [
   ['server_promises', 'test_promises.py', 60],
   ['server_security', 'test_security.py', 90],  # CURVE keys and roles (issue 13)
   ['server_responsive', 'test_responsive.py', 90],  # reset off the loop (issue 13)
+  ['server_threads', 'test_threads.py', 60],  # --threads (issue 12)
 ]
 foreach t : server_tests
   test(t[0], python3_debian,
