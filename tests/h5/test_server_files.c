@@ -27,32 +27,13 @@
 
 #include "check.h"
 #include "server.h"
+#include "server_call.h"
 
 static char root[64], dir[96], outside[96];
 
 static const char *scene_json =
     "{\"tissue\": {\"cells\": 36, \"seed\": 9, \"prepare\": {\"time\": 0.2, \"relax_time\": 0}},"
     " \"protocol\": [{\"for\": {\"time\": 1e9}}], \"observe\": {\"every\": 10}}";
-
-static cJSON *call(td_server *srv, const char *method, const char *params)
-{
-    static int id;
-    char req[2048];
-    snprintf(req, sizeof req, "{\"jsonrpc\": \"2.0\", \"id\": %d, \"method\": \"%s\", \"params\": %s}",
-             ++id, method, params ? params : "{}");
-    char *rep = td_server_handle_frame(srv, req, strlen(req));
-    cJSON *r = rep ? cJSON_Parse(rep) : NULL;
-    free(rep);
-    CHECK(r != NULL, "%s: no reply", method);
-    return r;
-}
-
-static const char *error_msg(cJSON *r)
-{
-    cJSON *e = r ? cJSON_GetObjectItem(r, "error") : NULL;
-    cJSON *m = e ? cJSON_GetObjectItem(e, "message") : NULL;
-    return cJSON_IsString(m) ? m->valuestring : "";
-}
 
 static void expect_ok(td_server *srv, const char *method, const char *params)
 {

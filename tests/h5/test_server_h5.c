@@ -16,6 +16,7 @@
 
 #include "check.h"
 #include "server.h"
+#include "server_call.h"
 #include "tissued/h5.h"
 
 static char dir[64];
@@ -27,28 +28,7 @@ static const char *scene_json =
     " \"protocol\": [{\"for\": {\"steps\": 1500}}, {\"set\": {\"v\": 1.3}, \"for\": {\"steps\": 100000}}],"
     " \"observe\": {\"every\": 100}}";
 
-/* Send one request; returns the parsed reply (caller frees). */
-static cJSON *call(td_server *srv, const char *method, const char *params)
-{
-    static int id;
-    char req[2048];
-    snprintf(req, sizeof req, "{\"jsonrpc\": \"2.0\", \"id\": %d, \"method\": \"%s\", \"params\": %s}",
-             ++id, method, params ? params : "{}");
-    char *rep = td_server_handle_frame(srv, req, strlen(req));
-    cJSON *r = rep ? cJSON_Parse(rep) : NULL;
-    free(rep);
-    CHECK(r != NULL, "%s: no reply", method);
-    return r;
-}
-
 static bool ok(cJSON *r) { return r && cJSON_GetObjectItem(r, "result") != NULL; }
-
-static const char *error_msg(cJSON *r)
-{
-    cJSON *e = r ? cJSON_GetObjectItem(r, "error") : NULL;
-    cJSON *m = e ? cJSON_GetObjectItem(e, "message") : NULL;
-    return cJSON_IsString(m) ? m->valuestring : "";
-}
 
 static void expect_ok(td_server *srv, const char *method, const char *params)
 {

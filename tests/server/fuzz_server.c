@@ -71,22 +71,9 @@ int LLVMFuzzerTestOneInput(const unsigned char *data, size_t size)
 }
 
 #ifndef TISSUED_LIBFUZZER
+#include "fuzz_replay.h"
 int main(int argc, char **argv)
 {
-    int n = 0;
-    for (int i = 1; i < argc; i++) {
-        FILE *f = fopen(argv[i], "rb");
-        if (!f) {
-            fprintf(stderr, "fuzz_server: cannot open %s\n", argv[i]);
-            return 1;
-        }
-        static unsigned char buf[1 << 16];
-        size_t len = fread(buf, 1, sizeof buf, f);
-        fclose(f);
-        for (size_t k = 0; k <= len; k++, n++)
-            LLVMFuzzerTestOneInput(buf, k);
-    }
-    printf("fuzz_server: replayed %d inputs from %d files\n", n, argc - 1);
-    return 0;
+    return fuzz_replay_main("fuzz_server", argc, argv);
 }
 #endif

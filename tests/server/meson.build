@@ -30,6 +30,7 @@ test('server_jsonrpc', test_jsonrpc, suite : 'server', timeout : 30)
 # The request fuzz target as a replay driver (every prefix of each corpus file),
 # and the short libFuzzer run (clang; skips with a message when it is missing).
 fuzz_server_replay = executable('fuzz_server_replay', 'fuzz_server.c',
+  include_directories : test_inc,
   dependencies : [server_dep])
 test('server_fuzz_replay', fuzz_server_replay,
   args : files(
@@ -45,7 +46,8 @@ test('server_fuzz_short', find_program('fuzz_short.sh'),
 
 # The ZAP handler's decision (CURVE keys and roles), fuzzed: replay here, libFuzzer in
 # fuzz_short.sh.
-fuzz_zap_replay = executable('fuzz_zap_replay', 'fuzz_zap.c', dependencies : [server_dep])
+fuzz_zap_replay = executable('fuzz_zap_replay', 'fuzz_zap.c', dependencies : [server_dep],
+  include_directories : test_inc)
 test('server_fuzz_zap_replay', fuzz_zap_replay,
   args : files('fuzz_corpus_zap/controller.bin', 'fuzz_corpus_zap/observer.bin',
     'fuzz_corpus_zap/stranger.bin', 'fuzz_corpus_zap/plain.bin', 'fuzz_corpus_zap/bad_version.bin'),
