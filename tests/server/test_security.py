@@ -133,6 +133,10 @@ def test_roles():
                 assert r and "result" in r, (m, r)
                 h.validate_reply(m, r)
             assert rpc(obs, "get", {"names": ["v"]}, id=20)["result"]["params"]["v"] == 0.2
+            # what an observer may read names no scene, data directory or key path
+            seen = json.dumps([rpc(obs, m, id=21) for m in ("hello", "help", "status", "snapshot")])
+            for path in (keys.dir, s.tmp, os.getcwd(), os.path.realpath(os.getcwd())):
+                assert path not in seen, path
             # ...but never steers: each refusal is -32007, documented, and logged
             for i, (m, p) in enumerate([("set", {"v": 0.5}), ("resume", None), ("shutdown", None),
                                         ("reset", None), ("record", {"action": "status"}),
