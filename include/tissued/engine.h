@@ -295,6 +295,14 @@ td_status td_sim_set_threads(td_sim *sim, int threads, td_error *err);
 void td_sim_attach_pool(td_sim *sim, struct td_pool *pool);
 int td_sim_threads(const td_sim *sim);
 
+/* The one error helper of every layer: set err's code and printf-style message (err may be
+   NULL) and return code, so that `return td_fail(err, TD_ERR_INVALID, "...", ...);` reads. */
+td_status td_fail(td_error *err, td_status code, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+
 /* Human-readable name of a status code. */
 const char *td_status_name(td_status s);
 

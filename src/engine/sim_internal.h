@@ -126,10 +126,6 @@ static inline int td_sim_parts(const td_sim *s)
     return td_pool_threads(s->pool);
 }
 
-/* error helpers */
-td_status td_fail(td_error *err, td_status code, const char *fmt, ...)
-    __attribute__((format(printf, 3, 4)));
-
 static inline td_box td_sim_box(const td_sim *s)
 {
     return td_box_make(s->Lx, s->Ly, s->delta);

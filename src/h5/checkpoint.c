@@ -578,9 +578,7 @@ td_status td_ckpt_read(const char *path, td_state *st, td_ckpt_meta *meta, td_er
     struct stat sb;
     if (!path || stat(path, &sb) != 0) {
         if (err) {
-            err->code = TD_ERR_INVALID;
-            snprintf(err->msg, sizeof err->msg, "checkpoint '%.200s': %s", r.path,
-                     path ? strerror(errno) : "no file name");
+            td_fail(err, TD_ERR_INVALID, "checkpoint '%.200s': %s", r.path, path ? strerror(errno) : "no file name");
         }
         return TD_ERR_INVALID;
     }

@@ -24,8 +24,7 @@
 static td_status refuse(td_error *err, const char *name, const char *why)
 {
     if (err) {
-        err->code = TD_ERR_INVALID;
-        snprintf(err->msg, sizeof err->msg, "file name '%.200s' refused: %s", name, why);
+        td_fail(err, TD_ERR_INVALID, "file name '%.200s' refused: %s", name, why);
     }
     return TD_ERR_INVALID;
 }
@@ -72,9 +71,7 @@ td_status td_h5_safe_path(const char *data_dir, const char *name, bool must_exis
     char root[PATH_MAX];
     if (!realpath(data_dir && data_dir[0] ? data_dir : ".", root)) {
         if (err) {
-            err->code = TD_ERR_INVALID;
-            snprintf(err->msg, sizeof err->msg, "data directory '%.200s': %s",
-                     data_dir ? data_dir : ".", strerror(errno));
+            td_fail(err, TD_ERR_INVALID, "data directory '%.200s': %s", data_dir ? data_dir : ".", strerror(errno));
         }
         return TD_ERR_INVALID;
     }

@@ -30,9 +30,7 @@ static const char *const observe_keys[] = {"every", "snapshot_every", "stage_end
 
 static td_status nomem(td_error *err, const char *what)
 {
-    err->code = TD_ERR_NOMEM;
-    snprintf(err->msg, sizeof err->msg, "%s: out of memory", what);
-    return TD_ERR_NOMEM;
+    return td_fail(err, TD_ERR_NOMEM, "%s: out of memory", what);
 }
 
 /* A parameter given in the wrong section gets a pointer to the right one. */
@@ -501,9 +499,7 @@ td_status td_threads_check(long threads, const char *what, td_error *err)
 {
     if (threads < 1 || threads > TD_POOL_MAX_THREADS) {
         if (err) {
-            err->code = TD_ERR_INVALID;
-            snprintf(err->msg, sizeof err->msg, "%s: must be an integer in [1, %d] (got %ld)",
-                     what, TD_POOL_MAX_THREADS, threads);
+            td_fail(err, TD_ERR_INVALID, "%s: must be an integer in [1, %d] (got %ld)", what, TD_POOL_MAX_THREADS, threads);
         }
         return TD_ERR_INVALID;
     }
@@ -517,9 +513,7 @@ td_status td_threads_parse(const char *text, const char *what, int *out, td_erro
     long v = strtol(text, &end, 10);
     if (!*text || *end || errno) {
         if (err) {
-            err->code = TD_ERR_INVALID;
-            snprintf(err->msg, sizeof err->msg, "%s: must be an integer in [1, %d] (got '%.40s')",
-                     what, TD_POOL_MAX_THREADS, text);
+            td_fail(err, TD_ERR_INVALID, "%s: must be an integer in [1, %d] (got '%.40s')", what, TD_POOL_MAX_THREADS, text);
         }
         return TD_ERR_INVALID;
     }

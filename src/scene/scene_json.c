@@ -15,11 +15,9 @@ td_status sj_fail(td_error *err, const char *path, const char *fmt, ...)
         va_start(ap, fmt);
         vsnprintf(msg, sizeof msg, fmt, ap);
         va_end(ap);
-        err->code = TD_ERR_INVALID;
         if (path && path[0])
-            snprintf(err->msg, sizeof err->msg, "%.150s: %.160s", path, msg);
-        else
-            snprintf(err->msg, sizeof err->msg, "%s", msg);
+            return td_fail(err, TD_ERR_INVALID, "%.150s: %.160s", path, msg);
+        return td_fail(err, TD_ERR_INVALID, "%s", msg);
     }
     return TD_ERR_INVALID;
 }

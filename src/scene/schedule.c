@@ -134,9 +134,7 @@ td_status td_schedule_from_cjson(const cJSON *array, td_stage **stages, int *n, 
         return sj_fail(err, "protocol", "too many stages (%d, at most 100000)", count);
     td_stage *out = calloc((size_t)count, sizeof *out);
     if (!out) {
-        err->code = TD_ERR_NOMEM;
-        snprintf(err->msg, sizeof err->msg, "protocol: out of memory");
-        return TD_ERR_NOMEM;
+        return td_fail(err, TD_ERR_NOMEM, "protocol: out of memory");
     }
     int i = 0;
     for (const cJSON *it = array->child; it; it = it->next, i++) {
@@ -239,9 +237,7 @@ static td_status enter_stage(td_sim *sim, const td_stage *stages, int n, td_sche
         td_stage_apply_set(&stages[stage], &p);
         td_error e = {0};
         if (td_sim_set_params(sim, &p, &e) != TD_OK) {
-            err->code = e.code;
-            snprintf(err->msg, sizeof err->msg, "protocol[%d].set: %.280s", stage, e.msg);
-            return e.code;
+            return td_fail(err, e.code, "protocol[%d].set: %.280s", stage, e.msg);
         }
     }
     mark_start(sim, cur, stage);
@@ -312,10 +308,7 @@ td_status td_schedule_advance(td_sim *sim, const td_stage *stages, int n, td_sch
         return TD_OK;
     int64_t left = td_schedule_steps_left(sim, stages, n, cur);
     if (left < 0) {
-        err->code = TD_ERR_INVALID;
-        snprintf(err->msg, sizeof err->msg,
-                 "protocol[%d]: strain stage with shear_rate 0 never ends", cur->stage);
-        return TD_ERR_INVALID;
+        return td_fail(err, TD_ERR_INVALID, "protocol[%d]: strain stage with shear_rate 0 never ends", cur->stage);
     }
     if (left > 0) {
         int64_t chunk = left < max_steps ? left : max_steps;

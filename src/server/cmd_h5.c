@@ -63,17 +63,13 @@ td_status srv_h5_init(td_server *srv, const char *data_dir, td_error *err)
     const char *d = data_dir && data_dir[0] ? data_dir : ".";
     char real[PATH_MAX];
     if (!realpath(d, real)) {
-        err->code = TD_ERR_INVALID;
-        snprintf(err->msg, sizeof err->msg, "data directory '%.200s' does not exist", d);
-        return TD_ERR_INVALID;
+        return td_fail(err, TD_ERR_INVALID, "data directory '%.200s' does not exist", d);
     }
     srv->h5 = calloc(1, sizeof *srv->h5);
     if (!srv->h5 || !(srv->h5->data_dir = strdup(real))) {
         free(srv->h5);
         srv->h5 = NULL;
-        err->code = TD_ERR_NOMEM;
-        snprintf(err->msg, sizeof err->msg, "out of memory");
-        return TD_ERR_NOMEM;
+        return td_fail(err, TD_ERR_NOMEM, "out of memory");
     }
     srv_log(&srv->log, TD_LOG_INFO, "data directory %s", real);
     return TD_OK;

@@ -42,9 +42,7 @@ static td_status cell_data_get(td_sim *sim, cell_data *c, td_error *err)
     c->indices = malloc(sizeof(int) * (size_t)c->n_entries);
     if (!c->area || !c->perimeter || !c->pressure || !c->tension || !c->offsets || !c->indices) {
         cell_data_free(c);
-        err->code = TD_ERR_NOMEM;
-        snprintf(err->msg, sizeof err->msg, "out of memory for a snapshot");
-        return TD_ERR_NOMEM;
+        return td_fail(err, TD_ERR_NOMEM, "out of memory for a snapshot");
     }
     td_cell_fields f = {.area = c->area, .perimeter = c->perimeter, .pressure = c->pressure,
                         .tension = c->tension};
