@@ -289,6 +289,18 @@ def test_subscribe_snapshot(client):
     assert s.area.sum() == pytest.approx(s.Lx * s.Ly, rel=1e-9)
     assert s.step % 200 == 0
 
+def _publish_far_ahead(client, sub, ahead=20000, timeout=60.0):
+    """Wait (bounded) until the server has published `ahead` stress messages past the
+    subscriber's last read: far more than its receive queue, the server's send queue and the
+    socket buffers hold, however slow the machine (a fixed sleep was not enough under load)."""
+    read = sub.last_seq.get("stress", 0)
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if client.status()["sequences"]["stress"] > read + ahead:
+            return
+        time.sleep(0.05)
+    raise AssertionError("the server did not publish %d messages in %g s" % (ahead, timeout))
+
 
 def test_gap_detection_real(client):
     """A subscriber that does not read while the server publishes fast loses messages."""
@@ -297,11 +309,12 @@ def test_gap_detection_real(client):
     sub = client.subscribe("stress", timeout=2, rcvhwm=10)
     try:
         sub.next(2)
-        time.sleep(1.0)
-        t0 = time.time()
-        while time.time() - t0 < 1.0 and not sub.gaps:
+        _publish_far_ahead(client, sub)
+        for _ in range(30000):
+            if sub.gaps:
+                break
             sub.next(2)
-        assert sub.gaps, "no gap after a second of not reading at every step"
+        assert sub.gaps, "no gap after 20000 messages unread"
         g = sub.gaps[0]
         assert g.lost == g.got - g.expected > 0 and sub.lost >= g.lost
     finally:
@@ -315,10 +328,9 @@ def test_gap_raise_mode(client):
     sub = client.subscribe("stress", timeout=2, rcvhwm=10, on_gap="raise")
     try:
         sub.next(2)
-        time.sleep(1.0)
+        _publish_far_ahead(client, sub)
         with pytest.raises(tc.SequenceGap) as e:
-            t0 = time.time()
-            while time.time() - t0 < 2.0:
+            for _ in range(30000):
                 sub.next(2)
         assert e.value.lost > 0 and e.value.topic == "stress"
         m = sub.next(2)  # the message after the gap is still delivered
