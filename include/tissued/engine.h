@@ -17,6 +17,7 @@
 #define TISSUED_ENGINE_H
 
 #include <stdbool.h>
+#include <stdatomic.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -28,7 +29,8 @@ typedef enum {
     TD_ERR_NOMEM = 2,    /* allocation failed */
     TD_ERR_UNSTABLE = 3, /* numerical instability: state left at last good step */
     TD_ERR_TOPOLOGY = 4, /* topology invariant broken (a bug, or a corrupt state) */
-    TD_ERR_STATE = 5     /* an imported state is inconsistent */
+    TD_ERR_STATE = 5,    /* an imported state is inconsistent */
+    TD_ERR_CANCELLED = 6 /* stopped on request (td_sim_prepare_cancellable) */
 } td_status;
 
 typedef struct {
@@ -179,6 +181,11 @@ void td_sim_free(td_sim *sim);
  */
 td_status td_sim_prepare(td_sim *sim, const td_prepare *prep, int64_t *t1_during_prepare,
                          td_error *err);
+/* The same, stopping with TD_ERR_CANCELLED ("cancelled") soon after *cancel becomes
+   non-zero (another thread sets it; checked every few hundred steps, fewer on large
+   tissues). A cancelled sim is mid-preparation: only td_sim_free it. cancel may be NULL. */
+td_status td_sim_prepare_cancellable(td_sim *sim, const td_prepare *prep, const atomic_int *cancel,
+                                     int64_t *t1_during_prepare, td_error *err);
 
 /* Parameters: set validates first and changes nothing on error. */
 td_status td_sim_set_params(td_sim *sim, const td_params *params, td_error *err);

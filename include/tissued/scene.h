@@ -172,6 +172,10 @@ void td_scene_free(td_scene *s);
 /* td_sim_create + td_sim_prepare with the scene's lattice, params and preparation.
    *t1_during_prepare may be NULL. */
 td_sim *td_scene_build(const td_scene *s, int64_t *t1_during_prepare, td_error *err);
+/* The same, giving up with TD_ERR_CANCELLED soon after *cancel becomes non-zero (set
+   from another thread; see td_sim_prepare_cancellable). cancel may be NULL. */
+td_sim *td_scene_build_cancellable(const td_scene *s, const atomic_int *cancel,
+                                   int64_t *t1_during_prepare, td_error *err);
 /* The thread count a scene asks for: its "threads" key, else the machine's cores. */
 int td_scene_threads(const td_scene *s);
 /* Check a thread count from a flag or a key ("--threads" or "threads" in the message). */

@@ -199,6 +199,7 @@ const char *td_status_name(td_status s)
     case TD_ERR_UNSTABLE: return "unstable";
     case TD_ERR_TOPOLOGY: return "topology";
     case TD_ERR_STATE: return "bad state";
+    case TD_ERR_CANCELLED: return "cancelled";
     }
     return "unknown";
 }

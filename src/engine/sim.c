@@ -218,7 +218,35 @@ td_status td_sim_grow_stride(td_sim *s, int new_stride)
     return TD_OK;
 }
 
+/* Steps between two looks at the cancel flag: a few hundred, fewer on large tissues
+   so that a look comes about every 2e6 cell-steps. Stepping in chunks gives the same
+   numbers as one call. */
+static td_status prepare_steps(td_sim *s, int64_t n, const atomic_int *cancel, td_error *err)
+{
+    if (!cancel)
+        return td_sim_step(s, n, err);
+    int64_t chunk = 2000000 / (s->n_cells > 0 ? s->n_cells : 1);
+    if (chunk > 256)
+        chunk = 256;
+    if (chunk < 1)
+        chunk = 1;
+    for (int64_t done = 0; done < n; done += chunk) {
+        if (atomic_load_explicit(cancel, memory_order_relaxed))
+            return td_fail(err, TD_ERR_CANCELLED, "cancelled");
+        td_status st = td_sim_step(s, n - done < chunk ? n - done : chunk, err);
+        if (st)
+            return st;
+    }
+    return TD_OK;
+}
+
 td_status td_sim_prepare(td_sim *s, const td_prepare *prep, int64_t *t1_prep, td_error *err)
+{
+    return td_sim_prepare_cancellable(s, prep, NULL, t1_prep, err);
+}
+
+td_status td_sim_prepare_cancellable(td_sim *s, const td_prepare *prep, const atomic_int *cancel,
+                                     int64_t *t1_prep, td_error *err)
 {
     if (!isfinite(prep->v) || prep->v < 0 || !isfinite(prep->Dr) || prep->Dr < 0 ||
         !isfinite(prep->time) || prep->time < 0 || !isfinite(prep->relax_time) ||
@@ -241,13 +269,13 @@ td_status td_sim_prepare(td_sim *s, const td_prepare *prep, int64_t *t1_prep, td
     if (st)
         return st;
     int64_t n1 = llround(prep->time / s->p.dt);
-    st = td_sim_step(s, n1, err);
+    st = prepare_steps(s, n1, cancel, err);
     if (!st) {
         phase.v = 0.0;
         st = td_sim_set_params(s, &phase, err);
     }
     if (!st)
-        st = td_sim_step(s, llround(prep->relax_time / s->p.dt), err);
+        st = prepare_steps(s, llround(prep->relax_time / s->p.dt), cancel, err);
     int64_t t1 = s->t1_count;
     td_error ignore;
     td_sim_set_params(s, &keep, &ignore);

@@ -530,6 +530,12 @@ int td_scene_threads(const td_scene *s)
 
 td_sim *td_scene_build(const td_scene *s, int64_t *t1_during_prepare, td_error *err)
 {
+    return td_scene_build_cancellable(s, NULL, t1_during_prepare, err);
+}
+
+td_sim *td_scene_build_cancellable(const td_scene *s, const atomic_int *cancel,
+                                   int64_t *t1_during_prepare, td_error *err)
+{
     td_sim *sim = td_sim_create(&s->lattice, &s->params, err);
     if (!sim)
         return NULL;
@@ -538,7 +544,7 @@ td_sim *td_scene_build(const td_scene *s, int64_t *t1_during_prepare, td_error *
         td_sim_free(sim);
         return NULL;
     }
-    if (td_sim_prepare(sim, &s->prepare, t1_during_prepare, err) != TD_OK) {
+    if (td_sim_prepare_cancellable(sim, &s->prepare, cancel, t1_during_prepare, err) != TD_OK) {
         td_sim_free(sim);
         return NULL;
     }
