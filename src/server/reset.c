@@ -1,9 +1,10 @@
 /*
  * Building a new tissue off the loop (reset.h).
  *
- * The job is shared by the loop and the worker: two references, each side drops
- * its own, the last one frees it. The worker only touches the job (its own copy
- * of the scene and the sim it builds), never the server.
+ * The loop owns the job; the worker only touches the job (its own copy of the
+ * scene and the sim it builds), never the server, and says `done` when it ends.
+ * An abandoned job gets its cancel flag set (the engine's preparation stops within
+ * a few hundred steps) and waits on srv->reset_gone until its thread is joined.
  */
 #include "reset.h"
 
@@ -19,8 +20,9 @@
 
 struct srv_reset_job {
     pthread_t thread;
-    atomic_int done;  /* the worker finished */
-    atomic_int refs;  /* 2: the loop's and the worker's */
+    atomic_int done;   /* the worker finished */
+    atomic_int cancel; /* set by the loop: stop building */
+    srv_reset_job *next; /* on srv->reset_gone */
     td_scene scene;
     td_sim *sim;
     int64_t t1;
@@ -29,10 +31,10 @@ struct srv_reset_job {
     cJSON *id;
 };
 
-static void job_release(srv_reset_job *j)
+/* Join the worker (it has ended, or ends soon after cancel) and free the job. */
+static void job_free(srv_reset_job *j)
 {
-    if (atomic_fetch_sub(&j->refs, 1) != 1)
-        return;
+    pthread_join(j->thread, NULL);
     td_sim_free(j->sim);
     td_scene_free(&j->scene);
     cJSON_Delete(j->id);
@@ -42,9 +44,8 @@ static void job_release(srv_reset_job *j)
 static void *build(void *arg)
 {
     srv_reset_job *j = arg;
-    j->sim = td_scene_build(&j->scene, &j->t1, &j->err);
+    j->sim = td_scene_build_cancellable(&j->scene, &j->cancel, &j->t1, &j->err);
     atomic_store(&j->done, 1);
-    job_release(j);
     return NULL;
 }
 
@@ -86,16 +87,12 @@ bool srv_reset_start(td_server *srv, td_scene *sc, const srv_call *call, srv_rpc
     j->peer = *call->peer;
     j->id = id;
     atomic_init(&j->done, 0);
-    atomic_init(&j->refs, 2);
+    atomic_init(&j->cancel, 0);
     /* signals stay with the loop's thread (its poll wakes with EINTR) */
     sigset_t all, old;
     sigfillset(&all);
     pthread_sigmask(SIG_SETMASK, &all, &old);
-    pthread_attr_t attr;
-    pthread_attr_init(&attr);
-    pthread_attr_setdetachstate(&attr, PTHREAD_CREATE_DETACHED);
-    int rc = pthread_create(&j->thread, &attr, build, j);
-    pthread_attr_destroy(&attr);
+    int rc = pthread_create(&j->thread, NULL, build, j);
     pthread_sigmask(SIG_SETMASK, &old, NULL);
     if (rc != 0) {
         cJSON_Delete(j->id);
@@ -125,6 +122,16 @@ static void answer(td_server *srv, srv_reset_job *j, cJSON *reply)
 
 void srv_reset_poll(td_server *srv)
 {
+    /* abandoned builds that have stopped: join and free them */
+    for (srv_reset_job **p = &srv->reset_gone; *p;) {
+        srv_reset_job *g = *p;
+        if (atomic_load(&g->done)) {
+            *p = g->next;
+            job_free(g);
+        } else {
+            p = &g->next;
+        }
+    }
     srv_reset_job *j = srv->reset_job;
     if (!j || !atomic_load(&j->done))
         return;
@@ -140,7 +147,7 @@ void srv_reset_poll(td_server *srv)
         srv_log(&srv->log, TD_LOG_INFO, "reset: new tissue installed");
         answer(srv, j, jr_result(j->id, r));
     }
-    job_release(j);
+    job_free(j);
 }
 
 void srv_reset_abandon(td_server *srv, int code, const char *why)
@@ -151,5 +158,17 @@ void srv_reset_abandon(td_server *srv, int code, const char *why)
     srv->reset_job = NULL;
     answer(srv, j, jr_error(j->id, code, why, NULL));
     srv_log(&srv->log, TD_LOG_INFO, "reset abandoned: %s", why);
-    job_release(j); /* the worker frees what it built when it ends */
+    atomic_store(&j->cancel, 1);
+    j->next = srv->reset_gone;
+    srv->reset_gone = j; /* joined by srv_reset_poll once it has stopped */
+}
+
+void srv_reset_free(td_server *srv)
+{
+    srv_reset_abandon(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
+    while (srv->reset_gone) {
+        srv_reset_job *g = srv->reset_gone;
+        srv->reset_gone = g->next;
+        job_free(g); /* cancelled: the wait is a few hundred steps at most */
+    }
 }

@@ -26,7 +26,10 @@ bool srv_reset_start(struct td_server *srv, td_scene *sc, const srv_call *call, 
 bool srv_reset_pending(const struct td_server *srv);
 /* In the loop: install a finished build and answer its caller. */
 void srv_reset_poll(struct td_server *srv);
-/* Abandon a build in progress (its caller gets code/why); the thread frees what it made. */
+/* Abandon a build in progress (its caller gets code/why): it is told to stop, and
+   srv_reset_poll joins its thread and frees what it made once it has. */
 void srv_reset_abandon(struct td_server *srv, int code, const char *why);
+/* At shutdown: abandon the build in progress and join every abandoned thread. */
+void srv_reset_free(struct td_server *srv);
 
 #endif

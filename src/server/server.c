@@ -192,7 +192,7 @@ void td_server_free(td_server *srv)
     srv_streams_free(srv);
     td_sim_free(srv->sim);
     td_scene_free(&srv->scene);
-    srv_reset_abandon(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
+    srv_reset_free(srv);
     srv_auth_free(&srv->auth);
     free(srv->buckets);
     free(srv->control_ep_cfg);

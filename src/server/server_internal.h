@@ -145,6 +145,7 @@ struct td_server {
     srv_auth auth;
     bool insecure;
     struct srv_reset_job *reset_job; /* a tissue being built off the loop (reset.c) */
+    struct srv_reset_job *reset_gone; /* abandoned builds still stopping (reset.c) */
     struct srv_bucket *buckets;      /* per-connection request rate (ratelimit.c) */
     double ratelog_window;           /* rate-limit refusals: one WARN line a second */
     int ratelog_count;

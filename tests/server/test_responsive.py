@@ -3,7 +3,8 @@
 A reset whose preparation takes minutes used to freeze the server: no reply to
 anyone and SIGTERM ignored. Now the tissue is built on a worker thread: status
 answers meanwhile, the reset can be cancelled (its caller gets -32003), SIGTERM
-stops the server at once (exit 0, the caller gets -32006), a second reset while
+stops the server at once (exit 0, the caller gets -32006), a cancelled build stops
+stepping within a few hundred steps and its thread is joined, a second reset while
 one builds is refused (busy), and an ordinary reset still replies with the new
 tissue.
 """
@@ -11,12 +12,17 @@ import json
 import os
 import re
 import sys
+import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import tdharness as h  # noqa: E402
 
 # 16 cells prepared for 1e6 time units: about two minutes of stepping on this machine
 SLOW = {"tissue": {"cells": 16, "seed": 3, "prepare": {"time": 1e6, "relax_time": 0}}}
+# 400 cells for the largest allowed preparation, 1e7, passive (v = 0: no cell collapses):
+# hours of stepping, so only a build that stops on cancel ends within the bounded waits
+ENDLESS = {"tissue": {"cells": 400, "seed": 3,
+                       "prepare": {"time": 1e7, "relax_time": 0, "v": 0}}}
 
 
 def test_status_and_cancel_during_reset():
@@ -42,6 +48,62 @@ def test_status_and_cancel_during_reset():
         b.send_raw(json.dumps(batch))
         reps = b.recv_json(10)
         assert reps[0]["error"]["code"] == -32602 and "batch" in reps[0]["error"]["message"]
+
+
+def _cpu_ticks(pid):
+    """utime + stime of the whole process, in clock ticks."""
+    with open("/proc/%d/stat" % pid) as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return int(fields[11]) + int(fields[12])
+
+
+def _threads(pid):
+    with open("/proc/%d/status" % pid) as f:
+        return int(re.search(r"^Threads:\s+(\d+)", f.read(), re.M).group(1))
+
+
+def _cpu_share(pid, client, ticks=None, window=None):
+    """CPU seconds per wall second over a window: until `ticks` ticks were used, or until
+    `window` seconds passed (a status call every 50 ms meanwhile); both bounded."""
+    hz = os.sysconf("SC_CLK_TCK")
+    c0, t0 = _cpu_ticks(pid), time.monotonic()
+    for _ in range(1000):
+        client.ok("status")
+        dc, dt = _cpu_ticks(pid) - c0, time.monotonic() - t0
+        if (ticks is not None and dc >= ticks) or (window is not None and dt >= window):
+            return dc / hz / dt, dt
+        time.sleep(0.05)
+    raise AssertionError("no CPU use measured: %d ticks in %.1f s" % (dc, dt))
+
+
+def test_cancelled_build_stops():
+    """A cancelled build stops stepping at once (its thread ends, the server's CPU time
+    stops growing), rather than running its preparation to the end; and a second
+    cancelled build does the same while the next small reset completes."""
+    with h.Server() as s:
+        pid = s.proc.pid
+        a, b = s.client(), s.client()
+        b.ok("pause")  # the old tissue idles: what CPU the server uses is the build's
+        base = _threads(pid)
+        for round_ in range(2):
+            a.send_raw(json.dumps(a.request("reset", {"scene": ENDLESS})))
+            busy, took = _cpu_share(pid, b, ticks=20)  # the build is stepping
+            assert _threads(pid) > base
+            assert b.ok("reset", {"cancel": True})["cancelled"] is True
+            assert a.recv_json(10)["error"]["code"] == -32003
+            for _ in range(1500):  # the worker (and its pool) ends and is joined
+                if _threads(pid) == base:
+                    break
+                b.ok("status")
+                time.sleep(0.02)
+            assert _threads(pid) == base, "build thread still alive: %d vs %d threads" % (
+                _threads(pid), base)
+            idle, _ = _cpu_share(pid, b, window=max(took, 1.0))
+            assert idle < busy / 3, "CPU share after cancel %.2f vs %.2f building" % (idle, busy)
+            print("round %d: CPU share building %.2f, after cancel %.2f" % (round_, busy, idle))
+        r = b.ok("reset", {"scene": dict(h.SMALL_SCENE, name="after"), "seed": 6}, timeout=30)
+        assert r["name"] == "after" and r["fixed"]["seed"] == 6 and r["step"] == 0
+        assert "reset abandoned" in s.log()
 
 
 def test_sigterm_during_reset():
@@ -114,5 +176,6 @@ def test_rate_limit_per_connection():
 
 
 if __name__ == "__main__":
-    h.run_tests([test_status_and_cancel_during_reset, test_sigterm_during_reset,
+    h.run_tests([test_status_and_cancel_during_reset, test_cancelled_build_stops,
+                 test_sigterm_during_reset,
                  test_batch_reply_bounded, test_rate_limit_per_connection])
