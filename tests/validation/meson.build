@@ -13,3 +13,13 @@ if python3_debian_val.found()
     args : [files('test_analysis.py')],
     suite : 'validation', timeout : 60)
 endif
+# The report made from a sweep: a 16-cell campaign of the paper campaign's shape through
+# clients/sweep, then paper.py --report into a copy of docs/VALIDATION.md.
+if python3_debian_val.found() and is_variable('tissued_exe')
+  test('validation-report', python3_debian_val,
+    args : [files('test_report.py')],
+    env : {'TISSUED' : tissued_exe.full_path(), 'MPLBACKEND' : 'Agg',
+           'MPLCONFIGDIR' : meson.current_build_dir() / 'mplconfig'},
+    depends : [tissued_exe],
+    suite : 'validation', timeout : 300)
+endif

@@ -1,20 +1,22 @@
 #!/usr/bin/python3
-"""The paper's flow curves and DST runs under the motility-weight sum that reproduces
-its DST window (section 3e of docs/VALIDATION.md: 2/7 ~ 0.2857), with 3 seeds.
+"""The paper's flow curves and DST runs at the engine's default motility-weight sum, 2/7
+(the sum that reproduces its DST window, section 3 of docs/VALIDATION.md), 3 seeds.
 
-  tests/validation/paper.py --work [--jobs 1]     # simulate (one worker; start several)
-  tests/validation/paper.py --report              # tables, fits and figures from the cache
+The campaign is a sweep spec, tests/validation/paper_campaign.json, run by the sweep tool
+(here, or unchanged as a Slurm array; it resumes where it stopped):
 
-The campaign is one list of scenes in priority order (cheap rates first, then the
-DST runs, then the slow low-rate points). Several `--work` processes can share it:
-each takes the next scene that is neither cached nor locked by another worker, so
-two workers on a 2-core machine keep both cores busy and never run a scene twice.
-`--report` uses only cached results (a point not yet simulated is left out and the
-report says so), computes the Newtonian viscosity eta(v), its VFT fit, the
-thickening / thinning rates by the paper's G rules, the exponent alpha and the
-eta / v^2 collapse, and writes the AUTO:paper_* blocks of the report.
+  clients/sweep run tests/validation/paper_campaign.json --dir build-val/sweep
+  clients/sweep run tests/validation/paper_campaign.json --dir build-val/sweep --executor slurm
+  tests/validation/paper.py --report [--dir build-val/sweep]   # tables, fits, figures
+
+`--report` reads the done points only (a point not yet simulated is left out and the
+report says so): the pooled steady means come from `clients/sweep collect`'s code
+(tissued_client.sweep.collect), the Newtonian viscosity, its VFT fit, the thickening /
+thinning rates by the paper's G rules, the exponent alpha and the eta / v^2 collapse from
+tissued_client.analysis; it writes the AUTO:paper_* blocks of the report.
 """
 import argparse
+import json
 import math
 import os
 import sys
@@ -24,202 +26,87 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import flow  # noqa: E402
 import vlib  # noqa: E402
 from vlib import analysis  # noqa: E402
+from tissued_client import sweep  # noqa: E402
 
-SUM = 0.2857  # 2/7, section 3e
+SUM = 2.0 / 7.0  # the engine's default, section 3
 SEEDS = (1, 2, 3)
-P365_V = [0.0, 0.3, 0.6, 0.8, 1.0, 1.2, 1.5]
-P39_V = [0.0, 0.04, 0.08, 0.12, 0.2, 0.4]
-P39_V_EXTRA = [0.16, 0.3]
-P40_V = [0.04, 0.08, 0.12, 0.2]  # p0 = 4.0, where the paper quotes alpha ~ 2
-EXTRA_SEEDS = (4, 5, 6)
-HIGH_RATES = [1e-1, 3e-2, 1e-2, 3e-3, 1e-3]
-DST_RATES = flow.DST_RATES
-DST_STRAIN = 10.0
 
 
-def strain_for(rate):
-    """(strain run, strain discarded): 10 strain units where they are cheap, fewer at
-    the slow rates (there 1 strain unit is 1e4 to 1e5 time units, hundreds of the
-    activity's correlation times)."""
-    if rate >= 1e-3:
-        return 10.0, 1.0
-    if rate >= 3e-4:
-        return 5.0, 1.0
-    if rate >= 1e-4:
-        return 4.0, 1.0
-    if rate >= 3e-5:
-        return 3.0, 1.0
-    return 2.0, 1.0
+CAMPAIGN = os.path.join(os.path.dirname(os.path.abspath(__file__)), "paper_campaign.json")
+SWEEP_DIR = os.path.join(vlib.REPO, "build-val", "sweep")
 
 
-def point_scene(p0, v, rate, seed):
-    strain, _ = strain_for(rate)
-    return flow.flow_scene(p0, v, rate, strain, seed=seed, mws=SUM)
+class Campaign:
+    """The campaign's spec and points (validated by the binary), and where they live."""
+
+    def __init__(self, root, tissued, spec=CAMPAIGN):
+        self.root = root
+        self.spec = sweep.load_spec(spec)
+        self.points = sweep.validate(sweep.expand(self.spec), tissued,
+                                     cache=os.path.join(root, "check-cache"))
+        self.part_names = [p.get("name", "") for p in self.spec["parts"]]
+
+    def dir(self, pt):
+        return sweep.point_dir(self.root, pt)
+
+    def done(self, pt):
+        return sweep.verify(self.dir(pt))[0]
+
+    def sim_seconds(self):
+        total = 0.0
+        for pt in self.points:
+            try:
+                with open(os.path.join(self.dir(pt), "wall.json")) as f:
+                    total += json.load(f)["wall_s"]
+            except (OSError, ValueError, KeyError):
+                pass
+        return total
 
 
-def dst_scene(rate, seed):
-    """As flow.full_dst: samples every strain 0.005 and an end-of-run checkpoint for
-    the snapshot pictures."""
-    sc = flow.flow_scene(3.9, 0.12, rate, DST_STRAIN, seed=seed, mws=SUM, ds=0.005)
-    if vlib.Config.cache_dir:
-        sc["checkpoint"] = {"file": os.path.join(
-            vlib.Config.cache_dir, "ck-paper-dst-%g-%d.h5" % (rate, seed))}
-    return sc
-
-
-def extra_low(p0, v):
-    """Low rates added where the Newtonian branch or the onset needs them."""
-    if p0 == 3.65 and v in (0.6, 0.8):
-        return [3e-5]
-    if p0 == 3.9 and v in (0.04, 0.08, 0.12, 0.2):
-        return [3e-5]
-    return []
-
-
-def plan():
-    """[(priority group, key, scene)] in the order the workers take them."""
-    items = []
-    curves = [(3.65, v) for v in P365_V] + [(3.9, v) for v in P39_V]
-    for p0, v in curves:
-        for rate in HIGH_RATES:
-            for s in SEEDS:
-                items.append((1, ("flow", p0, v, rate, s), point_scene(p0, v, rate, s)))
-    for rate in DST_RATES:
-        for s in SEEDS:
-            items.append((2, ("dst", 3.9, 0.12, rate, s), dst_scene(rate, s)))
-    for rate in (3e-4, 1e-4):
-        for p0, v in curves:
-            if (p0, v, rate) == (3.9, 0.12, 1e-4):
-                continue  # the DST runs at 1.1e-4 (10 strain units) stand in for it
-            for s in SEEDS:
-                items.append((3, ("flow", p0, v, rate, s), point_scene(p0, v, rate, s)))
-    for p0, v in curves:
-        for rate in extra_low(p0, v):
-            for s in SEEDS:
-                items.append((4, ("flow", p0, v, rate, s), point_scene(p0, v, rate, s)))
-    for v in (0.12, 0.08, 0.2, 0.04):
-        for s in SEEDS:
-            items.append((5 if v in (0.12, 0.08) else 9, ("flow", 3.9, v, 1e-5, s),
-                          point_scene(3.9, v, 1e-5, s)))
-    # Group 8, added after reading the first results: two more activities at p0 = 3.9
-    # for the onset law and the collapse (the thickening moves 14x in rate from v = 0.12
-    # to 0.2), and 3 more seeds where the Newtonian stress at p0 = 3.65 is small and
-    # noisy (v >= 1 at rate 1e-4).
-    for v in P39_V_EXTRA:
-        for rate in HIGH_RATES + [3e-4, 1e-4] + ([3e-5] if v < 0.2 else []):
-            for s in SEEDS:
-                items.append((8, ("flow", 3.9, v, rate, s), point_scene(3.9, v, rate, s)))
-    for v in (1.0, 1.2, 1.5):
-        for s in EXTRA_SEEDS:
-            items.append((8, ("flow", 3.65, v, 1e-4, s), point_scene(3.65, v, 1e-4, s)))
-    for t1len in T1_LENGTHS:
-        for rate in DST_RATES:
-            items.append((7, ("t1len", t1len, 0.12, rate, 1), t1len_scene(rate, t1len)))
-    # Group 10: p0 = 4.0, the one p0 at which the paper gives a number for alpha
-    for v in P40_V:
-        for rate in HIGH_RATES + [3e-4, 1e-4, 3e-5]:
-            for s in SEEDS:
-                items.append((10, ("flow", 4.0, v, rate, s), point_scene(4.0, v, rate, s)))
-    items.sort(key=lambda it: it[0])  # stable: the order within a group is kept
-    return items
-
-
-# The other open conventions at the DST point: the new edge length after a T1
-# (default 1.5 l_T1 = 0.105), one seed, 4 strain units per rate.
-T1_LENGTHS = [None, 0.077, 0.14]  # None: the default 0.105 (the same scene as dst_seeds.py's); 0.077 = 1.1 l_T1 (it must exceed l_T1)
-
-
-def t1len_scene(rate, t1len, seed=1):
-    sc = flow.flow_scene(3.9, 0.12, rate, 4.0, seed=seed, mws=SUM, ds=0.01)
-    if t1len is not None:
-        sc["protocol"][0]["set"]["t1_new_length"] = t1len
-        sc["name"] += " t1new=%g" % t1len
-    return sc
-
-
-def table_t1len():
-    L = ["| t1_new_length | " + " | ".join("%.3g" % r for r in DST_RATES) + " |",
-         "|---|" + "---|" * len(DST_RATES)]
-    for t1len in T1_LENGTHS:
-        cells = []
-        for rate in DST_RATES:
-            r = cached(t1len_scene(rate, t1len))
-            if r is None or r.rc != 0 or not r.samples:
-                cells.append("not run" if r is None else "rc %s" % r.rc)
-                continue
-            xs = [x["sxy"] for x in vlib.steady_samples(r, 1.0)]
-            m, e = vlib.block_mean(xs)
-            cells.append("%s ± %s (%.0f%% high)" % (vlib.fmt(m), vlib.fmt(e, 2),
-                                                   100 * sum(x > 0.007 for x in xs) / len(xs)))
-        L.append("| %s | %s |" % ("0.105 (default)" if t1len is None else "%g" % t1len,
-                                  " | ".join(cells)))
-    return "\n".join(L)
-
-
-# ---------------------------------------------------------------- worker
-
-def work(max_group):
-    lockdir = os.path.join(vlib.Config.cache_dir, "locks")
-    os.makedirs(lockdir, exist_ok=True)
-    for group, key, sc in plan():
-        if group > max_group or vlib.is_cached(sc):
-            continue
-        lock = os.path.join(lockdir, vlib._key(sc) + ".lock")
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            continue  # another worker has it
-        try:
-            os.write(fd, ("%d %s\n" % (os.getpid(), key)).encode())
-            os.close(fd)
-            if "checkpoint" in sc and os.path.exists(sc["checkpoint"]["file"]):
-                os.unlink(sc["checkpoint"]["file"])  # a stale one from an interrupted run
-            r = vlib.run_scene(sc, timeout=7200)
-            vlib.log("  [paper] group %d %s rc=%s %.0f s" % (group, key, r.rc, r.wall))
-        finally:
-            os.unlink(lock)
-    return 0
-
-
-# ---------------------------------------------------------------- analysis
-
-def cached(sc):
-    return vlib.run_scene(sc) if vlib.is_cached(sc) else None
-
-
-def collect():
-    """{(p0, v): [point]} with per-rate means over seeds; missing runs are counted."""
-    curves, missing = {}, []
-    for _, key, sc in plan():
-        kind, p0, v, rate, seed = key
-        if kind == "t1len":
-            continue
-        r = cached(sc)
-        if r is None:
-            missing.append(key)
-            continue
-        curves.setdefault((p0, v), {}).setdefault(rate, []).append((seed, kind, r))
+def collect(camp):
+    """{(p0, v): [point]} with per-rate means over seeds (sweep.collect), and the points
+    not yet done."""
+    rows, _, _ = sweep.collect(camp.root, camp.spec, camp.points)
     out = {}
-    for (p0, v), by_rate in curves.items():
-        pts = []
-        for rate, runs in sorted(by_rate.items()):
-            ok = [(s, k, r) for s, k, r in runs if r.rc == 0 and r.samples]
-            if not ok:
-                pts.append({"rate": rate, "n": 0, "rcs": [r.rc for _, _, r in runs]})
-                continue
-            strain = ok[0][2].last["strain"]
-            skip = 1.0
-            per = [flow.steady(r, skip) for _, _, r in ok]
-            m, e = vlib.mean_err_over_seeds(per)
-            aw = vlib.mean_err_over_seeds([vlib.block_mean(
-                [s["sxy_aw"] for s in vlib.steady_samples(r, skip)]) for _, _, r in ok]) \
-                if "sxy_aw" in ok[0][2].samples[0] else (float("nan"), float("nan"))
-            pts.append({"rate": rate, "sxy": m, "err": e, "n": len(ok), "strain": strain,
-                        "skip": skip, "per_seed": [x[0] for x in per],
-                        "sxy_area": aw[0], "rcs": [r.rc for _, _, r in runs],
-                        "wall": sum(r.wall for _, _, r in runs)})
-        out[(p0, v)] = pts
+    for r in rows:
+        if not r["n_runs"]:
+            continue
+        key = (r["tissue.p0"], r["dynamics.v"])
+        out.setdefault(key, []).append({
+            "rate": r["dynamics.shear_rate"], "sxy": r["mean"], "err": r["err"], "n": r["n_runs"],
+            "n_points": r["n_points"], "rcs": [], "steady": r["steady"]})
+    for pts in out.values():
+        pts.sort(key=lambda p: p["rate"])
+    missing = [pt for pt in camp.points if not camp.done(pt)]
     return out, missing
+
+
+class H5Run:
+    """The samples of a done point's run.h5, in the shape the DST tables read."""
+
+    def __init__(self, d):
+        from tissued_client.h5 import Recording
+        with Recording(os.path.join(d, sweep.RESULT), swmr=False) as rec:
+            obs = rec.observables()
+        n = min(len(obs["stress_xy"]), len(obs["strain"]), len(obs["stage"]))
+        self.samples = [{"sxy": float(obs["stress_xy"][i]), "sxy_aw": float(obs["stress_xy_aw"][i]),
+                         "strain": float(obs["strain"][i]), "stage": int(obs["stage"][i]),
+                         "t1_count": int(obs["t1_count"][i])} for i in range(n)]
+        try:
+            with open(os.path.join(d, "wall.json")) as f:
+                self.wall = json.load(f)["wall_s"]
+        except (OSError, ValueError, KeyError):
+            self.wall = float("nan")
+
+    def col(self, key):
+        return [s[key] for s in self.samples]
+
+    @property
+    def last(self):
+        return self.samples[-1]
+
+    def measured(self, key="sxy"):
+        return [s[key] for s in self.samples if s["stage"] == 1]
 
 
 def g_slopes(pts):
@@ -381,37 +268,34 @@ def interp_log(pts, x):
     return None
 
 
-def report(doc, figdir):
-    curves, missing = collect()
-    sim_s = sum(r.wall for _, _, sc in plan() for r in [cached(sc)] if r is not None)
+def report(doc, figdir, camp):
+    curves, missing = collect(camp)
+    sim_s = camp.sim_seconds()
     os.makedirs(figdir, exist_ok=True)
     if curves:
         figures(curves, figdir)
         figure_viscosity(curves, os.path.join(figdir, "paper_viscosity.png"))
-    n_all = len(plan())
-    head = ("Weights sum %.4g set when the shear starts (preparation at 1/6), N = 100, Table I, "
-            "seeds %s; mean of the per-seed steady means (strain after 1 discarded), ± the larger "
-            "of the seed spread / sqrt(3) and the propagated block error. Runs: %d of %d in the "
-            "campaign done%s, %.1f core-hours of simulation in all (t1_new_length runs included). "
-            "Binary: %s."
-            % (SUM, ", ".join(map(str, SEEDS)), n_all - len(missing), n_all,
+    n_all = len(camp.points)
+    head = ("Weights sum 2/7 (the default; preparation at 1/6), N = 100, Table I, seeds %s; mean "
+            "of the per-seed steady means (the measured stage, after strain 1), ± the larger of "
+            "the seed spread / sqrt(n) and the propagated block error (tissued_client.sweep."
+            "collect). Points: %d of %d in the sweep %s done%s, %.1f "
+            "core-hours of simulation. Binary: %s."
+            % (", ".join(map(str, SEEDS)), n_all - len(missing), n_all, camp.spec["name"],
                "" if not missing else " (missing: %s)" % "; ".join(
-                   "%s p0=%g v=%g rate=%g seed %d" % k for k in missing[:12]) +
-               (" ..." if len(missing) > 12 else ""), sim_s / 3600, vlib.version()))
-    strains = ("Strain per run: 10 at rates >= 1e-3, 5 at 3e-4, 4 at 1e-4, 3 at 3e-5, 2 at 1e-5; "
-               "10 for the three DST rates (v = 0.12; the run at 1.1e-4 stands in for 1e-4). "
-               "A point with other than 3 seeds says so.")
+                   pt.label() for pt in missing[:12]) + (" ..." if len(missing) > 12 else ""),
+               sim_s / 3600, vlib.version()))
+    strains = ("Strain per run: 1 transient + 9 at rates >= 1e-3, 4 at 3e-4, 3 at 1e-4, 2 at "
+               "3e-5, 1 at 1e-5; 1 + 9 at the three DST rates (v = 0.12; the run at 1.1e-4 "
+               "stands in for 1e-4). A point with other than 3 seeds says so.")
     for p0, name in ((3.65, "paper_flow_365"), (3.9, "paper_flow_39"), (4.0, "paper_flow_40")):
         if any(q == p0 for q, _ in curves):
             vlib.replace_auto(doc, name, head + " " + strains + "\n\n" +
                               table_curves(curves, p0) + "\n\n" + table_slopes(curves, p0))
-    rows = dst_rows()
+    rows = dst_rows(camp)
     if any(r["ok"] for r in rows):
         figure_dst(rows, os.path.join(figdir, "paper_dst.png"))
         vlib.replace_auto(doc, "paper_dst", "Binary: %s.\n\n" % vlib.version() + table_dst(rows))
-    vlib.replace_auto(doc, "paper_t1len", "Seed 1, 4 strain units per rate, first discarded, "
-                      "weights sum %.4g; mean sxy ± se and the strain fraction with sxy > "
-                      "0.007.\n\n" % SUM + table_t1len())
     derived = derived_text(curves)
     vlib.replace_auto(doc, "paper_derived", derived)
     print(derived)
@@ -522,25 +406,28 @@ def switches(xs):
     return n
 
 
-def dst_rows():
+def dst_rows(camp):
+    """One row per run of the campaign's "dst" part, from its run.h5."""
     rows = []
-    for rate in DST_RATES:
-        for s in SEEDS:
-            sc = dst_scene(rate, s)
-            r = cached(sc)
-            if r is None or r.rc != 0 or not r.samples:
-                rows.append({"rate": rate, "seed": s, "ok": False,
-                             "rc": None if r is None else r.rc})
-                continue
-            xs = [x["sxy"] for x in vlib.steady_samples(r, 1.0)]
-            m, e = vlib.block_mean(xs)
-            aw = vlib.block_mean([x["sxy_aw"] for x in vlib.steady_samples(r, 1.0)])
-            pos = [x for x in xs if x > 0]
-            rows.append({"rate": rate, "seed": s, "ok": True, "mean": m, "err": e, "aw": aw,
-                         "high": sum(x > 0.007 for x in xs) / len(xs), "switches": switches(xs),
-                         "log": [math.log10(x) for x in pos], "strain": r.last["strain"],
-                         "t1": r.last["t1_count"], "wall": r.wall, "res": r,
-                         "ck": sc.get("checkpoint", {}).get("file")})
+    dst = camp.part_names.index("dst")
+    for pt in camp.points:
+        if pt.part != dst:
+            continue
+        rate, s = pt.axes["dynamics.shear_rate"], pt.axes["tissue.seed"]
+        if not camp.done(pt):
+            rows.append({"rate": rate, "seed": s, "ok": False,
+                         "rc": sweep.point_state(camp.dir(pt))})
+            continue
+        r = H5Run(camp.dir(pt))
+        xs = r.measured("sxy")
+        m, e = vlib.block_mean(xs)
+        aw = vlib.block_mean(r.measured("sxy_aw"))
+        pos = [x for x in xs if x > 0]
+        rows.append({"rate": rate, "seed": s, "ok": True, "mean": m, "err": e, "aw": aw,
+                     "high": sum(x > 0.007 for x in xs) / len(xs), "switches": switches(xs),
+                     "log": [math.log10(x) for x in pos], "strain": r.last["strain"],
+                     "t1": r.last["t1_count"], "wall": r.wall, "res": r, "ck": None})
+    rows.sort(key=lambda r: (r["rate"], r["seed"]))
     return rows
 
 
@@ -591,7 +478,7 @@ def table_dst(rows):
     L.append("| shear rate | mean sxy over seeds | area-weighted mean (sxy_aw) | log10 sxy: modes "
              "(dip / smaller peak) | verdict |")
     L.append("|---|---|---|---|---|")
-    for rate in DST_RATES:
+    for rate in sorted({r["rate"] for r in rows}):
         rs = [r for r in rows if r["rate"] == rate and r["ok"]]
         if not rs:
             continue
@@ -617,8 +504,9 @@ def figure_dst(rows, path):
     fig = plt.figure(figsize=(9, 6.6))
     ax0 = fig.add_subplot(2, 2, 1)
     ax1 = fig.add_subplot(2, 2, 2)
-    cols = {DST_RATES[0]: "C0", DST_RATES[1]: "C3", DST_RATES[2]: "C2"}
-    for rate in DST_RATES:
+    rates = sorted({r["rate"] for r in rows})
+    cols = dict(zip(rates, ("C0", "C3", "C2", "C1", "C4")))
+    for rate in rates:
         rs = [r for r in rows if r["rate"] == rate and r["ok"]]
         for k, r in enumerate(rs):
             ax0.plot(r["res"].col("strain"), r["res"].col("sxy"), color=cols[rate],
@@ -636,9 +524,9 @@ def figure_dst(rows, path):
     ax1.set_ylabel("density")
     ax1.legend(fontsize=7)
     snaps = [r for r in rows if r["ok"] and r["ck"] and os.path.exists(r["ck"])]
-    lo = min((r for r in snaps if r["rate"] == DST_RATES[0]), key=lambda r: r["res"].last["sxy"],
+    lo = min((r for r in snaps if r["rate"] == rates[0]), key=lambda r: r["res"].last["sxy"],
              default=None)
-    hi = max((r for r in snaps if r["rate"] == DST_RATES[-1]), key=lambda r: r["res"].last["sxy"],
+    hi = max((r for r in snaps if r["rate"] == rates[-1]), key=lambda r: r["res"].last["sxy"],
              default=None)
     for k, r in enumerate((lo, hi)):
         a = fig.add_subplot(2, 2, 3 + k)
@@ -659,25 +547,28 @@ def figure_dst(rows, path):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--work", action="store_true", help="simulate the campaign's scenes")
-    ap.add_argument("--report", action="store_true", help="write the tables from the cache")
-    ap.add_argument("--max-group", type=int, default=99, help="stop after this priority group")
+    ap.add_argument("--report", action="store_true",
+                    help="write the tables from the done points of the campaign")
+    ap.add_argument("--dir", default=SWEEP_DIR, help="the sweep directory (default %(default)s)")
+    ap.add_argument("--spec", default=CAMPAIGN, help="the campaign (default %(default)s)")
     ap.add_argument("--tissued", default=None)
-    ap.add_argument("--cache", default=os.path.join(vlib.REPO, "build-val", "vcache"))
     ap.add_argument("--doc", default=os.path.join(vlib.REPO, "docs", "VALIDATION.md"))
     ap.add_argument("--figdir", default=os.path.join(vlib.REPO, "docs", "validation"))
     a = ap.parse_args()
     vlib.Config.tissued = vlib.find_tissued(a.tissued)
-    vlib.Config.cache_dir = a.cache
-    os.makedirs(a.cache, exist_ok=True)
     t0 = time.time()
-    rc = 0
-    if a.work:
-        rc = work(a.max_group)
-    if a.report:
-        report(a.doc, a.figdir)
+    if not a.report:
+        print("paper.py: the campaign runs with the sweep tool:\n  clients/sweep run %s --dir %s\n"
+              "then: tests/validation/paper.py --report --dir %s" % (CAMPAIGN, a.dir, a.dir))
+        return 0
+    try:
+        camp = Campaign(a.dir, vlib.Config.tissued, a.spec)
+    except sweep.SpecError as e:
+        print("paper.py: %s" % e, file=sys.stderr)
+        return 2
+    report(a.doc, a.figdir, camp)
     vlib.log("paper.py: %.0f s" % (time.time() - t0))
-    return rc
+    return 0
 
 
 if __name__ == "__main__":

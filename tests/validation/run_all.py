@@ -18,7 +18,6 @@ import argparse
 import os
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
@@ -26,6 +25,7 @@ import accuracy  # noqa: E402
 import dst_seeds  # noqa: E402
 import flow  # noqa: E402
 import paper  # noqa: E402
+from tissued_client import sweep  # noqa: E402
 import rigidity  # noqa: E402
 import stability  # noqa: E402
 import vlib  # noqa: E402
@@ -127,11 +127,13 @@ def run_full(parts, args):
         elif part == "dst_seeds":
             dst_seeds.run([0.25, 0.2857, 0.3333], [1, 2, 3], 4.0, DOC)
         elif part == "paper":
-            # the campaign's own work queue, one worker per job (each takes the next
-            # scene that is neither cached nor being run by another worker)
-            with ThreadPoolExecutor(max_workers=vlib.Config.jobs) as ex:
-                list(ex.map(lambda _: paper.work(99), range(vlib.Config.jobs)))
-            paper.report(DOC, FIGDIR)
+            # the campaign is a sweep spec: the sweep tool's local executor runs what is
+            # not done (or run it as a Slurm array first), then the report reads it
+            camp = paper.Campaign(paper.SWEEP_DIR, vlib.Config.tissued)
+            sweep.materialize(camp.root, camp.points, camp.spec["name"])
+            sweep.run_local(camp.root, camp.points, vlib.Config.tissued, vlib.Config.jobs,
+                            nice=vlib.Config.nice)
+            paper.report(DOC, FIGDIR, camp)
         elif part == "longrun":
             vlib.replace_auto(DOC, "longrun", stability.long_run(args.long_steps))
         timings[part] = (time.monotonic() - t0, vlib.Config.total_sim_wall - w0)

@@ -343,8 +343,12 @@ def check_scene(tissued, scene, cache=None, new=None):
     content (a start of tissued costs a few ms on an idle machine, much more on a busy
     one, and big specs have thousands of points)."""
     path = None
-    if cache:
-        blob = json.dumps(scene, sort_keys=True) + "|" + _binary_digest(tissued)
+    try:
+        digest = _binary_digest(tissued) if cache else None
+    except OSError:  # being rebuilt: ask it without the cache
+        digest = None
+    if digest:
+        blob = json.dumps(scene, sort_keys=True) + "|" + digest
         path = os.path.join(cache, hashlib.sha256(blob.encode()).hexdigest()[:32] + ".json")
         try:
             with open(path) as f:
