@@ -35,6 +35,11 @@
 #define SRV_CONTROL_SNDHWM 64
 /* Stream messages queued per subscriber before the newest are dropped. */
 #define SRV_STREAM_SNDHWM 1000
+/* Snapshot bytes queued per subscriber: ZMQ bounds a subscriber's queue by message count
+   only, and 1000 snapshots of a 10 000-cell tissue are 1.16 GB. So the stream socket's
+   SNDHWM is SRV_STREAM_SNAPSHOT_BYTES / (the last snapshot's size), between 2 and
+   SRV_STREAM_SNDHWM; header-only batches stay within half of it. */
+#define SRV_STREAM_SNAPSHOT_BYTES (32 << 20)
 #define SRV_LINGER_MS 200
 /* Header-only stream messages (stress, event) are queued and sent together, at most this
    long after the first of them or when this many wait: each send that finds the I/O thread
@@ -136,6 +141,7 @@ struct td_server {
     int n_subs;
     srv_queued queue[SRV_STREAM_QUEUE_MAX];
     int n_queued;
+    int stream_hwm;      /* the stream socket's ZMQ_SNDHWM now (see SRV_STREAM_SNAPSHOT_BYTES) */
     double queued_since; /* monotonic time of the oldest queued message */
 
     /* Sockets (NULL in process). */

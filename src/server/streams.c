@@ -32,6 +32,7 @@ void srv_streams_init(td_server *srv)
     }
     srv->topics[SRV_TOPIC_STRESS].every_steps = 100;
     srv->topics[SRV_TOPIC_SNAPSHOT].every_steps = 1000;
+    srv->stream_hwm = SRV_STREAM_SNDHWM; /* as loop.c sets it on the socket */
 }
 
 void srv_streams_free(td_server *srv)
@@ -108,11 +109,13 @@ static void send_parts(td_server *srv, const char *topic, const char *text, int 
         srv_log(&srv->log, TD_LOG_WARN, "%s message not sent: %s", topic, zmq_strerror(zmq_errno()));
 }
 
+static int batch_max(const td_server *srv);
+
 void srv_streams_flush(td_server *srv, bool force)
 {
     if (srv->n_queued == 0)
         return;
-    if (!force && srv->n_queued < SRV_STREAM_QUEUE_MAX && srv_now() - srv->queued_since < SRV_STREAM_FLUSH_S)
+    if (!force && srv->n_queued < batch_max(srv) && srv_now() - srv->queued_since < SRV_STREAM_FLUSH_S)
         return;
     for (int i = 0; i < srv->n_queued; i++) {
         if (srv->stream)
@@ -120,6 +123,37 @@ void srv_streams_flush(td_server *srv, bool force)
         free(srv->queue[i].text);
     }
     srv->n_queued = 0;
+}
+
+/* Bound in bytes what a subscriber's queue can hold (server_internal.h). libzmq applies a
+   changed SNDHWM to the pipes of connected subscribers. It is changed only when the
+   snapshot size moves the limit, not around each send: a pipe found full is woken again
+   by its reader every (HWM + 1) / 2 messages read, counted at the reader's current HWM,
+   so an HWM that flips back and forth can leave a slow subscriber asleep for good. */
+static void fit_hwm(td_server *srv, size_t header_bytes, int n_frames, const size_t *sizes)
+{
+    size_t bytes = header_bytes;
+    for (int i = 0; i < n_frames; i++)
+        bytes += sizes[i];
+    size_t cap = SRV_STREAM_SNAPSHOT_BYTES / (bytes ? bytes : 1);
+    int hwm = cap < 2 ? 2 : cap > SRV_STREAM_SNDHWM ? SRV_STREAM_SNDHWM : (int)cap;
+    if (hwm == srv->stream_hwm || !srv->stream)
+        return;
+    if (zmq_setsockopt(srv->stream, ZMQ_SNDHWM, &hwm, sizeof hwm) != 0) {
+        srv_log(&srv->log, TD_LOG_WARN, "stream SNDHWM not set: %s", zmq_strerror(zmq_errno()));
+        return;
+    }
+    srv_log(&srv->log, TD_LOG_DEBUG, "stream queue per subscriber: %d messages (%zu-byte snapshots)", hwm,
+            bytes);
+    srv->stream_hwm = hwm;
+}
+
+/* Header-only messages sent in one batch: within half the queue, so that a subscriber that
+   keeps up never finds its queue full because of a batch. */
+static int batch_max(const td_server *srv)
+{
+    int half = srv->stream_hwm / 2;
+    return half < 1 ? 1 : half < SRV_STREAM_QUEUE_MAX ? half : SRV_STREAM_QUEUE_MAX;
 }
 
 /* Number and print the header; header-only messages are queued, others sent now (in order). */
@@ -136,7 +170,7 @@ static void send_message(td_server *srv, srv_topic *t, cJSON *header, int n_fram
         return;
     }
     if (n_frames == 0) {
-        if (srv->n_queued == SRV_STREAM_QUEUE_MAX)
+        if (srv->n_queued >= batch_max(srv))
             srv_streams_flush(srv, true);
         if (srv->n_queued == 0)
             srv->queued_since = srv_now();
@@ -146,6 +180,7 @@ static void send_message(td_server *srv, srv_topic *t, cJSON *header, int n_fram
         return;
     }
     srv_streams_flush(srv, true);
+    fit_hwm(srv, strlen(t->name) + strlen(text), n_frames, sizes);
     send_parts(srv, t->name, text, n_frames, frames, sizes);
     free(text);
 }

@@ -226,6 +226,72 @@ def test_slow_subscriber():
         assert len(frames) == 11
 
 
+def vm_rss_mb(pid):
+    with open("/proc/%d/status" % pid) as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    raise AssertionError("no VmRSS for pid %d" % pid)
+
+
+# PROTOCOL.md "Streams": snapshots queued per subscriber are bounded to 32 MiB.
+SNAPSHOT_QUEUE_MB = 32.0
+
+
+def test_idle_snapshot_subscriber_memory():
+    """An idle subscriber to `snapshot` on a 3600-cell tissue (~0.43 MB a snapshot) while
+    300 snapshots are published (~130 MB; under the 1000-message queue alone the server
+    kept every one): the server's RSS grows by at most the 32 MiB byte bound plus slack
+    for the snapshot being built and sent. A subscriber that reads loses none of a
+    burst that fits the bound, and the idle one sees the gap in seq."""
+    scene = dict(h.SMALL_SCENE, name="rss3600", threads=1,
+                 tissue={"cells": 3600, "seed": 3, "prepare": {"time": 0.05, "relax_time": 0.05}})
+    with h.Server(scene) as s:
+        c = s.client()
+        c.ok("pause")
+        reader = s.subscriber("snapshot")
+        idle = s.subscriber("snapshot", rcvhwm=1)  # never read; its own process holds ~1
+        h.wait_subscribed(c, "snapshot", 2)
+        c.ok("stream", {"topic": "snapshot", "every_steps": 1})
+        # a burst within the bound reaches the reader whole, in order, without a gap
+        seq0 = c.ok("status")["sequences"]["snapshot"]
+        c.ok("step", {"n": 20, "wait": True}, timeout=60)
+        got = [reader.recv(30) for _ in range(20)]
+        assert [m[1]["seq"] for m in got] == list(range(seq0 + 1, seq0 + 21)), [m[1]["seq"] for m in got]
+        size_mb = sum(len(f) for f in got[0][2]) / 2**20
+        assert size_mb > 0.3, size_mb
+        reader.sock.close()
+        deadline = time.time() + 10
+        while c.ok("status")["subscribers"]["snapshot"] > 1:
+            assert time.time() < deadline, "the reader's unsubscribe never arrived"
+            time.sleep(0.02)
+        rss0 = vm_rss_mb(s.proc.pid)
+        c.ok("resume")
+        target = seq0 + 20 + 300
+        peak = rss0
+        deadline = time.time() + 120
+        while True:
+            st = c.ok("status")
+            peak = max(peak, vm_rss_mb(s.proc.pid))
+            if st["sequences"]["snapshot"] >= target:
+                break
+            assert time.time() < deadline, "only %d snapshots published" % (st["sequences"]["snapshot"] - seq0)
+            time.sleep(0.02)
+        c.ok("pause")
+        peak = max(peak, vm_rss_mb(s.proc.pid))
+        bound = SNAPSHOT_QUEUE_MB + 6 * size_mb + 16
+        assert peak - rss0 < bound, "RSS grew %.0f MB (bound %.0f MB): snapshots queued past the byte bound" % (
+            peak - rss0, bound)
+        # the idle subscriber got a bounded prefix, then the gap
+        msgs = drain(idle, 1.0)
+        seqs = [m[1]["seq"] for m in msgs]
+        assert 0 < len(seqs) < 300 and seqs == sorted(seqs), seqs
+        c.ok("step", {"n": 1, "wait": True}, timeout=60)
+        _, nxt, _ = idle.recv(30)
+        assert nxt["seq"] > seqs[-1] + 1, (seqs[-1], nxt["seq"])
+
+
 if __name__ == "__main__":
     h.run_tests([test_stress_cadence, test_nothing_published_without_subscribers, test_snapshot_stream_binary,
-                 test_events, test_two_clients, test_slow_subscriber])
+                 test_events, test_two_clients, test_slow_subscriber,
+                 test_idle_snapshot_subscriber_memory])
