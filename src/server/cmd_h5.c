@@ -10,6 +10,7 @@
 /* realpath is XSI */
 #define _XOPEN_SOURCE 700
 #include "cmd_h5.h"
+#include "reset.h"
 #include "run.h"
 #include "streams.h"
 
@@ -448,6 +449,13 @@ static td_status parse_stored_scene(const char *json, td_scene *sc, td_error *e)
 int srv_cmd_restore(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
                    srv_rpc_error *err)
 {
+    /* A reset being built would install its tissue over the restored one when it finishes:
+       one tissue replacement at a time, as for a second reset. */
+    if (srv_reset_pending(srv)) {
+        srv_rpc_error_set(err, TD_RPC_BUSY, "a new tissue is being built; wait for its reply, or "
+                          "reset {\"cancel\": true}");
+        return -1;
+    }
     char path[PATH_MAX];
     if (!resolve(srv, params, true, path, sizeof path, err))
         return -1;

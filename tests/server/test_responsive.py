@@ -33,6 +33,9 @@ def test_status_and_cancel_during_reset():
         assert st["fixed"]["n_cells"] == 16
         e = b.error("reset", {}, code=-32001)
         assert "being built" in e["message"]
+        # a restore now would be overwritten by the build when it finishes: refused alike
+        e = b.error("restore", {"file": "none.h5"}, code=-32001)
+        assert "being built" in e["message"]
         e = b.error("reset", {"cancel": True, "seed": 3}, code=-32602)
         r = b.ok("reset", {"cancel": True})
         assert r["cancelled"] is True
