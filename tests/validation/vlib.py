@@ -19,6 +19,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(os.path.dirname(HERE))
 sys.path.insert(0, os.path.join(REPO, "clients", "python"))
 from tissued_client import analysis  # noqa: E402  (the analysis code lives once, there)
+from tissued_client.sweep import binary_digest  # noqa: E402
 
 # Paper's Table I (docs/MODEL.md); every scene starts from this and overrides.
 TABLE_I = {"dt": 0.01, "Dr": 0.5, "l_T1": 0.07}
@@ -46,13 +47,8 @@ def find_tissued(explicit=None):
     raise SystemExit("tissued executable not found: pass --tissued PATH or set TISSUED")
 
 
-def _binary_digest(path, _memo={}):
-    if path not in _memo:
-        h = hashlib.sha256()
-        with open(path, "rb") as f:
-            h.update(f.read())
-        _memo[path] = h.hexdigest()[:16]
-    return _memo[path]
+def _binary_digest(path):
+    return binary_digest(path)
 
 
 class Result:

@@ -328,7 +328,8 @@ def find_tissued(explicit=None):
 _BINARY_DIGEST = {}
 
 
-def _binary_digest(path):
+def binary_digest(path):
+    """The first 16 hex digits of the SHA-256 of a file (memoised per path)."""
     if path not in _BINARY_DIGEST:
         h = hashlib.sha256()
         with open(path, "rb") as f:
@@ -344,7 +345,7 @@ def check_scene(tissued, scene, cache=None, new=None):
     one, and big specs have thousands of points)."""
     path = None
     try:
-        digest = _binary_digest(tissued) if cache else None
+        digest = binary_digest(tissued) if cache else None
     except OSError:  # being rebuilt: ask it without the cache
         digest = None
     if digest:
@@ -727,7 +728,6 @@ def point_measurement(d, measure_stage, observable="stress_xy", n_blocks=10):
     observable, the drift test of analysis (is the window steady?), T1s per unit strain.
     None if the point is not done."""
     import h5py
-    import numpy as np
     from . import analysis
     if not verify(d)[0]:
         return None
