@@ -246,7 +246,18 @@ def test_idle_snapshot_subscriber_memory():
     burst that fits the bound, and the idle one sees the gap in seq."""
     scene = dict(h.SMALL_SCENE, name="rss3600", threads=1,
                  tissue={"cells": 3600, "seed": 3, "prepare": {"time": 0.05, "relax_time": 0.05}})
-    with h.Server(scene) as s:
+    # Under AddressSanitizer freed blocks sit in its quarantine (256 MB by default) and count
+    # in RSS: switch it off for this server, which measures what the server holds.
+    asan = os.environ.get("ASAN_OPTIONS")
+    os.environ["ASAN_OPTIONS"] = (asan + ":" if asan else "") + "quarantine_size_mb=0"
+    try:
+        server = h.Server(scene)
+    finally:
+        if asan is None:
+            del os.environ["ASAN_OPTIONS"]
+        else:
+            os.environ["ASAN_OPTIONS"] = asan
+    with server as s:
         c = s.client()
         c.ok("pause")
         reader = s.subscriber("snapshot")
