@@ -124,15 +124,7 @@ int main(void)
     mkdir(dir, 0755);
     mkdir(outside, 0755);
 
-    td_server_config cfg;
-    memset(&cfg, 0, sizeof cfg);
-    cfg.scene_json = scene_json;
-    cfg.log_level = TD_LOG_ERROR;
-    cfg.start_paused = true;
-    cfg.data_dir = dir;
-    td_error err;
-    td_server *srv = td_server_create(&cfg, &err);
-    CHECK(srv != NULL, "server: %s", err.msg);
+    td_server *srv = make_data_server(scene_json, dir);
     if (!srv)
         return 1;
 

@@ -57,15 +57,7 @@ static void run_steps(td_server *srv, int n)
 
 static td_server *make_server(const char *scene)
 {
-    td_server_config cfg;
-    memset(&cfg, 0, sizeof cfg);
-    cfg.scene_json = scene;
-    cfg.log_level = TD_LOG_ERROR;
-    cfg.start_paused = true;
-    cfg.data_dir = dir;
-    td_error err;
-    td_server *srv = td_server_create(&cfg, &err);
-    CHECK(srv != NULL, "server: %s", err.msg);
+    td_server *srv = make_data_server(scene, dir);
     if (!srv)
         exit(1);
     return srv;

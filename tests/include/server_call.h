@@ -22,6 +22,21 @@ static cJSON *call(td_server *srv, const char *method, const char *params)
     return r;
 }
 
+/* A paused, quiet in-process server on scene_json with its data dir; NULL (checked) on failure. */
+static td_server *make_data_server(const char *scene_json, const char *data_dir)
+{
+    td_server_config cfg;
+    memset(&cfg, 0, sizeof cfg);
+    cfg.scene_json = scene_json;
+    cfg.log_level = TD_LOG_ERROR;
+    cfg.start_paused = true;
+    cfg.data_dir = data_dir;
+    td_error err;
+    td_server *srv = td_server_create(&cfg, &err);
+    CHECK(srv != NULL, "server: %s", err.msg);
+    return srv;
+}
+
 /* The error message of a reply ("" when none). */
 static const char *error_msg(cJSON *r)
 {
