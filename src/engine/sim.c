@@ -54,19 +54,6 @@ static bool scratch_alloc(td_scratch *c, size_t N, size_t E)
     return ok;
 }
 
-static void topo_backup_free(td_topo_backup *b)
-{
-    free(b->cell_nv);
-    free(b->cell_v);
-    free(b->vnbr);
-    free(b->vcell);
-    free(b->cell_e);
-    free(b->vedge);
-    free(b->edge_v);
-    free(b->edge_c);
-    memset(b, 0, sizeof *b);
-}
-
 void td_sim_free(td_sim *s)
 {
     if (!s)
@@ -99,7 +86,7 @@ void td_sim_free(td_sim *s)
     forces_free(&s->fpred);
     free(s->t1_pairs);
     free(s->vstamp);
-    topo_backup_free(&s->topo_backup);
+    td_t1_journal_free(s);
     td_pool_free(s->own_pool);
     free(s);
 }

@@ -33,13 +33,8 @@ typedef struct {
     bool near_complete;  /* false if the list could not grow: scan all edges */
 } td_forces;
 
-/* Copy of the topology taken before the first T1 of a step, for rollback. */
-typedef struct {
-    bool valid;
-    int stride;
-    int *cell_nv, *cell_v, *vnbr, *vcell;
-    int *cell_e, *vedge, *edge_v, *edge_c;
-} td_topo_backup;
+/* What one T1 changed (t1.c), so that a failed step can undo it. */
+typedef struct td_t1_undo td_t1_undo;
 
 /*
  * Scratch of one force evaluation, so that each edge is computed once:
@@ -115,7 +110,10 @@ struct td_sim {
     int t1_cap;
     int64_t *vstamp;    /* T1 pass id that last moved each vertex */
     int64_t t1_pass_id;
-    td_topo_backup topo_backup;
+    /* The T1s of the current step, in the order done: a failed step undoes
+       them in reverse (cost per T1, not per tissue). */
+    td_t1_undo *t1_journal;
+    int n_journal, journal_cap;
 };
 
 /* Parts a pass is split into: the pool's threads for a large tissue, else 1. */
@@ -163,8 +161,10 @@ void td_cell_geometry(const td_sim *s, int c, double *area, double *perim);
 /* t1.c: one T1 pass over the edges that forces `near` found close to l_T1
    (all edges if near is NULL or incomplete); returns the number performed */
 int td_t1_pass(td_sim *s, const td_forces *near);
-void td_topo_backup_take(td_sim *s);
-void td_topo_backup_restore(td_sim *s);
+/* Forget the journal (a step starts), or undo its T1s, newest first. */
+void td_t1_journal_clear(td_sim *s);
+void td_t1_journal_undo(td_sim *s);
+void td_t1_journal_free(td_sim *s);
 
 /* params.c */
 void td_update_targets(td_sim *s);

@@ -446,7 +446,7 @@ static td_status advance(td_sim *s, double h, int64_t stepno, bool *too_far, dou
     s->delta = box_new.delta;
     s->time += h;
 
-    s->topo_backup.valid = false;
+    td_t1_journal_clear(s);
     td_t1_pass(s, &s->fbuf[s->fcur]);
 
     td_box box = td_sim_box(s);
@@ -455,7 +455,7 @@ static td_status advance(td_sim *s, double h, int64_t stepno, bool *too_far, dou
                                 td_near_threshold(s));
     if (bad >= 0) {
         td_status st = fail_area(s, err, stepno, bad);
-        td_topo_backup_restore(s);
+        td_t1_journal_undo(s);
         s->cur = u.cur;
         s->x = s->xbuf[u.cur];
         s->y = s->ybuf[u.cur];

@@ -71,12 +71,13 @@ static void list_insert_before(td_sim *s, int c, int before, int value)
 }
 
 /* What a T1 changes, so that it can be undone if it inverts a cell. */
-typedef struct {
+struct td_t1_undo {
     int cells[4], nv[4], lists[4][TD_MAX_CELL_SIDES], elists[4][TD_MAX_CELL_SIDES];
     int verts[4], nbr[4][3], vc[4][3], ve[4][3];
     int edges[3], ev[3][2], ec[3][2];
     double xa, ya, xb, yb;
-} t1_undo;
+};
+typedef td_t1_undo t1_undo;
 
 static void undo_save(td_sim *s, t1_undo *u, const int cells[4], const int verts[4],
                       const int edges[3], int a, int b)
@@ -177,8 +178,18 @@ static bool t1_try(td_sim *s, int a, int b)
     int e_ab = edge_between(s, a, b), e1 = edge_between(s, a, a_next),
         e2 = edge_between(s, b, b_next);
     int edges[3] = {e_ab, e1, e2};
-    t1_undo undo;
-    undo_save(s, &undo, cells, verts, edges, a, b);
+    /* the undo record goes straight into the step's journal; it is kept
+       (n_journal++) only if the T1 is */
+    if (s->n_journal == s->journal_cap) {
+        int cap = s->journal_cap ? 2 * s->journal_cap : 16;
+        t1_undo *grown = realloc(s->t1_journal, (size_t)cap * sizeof *grown);
+        if (!grown)
+            return false; /* without room to undo it, no T1 (retried next step) */
+        s->t1_journal = grown;
+        s->journal_cap = cap;
+    }
+    t1_undo *undo = &s->t1_journal[s->n_journal];
+    undo_save(s, undo, cells, verts, edges, a, b);
 
     list_remove(s, alpha, b);
     list_remove(s, beta, a);
@@ -225,10 +236,11 @@ static bool t1_try(td_sim *s, int a, int b)
         double A, P;
         td_cell_geometry(s, cells[k], &A, &P);
         if (!(A > 0)) {
-            undo_apply(s, &undo, a, b);
+            undo_apply(s, undo, a, b);
             return false;
         }
     }
+    s->n_journal++;
     return true;
 }
 
@@ -300,8 +312,6 @@ process:
             continue; /* a vertex already moved by a T1 in this step */
         if (index_of(s->vnbr + 3 * a, 3, b) < 0)
             continue;
-        if (!s->topo_backup.valid)
-            td_topo_backup_take(s);
         if (t1_try(s, a, b)) {
             s->vstamp[a] = s->vstamp[b] = s->t1_pass_id;
             s->t1_count++;
@@ -311,56 +321,24 @@ process:
     return done;
 }
 
-void td_topo_backup_take(td_sim *s)
+void td_t1_journal_clear(td_sim *s)
 {
-    td_topo_backup *bk = &s->topo_backup;
-    size_t N = (size_t)s->n_cells, V = (size_t)s->n_vertices, E = (size_t)s->n_edges;
-    if (!bk->cell_nv) {
-        bk->cell_nv = malloc(N * sizeof(int));
-        bk->vnbr = malloc(3 * V * sizeof(int));
-        bk->vcell = malloc(3 * V * sizeof(int));
-        bk->vedge = malloc(3 * V * sizeof(int));
-        bk->edge_v = malloc(2 * E * sizeof(int));
-        bk->edge_c = malloc(2 * E * sizeof(int));
-    }
-    if (bk->stride != s->stride || !bk->cell_v || !bk->cell_e) {
-        free(bk->cell_v);
-        free(bk->cell_e);
-        bk->cell_v = malloc(N * (size_t)s->stride * sizeof(int));
-        bk->cell_e = malloc(N * (size_t)s->stride * sizeof(int));
-        bk->stride = s->stride;
-    }
-    if (!bk->cell_nv || !bk->vnbr || !bk->vcell || !bk->cell_v || !bk->cell_e || !bk->vedge ||
-        !bk->edge_v || !bk->edge_c)
-        return; /* without memory for a backup, a later rollback keeps the new topology */
-    memcpy(bk->cell_nv, s->cell_nv, N * sizeof(int));
-    memcpy(bk->cell_v, s->cell_v, N * (size_t)s->stride * sizeof(int));
-    memcpy(bk->cell_e, s->cell_e, N * (size_t)s->stride * sizeof(int));
-    memcpy(bk->vnbr, s->vnbr, 3 * V * sizeof(int));
-    memcpy(bk->vcell, s->vcell, 3 * V * sizeof(int));
-    memcpy(bk->vedge, s->vedge, 3 * V * sizeof(int));
-    memcpy(bk->edge_v, s->edge_v, 2 * E * sizeof(int));
-    memcpy(bk->edge_c, s->edge_c, 2 * E * sizeof(int));
-    bk->valid = true;
+    s->n_journal = 0;
 }
 
-void td_topo_backup_restore(td_sim *s)
+void td_t1_journal_undo(td_sim *s)
 {
-    td_topo_backup *bk = &s->topo_backup;
-    if (!bk->valid)
-        return;
-    size_t N = (size_t)s->n_cells, V = (size_t)s->n_vertices, E = (size_t)s->n_edges;
-    memcpy(s->cell_nv, bk->cell_nv, N * sizeof(int));
-    for (size_t c = 0; c < N; c++) {
-        memcpy(s->cell_v + c * (size_t)s->stride, bk->cell_v + c * (size_t)bk->stride,
-               (size_t)bk->cell_nv[c] * sizeof(int));
-        memcpy(s->cell_e + c * (size_t)s->stride, bk->cell_e + c * (size_t)bk->stride,
-               (size_t)bk->cell_nv[c] * sizeof(int));
+    /* newest first: each record holds the state its T1 started from */
+    for (int k = s->n_journal - 1; k >= 0; k--) {
+        const t1_undo *u = &s->t1_journal[k];
+        undo_apply(s, u, u->verts[0], u->verts[1]);
     }
-    memcpy(s->vnbr, bk->vnbr, 3 * V * sizeof(int));
-    memcpy(s->vcell, bk->vcell, 3 * V * sizeof(int));
-    memcpy(s->vedge, bk->vedge, 3 * V * sizeof(int));
-    memcpy(s->edge_v, bk->edge_v, 2 * E * sizeof(int));
-    memcpy(s->edge_c, bk->edge_c, 2 * E * sizeof(int));
-    bk->valid = false;
+    s->n_journal = 0;
+}
+
+void td_t1_journal_free(td_sim *s)
+{
+    free(s->t1_journal);
+    s->t1_journal = NULL;
+    s->n_journal = s->journal_cap = 0;
 }

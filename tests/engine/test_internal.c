@@ -37,6 +37,67 @@ static void test_t1_near_list(void)
     td_sim_free(b);
 }
 
+/* Bytes of every topology array and of the positions, to compare before/after. */
+static unsigned char *topology_bytes(const td_sim *s, size_t *n)
+{
+    size_t N = (size_t)s->n_cells, V = (size_t)s->n_vertices, E = (size_t)s->n_edges;
+    size_t st = (size_t)s->stride;
+    size_t sizes[] = {N * sizeof(int), N * st * sizeof(int), N * st * sizeof(int),
+                      3 * V * sizeof(int), 3 * V * sizeof(int), 3 * V * sizeof(int),
+                      2 * E * sizeof(int), 2 * E * sizeof(int), V * sizeof(double),
+                      V * sizeof(double)};
+    const void *src[] = {s->cell_nv, s->cell_v, s->cell_e, s->vnbr, s->vcell, s->vedge,
+                         s->edge_v, s->edge_c, s->x, s->y};
+    size_t total = 0;
+    for (int k = 0; k < 10; k++)
+        total += sizes[k];
+    unsigned char *out = malloc(total), *w = out;
+    for (int k = 0; k < 10; k++) {
+        /* cell lists: only the entries in use (the tail of each row is free space) */
+        if (k == 1 || k == 2) {
+            memset(w, 0, sizes[k]);
+            const int *l = src[k];
+            for (size_t c = 0; c < N; c++)
+                memcpy(w + c * st * sizeof(int), l + c * st, (size_t)s->cell_nv[c] * sizeof(int));
+        } else {
+            memcpy(w, src[k], sizes[k]);
+        }
+        w += sizes[k];
+    }
+    *n = total;
+    return out;
+}
+
+/* A failed step undoes its T1s from the journal, newest first: after many T1s in one
+   pass (neighbouring ones included), every topology array is back byte for byte. */
+static void test_t1_journal(void)
+{
+    td_params p;
+    td_params_default(&p);
+    td_lattice lat = {12, 12, 1.4, 5};
+    td_error err;
+    td_sim *s = td_sim_create(&lat, &p, &err);
+    CHECK(s != NULL, "%s", err.msg);
+    if (!s)
+        return;
+    CHECK(td_sim_step(s, 50, &err) == TD_OK, "%s", err.msg);
+    size_t n0, n1;
+    unsigned char *before = topology_bytes(s, &n0);
+    s->p.l_T1 = 0.8; /* most edges qualify: T1s next to T1s */
+    td_t1_journal_clear(s);
+    int done = td_t1_pass(s, NULL);
+    printf("%d T1s in one pass\n", done);
+    CHECK(done > 20 && s->n_journal == done, "%d T1s, %d in the journal", done, s->n_journal);
+    CHECK(td_sim_check_topology(s, &err) == TD_OK, "after the T1s: %s", err.msg);
+    td_t1_journal_undo(s);
+    unsigned char *after = topology_bytes(s, &n1);
+    CHECK(n0 == n1 && memcmp(before, after, n0) == 0, "topology not restored after %d T1s", done);
+    CHECK(td_sim_check_topology(s, &err) == TD_OK, "after the undo: %s", err.msg);
+    free(before);
+    free(after);
+    td_sim_free(s);
+}
+
 static void test_sincos(void)
 {
     double worst = 0;
@@ -171,6 +232,8 @@ int main(int argc, char **argv)
     const char *only = argc > 1 ? argv[1] : NULL;
     if (!only || !strcmp(only, "t1_near_list"))
         test_t1_near_list();
+    if (!only || !strcmp(only, "t1_journal"))
+        test_t1_journal();
     if (!only || !strcmp(only, "sincos"))
         test_sincos();
     if (!only || !strcmp(only, "ziggurat"))
