@@ -108,12 +108,16 @@ static void edge_pass(const td_sim *s, const double *x, const double *y, const t
         double l = sqrt(dx * dx + dy * dy);
         ex[e] = dx;
         ey[e] = dy;
-        exs[2 * e] = dx; /* as the edge's left cell walks it, then its right */
-        exs[2 * e + 1] = -dx;
-        eys[2 * e] = dy;
-        eys[2 * e + 1] = -dy;
         len[e] = l;
         inv[e] = 1.0 / l;
+    }
+    /* a loop of its own: with these interleaved stores in the loop above, GCC
+       vectorises neither */
+    for (int e = e0; e < e1; e++) {
+        exs[2 * e] = ex[e]; /* as the edge's left cell walks it, then its right */
+        exs[2 * e + 1] = -ex[e];
+        eys[2 * e] = ey[e];
+        eys[2 * e + 1] = -ey[e];
     }
 }
 
