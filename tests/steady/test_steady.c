@@ -1,0 +1,440 @@
+/*
+ * The steady-state estimate on synthetic series with a known answer (the rule is in
+ * include/tissued/steady.h): a constant plus correlated noise becomes steady with the right
+ * mean and an error that covers it at the rate a standard error should; a relaxation is not
+ * steady until it has relaxed, a ramp never; a step change without a reset is seen and one
+ * with a reset forgotten; the minimum strain and time hold; bad input is refused and changes
+ * nothing. The noise comes from a fixed-seed generator, so every run sees the same numbers.
+ */
+#include "check.h"
+#include "tissued/steady.h"
+
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+static uint64_t rng_state;
+
+static uint64_t next_u64(void)
+{
+    uint64_t z = (rng_state += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+}
+
+static double gauss(void)
+{
+    double u1 = ((double)(next_u64() >> 11) + 0.5) / 9007199254740992.0;
+    double u2 = (double)(next_u64() >> 11) / 9007199254740992.0;
+    return sqrt(-2.0 * log(u1)) * cos(6.283185307179586 * u2);
+}
+
+/* R independent AR(1) noises of stationary sd sigma and coefficient phi. */
+typedef struct {
+    int R;
+    double phi, sigma;
+    double *e;
+} noise;
+
+static void noise_init(noise *n, int R, double phi, double sigma)
+{
+    n->R = R;
+    n->phi = phi;
+    n->sigma = sigma;
+    n->e = malloc(sizeof *n->e * (size_t)R);
+    for (int r = 0; r < R; r++)
+        n->e[r] = sigma * gauss();
+}
+
+static double noise_next(noise *n, int r)
+{
+    n->e[r] = n->phi * n->e[r] + n->sigma * sqrt(1 - n->phi * n->phi) * gauss();
+    return n->e[r];
+}
+
+static td_steady *make(int R, double min_strain, double min_time)
+{
+    td_steady_config c;
+    td_steady_config_default(&c);
+    c.min_strain = min_strain;
+    c.min_time = min_time;
+    td_error err = {0};
+    td_steady *s = td_steady_create(&c, R, &err);
+    CHECK(s != NULL, "create: %s", err.msg);
+    if (!s)
+        exit(1);
+    return s;
+}
+
+/* Feed sample i (step 10 i, time 0.1 i, strain 1e-3 i) of mean(t) + noise. */
+static void feed(td_steady *s, int64_t i, double mean, noise *n, double *x)
+{
+    for (int r = 0; r < n->R; r++)
+        x[r] = mean + noise_next(n, r);
+    td_error err = {0};
+    td_status st = td_steady_add(s, 10 * i, 1e-3 * (double)i, 0.1 * (double)i, x, &err);
+    CHECK(st == TD_OK, "add: %s", err.msg);
+}
+
+/* A constant plus correlated noise: at the end steady with the right mean, the error covering
+   it at about the rate of a standard error (68 % at 1 err, 95 % at 2), for R = 1 and R = 8. */
+static void test_constant(void)
+{
+    const double c = 0.03, sigma = 0.02, phi = 0.9; /* correlation time ~ 19 samples */
+    const int trials = 300, n = 4000;
+    int Rs[] = {1, 8};
+    for (int k = 0; k < 2; k++) {
+        int R = Rs[k];
+        rng_state = 12345 + (uint64_t)R;
+        int steady = 0, cover1 = 0, cover2 = 0;
+        double *x = malloc(sizeof *x * (size_t)R);
+        for (int t = 0; t < trials; t++) {
+            td_steady *s = make(R, 1.0, 0);
+            noise nz;
+            noise_init(&nz, R, phi, sigma);
+            for (int64_t i = 0; i < n; i++)
+                feed(s, i, c, &nz, x);
+            td_steady_estimate e;
+            td_steady_get(s, &e);
+            CHECK(e.samples == n, "samples %lld", (long long)e.samples);
+            CHECK(e.blocks >= 10 && e.blocks < 40, "blocks %d", e.blocks);
+            CHECK(isfinite(e.sxy_err) && e.sxy_err > 0, "err %g", e.sxy_err);
+            steady += e.steady;
+            cover1 += fabs(e.sxy_mean - c) <= e.sxy_err;
+            cover2 += fabs(e.sxy_mean - c) <= 2 * e.sxy_err;
+            free(nz.e);
+            td_steady_free(s);
+        }
+        double f1 = (double)cover1 / trials, f2 = (double)cover2 / trials, fs = (double)steady / trials;
+        printf("R=%d: steady %.3f, |mean - c| <= err %.3f, <= 2 err %.3f\n", R, fs, f1, f2);
+        /* binomial sd of a fraction near 0.68 over 300 trials is 0.027; the bounds are ~4 sd,
+           plus the t-distribution's wider tails at 10-40 blocks */
+        CHECK(fs >= 0.9, "R=%d: steady in only %.3f of the trials", R, fs);
+        CHECK(f1 >= 0.55 && f1 <= 0.80, "R=%d: the error covers the mean in %.3f of the trials at 1 err", R, f1);
+        CHECK(f2 >= 0.88 && f2 <= 0.99, "R=%d: the error covers the mean in %.3f of the trials at 2 err", R, f2);
+        free(x);
+    }
+}
+
+/* With replicas the error is the replicas' spread too: the estimate with R = 16 is about 4 times
+   smaller than with R = 1 on the same kind of noise. */
+static void test_replicas_shrink(void)
+{
+    const double c = 0.03, sigma = 0.02, phi = 0.9;
+    double errs[2];
+    int Rs[] = {1, 16};
+    for (int k = 0; k < 2; k++) {
+        rng_state = 777;
+        double sum = 0;
+        double *x = malloc(sizeof *x * 16);
+        for (int t = 0; t < 50; t++) {
+            td_steady *s = make(Rs[k], 0, 0);
+            noise nz;
+            noise_init(&nz, Rs[k], phi, sigma);
+            for (int64_t i = 0; i < 3000; i++)
+                feed(s, i, c, &nz, x);
+            td_steady_estimate e;
+            td_steady_get(s, &e);
+            sum += e.sxy_err;
+            free(nz.e);
+            td_steady_free(s);
+        }
+        free(x);
+        errs[k] = sum / 50;
+    }
+    printf("mean err R=1 %.4g, R=16 %.4g, ratio %.2f\n", errs[0], errs[1], errs[0] / errs[1]);
+    CHECK(errs[0] / errs[1] > 3.0 && errs[0] / errs[1] < 5.5, "error ratio R=1/R=16 %.2f (expected ~4)",
+          errs[0] / errs[1]);
+}
+
+/* A relaxation that is exactly known: the mean falls linearly from 2c to c over T0 samples,
+   then stays at c. With min_time a quarter of T0, every window before T0 is at least T0/8
+   samples of the fall, a drift of at least c/8: far above 2 % of the mean and the noise's
+   drift error, so never steady before T0. Once the last half is past the kink (2 T0, plus a
+   block of rounding) it must be steady; whenever it is, the mean is c within the rule's 2 %. */
+static void test_relaxation(void)
+{
+    const double c = 0.03, sigma = 0.001;
+    const int R = 4, T0 = 4000, n = 12000;
+    rng_state = 99;
+    td_steady *s = make(R, 0, 0.1 * T0 / 4); /* feed(): time 0.1 per sample */
+    noise nz;
+    noise_init(&nz, R, 0.5, sigma);
+    double x[4];
+    int64_t first = -1;
+    for (int64_t i = 0; i < n; i++) {
+        feed(s, i, i < T0 ? c * (2.0 - (double)i / T0) : c, &nz, x);
+        td_steady_estimate e;
+        td_steady_get(s, &e);
+        if (e.steady && first < 0)
+            first = i;
+        if (i < T0)
+            CHECK(!e.steady, "steady at sample %lld, still relaxing until %d: %s", (long long)i, T0, e.reason);
+        /* steady: any transient left in the window is within the rule's 2 % of the mean */
+        if (e.steady)
+            CHECK(fabs(e.sxy_mean - c) <= 0.02 * c + 4 * e.sxy_err, "steady at %lld with mean %g +- %g, relaxed %g",
+                  (long long)i, e.sxy_mean, e.sxy_err, c);
+    }
+    td_steady_estimate e;
+    td_steady_get(s, &e);
+    printf("relaxation: first steady at sample %lld (relaxed at %d); end mean %.5f +- %.5f\n", (long long)first, T0,
+           e.sxy_mean, e.sxy_err);
+    CHECK(first >= T0 && first <= 2 * T0 + 2 * e.block_samples,
+          "first steady at sample %lld, expected after the relaxation (%d) and by the time the last half has "
+          "relaxed (%d)", (long long)first, T0, 2 * T0);
+    CHECK(e.steady, "not steady at the end: %s", e.reason);
+    CHECK(fabs(e.sxy_mean - c) <= 4 * e.sxy_err, "end mean %g +- %g, expected %g", e.sxy_mean, e.sxy_err, c);
+    free(nz.e);
+    td_steady_free(s);
+}
+
+/* An exponential relaxation c + c exp(-t/tau) with a minimum time of tau: not steady while
+   the transient at the start of the shortest window (the last half) is above 5 % of c; steady
+   at the end with the relaxed mean. */
+static void test_exponential(void)
+{
+    const double c = 0.03, tau = 800, sigma = 0.001;
+    const int R = 4, n = 16000;
+    rng_state = 98;
+    td_steady *s = make(R, 0, 0.1 * tau);
+    noise nz;
+    noise_init(&nz, R, 0.5, sigma);
+    double x[4];
+    int64_t first = -1;
+    for (int64_t i = 0; i < n; i++) {
+        feed(s, i, c + c * exp(-(double)i / tau), &nz, x);
+        td_steady_estimate e;
+        td_steady_get(s, &e);
+        if (e.steady && first < 0)
+            first = i;
+        double left = c * exp(-(double)i / (2 * tau));
+        CHECK(!(e.steady && left > 0.05 * c), "steady at sample %lld with a transient of %.3g c left: %s",
+              (long long)i, left / c, e.reason);
+    }
+    td_steady_estimate e;
+    td_steady_get(s, &e);
+    printf("exponential: first steady at sample %lld (t/tau %.1f); end mean %.5f +- %.5f\n", (long long)first,
+           first / tau, e.sxy_mean, e.sxy_err);
+    CHECK(e.steady, "not steady at the end: %s", e.reason);
+    CHECK(fabs(e.sxy_mean - c) <= 4 * e.sxy_err + 1e-4, "end mean %g +- %g, expected %g", e.sxy_mean, e.sxy_err, c);
+    free(nz.e);
+    td_steady_free(s);
+}
+
+/* A ramp, the mean growing without end, is never steady after the minimum time (1000
+   samples: the last half of any window then spans a rise of at least 0.005, 15 times what the
+   rule allows at this noise). */
+static void test_ramp(void)
+{
+    const int R = 4, n = 20000;
+    rng_state = 5;
+    td_steady *s = make(R, 0, 100);
+    noise nz;
+    noise_init(&nz, R, 0.5, 0.003);
+    double x[4];
+    int steady = 0;
+    for (int64_t i = 0; i < n; i++) {
+        feed(s, i, 0.01 + 1e-5 * (double)i, &nz, x);
+        td_steady_estimate e;
+        td_steady_get(s, &e);
+        steady += e.steady;
+    }
+    td_steady_estimate e;
+    td_steady_get(s, &e);
+    printf("ramp: %s\n", e.reason);
+    CHECK(steady == 0, "a ramp was steady at %d samples", steady);
+    CHECK(e.drift > 0, "ramp drift %g", e.drift);
+    free(nz.e);
+    td_steady_free(s);
+}
+
+/* A step from c1 to c2 without a reset: after it (and the block it fell in) not steady until
+   the window has (nearly) left it, and then with mean c2. With a reset at the step
+   the estimate starts over at once: no samples, not steady, then steady at c2. */
+static void test_step_change(void)
+{
+    const double c1 = 0.02, c2 = 0.05;
+    const int R = 4, n0 = 4000, n = 16000;
+    double x[4];
+    for (int with_reset = 0; with_reset < 2; with_reset++) {
+        rng_state = 31 + (uint64_t)with_reset;
+        td_steady *s = make(R, 0, 0);
+        noise nz;
+        noise_init(&nz, R, 0.8, 0.01);
+        int64_t again = -1;
+        for (int64_t i = 0; i < n; i++) {
+            if (i == n0 && with_reset) {
+                td_steady_estimate b;
+                td_steady_get(s, &b);
+                CHECK(b.steady, "not steady before the step: %s", b.reason);
+                td_steady_reset(s, 10 * i, 1e-3 * (double)i, 0.1 * (double)i);
+                td_steady_get(s, &b);
+                CHECK(!b.steady && b.samples == 0 && b.blocks == 0 && isnan(b.sxy_mean) && isnan(b.sxy_err),
+                      "after a reset: steady %d samples %lld blocks %d mean %g", b.steady, (long long)b.samples,
+                      b.blocks, b.sxy_mean);
+                CHECK(b.since_step == 10 * i, "since_step %lld", (long long)b.since_step);
+            }
+            feed(s, i, i < n0 ? c1 : c2, &nz, x);
+            td_steady_estimate e;
+            td_steady_get(s, &e);
+            /* the estimate covers complete blocks: without a reset the step shows within one */
+            if (!with_reset && i < n0 + e.block_samples)
+                continue;
+            if (i > n0 && e.steady && again < 0)
+                again = i;
+            /* steady: the window holds at most a sliver of c1, within the rule's 2 % */
+            if (i > n0 && e.steady)
+                CHECK(fabs(e.sxy_mean - c2) < 0.02 * c2 + 5 * e.sxy_err, "steady at %lld with mean %g +- %g, not c2 %g",
+                      (long long)i, e.sxy_mean, e.sxy_err, c2);
+        }
+        printf("step %s reset: steady again %lld samples after the step\n", with_reset ? "with" : "without",
+               (long long)(again - n0));
+        CHECK(again > n0, "never steady after the step (reset %d)", with_reset);
+        free(nz.e);
+        td_steady_free(s);
+    }
+}
+
+/* min_strain and min_time: a constant is not steady before them, steady after. */
+static void test_minimum_span(void)
+{
+    double x[2];
+    for (int which = 0; which < 2; which++) {
+        rng_state = 71;
+        /* feed(): strain 1e-3 per sample, time 0.1 per sample: both reach 3 / 300 at sample 3000 */
+        td_steady *s = which == 0 ? make(2, 3.0, 0) : make(2, 0, 300);
+        noise nz;
+        noise_init(&nz, 2, 0.5, 0.005);
+        int64_t first = -1;
+        for (int64_t i = 0; i < 6000; i++) {
+            feed(s, i, 0.04, &nz, x);
+            td_steady_estimate e;
+            td_steady_get(s, &e);
+            if (e.steady && first < 0)
+                first = i;
+            if (i < 3000)
+                CHECK(!e.steady, "steady at sample %lld before the minimum %s", (long long)i,
+                      which ? "time" : "strain");
+        }
+        CHECK(first >= 3000 && first < 3200, "first steady at %lld, the minimum is reached at 3000", (long long)first);
+        free(nz.e);
+        td_steady_free(s);
+    }
+}
+
+/* No shear: mean zero. The floor of the scale makes it steady, with an error covering 0. */
+static void test_zero_mean(void)
+{
+    rng_state = 4;
+    td_steady *s = make(8, 0, 0);
+    noise nz;
+    noise_init(&nz, 8, 0.8, 0.02);
+    double x[8];
+    for (int64_t i = 0; i < 16000; i++)
+        feed(s, i, 0.0, &nz, x);
+    td_steady_estimate e;
+    td_steady_get(s, &e);
+    printf("zero mean: %g +- %g, %s\n", e.sxy_mean, e.sxy_err, e.reason);
+    CHECK(e.steady, "a stationary zero-mean series is not steady: %s", e.reason);
+    CHECK(fabs(e.sxy_mean) < 4 * e.sxy_err, "mean %g +- %g", e.sxy_mean, e.sxy_err);
+    free(nz.e);
+    td_steady_free(s);
+}
+
+/* The window mean is the plain mean of the window's samples (blocks and merges lose nothing),
+   and the blocks stay between min_blocks and 4 min_blocks. */
+static void test_window_mean_exact(void)
+{
+    rng_state = 8;
+    const int R = 3, n = 5000;
+    td_steady *s = make(R, 0, 0);
+    double *ens = malloc(sizeof *ens * n);
+    double x[3];
+    for (int64_t i = 0; i < n; i++) {
+        double m = 0;
+        for (int r = 0; r < R; r++) {
+            x[r] = 0.01 * (double)(r + 1) + 0.02 * gauss() + (i % 7 == 0 ? 0.01 : 0);
+            m += x[r];
+        }
+        ens[i] = m / R;
+        td_error err = {0};
+        CHECK(td_steady_add(s, 10 * i, 1e-3 * (double)i, 0.1 * (double)i, x, &err) == TD_OK, "%s", err.msg);
+        td_steady_estimate e;
+        td_steady_get(s, &e);
+        if (e.blocks == 0)
+            continue;
+        CHECK(e.blocks >= 10 && e.blocks < 40, "blocks %d", e.blocks);
+        int64_t first = e.window_step / 10, count = (int64_t)e.blocks * e.block_samples;
+        CHECK(first + count <= i + 1, "window %lld + %lld beyond sample %lld", (long long)first, (long long)count,
+              (long long)i);
+        double sum = 0;
+        for (int64_t j = first; j < first + count; j++)
+            sum += ens[j];
+        CHECK(fabs(sum / (double)count - e.sxy_mean) < 1e-12, "window mean %.15g, samples' mean %.15g",
+              e.sxy_mean, sum / (double)count);
+    }
+    free(ens);
+    td_steady_free(s);
+}
+
+/* Bad input: a NaN or infinity is refused and changes nothing; bad configs and replica counts
+   are refused with a message naming the field. */
+static void test_bad_input(void)
+{
+    td_steady *s = make(2, 0, 0);
+    double x[2] = {0.01, 0.02};
+    td_error err = {0};
+    for (int64_t i = 0; i < 100; i++)
+        CHECK(td_steady_add(s, i, 0, 0, x, &err) == TD_OK, "%s", err.msg);
+    td_steady_estimate a, b;
+    td_steady_get(s, &a);
+    double bad[][2] = {{NAN, 0.01}, {0.01, INFINITY}};
+    for (int k = 0; k < 2; k++) {
+        err.code = TD_OK;
+        CHECK(td_steady_add(s, 100, 0, 0, bad[k], &err) == TD_ERR_INVALID, "a non-finite sxy was taken");
+        CHECK(strstr(err.msg, "not finite") != NULL, "message '%s'", err.msg);
+    }
+    CHECK(td_steady_add(s, 100, NAN, 0, x, &err) == TD_ERR_INVALID, "a NaN strain was taken");
+    td_steady_get(s, &b);
+    CHECK(memcmp(&a, &b, sizeof a) == 0 || (a.samples == b.samples && a.sxy_mean == b.sxy_mean),
+          "refused samples changed the estimate (%lld -> %lld samples)", (long long)a.samples, (long long)b.samples);
+    td_steady_free(s);
+
+    td_steady_config c;
+    td_steady_config_default(&c);
+    err.msg[0] = 0;
+    CHECK(td_steady_create(&c, 0, &err) == NULL && strstr(err.msg, "replicas"), "0 replicas: '%s'", err.msg);
+    c.min_blocks = 2;
+    CHECK(td_steady_create(&c, 1, &err) == NULL && strstr(err.msg, "min_blocks"), "min_blocks 2: '%s'", err.msg);
+    td_steady_config_default(&c);
+    c.min_strain = -1;
+    CHECK(td_steady_create(&c, 1, &err) == NULL && strstr(err.msg, "min_strain"), "min_strain -1: '%s'", err.msg);
+    c.min_strain = NAN;
+    CHECK(td_steady_config_check(&c, &err) == TD_ERR_INVALID, "min_strain NaN accepted");
+}
+
+int main(int argc, char **argv)
+{
+    struct { const char *name; void (*fn)(void); } tests[] = {
+        {"constant", test_constant},       {"replicas", test_replicas_shrink},
+        {"relaxation", test_relaxation},   {"exponential", test_exponential}, {"ramp", test_ramp},
+        {"step_change", test_step_change}, {"minimum_span", test_minimum_span},
+        {"zero_mean", test_zero_mean},     {"window_mean", test_window_mean_exact},
+        {"bad_input", test_bad_input},
+    };
+    int ran = 0;
+    for (size_t i = 0; i < sizeof tests / sizeof tests[0]; i++)
+        if (argc < 2 || strcmp(argv[1], tests[i].name) == 0) {
+            tests[i].fn();
+            ran++;
+        }
+    if (!ran) {
+        fprintf(stderr, "no test named %s\n", argv[1]);
+        return 2;
+    }
+    if (check_failures)
+        fprintf(stderr, "%d check(s) failed\n", check_failures);
+    return check_failures ? 1 : 0;
+}
