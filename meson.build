@@ -43,6 +43,7 @@ subdir('src/pool')     # pool_dep: worker threads (engine passes, later ensemble
 subdir('src/engine')   # engine_dep: the physics library, no I/O
 subdir('src/scene')    # scene_dep: scene JSON, protocol stages, sampling
 subdir('src/steady')   # steady_dep: the steady-state estimate, no I/O
+subdir('src/ensemble') # ensemble_dep: R replicas of a scene stepped on a pool
 subdir('src/h5')       # h5_dep: HDF5 recording and checkpoints
 subdir('src/server')   # server_dep: the ZeroMQ daemon
 subdir('src/cli')      # the tissued executable

@@ -191,5 +191,9 @@ td_status td_threads_parse(const char *text, const char *what, int *out, td_erro
  */
 cJSON *td_sample_json(const td_sim *sim, const td_observables *obs,
                       const td_schedule_cursor *cur);
+/* A number as td_sample_json writes it: the fewest digits that read back as exactly the
+   same double (null if not finite, which a checked sample never has); add it to o. */
+cJSON *td_sample_number(double v);
+void td_sample_add_number(cJSON *o, const char *name, double v);
 
 #endif
