@@ -98,12 +98,34 @@ static void print_server_help(const cJSON *r)
     if (one) {
         printf("%s: %s\n", cJSON_GetObjectItemCaseSensitive(one, "name")->valuestring,
                cJSON_GetObjectItemCaseSensitive(one, "help")->valuestring);
+        const cJSON *role = cJSON_GetObjectItemCaseSensitive(one, "role");
+        const cJSON *defers = cJSON_GetObjectItemCaseSensitive(one, "defers");
+        printf("  role: %s; reply: %s\n", cJSON_IsString(role) ? role->valuestring : "?",
+               cJSON_IsString(defers) && strcmp(defers->valuestring, "with_wait") == 0
+                   ? "when done if wait is true"
+                   : cJSON_IsString(defers) && strcmp(defers->valuestring, "always") == 0 ? "when done"
+                                                                                          : "at once");
         const cJSON *ps = cJSON_GetObjectItemCaseSensitive(one, "params");
-        for (const cJSON *p = ps ? ps->child : NULL; p; p = p->next)
-            printf("  %-14s %-8s %s%s\n", cJSON_GetObjectItemCaseSensitive(p, "name")->valuestring,
+        for (const cJSON *p = ps ? ps->child : NULL; p; p = p->next) {
+            /* the accepted values: a range for numbers, the choices for words */
+            char accepts[160] = "";
+            const cJSON *mn = cJSON_GetObjectItemCaseSensitive(p, "min");
+            const cJSON *mx = cJSON_GetObjectItemCaseSensitive(p, "max");
+            const cJSON *ch = cJSON_GetObjectItemCaseSensitive(p, "choices");
+            if (cJSON_IsNumber(mn) && cJSON_IsNumber(mx))
+                snprintf(accepts, sizeof accepts, "[%g, %g] ", mn->valuedouble, mx->valuedouble);
+            for (const cJSON *w = ch ? ch->child : NULL; w; w = w->next)
+                if (cJSON_IsString(w))
+                    snprintf(accepts + strlen(accepts), sizeof accepts - strlen(accepts), "%s%s",
+                             w->valuestring, w->next ? "|" : " ");
+            printf("  %-14s %-8s %s%s%s\n", cJSON_GetObjectItemCaseSensitive(p, "name")->valuestring,
                    cJSON_GetObjectItemCaseSensitive(p, "type")->valuestring,
                    cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(p, "required")) ? "(required) " : "",
-                   cJSON_GetObjectItemCaseSensitive(p, "help")->valuestring);
+                   accepts, cJSON_GetObjectItemCaseSensitive(p, "help")->valuestring);
+        }
+        const cJSON *note = cJSON_GetObjectItemCaseSensitive(one, "params_note");
+        if (cJSON_IsString(note))
+            printf("  params: %s\n", note->valuestring);
         return;
     }
     printf("server commands:\n");
@@ -765,6 +787,26 @@ static int cmd_stream(ctl *c, int argc, char **argv)
     return rc ? rc : finish(c, r, print_streams);
 }
 
+/* After a refused `call`: when the server has no command by that name, list the ones it has
+   (from its help, so the names are always the server's own). */
+static void hint_commands(ctl *c, const char *method)
+{
+    cJSON *r;
+    if (ctl_call(c, "help", NULL, -1, &r) != CTL_OK)
+        return;
+    const cJSON *cmds = cJSON_GetObjectItemCaseSensitive(r, "commands");
+    bool known = false;
+    for (const cJSON *m = cmds ? cmds->child : NULL; m; m = m->next)
+        known = known || strcmp(cJSON_GetObjectItemCaseSensitive(m, "name")->valuestring, method) == 0;
+    if (!known) {
+        fprintf(stderr, "tissuectl: the server's commands:");
+        for (const cJSON *m = cmds ? cmds->child : NULL; m; m = m->next)
+            fprintf(stderr, " %s", cJSON_GetObjectItemCaseSensitive(m, "name")->valuestring);
+        fprintf(stderr, " (tissuectl server-help METHOD: its params)\n");
+    }
+    cJSON_Delete(r);
+}
+
 static int cmd_call(ctl *c, int argc, char **argv)
 {
     const ctl_command *me = self("call");
@@ -778,6 +820,8 @@ static int cmd_call(ctl *c, int argc, char **argv)
     }
     cJSON *r;
     int rc = ctl_call(c, argv[1], params, -1, &r);
+    if (rc == CTL_SERVER_ERROR)
+        hint_commands(c, argv[1]);
     if (rc)
         return rc;
     ctl_print_json(r);
@@ -860,7 +904,8 @@ static const ctl_command commands[] = {
     {"server-help", cmd_server_help, "server-help [COMMAND]",
      "The server's own description of its commands and parameters.", ""},
     {"call", cmd_call, "call METHOD [PARAMS_JSON]", "Send any command with raw JSON params; print the result.",
-     "Example: tissuectl call run_until '{\"strain\": 2.0}'\n"},
+     "Example: tissuectl call run_until '{\"strain\": 2.0}'\n"
+     "The server's commands and their params: tissuectl server-help [METHOD]\n"},
     {"shutdown", cmd_shutdown, "shutdown", "Stop the server cleanly (at a step boundary).", ""},
 };
 

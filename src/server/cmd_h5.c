@@ -543,23 +543,3 @@ int srv_cmd_restore(td_server *srv, const cJSON *params, const srv_call *call, c
     *result = r;
     return 0;
 }
-
-#define NO_RANGE 1, 0
-const srv_arg td_record_args[] = {
-    {"action", SRV_ARG_STRING, true, NO_RANGE, "start, stop or status"},
-    {"file", SRV_ARG_STRING, false, NO_RANGE, "start: file name inside the data directory"},
-    {"every", SRV_ARG_INT, false, 1, 1e12, "start: observables every this many steps (default: the scene's)"},
-    {"snapshot_every", SRV_ARG_INT, false, 0, 1e12,
-     "start: snapshot every this many steps, 0 = none (default: the scene's)"},
-    {"overwrite", SRV_ARG_BOOL, false, NO_RANGE, "start: replace an existing file (default false)"},
-    {NULL, 0, false, 0, 0, NULL},
-};
-const srv_arg td_checkpoint_args[] = {
-    {"file", SRV_ARG_STRING, true, NO_RANGE, "file name inside the data directory"},
-    {"overwrite", SRV_ARG_BOOL, false, NO_RANGE, "replace an existing file (default false)"},
-    {NULL, 0, false, 0, 0, NULL},
-};
-const srv_arg td_restore_args[] = {
-    {"file", SRV_ARG_STRING, true, NO_RANGE, "checkpoint file name inside the data directory"},
-    {NULL, 0, false, 0, 0, NULL},
-};

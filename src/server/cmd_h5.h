@@ -19,7 +19,7 @@ typedef struct srv_h5 srv_h5;
 td_status srv_h5_init(struct td_server *srv, const char *data_dir, td_error *err);
 void srv_h5_free(struct td_server *srv);
 
-/* Command table rows' handlers and params (commands.c lists them). */
+/* Handlers of the record, checkpoint and restore commands (protocol/commands/ names them). */
 int srv_cmd_record(struct td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
                   srv_rpc_error *err);
 int srv_cmd_checkpoint(struct td_server *srv, const cJSON *params, const srv_call *call,
@@ -29,9 +29,6 @@ int srv_cmd_restore(struct td_server *srv, const cJSON *params, const srv_call *
 /* reset's scene_file: an existing regular file inside the data directory (td_h5_safe_path). */
 td_status srv_h5_scene_path(struct td_server *srv, const char *name, char *out, size_t n,
                             td_error *err);
-extern const srv_arg td_record_args[];
-extern const srv_arg td_checkpoint_args[];
-extern const srv_arg td_restore_args[];
 
 /* Stepping hooks (run.c): steps until the recording is next due (INT64_MAX when idle), and
    the per-chunk hook that writes due samples and snapshots and logs stage changes. */

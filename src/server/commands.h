@@ -21,13 +21,19 @@ typedef struct {
     const char *name;
     srv_arg_type type;
     bool required;
-    double min, max; /* numbers: inclusive range (ignored when min > max) */
+    double min, max;            /* numbers: inclusive range (ignored when min > max) */
+    const char *const *choices; /* strings: the allowed values, NULL-terminated; NULL = any */
+    int min_length;             /* strings: at least this many bytes */
     const char *help;
 } srv_arg;
 
+/* When a command's reply may come later than its request (a deferred reply), which is
+   refused inside a batch: never, when its "wait" param is true, or always over a socket. */
+typedef enum { SRV_DEFERS_NEVER, SRV_DEFERS_WITH_WAIT, SRV_DEFERS_ALWAYS } srv_defers;
+
 /*
- * One row of the command table. Adding a command (e.g. the HDF5 layer's
- * record / checkpoint / restore) is one row plus one handler.
+ * One row of the command table. The rows are generated (commands.def, by tools/gen_tables.py)
+ * from the spec files protocol/commands/NAME.json: adding a command is its spec plus its handler.
  */
 typedef struct {
     const char *name;
@@ -35,6 +41,7 @@ typedef struct {
     const srv_arg *args;  /* terminated by a row with name NULL; NULL = no params */
     bool open_params;    /* params are free-form names checked by the handler (set) */
     bool mutates;        /* changes the simulation or the server's configuration */
+    srv_defers defers;
     const char *help;
     srv_role role;       /* the least role that may call it (zap.h): omitted = controllers only;
                             SRV_ROLE_OBSERVER = observers too */

@@ -270,6 +270,46 @@ static bool arg_value_ok(const srv_arg *a, const cJSON *v, srv_rpc_error *err)
                          a->min, a->max, v->valuedouble);
         return false;
     }
+    if (a->type == SRV_ARG_STRING && (int)strlen(v->valuestring) < a->min_length) {
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "\"%s\" must have at least %d characters", a->name,
+                          a->min_length);
+        return false;
+    }
+    if (a->type == SRV_ARG_STRING && a->choices) {
+        const char *const *c = a->choices;
+        while (*c && strcmp(*c, v->valuestring) != 0)
+            c++;
+        if (!*c) {
+            char list[256] = "", got[64];
+            for (c = a->choices; *c; c++)
+                snprintf(list + strlen(list), sizeof list - strlen(list), "%s%s",
+                         c == a->choices ? "" : ", ", *c);
+            jr_sanitize(v->valuestring, got, sizeof got, 48);
+            srv_rpc_error_set(err, JR_INVALID_PARAMS, "\"%s\" must be one of %s (got \"%s\")", a->name,
+                              list, got);
+            return false;
+        }
+    }
+    return true;
+}
+
+/* A reply that comes later (SRV_DEFERS_*) cannot be part of a batch's one reply. In-process
+   callers (no socket peer) get every reply at once, so only "wait" defers for them. */
+static bool defer_ok(const srv_command *cmd, const cJSON *params, const srv_peer *peer, bool in_batch,
+                     srv_rpc_error *err)
+{
+    if (!in_batch)
+        return true;
+    if (cmd->defers == SRV_DEFERS_WITH_WAIT &&
+        cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(params, "wait"))) {
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "\"wait\" is not allowed inside a batch");
+        return false;
+    }
+    if (cmd->defers == SRV_DEFERS_ALWAYS && peer && peer->valid) {
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "%s is not allowed inside a batch (its reply comes "
+                          "when it is done)", cmd->name);
+        return false;
+    }
     return true;
 }
 
@@ -370,7 +410,7 @@ static cJSON *dispatch_one(td_server *srv, const srv_peer *peer, const cJSON *ob
         return jr_error(req.id, TD_RPC_FORBIDDEN, "forbidden: observers may not call this command",
                         data);
     }
-    if (!check_params(cmd, req.params, &err)) {
+    if (!check_params(cmd, req.params, &err) || !defer_ok(cmd, req.params, peer, in_batch, &err)) {
         srv_log(&srv->log, TD_LOG_INFO, "%s: invalid params: %s", cmd->name, err.message);
         if (notification) {
             cJSON_Delete(err.data);

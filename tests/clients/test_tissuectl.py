@@ -84,6 +84,23 @@ def test_server_errors_as_worded(server):
     assert e["code"] == -32602 and "dt" in e["message"]
     p = ctl(server, "call", "no_such")
     assert p.returncode == 1 and "method not found" in p.stderr
+    # the hint lists the server's own commands (from its help)
+    names = [c["name"] for c in jrun(server, "server-help")["commands"]]
+    hint = [l for l in p.stderr.splitlines() if "the server's commands:" in l]
+    assert len(hint) == 1 and hint[0].split("commands:", 1)[1].split("(")[0].split() == names, p.stderr
+    # a known command refused for its params gets no list
+    p = ctl(server, "call", "step", '{"n": 0}')
+    assert p.returncode == 1 and "-32602" in p.stderr and "the server's commands" not in p.stderr
+
+
+def test_server_help_one_command(server):
+    """server-help COMMAND shows what the server's table says: role, reply, ranges, choices."""
+    p = ctl(server, "server-help", "record")
+    assert p.returncode == 0, p.stderr
+    assert "role: controller; reply: at once" in p.stdout, p.stdout
+    assert "start|stop|status" in p.stdout and "[1, 1e+12]" in p.stdout, p.stdout
+    p = ctl(server, "server-help", "step")
+    assert "reply: when done if wait is true" in p.stdout, p.stdout
 
 
 def test_pause_resume_step_run_until(server):

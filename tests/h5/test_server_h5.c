@@ -191,7 +191,7 @@ int main(void)
     expect_error(b, "restore", "{\"file\": \"text.h5\"}", "not an HDF5 file");
     expect_error(b, "restore", "{\"file\": \"a.h5\"}", "recording, not a checkpoint");
     expect_error(b, "record", "{\"action\": \"stop\"}", "not recording");
-    expect_error(b, "record", "{\"action\": \"jump\"}", "start, stop or status");
+    expect_error(b, "record", "{\"action\": \"jump\"}", "one of start, stop, status");
     CHECK(step_of(b) == 2000, "the server lost its state after refusals");
     expect_ok(b, "record", "{\"action\": \"status\"}");
     CHECK(access("/tmp/evil.h5", F_OK) != 0, "a hostile file was created");

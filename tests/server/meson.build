@@ -13,6 +13,7 @@ server_tests = [
   ['server_security', 'test_security.py', 90],  # CURVE keys and roles (issue 13)
   ['server_responsive', 'test_responsive.py', 90],  # reset off the loop (issue 13)
   ['server_threads', 'test_threads.py', 60],  # --threads (issue 12)
+  ['server_gen_tables', 'test_gen_tables.py', 60],  # command specs -> table, schemas, doc
 ]
 foreach t : server_tests
   test(t[0], python3_debian,
@@ -53,7 +54,9 @@ test('server_fuzz_zap_replay', fuzz_zap_replay,
     'fuzz_corpus_zap/stranger.bin', 'fuzz_corpus_zap/plain.bin', 'fuzz_corpus_zap/bad_version.bin'),
   suite : 'server', timeout : 60)
 
-# The schema parts made from the parameter table (tools/gen_tables.py) are current.
+# Every file made from the parameter table and the command specs (tools/gen_tables.py:
+# commands.def, the request/result schemas, common.json's params, PROTOCOL.md's command
+# table) is current.
 test('schemas_generated', python3_debian,
   args : [files('../../tools/gen_tables.py'), '--check', tissued_exe, meson.project_source_root()],
   suite : 'server', timeout : 30)

@@ -1,6 +1,7 @@
 """protocol/PROTOCOL.md matches the schemas and the server: every worked
 example validates against protocol/schemas, every command and topic has one,
-and the documented error codes and commands are the server's."""
+and the documented error codes and commands are the server's. The command specs
+(protocol/commands/NAME.json) are what the server serves and enforces."""
 import json
 import os
 import re
@@ -87,5 +88,105 @@ def test_doc_matches_server():
             assert "`%s`" % p["name"] in text, p["name"]
 
 
+SPEC_DIR = os.path.join(h.ROOT, "protocol", "commands")
+
+
+def specs():
+    return [json.load(open(os.path.join(SPEC_DIR, f), encoding="utf-8"))
+            for f in sorted(os.listdir(SPEC_DIR)) if f.endswith(".json")]
+
+
+def test_help_is_the_specs():
+    """help (read from the server's compiled table) says exactly what the spec files say."""
+    with h.Server(args=["--paused"]) as s:
+        served = {c["name"]: c for c in s.client().ok("help")["commands"]}
+    want = {}
+    for sp in specs():
+        params = []
+        for p in sp["params"]:
+            q = {"name": p["name"], "type": p["type"], "required": p["required"], "help": p["doc"]}
+            for k in ("min", "max", "choices", "min_length"):
+                if k in p:
+                    q[k] = p[k]
+            params.append(q)
+        want[sp["name"]] = {"name": sp["name"], "mutates": sp["mutates"],
+                            "role": sp.get("role", "controller"), "defers": sp.get("defers", "never"),
+                            "help": sp["summary"], "params": params}
+        if sp.get("params_from"):
+            want[sp["name"]]["params_note"] = served.get(sp["name"], {}).get("params_note")
+            assert want[sp["name"]]["params_note"], sp["name"]
+    assert set(served) == set(want), set(served) ^ set(want)
+    for name in want:
+        assert served[name] == want[name], (name, served[name], want[name])
+
+
+def bad_values(p):
+    """Values of param p that its spec refuses, each with the reason."""
+    out = []
+    if "min" in p:
+        out.append((p["min"] - max(1, abs(p["min"])), "below min"))
+        out.append((p["max"] * 2 + 1, "above max"))
+    if "choices" in p:
+        out.append(("not-" + p["choices"][0], "not a choice"))
+    if p.get("min_length"):
+        out.append(("x" * (p["min_length"] - 1), "too short"))
+    wrong = {"integer": "1", "number": "1", "boolean": 1, "string": 1, "object": [], "array": {}}
+    out.append((wrong[p["type"]], "wrong type"))
+    if p["type"] == "integer":
+        out.append((1.5, "not an integer"))
+    return out
+
+
+def valid_value(p):
+    if "choices" in p:
+        return p["choices"][0]
+    if "min" in p:
+        return p["min"]
+    return {"integer": 1, "number": 1.0, "boolean": False, "string": "x" * max(1, p.get("min_length", 1)),
+            "object": {}, "array": []}[p["type"]]
+
+
+def test_dispatcher_enforces_specs():
+    """Every constraint a spec declares is refused with -32602 naming the param, before the
+    handler runs (the tissue does not move, nothing is written), for every command."""
+    with h.Server(args=["--paused"]) as s:
+        c = s.client()
+        step0 = c.ok("status")["step"]
+        n = 0
+        for sp in specs():
+            req = {p["name"]: valid_value(p) for p in sp["params"] if p["required"]}
+            for p in sp["params"]:
+                for value, why in bad_values(p):
+                    params = dict(req)
+                    params[p["name"]] = value
+                    e = c.error(sp["name"], params, code=-32602)
+                    assert p["name"] in e["message"], (sp["name"], p["name"], why, e)
+                    n += 1
+                if p["required"]:
+                    params = {k: v for k, v in req.items() if k != p["name"]}
+                    e = c.error(sp["name"], params, code=-32602)
+                    assert p["name"] in e["message"], (sp["name"], p["name"], "missing", e)
+                    n += 1
+            if not sp["params"] and not sp.get("params_from"):
+                e = c.error(sp["name"], {"x": 1}, code=-32602)
+                assert "x" in e["message"], (sp["name"], e)
+                n += 1
+            # a deferred reply cannot be one of a batch's replies
+            if sp.get("defers", "never") != "never":
+                params = dict(req)
+                if sp["defers"] == "with_wait":
+                    params.update({"wait": True, **({"steps": 10**9} if sp["name"] == "run_until" else {})})
+                s_req = c.request(sp["name"], params)
+                c.send_raw(json.dumps([s_req]))
+                rep = c.recv_json(5.0)
+                assert isinstance(rep, list) and rep[0]["error"]["code"] == -32602, (sp["name"], rep)
+                assert "batch" in rep[0]["error"]["message"], rep
+                n += 1
+        assert n >= sum(len(sp["params"]) for sp in specs()), n  # at least a wrong type each
+        st = c.ok("status")
+        assert st["step"] == step0 and st["state"] == "paused", st
+
+
 if __name__ == "__main__":
-    h.run_tests([test_examples_validate, test_event_types, test_doc_matches_server])
+    h.run_tests([test_examples_validate, test_event_types, test_doc_matches_server,
+                 test_help_is_the_specs, test_dispatcher_enforces_specs])
