@@ -130,6 +130,18 @@ static void near_scan(const td_sim *s, td_forces *f, double threshold, int e0, i
             f->near_complete = false;
 }
 
+/* The same for a part of a threaded evaluation: the edges, in order, into
+   near_e from e0 on; returns how many. */
+static int near_scan_part(const td_sim *s, double threshold, int e0, int e1)
+{
+    const double *len = s->sc.len;
+    int *out = s->sc.near_e + e0, n = 0;
+    for (int e = e0; e < e1; e++)
+        if (len[e] < threshold)
+            out[n++] = e;
+    return n;
+}
+
 /*
  * Pass 2, cells [c0, c1): area (chaining the cell's edge vectors from its
  * first vertex), perimeter, -Pi, T and the polarity vector. Returns the
@@ -255,8 +267,10 @@ typedef struct {
     td_forces *f;
     double *area, *perim;
     bool motile;
+    double near_threshold;
     int pass, nparts;
     int bad[TD_POOL_MAX_THREADS];
+    int n_near[TD_POOL_MAX_THREADS];
 } force_job;
 
 static void force_part(void *arg, int k)
@@ -265,9 +279,13 @@ static void force_part(void *arg, int k)
     const td_sim *s = j->s;
     int E = s->n_edges, N = s->n_cells, V = s->n_vertices;
     switch (j->pass) {
-    case 0:
-        edge_pass(s, j->x, j->y, j->box, part_start(E, k, j->nparts), part_start(E, k + 1, j->nparts));
+    case 0: {
+        int e0 = part_start(E, k, j->nparts), e1 = part_start(E, k + 1, j->nparts);
+        edge_pass(s, j->x, j->y, j->box, e0, e1);
+        if (j->near_threshold >= 0.0)
+            j->n_near[k] = near_scan_part(s, j->near_threshold, e0, e1);
         break;
+    }
     case 1:
         j->bad[k] = cell_pass(s, j->area, j->perim, j->motile, part_start(N, k, j->nparts),
                               part_start(N, k + 1, j->nparts));
@@ -293,10 +311,15 @@ int td_compute_forces(const td_sim *s, const double *x, const double *y, const t
         /* Every pass writes only its own elements' data, and every element's
            arithmetic is the same whichever part holds it: results do not
            depend on the number of parts. */
-        force_job j = {s, x, y, box, f, area, perim, motile, 0, nparts, {0}};
+        force_job j = {s, x, y, box, f, area, perim, motile, near_threshold, 0, nparts, {0}, {0}};
         td_pool_run(s->pool, force_part, &j, nparts);
-        if (near_threshold >= 0.0)
-            near_scan(s, f, near_threshold, 0, E);
+        /* the parts' near edges in part order: the list one scan makes */
+        for (int k = 0; k < nparts && near_threshold >= 0.0; k++) {
+            const int *found = s->sc.near_e + part_start(E, k, nparts);
+            for (int i = 0; i < j.n_near[k]; i++)
+                if (!near_push(f, s->edge_v[2 * found[i]], s->edge_v[2 * found[i] + 1]))
+                    f->near_complete = false;
+        }
         j.pass = 1;
         td_pool_run(s->pool, force_part, &j, nparts);
         j.pass = 2;

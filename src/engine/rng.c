@@ -24,6 +24,11 @@ void td_rng_seed(td_rng *r, uint64_t seed)
     r->spare = 0.0;
 }
 
+void td_rng_seed_stream(td_rng *r, uint64_t key, uint64_t j)
+{
+    td_rng_seed(r, key + 4 * j * 0x9e3779b97f4a7c15ULL);
+}
+
 uint64_t td_rng_next(td_rng *r)
 {
     uint64_t *s = r->s;

@@ -18,6 +18,10 @@ typedef struct {
 } td_rng;
 
 void td_rng_seed(td_rng *r, uint64_t seed);
+/* Generator number j of a family keyed by key: its state is splitmix64
+   outputs 4j+1 .. 4j+4 from key, so two members never share a state word
+   (the engine's noise blocks; td_rng_seed(r, s) is member 0 of key s). */
+void td_rng_seed_stream(td_rng *r, uint64_t key, uint64_t j);
 uint64_t td_rng_next(td_rng *r);
 /* Uniform in [0, 1) with 53 random bits. */
 double td_rng_uniform(td_rng *r);

@@ -36,6 +36,7 @@ static void scratch_free(td_scratch *c)
                       &c->mlx, &c->mly, &c->pa, &c->tp, &c->nx, &c->ny};
     for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
         free(*all[i]);
+    free(c->near_e);
 }
 
 static bool scratch_alloc(td_scratch *c, size_t N, size_t E)
@@ -48,6 +49,7 @@ static bool scratch_alloc(td_scratch *c, size_t N, size_t E)
     for (size_t i = 0; i < sizeof cell / sizeof cell[0]; i++)
         ok = (*cell[i] = calloc(N, sizeof(double))) && ok;
     ok = (c->fex = calloc(2 * E, sizeof(double))) && ok;
+    ok = (c->near_e = calloc(E, sizeof(int))) && ok;
     ok = (c->fey = calloc(2 * E, sizeof(double))) && ok;
     ok = (c->exs = calloc(2 * E, sizeof(double))) && ok;
     ok = (c->eys = calloc(2 * E, sizeof(double))) && ok;
@@ -177,6 +179,7 @@ td_sim *td_sim_alloc(int n_cells, int stride, td_error *err)
     s->fcur = 0;
     s->forces_valid = false;
     s->threads_min_cells = TD_THREADS_MIN_CELLS;
+    s->noise_block = TD_NOISE_BLOCK;
     td_ziggurat_init(&s->zig);
     return s;
 }

@@ -17,6 +17,12 @@
    thread count: the fork-joins of a step cost more than they save (measured,
    docs/BENCHMARKS.md). */
 #define TD_THREADS_MIN_CELLS 4096
+/* The polarity noise of a tissue of more than this many cells is drawn in
+   blocks of this many cells, each from its own generator (block 0 from the
+   sim's, the others seeded by one draw from it per step), so that blocks can
+   run in parallel with results that do not depend on the thread count. A
+   tissue of at most this many cells draws exactly as a single generator does. */
+#define TD_NOISE_BLOCK 1024
 /* Largest cell a T1 may create; keeps per-cell scratch on the stack. */
 #define TD_MAX_CELL_SIDES 64
 
@@ -48,6 +54,7 @@ typedef struct {
     double *fex, *fey;               /* [2e + r]: force of the edge's two cells on its end r */
     double *mlx, *mly;               /* |e| (n_left + n_right) */
     double *pa, *tp, *nx, *ny;       /* per cell: kA (A - A0), kP (P - P0), polarity */
+    int *near_e;                     /* threaded near scan: part k's edges from its range start */
 } td_scratch;
 
 struct td_sim {
@@ -104,6 +111,7 @@ struct td_sim {
        own_pool is the one td_sim_set_threads made, freed with the sim. */
     td_pool *pool, *own_pool;
     int threads_min_cells; /* TD_THREADS_MIN_CELLS; tests lower it */
+    int noise_block;       /* TD_NOISE_BLOCK; tests lower it (it changes the numbers) */
 
     /* T1 scratch */
     int *t1_pairs;      /* candidate (a, b) pairs */

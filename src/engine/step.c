@@ -398,6 +398,67 @@ static td_status add_vertex_noise(td_sim *s, double h, const td_box *box, double
     return TD_OK;
 }
 
+/* Rotational diffusion of the polarities of cells [c0, c1), from generator r. */
+static void noise_range(const td_sim *s, td_rng *r, double amp, double *th_new, int c0, int c1)
+{
+    const double *th = s->theta;
+    for (int c = c0; c < c1; c++) {
+        /* keep the angle in [-pi, pi): cheap argument reduction for sin/cos */
+        double t = th[c] + amp * td_rng_normal_zig(r, &s->zig);
+        if (t >= TD_PI || t < -TD_PI)
+            t -= TD_TWO_PI * floor((t + TD_PI) / TD_TWO_PI);
+        th_new[c] = t;
+    }
+}
+
+typedef struct {
+    td_sim *s;
+    double amp;
+    double *th_new;
+    uint64_t key;
+} noise_job;
+
+/* Block k of TD_NOISE_BLOCK cells: block 0 draws from the sim's generator,
+   block k > 0 from member k of the family keyed by this step's key. */
+static void noise_part(void *arg, int k)
+{
+    noise_job *j = arg;
+    td_sim *s = j->s;
+    int B = s->noise_block, c0 = k * B, c1 = c0 + B < s->n_cells ? c0 + B : s->n_cells;
+    /* a local generator: drawing on s->rng in place would write a cache line
+       (next to the ziggurat tables) that the other blocks' threads read */
+    td_rng r = s->rng;
+    if (k > 0)
+        td_rng_seed_stream(&r, j->key, (uint64_t)k);
+    noise_range(s, &r, j->amp, j->th_new, c0, c1);
+    if (k == 0)
+        s->rng = r;
+}
+
+/*
+ * Polarity noise of a step into the other theta buffer. A tissue of more
+ * than noise_block cells draws block by block (see TD_NOISE_BLOCK), the
+ * blocks in parallel on the pool when the step is threaded: the numbers
+ * depend on the block size alone, never on the thread count.
+ */
+static void polarity_noise(td_sim *s, double h)
+{
+    double *th_new = s->theta == s->thbuf[0] ? s->thbuf[1] : s->thbuf[0];
+    double amp = sqrt(2.0 * s->p.Dr * h);
+    int nblocks = (s->n_cells + s->noise_block - 1) / s->noise_block;
+    if (nblocks <= 1) {
+        noise_range(s, &s->rng, amp, th_new, 0, s->n_cells);
+    } else {
+        noise_job j = {s, amp, th_new, td_rng_next(&s->rng)};
+        if (td_sim_parts(s) > 1)
+            td_pool_run(s->pool, noise_part, &j, nblocks);
+        else
+            for (int k = 0; k < nblocks; k++)
+                noise_part(&j, k);
+    }
+    s->theta = th_new;
+}
+
 /*
  * One move of length h. On a too-large move, returns TD_ERR_UNSTABLE with
  * *too_far set and the state untouched, so the caller may sub-step.
@@ -427,18 +488,8 @@ static td_status advance(td_sim *s, double h, int64_t stepno, bool *too_far, dou
             return st;
     }
     bool noise = s->p.v != 0.0 && s->p.Dr != 0.0;
-    if (noise) {
-        double *th_new = s->theta == s->thbuf[0] ? s->thbuf[1] : s->thbuf[0];
-        double amp = sqrt(2.0 * s->p.Dr * h);
-        for (int c = 0; c < s->n_cells; c++) {
-            /* keep the angle in [-pi, pi): cheap argument reduction for sin/cos */
-            double t = s->theta[c] + amp * td_rng_normal_zig(&s->rng, &s->zig);
-            if (t >= TD_PI || t < -TD_PI)
-                t -= TD_TWO_PI * floor((t + TD_PI) / TD_TWO_PI);
-            th_new[c] = t;
-        }
-        s->theta = th_new;
-    }
+    if (noise)
+        polarity_noise(s, h);
     s->cur = other;
     s->x = s->xbuf[other];
     s->y = s->ybuf[other];

@@ -98,6 +98,53 @@ static void test_t1_journal(void)
     td_sim_free(s);
 }
 
+/*
+ * The polarity noise of a large tissue comes in blocks, each from its own
+ * generator: the increments must be N(0, 2 Dr dt) and the blocks independent
+ * (a block that repeated another's stream would correlate fully with it).
+ */
+static void test_noise_blocks(void)
+{
+    td_params p;
+    td_params_default(&p);
+    p.Dr = 1.0;
+    td_lattice lat = {40, 40, 1.4, 9};
+    td_error err;
+    td_sim *s = td_sim_create(&lat, &p, &err);
+    CHECK(s != NULL, "%s", err.msg);
+    if (!s)
+        return;
+    const int B = 64, N = s->n_cells;
+    s->noise_block = B;
+    double *before = malloc((size_t)N * sizeof(double)), *d = malloc((size_t)N * sizeof(double));
+    double m1 = 0, m2 = 0, cross = 0;
+    int steps = 20, ncross = 0;
+    for (int k = 0; k < steps; k++) {
+        memcpy(before, s->theta, (size_t)N * sizeof(double));
+        CHECK(td_sim_step(s, 1, &err) == TD_OK, "%s", err.msg);
+        for (int c = 0; c < N; c++) {
+            double x = s->theta[c] - before[c];
+            d[c] = x - TD_TWO_PI * floor((x + TD_PI) / TD_TWO_PI);
+            m1 += d[c];
+            m2 += d[c] * d[c];
+        }
+        for (int c = 0; c + B < N; c++, ncross++)
+            cross += d[c] * d[c + B];
+    }
+    double n = (double)N * steps, var = 2.0 * p.Dr * p.dt;
+    m1 /= n;
+    m2 /= n;
+    double corr = cross / ncross / var;
+    CHECK(fabs(m1) < 5 * sqrt(var / n), "mean increment %g", m1);
+    CHECK(fabs(m2 / var - 1) < 5 * sqrt(2.0 / n), "variance %g, expected %g", m2, var);
+    CHECK(fabs(corr) < 5 / sqrt((double)ncross), "neighbouring blocks correlate: %g", corr);
+    printf("%d blocks: variance ratio %.4f, block-to-block correlation %.4f (%d pairs)\n",
+           (N + B - 1) / B, m2 / var, corr, ncross);
+    free(before);
+    free(d);
+    td_sim_free(s);
+}
+
 static void test_sincos(void)
 {
     double worst = 0;
@@ -195,6 +242,7 @@ static void test_threads(void)
         if (!s[t])
             return;
         s[t]->threads_min_cells = 0;
+        s[t]->noise_block = 64; /* the polarity noise in 7 blocks, in parallel */
         CHECK(td_sim_set_threads(s[t], t + 1, &err) == TD_OK, "%s", err.msg);
         CHECK(td_sim_threads(s[t]) == t + 1, "threads %d", td_sim_threads(s[t]));
     }
@@ -234,6 +282,8 @@ int main(int argc, char **argv)
         test_t1_near_list();
     if (!only || !strcmp(only, "t1_journal"))
         test_t1_journal();
+    if (!only || !strcmp(only, "noise_blocks"))
+        test_noise_blocks();
     if (!only || !strcmp(only, "sincos"))
         test_sincos();
     if (!only || !strcmp(only, "ziggurat"))
