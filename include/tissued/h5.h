@@ -40,7 +40,9 @@
 /* Version of the layout written; readers accept files with the same major. */
 #define TD_H5_LAYOUT_VERSION "1.0"
 #define TD_CKPT_FORMAT "tissued-checkpoint"
-#define TD_CKPT_FORMAT_VERSION 1
+/* 1: one tissue; 2: an ensemble of R > 1 replicas. A 1-replica checkpoint is written as
+   format 1, so that every tissued reads it; readers accept both. */
+#define TD_CKPT_FORMAT_VERSION 2
 #define TD_REC_FORMAT "tissued-recording"
 
 /* ------------------------------------------------------------------ */
@@ -96,7 +98,26 @@ td_status td_rec_flush(td_rec *rec, td_error *err);
 /* Flush and close; frees rec even on error. NULL is a no-op. */
 td_status td_rec_close(td_rec *rec, td_error *err);
 
+/*
+ * Ensembles: the same recording of R replicas (sims[0..R), all at one step, with common
+ * parameters; an ensemble hands them out with td_ens_sims). R = 1 writes exactly the
+ * single-run layout (the functions above are these with R = 1). R > 1 (HDF5_LAYOUT.md,
+ * "Ensembles"): /provenance@replicas and replica_seeds; each per-replica observable's value is
+ * the ensemble mean, with se (standard error, n - 1) and replicas [n, R]; every replica's
+ * snapshots under /replicas/<r>/, /particles and /tissue being replica 0's. obs: R
+ * observables (or NULL: measured here). Calls with another R than the recording's, or with
+ * replicas at different steps, are refused.
+ */
+td_rec *td_rec_create_ens(const char *path, td_sim *const *sims, int replicas,
+                          const td_rec_options *opt, td_error *err);
+td_status td_rec_sample_ens(td_rec *rec, td_sim *const *sims, int replicas,
+                            const td_observables *obs, int stage, td_error *err);
+td_status td_rec_snapshot_ens(td_rec *rec, td_sim *const *sims, int replicas, td_error *err);
+td_status td_rec_log_params_ens(td_rec *rec, td_sim *const *sims, int replicas,
+                                const char *source, td_error *err);
+
 /* Counters for tests and status replies. */
+int td_rec_replicas(const td_rec *rec);
 int64_t td_rec_n_samples(const td_rec *rec);
 int64_t td_rec_n_snapshots(const td_rec *rec);
 const char *td_rec_path(const td_rec *rec);
@@ -110,6 +131,7 @@ typedef struct {
     char *scene_json;          /* canonical scene JSON (owned; NULL/"" when none) */
     td_schedule_cursor cursor; /* where the run is in the scene's protocol */
     int64_t written_unix;      /* when it was written (seconds since 1970), set by the writer */
+    int replicas;              /* how many states the file holds (1: a single run) */
 } td_ckpt_meta;
 
 /*
@@ -128,6 +150,33 @@ td_status td_ckpt_write(const char *path, const td_state *st, const char *scene_
 td_status td_ckpt_read(const char *path, td_state *st, td_ckpt_meta *meta, td_error *err);
 /* td_ckpt_read then td_sim_from_state. */
 td_sim *td_ckpt_load_sim(const char *path, td_ckpt_meta *meta, td_error *err);
+
+/*
+ * Ensembles (HDF5_LAYOUT.md, "Ensemble checkpoints"): every replica's state, their seeds, R,
+ * the scene and the cursor. The replicas must share step, size, box and
+ * parameters (an ensemble's do); a set that does not is refused. R = 1 writes the single-run
+ * format 1 exactly; R > 1 format 2. The single-tissue calls above are these with R = 1, and
+ * td_ckpt_read / td_ckpt_load_sim refuse a file of R > 1 replicas (naming R) rather than
+ * take one of them.
+ */
+td_status td_ckpt_write_ens(const char *path, td_sim *const *sims, int replicas,
+                            const char *scene_json, const td_schedule_cursor *cursor,
+                            td_error *err);
+td_status td_ckpt_write_states(const char *path, const td_state *states, int replicas,
+                               const char *scene_json, const td_schedule_cursor *cursor,
+                               td_error *err);
+/* Read and verify either format: *states = meta->replicas states (free with
+   td_ckpt_states_free); on error *states is NULL and meta zeroed. Refused with a message:
+   R out of range, a replica group missing, replica_seeds of another length, a replica's or
+   the file's checksum mismatch, replicas that disagree (step, size, parameters). */
+td_status td_ckpt_read_ens(const char *path, td_state **states, td_ckpt_meta *meta,
+                           td_error *err);
+/* td_ckpt_read_ens then td_sim_from_state for each: meta->replicas sims in a malloc'ed
+   array (the caller owns both: td_ckpt_sims_free, or hand the sims to td_ens_from_sims and
+   free() the array). */
+td_sim **td_ckpt_load_sims(const char *path, td_ckpt_meta *meta, td_error *err);
+void td_ckpt_states_free(td_state *states, int replicas);
+void td_ckpt_sims_free(td_sim **sims, int replicas);
 void td_ckpt_meta_free(td_ckpt_meta *meta);
 
 /* 64-bit FNV-1a checksum of a state (every field in a fixed order), as stored in a checkpoint. */

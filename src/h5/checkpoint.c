@@ -41,6 +41,7 @@ _Static_assert(sizeof(int) == 4, "cell indices are stored as 32-bit integers");
 #define CKPT_MAX_CELLS ((int64_t)TD_SCENE_MAX_CELLS)
 #define CKPT_MAX_ENTRIES (64 * CKPT_MAX_CELLS)
 #define CKPT_MAX_SCENE (64u << 20)
+#define CKPT_MAX_REPLICAS (1 << 20)
 
 /* ---------------- checksum ---------------- */
 
@@ -120,6 +121,46 @@ static uint64_t ckpt_checksum(const td_state *st, const char *scene, const td_sc
     return f.h;
 }
 
+/* Format 2 (R > 1): the replica count, each replica's state checksum, the cursor, the scene. */
+static uint64_t ens_checksum(const uint64_t *state_sums, int replicas, const char *scene,
+                             const td_schedule_cursor *c)
+{
+    fnv f = {14695981039346656037ull};
+    fnv_i64(&f, replicas);
+    fnv_bytes(&f, state_sums, sizeof *state_sums * (size_t)replicas);
+    fnv_i64(&f, c->stage);
+    fnv_i64(&f, c->stage_start_step);
+    fnv_f64(&f, c->stage_start_time);
+    fnv_f64(&f, c->stage_start_gamma);
+    fnv_bytes(&f, scene, strlen(scene));
+    return f.h;
+}
+
+/*
+ * The replicas of an ensemble share their step, size, box and parameters (commands
+ * land on all at once); a set that does not is refused on writing and on reading. Returns
+ * the first replica that differs from replica 0 (what in *what), or 0.
+ */
+static int replicas_disagree(const td_state *st, int replicas, const char **what)
+{
+    const td_param_info *t = td_param_table(NULL);
+    for (int k = 1; k < replicas; k++) {
+        const td_state *a = &st[0], *b = &st[k];
+        /* not time and strain: a sub-stepped step adds dt/n n times, so they may differ
+           from replica 0's in the last bits */
+        *what = a->step != b->step                                           ? "step"
+                : a->n_cells != b->n_cells || a->n_vertices != b->n_vertices ? "size"
+                : a->Lx != b->Lx || a->Ly != b->Ly                           ? "box"
+                                                                             : NULL;
+        for (int i = 0; !*what && i < td_param_n_live(); i++)
+            if (td_param_get(&t[i], &a->params) != td_param_get(&t[i], &b->params))
+                *what = t[i].name;
+        if (*what)
+            return k;
+    }
+    return 0;
+}
+
 /* ---------------- writing ---------------- */
 
 static int write_array(hid_t g, const char *name, hid_t ftype, hid_t mtype, const void *buf,
@@ -162,35 +203,11 @@ done:
     return rc;
 }
 
-static int write_contents(hid_t f, const td_state *st, const char *scene,
-                          const td_schedule_cursor *cur, int64_t now_unix)
+/* One td_state as a group's attributes and datasets (/checkpoint/state, or a replica's). */
+static int write_state(hid_t s, const td_state *st)
 {
-    const char *author = getenv("USER");
-    if (td_h5_write_h5md(f, author && author[0] ? author : "unknown") < 0)
-        return -1;
-    hid_t c = td_h5_group(f, "checkpoint");
-    if (c < 0)
-        return -1;
-    char now[32];
-    time_t t = (time_t)now_unix;
-    struct tm tm;
-    gmtime_r(&t, &tm);
-    strftime(now, sizeof now, "%Y-%m-%dT%H:%M:%SZ", &tm);
-    int32_t fv = TD_CKPT_FORMAT_VERSION;
-    uint64_t sum = ckpt_checksum(st, scene, cur);
-    int rc = td_h5_attr_str(c, "format", TD_CKPT_FORMAT) | td_h5_attr_i32(c, "format_version", &fv, 1) |
-             td_h5_attr_u64(c, "checksum", &sum, 1) | td_h5_attr_str(c, "program", "tissued") |
-             td_h5_attr_str(c, "version", TISSUED_VERSION) |
-             td_h5_attr_str(c, "git_hash", TISSUED_GIT_HASH) |
-             td_h5_attr_str(c, "engine_version", TD_ENGINE_VERSION) |
-             td_h5_attr_str(c, "written_utc", now) | td_h5_attr_i64(c, "written_unix", &now_unix, 1);
-    hid_t s = td_h5_group(c, "state");
-    if (s < 0) {
-        H5Gclose(c);
-        return -1;
-    }
     int64_t counts[] = {st->n_cells, st->n_vertices, st->n_cell_entries, st->step, st->t1_count};
-    rc |= td_h5_attr_i64(s, "n_cells", &counts[0], 1) | td_h5_attr_i64(s, "n_vertices", &counts[1], 1) |
+    int rc = td_h5_attr_i64(s, "n_cells", &counts[0], 1) | td_h5_attr_i64(s, "n_vertices", &counts[1], 1) |
           td_h5_attr_i64(s, "n_cell_entries", &counts[2], 1) | td_h5_attr_i64(s, "step", &counts[3], 1) |
           td_h5_attr_i64(s, "t1_count", &counts[4], 1) | td_h5_attr_f64(s, "Lx", &st->Lx, 1) |
           td_h5_attr_f64(s, "Ly", &st->Ly, 1) | td_h5_attr_f64(s, "gamma", &st->gamma, 1) |
@@ -209,7 +226,73 @@ static int write_contents(hid_t f, const td_state *st, const char *scene,
           write_array(s, "rng_state", H5T_STD_U64LE, H5T_NATIVE_UINT64, st->rng_state, 4) |
           write_array(s, "rng_extra", H5T_STD_U64LE, H5T_NATIVE_UINT64, st->rng_extra, 2) |
           write_params(s, &st->params);
-    H5Gclose(s);
+    return rc;
+}
+
+/* Format 2's replicas: /checkpoint/replica_seeds [R] and /checkpoint/replicas/<r> (a state
+   group with its own @checksum). sums: each replica's td_state_checksum. */
+static int write_replicas(hid_t c, const td_state *st, int replicas, const uint64_t *sums)
+{
+    uint64_t *seeds = malloc(sizeof *seeds * (size_t)replicas);
+    if (!seeds)
+        return -1;
+    for (int k = 0; k < replicas; k++)
+        seeds[k] = st[k].seed;
+    int64_t R = replicas;
+    int rc = td_h5_attr_i64(c, "replicas", &R, 1) |
+             write_array(c, "replica_seeds", H5T_STD_U64LE, H5T_NATIVE_UINT64, seeds,
+                         (hsize_t)replicas);
+    free(seeds);
+    char name[64];
+    for (int k = 0; rc == 0 && k < replicas; k++) {
+        snprintf(name, sizeof name, "replicas/%d", k);
+        hid_t g = td_h5_group(c, name);
+        if (g < 0)
+            return -1;
+        rc |= td_h5_attr_u64(g, "checksum", &sums[k], 1) | write_state(g, &st[k]);
+        H5Gclose(g);
+    }
+    return rc;
+}
+
+static int write_contents(hid_t f, const td_state *st, int replicas, const char *scene,
+                          const td_schedule_cursor *cur, int64_t now_unix)
+{
+    const char *author = getenv("USER");
+    if (td_h5_write_h5md(f, author && author[0] ? author : "unknown") < 0)
+        return -1;
+    uint64_t *sums = malloc(sizeof *sums * (size_t)replicas);
+    hid_t c = sums ? td_h5_group(f, "checkpoint") : -1;
+    if (c < 0) {
+        free(sums);
+        return -1;
+    }
+    for (int k = 0; k < replicas; k++)
+        sums[k] = td_state_checksum(&st[k]);
+    char now[32];
+    time_t t = (time_t)now_unix;
+    struct tm tm;
+    gmtime_r(&t, &tm);
+    strftime(now, sizeof now, "%Y-%m-%dT%H:%M:%SZ", &tm);
+    /* one replica: format 1 exactly, which every tissued reads */
+    int32_t fv = replicas == 1 ? 1 : TD_CKPT_FORMAT_VERSION;
+    uint64_t sum = replicas == 1 ? ckpt_checksum(st, scene, cur)
+                                 : ens_checksum(sums, replicas, scene, cur);
+    int rc = td_h5_attr_str(c, "format", TD_CKPT_FORMAT) | td_h5_attr_i32(c, "format_version", &fv, 1) |
+             td_h5_attr_u64(c, "checksum", &sum, 1) | td_h5_attr_str(c, "program", "tissued") |
+             td_h5_attr_str(c, "version", TISSUED_VERSION) |
+             td_h5_attr_str(c, "git_hash", TISSUED_GIT_HASH) |
+             td_h5_attr_str(c, "engine_version", TD_ENGINE_VERSION) |
+             td_h5_attr_str(c, "written_utc", now) | td_h5_attr_i64(c, "written_unix", &now_unix, 1);
+    if (replicas == 1) {
+        hid_t s = td_h5_group(c, "state");
+        rc |= s < 0 ? -1 : write_state(s, st);
+        if (s >= 0)
+            H5Gclose(s);
+    } else {
+        rc |= write_replicas(c, st, replicas, sums);
+    }
+    free(sums);
     hid_t p = td_h5_group(c, "protocol");
     if (p < 0) {
         H5Gclose(c);
@@ -243,11 +326,20 @@ static int fsync_path(const char *path, int flags)
     return rc;
 }
 
-td_status td_ckpt_write(const char *path, const td_state *st, const char *scene_json,
-                        const td_schedule_cursor *cursor, td_error *err)
+td_status td_ckpt_write_states(const char *path, const td_state *st, int replicas,
+                               const char *scene_json, const td_schedule_cursor *cursor,
+                               td_error *err)
 {
-    if (!path || !path[0] || !st) {
+    if (!path || !path[0] || !st || replicas < 1) {
         td_h5_fail(err, TD_ERR_INVALID, "checkpoint: no file name or no state");
+        return TD_ERR_INVALID;
+    }
+    const char *what = NULL;
+    int k = replicas_disagree(st, replicas, &what);
+    if (k) {
+        td_h5_fail(err, TD_ERR_INVALID,
+                   "checkpoint: replica %d differs from replica 0 in its %s; the replicas of an "
+                   "ensemble share them", k, what);
         return TD_ERR_INVALID;
     }
     td_schedule_cursor none = {0, st->step, st->time, st->gamma};
@@ -275,7 +367,7 @@ td_status td_ckpt_write(const char *path, const td_state *st, const char *scene_
         td_h5_quiet_end(&q);
         return TD_ERR_INVALID;
     }
-    int rc = write_contents(f, st, scene, cur, (int64_t)time(NULL));
+    int rc = write_contents(f, st, replicas, scene, cur, (int64_t)time(NULL));
     errno = 0;
     if (td_h5_close_file(f) < 0)
         rc = -1;
@@ -304,16 +396,48 @@ td_status td_ckpt_write(const char *path, const td_state *st, const char *scene_
     return TD_OK;
 }
 
+td_status td_ckpt_write(const char *path, const td_state *st, const char *scene_json,
+                        const td_schedule_cursor *cursor, td_error *err)
+{
+    return td_ckpt_write_states(path, st, 1, scene_json, cursor, err);
+}
+
+td_status td_ckpt_write_ens(const char *path, td_sim *const *sims, int replicas,
+                            const char *scene_json, const td_schedule_cursor *cursor,
+                            td_error *err)
+{
+    if (!sims || replicas < 1) {
+        td_h5_fail(err, TD_ERR_INVALID, "checkpoint: no simulation");
+        return TD_ERR_INVALID;
+    }
+    td_state *st = calloc((size_t)replicas, sizeof *st);
+    if (!st) {
+        td_h5_fail(err, TD_ERR_NOMEM, "checkpoint: out of memory");
+        return TD_ERR_NOMEM;
+    }
+    td_status s = TD_OK;
+    int n = 0;
+    for (; n < replicas && s == TD_OK; n++)
+        s = sims[n] ? td_sim_export_state(sims[n], &st[n], err)
+                    : td_fail(err, TD_ERR_INVALID, "checkpoint: replica %d has no simulation", n);
+    if (s == TD_OK)
+        s = td_ckpt_write_states(path, st, replicas, scene_json, cursor, err);
+    td_ckpt_states_free(st, n);
+    return s;
+}
+
 td_status td_ckpt_write_sim(const char *path, const td_sim *sim, const char *scene_json,
                             const td_schedule_cursor *cursor, td_error *err)
 {
-    td_state st;
-    td_status s = td_sim_export_state(sim, &st, err);
-    if (s != TD_OK)
-        return s;
-    s = td_ckpt_write(path, &st, scene_json, cursor, err);
-    td_state_free(&st);
-    return s;
+    td_sim *s = (td_sim *)sim; /* only read */
+    return td_ckpt_write_ens(path, sim ? &s : NULL, 1, scene_json, cursor, err);
+}
+
+void td_ckpt_states_free(td_state *st, int replicas)
+{
+    for (int k = 0; st && k < replicas; k++)
+        td_state_free(&st[k]);
+    free(st);
 }
 
 /* ---------------- reading ---------------- */
@@ -511,7 +635,83 @@ static td_status not_checkpoint(rd *r, hid_t f)
     return s;
 }
 
-static td_status read_file(rd *r, hid_t f, td_state *st, td_ckpt_meta *m)
+/* Format 2: @replicas, replica_seeds [R] and the groups replicas/0 .. replicas/R-1, each a
+   state with its own checksum. *st receives R states (calloc'ed). */
+static td_status read_replicas(rd *r, hid_t c, td_state **out, int *replicas, uint64_t **sums)
+{
+    int64_t R = 0;
+    td_status e = get_attr(r, c, "replicas", H5T_NATIVE_INT64, &R);
+    if (e)
+        return e;
+    if (R < 2 || R > CKPT_MAX_REPLICAS) {
+        char v[32];
+        snprintf(v, sizeof v, "%lld", (long long)R);
+        return bad(r, "replicas = %s is out of range (an ensemble checkpoint holds 2 or more)", v);
+    }
+    td_state *st = calloc((size_t)R, sizeof *st);
+    uint64_t *seeds = malloc(sizeof *seeds * (size_t)R);
+    *sums = malloc(sizeof **sums * (size_t)R);
+    *out = st;
+    *replicas = 0;
+    if (!st || !seeds || !*sums) {
+        free(seeds);
+        td_h5_fail(r->err, TD_ERR_NOMEM, "checkpoint: out of memory");
+        return TD_ERR_NOMEM;
+    }
+    hid_t reps = H5Lexists(c, "replicas", H5P_DEFAULT) > 0 ? H5Gopen2(c, "replicas", H5P_DEFAULT)
+                                                           : -1;
+    if (reps < 0) {
+        free(seeds);
+        return bad(r, "%s", "missing /checkpoint/replicas (damaged file)");
+    }
+    /* the count first: a wrong R is named as such, not as a seed list of the wrong size */
+    H5G_info_t gi;
+    memset(&gi, 0, sizeof gi);
+    if (H5Gget_info(reps, &gi) < 0 || gi.nlinks != (hsize_t)R) {
+        char m[96];
+        snprintf(m, sizeof m, "replicas = %lld but /checkpoint/replicas holds %llu groups",
+                 (long long)R, (unsigned long long)gi.nlinks);
+        e = bad(r, "%s", m);
+    }
+    if (!e)
+        e = get_array(r, c, "replica_seeds", H5T_NATIVE_UINT64, seeds, (hsize_t)R);
+    char name[32];
+    for (int k = 0; !e && k < R; k++) {
+        snprintf(name, sizeof name, "%d", k);
+        *replicas = k + 1; /* states[0..k] to free */
+        hid_t g = H5Lexists(reps, name, H5P_DEFAULT) > 0 ? H5Gopen2(reps, name, H5P_DEFAULT) : -1;
+        if (g < 0) {
+            char m[64];
+            snprintf(m, sizeof m, "replicas/%d", k);
+            e = bad(r, "missing replica group '%s'", m);
+            break;
+        }
+        e = get_attr(r, g, "checksum", H5T_NATIVE_UINT64, &(*sums)[k]);
+        if (!e)
+            e = read_state(r, g, &st[k]);
+        H5Gclose(g);
+        char m[96];
+        if (!e && td_state_checksum(&st[k]) != (*sums)[k]) {
+            snprintf(m, sizeof m, "replica %d: checksum mismatch: the file is corrupt", k);
+            e = bad(r, "%s", m);
+        } else if (!e && st[k].seed != seeds[k]) {
+            snprintf(m, sizeof m, "replica %d: its seed disagrees with replica_seeds", k);
+            e = bad(r, "%s", m);
+        }
+    }
+    H5Gclose(reps);
+    free(seeds);
+    const char *what = NULL;
+    int k = e ? 0 : replicas_disagree(st, (int)R, &what);
+    if (k) {
+        char m[160];
+        snprintf(m, sizeof m, "replica %d differs from replica 0 in its %.60s", k, what);
+        e = bad(r, "%s", m);
+    }
+    return e;
+}
+
+static td_status read_file(rd *r, hid_t f, td_state **states, int *replicas, td_ckpt_meta *m)
 {
     if (H5Lexists(f, "checkpoint", H5P_DEFAULT) <= 0)
         return not_checkpoint(r, f);
@@ -521,7 +721,7 @@ static td_status read_file(rd *r, hid_t f, td_state *st, td_ckpt_meta *m)
     td_status e = TD_OK;
     char *fmt = td_h5_read_str_attr(c, "format");
     int32_t ver = 0;
-    uint64_t sum = 0;
+    uint64_t sum = 0, *sums = NULL;
     hid_t s = -1, p = -1;
     if (!fmt || strcmp(fmt, TD_CKPT_FORMAT) != 0) {
         e = bad(r, "%s", "/checkpoint has no 'tissued-checkpoint' format tag (foreign file)");
@@ -529,30 +729,50 @@ static td_status read_file(rd *r, hid_t f, td_state *st, td_ckpt_meta *m)
     }
     if ((e = get_attr(r, c, "format_version", H5T_NATIVE_INT32, &ver)))
         goto done;
-    if (ver != TD_CKPT_FORMAT_VERSION) {
+    if (ver != 1 && ver != 2) {
         char v[32];
         snprintf(v, sizeof v, "%d", (int)ver);
-        e = bad(r, "format version %s is not supported by this tissued (expects 1)", v);
+        e = bad(r, "format version %s is not supported by this tissued (expects 1 or 2)", v);
         goto done;
     }
     if ((e = get_attr(r, c, "checksum", H5T_NATIVE_UINT64, &sum)) ||
         (e = get_attr(r, c, "written_unix", H5T_NATIVE_INT64, &m->written_unix)))
         goto done;
-    if (H5Lexists(c, "state", H5P_DEFAULT) <= 0 || H5Lexists(c, "protocol", H5P_DEFAULT) <= 0) {
+    if ((ver == 1 && H5Lexists(c, "state", H5P_DEFAULT) <= 0) ||
+        H5Lexists(c, "protocol", H5P_DEFAULT) <= 0) {
         e = bad(r, "%s", "missing /checkpoint/state or /checkpoint/protocol");
         goto done;
     }
-    s = H5Gopen2(c, "state", H5P_DEFAULT);
     p = H5Gopen2(c, "protocol", H5P_DEFAULT);
-    if (s < 0 || p < 0) {
-        e = bad(r, "%s", "cannot open the state or protocol group (damaged file)");
+    if (p < 0) {
+        e = bad(r, "%s", "cannot open the protocol group (damaged file)");
         goto done;
     }
-    if ((e = read_state(r, s, st)) || (e = read_protocol(r, p, m)))
-        goto done;
-    if (ckpt_checksum(st, m->scene_json, &m->cursor) != sum)
-        e = bad(r, "%s", "checksum mismatch: the file is corrupt");
+    if (ver == 1) {
+        *replicas = 1;
+        *states = calloc(1, sizeof **states);
+        if (!*states) {
+            td_h5_fail(r->err, TD_ERR_NOMEM, "checkpoint: out of memory");
+            e = TD_ERR_NOMEM;
+            goto done;
+        }
+        s = H5Gopen2(c, "state", H5P_DEFAULT);
+        if (s < 0) {
+            e = bad(r, "%s", "cannot open the state group (damaged file)");
+            goto done;
+        }
+        if ((e = read_state(r, s, *states)) || (e = read_protocol(r, p, m)))
+            goto done;
+        if (ckpt_checksum(*states, m->scene_json, &m->cursor) != sum)
+            e = bad(r, "%s", "checksum mismatch: the file is corrupt");
+    } else {
+        if ((e = read_replicas(r, c, states, replicas, &sums)) || (e = read_protocol(r, p, m)))
+            goto done;
+        if (ens_checksum(sums, *replicas, m->scene_json, &m->cursor) != sum)
+            e = bad(r, "%s", "checksum mismatch: the file is corrupt");
+    }
 done:
+    free(sums);
     if (p >= 0)
         H5Gclose(p);
     if (s >= 0)
@@ -570,9 +790,10 @@ void td_ckpt_meta_free(td_ckpt_meta *m)
     memset(m, 0, sizeof *m);
 }
 
-td_status td_ckpt_read(const char *path, td_state *st, td_ckpt_meta *meta, td_error *err)
+td_status td_ckpt_read_ens(const char *path, td_state **states, td_ckpt_meta *meta,
+                           td_error *err)
 {
-    memset(st, 0, sizeof *st);
+    *states = NULL;
     memset(meta, 0, sizeof *meta);
     rd r = {path ? path : "", err};
     struct stat sb;
@@ -602,34 +823,98 @@ td_status td_ckpt_read(const char *path, td_state *st, td_ckpt_meta *meta, td_er
         td_h5_quiet_end(&q);
         return e;
     }
-    e = read_file(&r, f, st, meta);
+    int replicas = 0;
+    e = read_file(&r, f, states, &replicas, meta);
     H5Fclose(f);
     H5Eclear2(H5E_DEFAULT);
     td_h5_quiet_end(&q);
+    meta->replicas = replicas;
     if (e != TD_OK) {
-        td_state_free(st);
-        memset(st, 0, sizeof *st);
+        td_ckpt_states_free(*states, replicas);
+        *states = NULL;
         td_ckpt_meta_free(meta);
     }
     return e;
 }
 
+/* The single-tissue readers refuse an ensemble rather than take one replica of it. */
+static td_status not_single(const char *path, int replicas, td_error *err)
+{
+    rd r = {path, err};
+    char m[96];
+    snprintf(m, sizeof m, "holds an ensemble of %d replicas; restore it as an ensemble",
+             replicas);
+    return bad(&r, "%s", m);
+}
+
+td_status td_ckpt_read(const char *path, td_state *st, td_ckpt_meta *meta, td_error *err)
+{
+    memset(st, 0, sizeof *st);
+    td_state *all = NULL;
+    td_status e = td_ckpt_read_ens(path, &all, meta, err);
+    if (e != TD_OK)
+        return e;
+    int R = meta->replicas;
+    if (R != 1) {
+        td_ckpt_states_free(all, R);
+        td_ckpt_meta_free(meta);
+        return not_single(path, R, err);
+    }
+    *st = all[0]; /* the arrays move to the caller */
+    free(all);
+    return TD_OK;
+}
+
+td_sim **td_ckpt_load_sims(const char *path, td_ckpt_meta *meta, td_error *err)
+{
+    td_state *st = NULL;
+    if (td_ckpt_read_ens(path, &st, meta, err) != TD_OK)
+        return NULL;
+    int R = meta->replicas;
+    td_sim **sims = calloc((size_t)R, sizeof *sims);
+    int k = 0;
+    for (; sims && k < R; k++)
+        if (!(sims[k] = td_sim_from_state(&st[k], err)))
+            break;
+    td_ckpt_states_free(st, R);
+    if (sims && k == R)
+        return sims;
+    if (!sims) {
+        td_h5_fail(err, TD_ERR_NOMEM, "checkpoint: out of memory");
+    } else if (err) {
+        char m[200], who[32] = "";
+        snprintf(m, sizeof m, "%.199s", err->msg);
+        if (R > 1)
+            snprintf(who, sizeof who, "replica %d: ", k);
+        snprintf(err->msg, sizeof err->msg, "checkpoint '%.80s': %sinconsistent state: %s",
+                 path, who, m);
+        err->code = TD_ERR_STATE;
+    }
+    td_ckpt_sims_free(sims, R);
+    td_ckpt_meta_free(meta);
+    return NULL;
+}
+
+void td_ckpt_sims_free(td_sim **sims, int replicas)
+{
+    for (int k = 0; sims && k < replicas; k++)
+        td_sim_free(sims[k]);
+    free(sims);
+}
+
 td_sim *td_ckpt_load_sim(const char *path, td_ckpt_meta *meta, td_error *err)
 {
-    td_state st;
-    if (td_ckpt_read(path, &st, meta, err) != TD_OK)
+    td_sim **sims = td_ckpt_load_sims(path, meta, err);
+    if (!sims)
         return NULL;
-    td_sim *sim = td_sim_from_state(&st, err);
-    td_state_free(&st);
-    if (!sim) {
-        if (err) {
-            char m[200];
-            snprintf(m, sizeof m, "%.199s", err->msg);
-            snprintf(err->msg, sizeof err->msg, "checkpoint '%.80s': inconsistent state: %s",
-                     path, m);
-            err->code = TD_ERR_STATE;
-        }
+    int R = meta->replicas;
+    if (R != 1) {
+        td_ckpt_sims_free(sims, R);
         td_ckpt_meta_free(meta);
+        not_single(path, R, err);
+        return NULL;
     }
+    td_sim *sim = sims[0];
+    free(sims);
     return sim;
 }

@@ -7,6 +7,7 @@
  */
 #include <errno.h>
 #include <limits.h>
+#include <math.h>
 #include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -19,11 +20,16 @@
 #include "tissued/h5.h"
 #include "tissued_build.h"
 
-/* Time-series datasets of the observables (all share one step and one time dataset). */
+/* Time-series datasets of the observables (all share one step and one time dataset). The
+   first OBS_N_REPLICA differ between replicas (with R > 1: value = the ensemble mean, plus se
+   and the per-replica values); strain and shear_rate are common to every replica. */
 enum {
     OBS_SXX, OBS_SXY, OBS_SYY, OBS_SXX_AW, OBS_SXY_AW, OBS_SYY_AW, OBS_ENERGY, OBS_SHAPE,
     OBS_MIN_AREA, OBS_AREA_SUM, OBS_STRAIN, OBS_SHEAR_RATE, OBS_N_DOUBLE
 };
+#define OBS_N_REPLICA OBS_STRAIN
+/* t1_count's index among the per-replica series (mean, se, replicas): after the doubles */
+#define OBS_T1 OBS_N_REPLICA
 static const char *const obs_names[OBS_N_DOUBLE] = {
     "stress_xx", "stress_xy", "stress_yy", "stress_xx_aw", "stress_xy_aw", "stress_yy_aw",
     "energy", "shape_index", "min_area", "area_sum", "strain", "shear_rate"};
@@ -33,10 +39,35 @@ enum { CF_A0, CF_P0, CF_AREA, CF_PERIM, CF_TENSION, CF_PRESSURE, CF_POLARITY, CF
 static const char *const cell_field_names[CF_N_DOUBLE] = {
     "A0", "P0", "area", "perimeter", "tension", "pressure", "polarity"};
 
+/* One replica's snapshot datasets: /particles and /tissue (R = 1), /replicas/<r>/... (R > 1). */
+typedef struct {
+    td_h5_ext step, time, position, cell_field[CF_N_DOUBLE], cell_type;
+    td_h5_ext le_strain, le_offset;
+    td_h5_ext cell_offsets, cell_start, cell_count, cell_indices;
+    td_h5_ext edge_start, edge_count, edge_vertices, edge_cells, edge_tension;
+} rec_frames;
+
+#define FRAMES_N_EXTS (15 + CF_N_DOUBLE)
+
+static int frames_exts(rec_frames *f, td_h5_ext **out)
+{
+    td_h5_ext *fixed[] = {&f->step, &f->time, &f->position, &f->cell_type, &f->le_strain,
+                          &f->le_offset, &f->cell_offsets, &f->cell_start, &f->cell_count,
+                          &f->cell_indices, &f->edge_start, &f->edge_count, &f->edge_vertices,
+                          &f->edge_cells, &f->edge_tension};
+    int n = 0;
+    for (size_t i = 0; i < sizeof fixed / sizeof fixed[0]; i++)
+        out[n++] = fixed[i];
+    for (int i = 0; i < CF_N_DOUBLE; i++)
+        out[n++] = &f->cell_field[i];
+    return n;
+}
+
 struct td_rec {
     hid_t file;
     bool close_failed; /* the file's last data did not reach the disk (td_h5_close_file) */
     char *path;
+    int replicas;
     int n_cells, n_vertices;
     int flush_every;
     double flush_seconds;
@@ -44,24 +75,25 @@ struct td_rec {
     double last_flush_wall;
 
     /* Observable samples not yet in the file: written with one append per dataset at the
-       next flush (a SWMR reader sees data only after a flush anyway). */
+       next flush (a SWMR reader sees data only after a flush anyway). Per-replica series
+       hold R values per sample (sample-major), common ones one. */
     int n_pend, cap_pend;
     int64_t *pend_step, *pend_t1;
     double *pend_time, *pend_vals[OBS_N_DOUBLE];
     int32_t *pend_stage;
+    double *pend_mean[OBS_N_REPLICA + 1], *pend_se[OBS_N_REPLICA + 1]; /* R > 1 only */
+    double *t1_scratch; /* [R]: one sample's T1 counts as doubles */
 
     td_h5_ext obs_step, obs_time, obs[OBS_N_DOUBLE], obs_t1, obs_stage;
+    td_h5_ext obs_se[OBS_N_REPLICA + 1], obs_rep[OBS_N_REPLICA + 1]; /* R > 1 only */
 
-    td_h5_ext snap_step, snap_time, position, cell_field[CF_N_DOUBLE], cell_type;
-    td_h5_ext le_strain, le_offset;
-    td_h5_ext cell_offsets, cell_start, cell_count, cell_indices;
-    td_h5_ext edge_start, edge_count, edge_vertices, edge_cells, edge_tension;
+    rec_frames *frames; /* [replicas] */
 
     td_h5_ext param_log;
     hid_t param_row_type;
     hid_t last_flush_ds;
 
-    /* snapshot scratch buffers, sized at create */
+    /* snapshot scratch buffers, sized at create, shared by the replicas */
     double *xy, *fields[CF_N_DOUBLE];
     int *offsets, *indices, *edge_v, *edge_c;
     double *edge_t;
@@ -94,32 +126,50 @@ static void utc_now(char *buf, size_t n)
     strftime(buf, n, "%Y-%m-%dT%H:%M:%SZ", &tm);
 }
 
-/* Every appendable dataset of a recorder, for initialisation and closing. */
+/* Every appendable dataset of a recorder but the snapshots', for initialisation and closing. */
 static int rec_exts(td_rec *r, td_h5_ext **out)
 {
-    td_h5_ext *fixed[] = {&r->obs_step, &r->obs_time, &r->obs_t1, &r->obs_stage, &r->snap_step,
-                          &r->snap_time, &r->position, &r->cell_type, &r->le_strain,
-                          &r->le_offset, &r->cell_offsets, &r->cell_start, &r->cell_count,
-                          &r->cell_indices, &r->edge_start, &r->edge_count, &r->edge_vertices,
-                          &r->edge_cells, &r->edge_tension, &r->param_log};
+    td_h5_ext *fixed[] = {&r->obs_step, &r->obs_time, &r->obs_t1, &r->obs_stage, &r->param_log};
     int n = 0;
     for (size_t i = 0; i < sizeof fixed / sizeof fixed[0]; i++)
         out[n++] = fixed[i];
     for (int i = 0; i < OBS_N_DOUBLE; i++)
         out[n++] = &r->obs[i];
-    for (int i = 0; i < CF_N_DOUBLE; i++)
-        out[n++] = &r->cell_field[i];
+    for (int i = 0; i <= OBS_N_REPLICA; i++) {
+        out[n++] = &r->obs_se[i];
+        out[n++] = &r->obs_rep[i];
+    }
     return n;
 }
 
-#define REC_MAX_EXTS (20 + OBS_N_DOUBLE + CF_N_DOUBLE)
+#define REC_MAX_EXTS (5 + OBS_N_DOUBLE + 2 * (OBS_N_REPLICA + 1))
+
+/* Mark every dataset id invalid, so that closing closes only what exists. */
+static void rec_init_ids(td_rec *r)
+{
+    r->file = r->param_row_type = r->last_flush_ds = -1;
+    td_h5_ext *all[REC_MAX_EXTS > FRAMES_N_EXTS ? REC_MAX_EXTS : FRAMES_N_EXTS];
+    int n = rec_exts(r, all);
+    for (int i = 0; i < n; i++)
+        all[i]->ds = -1;
+    for (int k = 0; r->frames && k < r->replicas; k++) {
+        n = frames_exts(&r->frames[k], all);
+        for (int i = 0; i < n; i++)
+            all[i]->ds = -1;
+    }
+}
 
 static void rec_close_ids(td_rec *r)
 {
-    td_h5_ext *all[REC_MAX_EXTS];
+    td_h5_ext *all[REC_MAX_EXTS > FRAMES_N_EXTS ? REC_MAX_EXTS : FRAMES_N_EXTS];
     int n = rec_exts(r, all);
     for (int i = 0; i < n; i++)
         td_h5_ext_close(all[i]);
+    for (int k = 0; r->frames && k < r->replicas; k++) {
+        n = frames_exts(&r->frames[k], all);
+        for (int i = 0; i < n; i++)
+            td_h5_ext_close(all[i]);
+    }
     if (r->param_row_type >= 0)
         H5Tclose(r->param_row_type);
     r->param_row_type = -1;
@@ -151,6 +201,12 @@ static void rec_free(td_rec *r)
     free(r->pend_stage);
     for (int i = 0; i < OBS_N_DOUBLE; i++)
         free(r->pend_vals[i]);
+    for (int i = 0; i <= OBS_N_REPLICA; i++) {
+        free(r->pend_mean[i]);
+        free(r->pend_se[i]);
+    }
+    free(r->t1_scratch);
+    free(r->frames);
     free(r);
 }
 
@@ -191,7 +247,29 @@ static int write_parameters(hid_t f, const td_sim *sim, const td_state *st)
     return rc;
 }
 
-static int write_provenance(td_rec *r, const td_rec_options *o, const td_state *st)
+/* With R > 1: /provenance@replicas and the replicas' seeds (/provenance/replica_seeds [R]). */
+static int write_replicas(hid_t g, int replicas, const uint64_t *seeds)
+{
+    if (replicas == 1)
+        return 0; /* R = 1 files keep the single-run layout exactly */
+    int64_t R = replicas;
+    hsize_t n = (hsize_t)replicas;
+    hid_t sp = H5Screate_simple(1, &n, NULL);
+    hid_t d = sp >= 0 ? H5Dcreate2(g, "replica_seeds", H5T_STD_U64LE, sp, H5P_DEFAULT,
+                                   H5P_DEFAULT, H5P_DEFAULT)
+                      : -1;
+    int rc = td_h5_attr_i64(g, "replicas", &R, 1);
+    if (d < 0 || H5Dwrite(d, H5T_NATIVE_UINT64, H5S_ALL, H5S_ALL, H5P_DEFAULT, seeds) < 0)
+        rc = -1;
+    if (d >= 0)
+        H5Dclose(d);
+    if (sp >= 0)
+        H5Sclose(sp);
+    return rc;
+}
+
+static int write_provenance(td_rec *r, const td_rec_options *o, const td_state *st,
+                            const uint64_t *seeds)
 {
     hid_t g = td_h5_group(r->file, "provenance");
     if (g < 0)
@@ -209,6 +287,7 @@ static int write_provenance(td_rec *r, const td_rec_options *o, const td_state *
     rc |= td_h5_attr_i64(g, "start_step", &start[0], 1);
     rc |= td_h5_attr_f64(g, "start_time", &st->time, 1);
     rc |= td_h5_write_str_dataset(g, "scene_json", o->scene_json ? o->scene_json : "");
+    rc |= write_replicas(g, r->replicas, seeds);
     /* Rewritten at every flush: the time the file was last made consistent. */
     hid_t t = H5Tcopy(H5T_C_S1);
     H5Tset_size(t, 32);
@@ -237,10 +316,23 @@ static int write_provenance(td_rec *r, const td_rec_options *o, const td_state *
 
 static hsize_t min_h(hsize_t a, hsize_t b) { return a < b ? a : b; }
 
-/* Observables: /observables/<name>/{step,time,value}, step and time shared by hard links. */
+/* "prefix" + name in buf (prefix "" for the single-run layout, "replicas/3/" for a replica). */
+static const char *at(char *buf, size_t n, const char *prefix, const char *name)
+{
+    snprintf(buf, n, "%s%s", prefix, name);
+    return buf;
+}
+
+/*
+ * Observables: /observables/<name>/{step,time,value}, step and time shared by hard links.
+ * With R > 1 every per-replica series also has se [n] and replicas [n, R], and its value is
+ * the ensemble mean (float64, t1_count too).
+ */
 static int create_observables(td_rec *r)
 {
     hid_t f = r->file;
+    bool ens = r->replicas > 1;
+    hsize_t R = (hsize_t)r->replicas;
     if (td_h5_ext_create(&r->obs_step, f, "observables/stress_xy/step", H5T_STD_I64LE,
                          H5T_NATIVE_INT64, 1, NULL, 1024, -1) < 0 ||
         td_h5_ext_create(&r->obs_time, f, "observables/stress_xy/time", H5T_IEEE_F64LE,
@@ -253,11 +345,27 @@ static int create_observables(td_rec *r)
                              1024, -1) < 0)
             return -1;
     }
-    if (td_h5_ext_create(&r->obs_t1, f, "observables/t1_count/value", H5T_STD_I64LE,
-                         H5T_NATIVE_INT64, 1, NULL, 1024, -1) < 0 ||
+    if ((ens ? td_h5_ext_create(&r->obs_t1, f, "observables/t1_count/value", H5T_IEEE_F64LE,
+                                H5T_NATIVE_DOUBLE, 1, NULL, 1024, -1)
+             : td_h5_ext_create(&r->obs_t1, f, "observables/t1_count/value", H5T_STD_I64LE,
+                                H5T_NATIVE_INT64, 1, NULL, 1024, -1)) < 0 ||
         td_h5_ext_create(&r->obs_stage, f, "observables/stage/value", H5T_STD_I32LE,
                          H5T_NATIVE_INT32, 1, NULL, 1024, -1) < 0)
         return -1;
+    /* chunks of about 1024 values, whatever R */
+    hsize_t rows = R >= 1024 ? 1 : 1024 / R;
+    for (int i = 0; ens && i <= OBS_N_REPLICA; i++) {
+        const char *n = i < OBS_N_REPLICA ? obs_names[i] : "t1_count";
+        bool t1 = i == OBS_T1;
+        snprintf(name, sizeof name, "observables/%s/se", n);
+        if (td_h5_ext_create(&r->obs_se[i], f, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 1, NULL,
+                             1024, -1) < 0)
+            return -1;
+        snprintf(name, sizeof name, "observables/%s/replicas", n);
+        if (td_h5_ext_create(&r->obs_rep[i], f, name, t1 ? H5T_STD_I64LE : H5T_IEEE_F64LE,
+                             t1 ? H5T_NATIVE_INT64 : H5T_NATIVE_DOUBLE, 2, &R, rows, -1) < 0)
+            return -1;
+    }
     const char *extra[] = {"t1_count", "stage"};
     for (int i = 0; i < OBS_N_DOUBLE + 2; i++) {
         const char *n = i < OBS_N_DOUBLE ? obs_names[i] : extra[i - OBS_N_DOUBLE];
@@ -273,24 +381,28 @@ static int create_observables(td_rec *r)
     return 0;
 }
 
-/* Snapshots: H5MD particle groups for vertices and cells, our /tissue group for the rest. */
-static int create_snapshots(td_rec *r, const td_state *st, int deflate)
+/* Snapshots of one replica under prefix: H5MD particle groups for vertices and cells, our
+   tissue group for the rest. */
+static int create_snapshots(td_rec *r, rec_frames *fr, const char *prefix, const td_state *st,
+                            int deflate)
 {
     hid_t f = r->file;
+    char b1[160], b2[160];
     hsize_t V = (hsize_t)st->n_vertices, N = (hsize_t)st->n_cells;
     hsize_t inner2[2] = {V, 2};
-    if (td_h5_ext_create(&r->snap_step, f, "particles/vertices/position/step", H5T_STD_I64LE,
-                         H5T_NATIVE_INT64, 1, NULL, 256, -1) < 0 ||
-        td_h5_ext_create(&r->snap_time, f, "particles/vertices/position/time", H5T_IEEE_F64LE,
-                         H5T_NATIVE_DOUBLE, 1, NULL, 256, -1) < 0 ||
-        td_h5_ext_create(&r->position, f, "particles/vertices/position/value", H5T_IEEE_F64LE,
-                         H5T_NATIVE_DOUBLE, 3, inner2, 1, deflate) < 0)
+    if (td_h5_ext_create(&fr->step, f, at(b1, sizeof b1, prefix, "particles/vertices/position/step"),
+                         H5T_STD_I64LE, H5T_NATIVE_INT64, 1, NULL, 256, -1) < 0 ||
+        td_h5_ext_create(&fr->time, f, at(b1, sizeof b1, prefix, "particles/vertices/position/time"),
+                         H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 1, NULL, 256, -1) < 0 ||
+        td_h5_ext_create(&fr->position, f,
+                         at(b1, sizeof b1, prefix, "particles/vertices/position/value"),
+                         H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 3, inner2, 1, deflate) < 0)
         return -1;
     /* H5MD box (every particle group has one): fixed edges; the Lees-Edwards strain and
        offset are time series in /tissue. */
     const char *boxes[] = {"particles/vertices/box", "particles/cells/box"};
     for (int b = 0; b < 2; b++) {
-        hid_t box = td_h5_group(f, boxes[b]);
+        hid_t box = td_h5_group(f, at(b1, sizeof b1, prefix, boxes[b]));
         if (box < 0)
             return -1;
         int32_t dim = 2;
@@ -302,56 +414,87 @@ static int create_snapshots(td_rec *r, const td_state *st, int deflate)
         if (rc)
             return -1;
     }
-    if (link_hard(f, "particles/vertices/position/step", "tissue/step") < 0 ||
-        link_hard(f, "particles/vertices/position/time", "tissue/time") < 0)
+    char pos_step[160], pos_time[160];
+    at(pos_step, sizeof pos_step, prefix, "particles/vertices/position/step");
+    at(pos_time, sizeof pos_time, prefix, "particles/vertices/position/time");
+    if (link_hard(f, pos_step, at(b1, sizeof b1, prefix, "tissue/step")) < 0 ||
+        link_hard(f, pos_time, at(b2, sizeof b2, prefix, "tissue/time")) < 0)
         return -1;
     char name[128];
     for (int i = 0; i < CF_N_DOUBLE; i++) {
         snprintf(name, sizeof name, "particles/cells/%s/value", cell_field_names[i]);
-        if (td_h5_ext_create(&r->cell_field[i], f, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 2,
-                             &N, 1, deflate) < 0)
+        if (td_h5_ext_create(&fr->cell_field[i], f, at(b1, sizeof b1, prefix, name),
+                             H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 2, &N, 1, deflate) < 0)
             return -1;
     }
-    if (td_h5_ext_create(&r->cell_type, f, "particles/cells/type/value", H5T_STD_U8LE,
-                         H5T_NATIVE_UINT8, 2, &N, 1, deflate) < 0)
+    if (td_h5_ext_create(&fr->cell_type, f, at(b1, sizeof b1, prefix, "particles/cells/type/value"),
+                         H5T_STD_U8LE, H5T_NATIVE_UINT8, 2, &N, 1, deflate) < 0)
         return -1;
     for (int i = 0; i <= CF_N_DOUBLE; i++) {
         const char *n = i < CF_N_DOUBLE ? cell_field_names[i] : "type";
         char s[128], t[128];
         snprintf(s, sizeof s, "particles/cells/%s/step", n);
         snprintf(t, sizeof t, "particles/cells/%s/time", n);
-        if (link_hard(f, "particles/vertices/position/step", s) < 0 ||
-            link_hard(f, "particles/vertices/position/time", t) < 0)
+        if (link_hard(f, pos_step, at(b1, sizeof b1, prefix, s)) < 0 ||
+            link_hard(f, pos_time, at(b2, sizeof b2, prefix, t)) < 0)
             return -1;
     }
     /* Our group: Lees-Edwards per frame and the topology as CSR in flat appendable arrays. */
     hsize_t N1 = N + 1;
     hsize_t flat_chunk = min_h(65536, 6 * N > 1024 ? 6 * N : 1024);
     hsize_t two = 2;
-    if (td_h5_ext_create(&r->le_strain, f, "tissue/lees_edwards/strain", H5T_IEEE_F64LE,
-                         H5T_NATIVE_DOUBLE, 1, NULL, 256, -1) < 0 ||
-        td_h5_ext_create(&r->le_offset, f, "tissue/lees_edwards/offset", H5T_IEEE_F64LE,
-                         H5T_NATIVE_DOUBLE, 1, NULL, 256, -1) < 0 ||
-        td_h5_ext_create(&r->cell_offsets, f, "tissue/cells/offsets", H5T_STD_I32LE,
-                         H5T_NATIVE_INT32, 2, &N1, 1, deflate) < 0 ||
-        td_h5_ext_create(&r->cell_start, f, "tissue/cells/start", H5T_STD_I64LE,
-                         H5T_NATIVE_INT64, 1, NULL, 256, -1) < 0 ||
-        td_h5_ext_create(&r->cell_count, f, "tissue/cells/count", H5T_STD_I64LE,
-                         H5T_NATIVE_INT64, 1, NULL, 256, -1) < 0 ||
-        td_h5_ext_create(&r->cell_indices, f, "tissue/cells/indices", H5T_STD_I32LE,
-                         H5T_NATIVE_INT32, 1, NULL, flat_chunk, deflate) < 0 ||
-        td_h5_ext_create(&r->edge_start, f, "tissue/edges/start", H5T_STD_I64LE,
-                         H5T_NATIVE_INT64, 1, NULL, 256, -1) < 0 ||
-        td_h5_ext_create(&r->edge_count, f, "tissue/edges/count", H5T_STD_I64LE,
-                         H5T_NATIVE_INT64, 1, NULL, 256, -1) < 0 ||
-        td_h5_ext_create(&r->edge_vertices, f, "tissue/edges/vertices", H5T_STD_I32LE,
-                         H5T_NATIVE_INT32, 2, &two, flat_chunk / 2, deflate) < 0 ||
-        td_h5_ext_create(&r->edge_cells, f, "tissue/edges/cells", H5T_STD_I32LE,
-                         H5T_NATIVE_INT32, 2, &two, flat_chunk / 2, deflate) < 0 ||
-        td_h5_ext_create(&r->edge_tension, f, "tissue/edges/tension", H5T_IEEE_F64LE,
-                         H5T_NATIVE_DOUBLE, 1, NULL, flat_chunk / 2, deflate) < 0)
-        return -1;
+    struct {
+        td_h5_ext *e;
+        const char *name;
+        hid_t ft, mt;
+        int rank;
+        const hsize_t *inner;
+        hsize_t rows;
+        int deflate;
+    } ds[] = {
+        {&fr->le_strain, "tissue/lees_edwards/strain", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 1, NULL, 256, -1},
+        {&fr->le_offset, "tissue/lees_edwards/offset", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 1, NULL, 256, -1},
+        {&fr->cell_offsets, "tissue/cells/offsets", H5T_STD_I32LE, H5T_NATIVE_INT32, 2, &N1, 1, deflate},
+        {&fr->cell_start, "tissue/cells/start", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, NULL, 256, -1},
+        {&fr->cell_count, "tissue/cells/count", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, NULL, 256, -1},
+        {&fr->cell_indices, "tissue/cells/indices", H5T_STD_I32LE, H5T_NATIVE_INT32, 1, NULL, flat_chunk, deflate},
+        {&fr->edge_start, "tissue/edges/start", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, NULL, 256, -1},
+        {&fr->edge_count, "tissue/edges/count", H5T_STD_I64LE, H5T_NATIVE_INT64, 1, NULL, 256, -1},
+        {&fr->edge_vertices, "tissue/edges/vertices", H5T_STD_I32LE, H5T_NATIVE_INT32, 2, &two, flat_chunk / 2, deflate},
+        {&fr->edge_cells, "tissue/edges/cells", H5T_STD_I32LE, H5T_NATIVE_INT32, 2, &two, flat_chunk / 2, deflate},
+        {&fr->edge_tension, "tissue/edges/tension", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 1, NULL, flat_chunk / 2, deflate},
+    };
+    for (size_t i = 0; i < sizeof ds / sizeof ds[0]; i++)
+        if (td_h5_ext_create(ds[i].e, f, at(b1, sizeof b1, prefix, ds[i].name), ds[i].ft,
+                             ds[i].mt, ds[i].rank, ds[i].inner, ds[i].rows, ds[i].deflate) < 0)
+            return -1;
     return 0;
+}
+
+/*
+ * Every replica's snapshot datasets. R = 1: /particles and /tissue. R > 1: /replicas/<r>/
+ * holds replica r's (with @seed), and /particles, /tissue are hard links to replica 0's, so
+ * that a reader of single runs shows replica 0.
+ */
+static int create_all_snapshots(td_rec *r, const td_state *st, const uint64_t *seeds,
+                                int deflate)
+{
+    if (r->replicas == 1)
+        return create_snapshots(r, &r->frames[0], "", st, deflate);
+    char prefix[64];
+    for (int k = 0; k < r->replicas; k++) {
+        snprintf(prefix, sizeof prefix, "replicas/%d", k);
+        hid_t g = td_h5_group(r->file, prefix);
+        if (g < 0)
+            return -1;
+        int rc = td_h5_attr_u64(g, "seed", &seeds[k], 1);
+        H5Gclose(g);
+        snprintf(prefix, sizeof prefix, "replicas/%d/", k);
+        if (rc || create_snapshots(r, &r->frames[k], prefix, st, deflate) < 0)
+            return -1;
+    }
+    return link_hard(r->file, "replicas/0/particles", "particles") |
+           link_hard(r->file, "replicas/0/tissue", "tissue");
 }
 
 static int alloc_buffers(td_rec *r)
@@ -368,14 +511,20 @@ static int alloc_buffers(td_rec *r)
     r->edge_v = malloc(sizeof(int) * 2 * (size_t)r->max_edges);
     r->edge_c = malloc(sizeof(int) * 2 * (size_t)r->max_edges);
     r->edge_t = malloc(sizeof(double) * (size_t)r->max_edges);
-    size_t cap = (size_t)r->flush_every;
+    size_t cap = (size_t)r->flush_every, R = (size_t)r->replicas;
     r->cap_pend = r->flush_every;
     r->pend_step = malloc(sizeof(int64_t) * cap);
-    r->pend_t1 = malloc(sizeof(int64_t) * cap);
+    r->pend_t1 = malloc(sizeof(int64_t) * cap * R);
     r->pend_time = malloc(sizeof(double) * cap);
     r->pend_stage = malloc(sizeof(int32_t) * cap);
     for (int i = 0; i < OBS_N_DOUBLE; i++)
-        if (!(r->pend_vals[i] = malloc(sizeof(double) * cap)))
+        if (!(r->pend_vals[i] = malloc(sizeof(double) * cap * (i < OBS_N_REPLICA ? R : 1))))
+            return -1;
+    if (!(r->t1_scratch = malloc(sizeof(double) * R)))
+        return -1;
+    for (int i = 0; R > 1 && i <= OBS_N_REPLICA; i++)
+        if (!(r->pend_mean[i] = malloc(sizeof(double) * cap)) ||
+            !(r->pend_se[i] = malloc(sizeof(double) * cap)))
             return -1;
     if (!r->xy || !r->offsets || !r->indices || !r->edge_v || !r->edge_c || !r->edge_t ||
         !r->pend_step || !r->pend_t1 || !r->pend_time || !r->pend_stage)
@@ -386,13 +535,48 @@ static int alloc_buffers(td_rec *r)
     return 0;
 }
 
-td_rec *td_rec_create(const char *path, const td_sim *sim, const td_rec_options *opt,
-                      td_error *err)
+/* The states of every replica (for the layout: sizes, box, seeds), checked to agree. */
+static td_status export_all(td_sim *const *sims, int replicas, td_state *st, uint64_t *seeds,
+                            td_error *err)
 {
-    if (!path || !path[0] || !sim) {
+    for (int k = 0; k < replicas; k++) {
+        td_state s;
+        td_status rc = td_sim_export_state(sims[k], k == 0 ? st : &s, err);
+        if (rc != TD_OK) {
+            if (k > 0)
+                td_state_free(st);
+            return rc;
+        }
+        if (k == 0) {
+            seeds[0] = st->seed;
+            continue;
+        }
+        seeds[k] = s.seed;
+        bool same = s.n_cells == st->n_cells && s.n_vertices == st->n_vertices &&
+                    s.step == st->step && s.Lx == st->Lx && s.Ly == st->Ly;
+        td_state_free(&s);
+        if (!same) {
+            td_state_free(st);
+            td_h5_fail(err, TD_ERR_INVALID,
+                       "record: replica %d differs from replica 0 in size, box or step", k);
+            return TD_ERR_INVALID;
+        }
+    }
+    return TD_OK;
+}
+
+td_rec *td_rec_create_ens(const char *path, td_sim *const *sims, int replicas,
+                          const td_rec_options *opt, td_error *err)
+{
+    if (!path || !path[0] || !sims || replicas < 1) {
         td_h5_fail(err, TD_ERR_INVALID, "record: no file name or no simulation");
         return NULL;
     }
+    for (int k = 0; k < replicas; k++)
+        if (!sims[k]) {
+            td_h5_fail(err, TD_ERR_INVALID, "record: replica %d has no simulation", k);
+            return NULL;
+        }
     td_rec_options o;
     td_rec_options_default(&o);
     if (opt)
@@ -411,9 +595,15 @@ td_rec *td_rec_create(const char *path, const td_sim *sim, const td_rec_options 
     const char *base = slash ? slash + 1 : path; /* messages name the file, not its directory */
     char tmp[PATH_MAX];
     tmp[0] = '\0';
+    uint64_t *seeds = malloc(sizeof *seeds * (size_t)replicas);
+    if (!seeds) {
+        td_h5_fail(err, TD_ERR_NOMEM, "record: out of memory");
+        return NULL;
+    }
     td_state st;
     td_error e2;
-    if (td_sim_export_state(sim, &st, &e2) != TD_OK) {
+    if (export_all(sims, replicas, &st, seeds, &e2) != TD_OK) {
+        free(seeds);
         if (err)
             *err = e2;
         return NULL;
@@ -422,16 +612,13 @@ td_rec *td_rec_create(const char *path, const td_sim *sim, const td_rec_options 
     td_h5_quiet_begin(&q);
     td_rec *r = calloc(1, sizeof *r);
     hid_t fapl = -1;
-    if (!r) {
+    if (!r || !(r->frames = calloc((size_t)replicas, sizeof *r->frames))) {
         td_h5_fail(err, TD_ERR_NOMEM, "record: out of memory");
         goto fail;
     }
+    r->replicas = replicas;
     /* every id starts invalid so rec_free can close what exists */
-    r->file = r->param_row_type = r->last_flush_ds = -1;
-    td_h5_ext *all[REC_MAX_EXTS];
-    int n_ext = rec_exts(r, all);
-    for (int i = 0; i < n_ext; i++)
-        all[i]->ds = -1;
+    rec_init_ids(r);
     r->path = strdup(path);
     r->n_cells = st.n_cells;
     r->n_vertices = st.n_vertices;
@@ -461,18 +648,20 @@ td_rec *td_rec_create(const char *path, const td_sim *sim, const td_rec_options 
     r->file = td_h5_create_temp(path, fapl, tmp, sizeof tmp, "record", err);
     if (r->file < 0)
         goto fail;
-    if (td_h5_write_h5md(r->file, author) < 0 || write_parameters(r->file, sim, &st) < 0 ||
-        write_provenance(r, &o, &st) < 0 || create_observables(r) < 0 ||
-        create_snapshots(r, &st, o.deflate < 0 ? -1 : o.deflate) < 0) {
+    if (td_h5_write_h5md(r->file, author) < 0 || write_parameters(r->file, sims[0], &st) < 0 ||
+        write_provenance(r, &o, &st, seeds) < 0 || create_observables(r) < 0 ||
+        create_all_snapshots(r, &st, seeds, o.deflate < 0 ? -1 : o.deflate) < 0) {
         td_h5_fail(err, TD_ERR_INVALID, "record: cannot lay out '%s'", base);
         goto fail;
     }
     H5Pclose(fapl);
     fapl = -1;
     td_state_free(&st);
+    free(seeds);
+    seeds = NULL;
     td_h5_quiet_end(&q);
     /* The starting parameters are the log's first row. */
-    if (td_rec_log_params(r, sim, "start", err) != TD_OK)
+    if (td_rec_log_params_ens(r, sims, replicas, "start", err) != TD_OK)
         goto fail_after;
     td_h5_quiet_begin(&q);
     if (H5Fstart_swmr_write(r->file) < 0) {
@@ -492,6 +681,7 @@ fail:
     if (fapl >= 0)
         H5Pclose(fapl);
     td_state_free(&st);
+    free(seeds);
     rec_free(r);
     td_h5_quiet_end(&q);
     if (tmp[0])
@@ -506,18 +696,31 @@ fail_after:
     return NULL;
 }
 
+td_rec *td_rec_create(const char *path, const td_sim *sim, const td_rec_options *opt,
+                      td_error *err)
+{
+    td_sim *s = (td_sim *)sim; /* only read */
+    return td_rec_create_ens(path, sim ? &s : NULL, 1, opt, err);
+}
+
 /* Append the buffered samples, one call per dataset. */
 static int write_pending(td_rec *r)
 {
     if (r->n_pend == 0)
         return 0;
     hsize_t n = (hsize_t)r->n_pend;
+    bool ens = r->replicas > 1;
     int rc = td_h5_ext_append(&r->obs_step, r->pend_step, n) |
              td_h5_ext_append(&r->obs_time, r->pend_time, n) |
-             td_h5_ext_append(&r->obs_t1, r->pend_t1, n) |
+             td_h5_ext_append(&r->obs_t1, ens ? (void *)r->pend_mean[OBS_T1] : r->pend_t1, n) |
              td_h5_ext_append(&r->obs_stage, r->pend_stage, n);
     for (int i = 0; i < OBS_N_DOUBLE; i++)
-        rc |= td_h5_ext_append(&r->obs[i], r->pend_vals[i], n);
+        rc |= td_h5_ext_append(&r->obs[i], ens && i < OBS_N_REPLICA ? r->pend_mean[i]
+                                                                    : r->pend_vals[i], n);
+    for (int i = 0; ens && i <= OBS_N_REPLICA; i++)
+        rc |= td_h5_ext_append(&r->obs_se[i], r->pend_se[i], n) |
+              td_h5_ext_append(&r->obs_rep[i], i == OBS_T1 ? (void *)r->pend_t1 : r->pend_vals[i],
+                               n);
     r->n_pend = 0;
     return rc;
 }
@@ -555,37 +758,90 @@ td_status td_rec_flush(td_rec *r, td_error *err)
     return s;
 }
 
-td_status td_rec_sample(td_rec *r, td_sim *sim, const td_observables *obs_in, int stage,
-                        td_error *err)
+/* The replicas passed must be the recording's, all at one step. */
+static td_status check_replicas(const td_rec *r, td_sim *const *sims, int replicas,
+                                td_error *err)
 {
-    if (!r || !sim) {
+    if (!r || !sims) {
         td_h5_fail(err, TD_ERR_INVALID, "record: not recording");
         return TD_ERR_INVALID;
     }
-    td_observables o;
-    if (obs_in) {
-        o = *obs_in;
-    } else {
-        td_status s = td_sim_measure(sim, &o, err);
-        if (s != TD_OK)
+    if (replicas != r->replicas) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: '%s' records %d replicas, got %d", r->path,
+                   r->replicas, replicas);
+        return TD_ERR_INVALID;
+    }
+    td_view v0;
+    for (int k = 0; k < replicas; k++) {
+        if (!sims[k]) {
+            td_h5_fail(err, TD_ERR_INVALID, "record: replica %d has no simulation", k);
+            return TD_ERR_INVALID;
+        }
+        td_view v;
+        td_sim_view(sims[k], k == 0 ? &v0 : &v);
+        if (k > 0 && v.step != v0.step) {
+            td_h5_fail(err, TD_ERR_INVALID,
+                       "record: replica %d is at step %lld, replica 0 at step %lld", k,
+                       (long long)v.step, (long long)v0.step);
+            return TD_ERR_INVALID;
+        }
+    }
+    return TD_OK;
+}
+
+/* Mean and standard error (sample standard deviation with n - 1, over sqrt(n)) of x[0..n). */
+static void mean_se(const double *x, int n, double *mean, double *se)
+{
+    double s = 0;
+    for (int k = 0; k < n; k++)
+        s += x[k];
+    double m = s / n, q = 0;
+    for (int k = 0; k < n; k++)
+        q += (x[k] - m) * (x[k] - m);
+    *mean = m;
+    *se = n > 1 ? sqrt(q / (n - 1)) / sqrt((double)n) : 0.0;
+}
+
+td_status td_rec_sample_ens(td_rec *r, td_sim *const *sims, int replicas,
+                            const td_observables *obs_in, int stage, td_error *err)
+{
+    td_status s = check_replicas(r, sims, replicas, err);
+    if (s != TD_OK)
+        return s;
+    int k = r->n_pend, R = replicas;
+    for (int rr = 0; rr < R; rr++) {
+        td_observables o;
+        if (obs_in) {
+            o = obs_in[rr];
+        } else if ((s = td_sim_measure(sims[rr], &o, err)) != TD_OK) {
             return s;
+        }
+        td_view v;
+        td_sim_view(sims[rr], &v);
+        double vals[OBS_N_REPLICA] = {o.sxx,    o.sxy,    o.syy,    o.sxx_aw,      o.sxy_aw,
+                                      o.syy_aw, o.energy, o.shape_index, o.min_area, o.area_sum};
+        for (int i = 0; i < OBS_N_REPLICA; i++)
+            r->pend_vals[i][(size_t)k * R + rr] = vals[i];
+        r->pend_t1[(size_t)k * R + rr] = v.t1_count;
     }
     td_view v;
-    td_sim_view(sim, &v);
+    td_sim_view(sims[0], &v);
     td_params p;
-    td_sim_get_params(sim, &p);
-    double vals[OBS_N_DOUBLE] = {o.sxx, o.sxy, o.syy, o.sxx_aw, o.sxy_aw, o.syy_aw, o.energy,
-                                 o.shape_index, o.min_area, o.area_sum, v.gamma, p.shear_rate};
-    int k = r->n_pend;
+    td_sim_get_params(sims[0], &p);
     r->pend_step[k] = v.step;
     r->pend_time[k] = v.time;
-    r->pend_t1[k] = v.t1_count;
     r->pend_stage[k] = stage;
-    for (int i = 0; i < OBS_N_DOUBLE; i++)
-        r->pend_vals[i][k] = vals[i];
+    r->pend_vals[OBS_STRAIN][k] = v.gamma;
+    r->pend_vals[OBS_SHEAR_RATE][k] = p.shear_rate;
+    if (R > 1) {
+        for (int i = 0; i < OBS_N_REPLICA; i++)
+            mean_se(&r->pend_vals[i][(size_t)k * R], R, &r->pend_mean[i][k], &r->pend_se[i][k]);
+        for (int rr = 0; rr < R; rr++)
+            r->t1_scratch[rr] = (double)r->pend_t1[(size_t)k * R + rr];
+        mean_se(r->t1_scratch, R, &r->pend_mean[OBS_T1][k], &r->pend_se[OBS_T1][k]);
+    }
     r->n_pend++;
     r->n_samples++;
-    td_status s = TD_OK;
     if (r->n_pend >= r->cap_pend ||
         (r->flush_seconds > 0 && wall_now() - r->last_flush_wall >= r->flush_seconds)) {
         td_h5_quiet q;
@@ -594,6 +850,12 @@ td_status td_rec_sample(td_rec *r, td_sim *sim, const td_observables *obs_in, in
         td_h5_quiet_end(&q);
     }
     return s;
+}
+
+td_status td_rec_sample(td_rec *r, td_sim *sim, const td_observables *obs, int stage,
+                        td_error *err)
+{
+    return td_rec_sample_ens(r, &sim, 1, obs, stage, err);
 }
 
 /* Edges from the vertex adjacency: each edge once (lower vertex first), with the two cells it
@@ -629,12 +891,9 @@ static int build_edges(td_rec *r, const td_view *v, const double *tension)
     return ne;
 }
 
-td_status td_rec_snapshot(td_rec *r, td_sim *sim, td_error *err)
+/* One replica's frame appended to its datasets (no flush). */
+static td_status snapshot_one(td_rec *r, rec_frames *fr, td_sim *sim, td_error *err)
 {
-    if (!r || !sim) {
-        td_h5_fail(err, TD_ERR_INVALID, "record: not recording");
-        return TD_ERR_INVALID;
-    }
     td_view v;
     td_sim_view(sim, &v);
     if (v.n_cells != r->n_cells || v.n_vertices != r->n_vertices) {
@@ -671,56 +930,99 @@ td_status td_rec_snapshot(td_rec *r, td_sim *sim, td_error *err)
         td_h5_fail(err, TD_ERR_TOPOLOGY, "record: more edges than 3V/2");
         return TD_ERR_TOPOLOGY;
     }
-    int64_t cstart = (int64_t)r->cell_indices.n, ccount = total;
-    int64_t estart = (int64_t)r->edge_tension.n, ecount = ne;
+    int64_t cstart = (int64_t)fr->cell_indices.n, ccount = total;
+    int64_t estart = (int64_t)fr->edge_tension.n, ecount = ne;
 
     td_h5_quiet q;
     td_h5_quiet_begin(&q);
-    int rc = write_pending(r) | td_h5_ext_append(&r->snap_step, &v.step, 1) |
-             td_h5_ext_append(&r->snap_time, &v.time, 1) |
-             td_h5_ext_append(&r->position, r->xy, 1) |
-             td_h5_ext_append(&r->cell_type, v.cell_type, 1) |
-             td_h5_ext_append(&r->le_strain, &v.gamma, 1) |
-             td_h5_ext_append(&r->le_offset, &v.delta, 1) |
-             td_h5_ext_append(&r->cell_offsets, r->offsets, 1) |
-             td_h5_ext_append(&r->cell_start, &cstart, 1) |
-             td_h5_ext_append(&r->cell_count, &ccount, 1) |
-             td_h5_ext_append(&r->cell_indices, r->indices, (hsize_t)total) |
-             td_h5_ext_append(&r->edge_start, &estart, 1) |
-             td_h5_ext_append(&r->edge_count, &ecount, 1) |
-             td_h5_ext_append(&r->edge_vertices, r->edge_v, (hsize_t)ne) |
-             td_h5_ext_append(&r->edge_cells, r->edge_c, (hsize_t)ne) |
-             td_h5_ext_append(&r->edge_tension, r->edge_t, (hsize_t)ne);
+    int rc = td_h5_ext_append(&fr->step, &v.step, 1) |
+             td_h5_ext_append(&fr->time, &v.time, 1) |
+             td_h5_ext_append(&fr->position, r->xy, 1) |
+             td_h5_ext_append(&fr->cell_type, v.cell_type, 1) |
+             td_h5_ext_append(&fr->le_strain, &v.gamma, 1) |
+             td_h5_ext_append(&fr->le_offset, &v.delta, 1) |
+             td_h5_ext_append(&fr->cell_offsets, r->offsets, 1) |
+             td_h5_ext_append(&fr->cell_start, &cstart, 1) |
+             td_h5_ext_append(&fr->cell_count, &ccount, 1) |
+             td_h5_ext_append(&fr->cell_indices, r->indices, (hsize_t)total) |
+             td_h5_ext_append(&fr->edge_start, &estart, 1) |
+             td_h5_ext_append(&fr->edge_count, &ecount, 1) |
+             td_h5_ext_append(&fr->edge_vertices, r->edge_v, (hsize_t)ne) |
+             td_h5_ext_append(&fr->edge_cells, r->edge_c, (hsize_t)ne) |
+             td_h5_ext_append(&fr->edge_tension, r->edge_t, (hsize_t)ne);
     for (int i = 0; i < CF_N_DOUBLE; i++)
-        rc |= td_h5_ext_append(&r->cell_field[i], r->fields[i], 1);
+        rc |= td_h5_ext_append(&fr->cell_field[i], r->fields[i], 1);
     if (rc) {
         td_h5_fail(err, TD_ERR_INVALID, "record: writing a snapshot to '%s' failed", r->path);
         s = TD_ERR_INVALID;
-    } else {
-        r->n_snapshots++;
-        s = do_flush(r, err);
     }
     td_h5_quiet_end(&q);
     return s;
 }
 
-td_status td_rec_log_params(td_rec *r, const td_sim *sim, const char *source, td_error *err)
+td_status td_rec_snapshot_ens(td_rec *r, td_sim *const *sims, int replicas, td_error *err)
 {
-    if (!r || !sim) {
-        td_h5_fail(err, TD_ERR_INVALID, "record: not recording");
-        return TD_ERR_INVALID;
+    td_status s = check_replicas(r, sims, replicas, err);
+    if (s != TD_OK)
+        return s;
+    td_h5_quiet q;
+    td_h5_quiet_begin(&q);
+    if (write_pending(r) != 0) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: writing samples to '%s' failed", r->path);
+        s = TD_ERR_INVALID;
     }
+    td_h5_quiet_end(&q);
+    for (int k = 0; s == TD_OK && k < replicas; k++) {
+        s = snapshot_one(r, &r->frames[k], sims[k], err);
+        if (s != TD_OK && replicas > 1) {
+            char m[sizeof err->msg];
+            snprintf(m, sizeof m, "%s", err->msg);
+            snprintf(err->msg, sizeof err->msg, "replica %d: %.200s", k, m);
+        }
+    }
+    if (s != TD_OK)
+        return s;
+    r->n_snapshots++;
+    td_h5_quiet_begin(&q);
+    s = do_flush(r, err);
+    td_h5_quiet_end(&q);
+    return s;
+}
+
+td_status td_rec_snapshot(td_rec *r, td_sim *sim, td_error *err)
+{
+    return td_rec_snapshot_ens(r, &sim, 1, err);
+}
+
+td_status td_rec_log_params_ens(td_rec *r, td_sim *const *sims, int replicas,
+                                const char *source, td_error *err)
+{
+    td_status s = check_replicas(r, sims, replicas, err);
+    if (s != TD_OK)
+        return s;
     td_h5_param_row row;
     memset(&row, 0, sizeof row);
     td_view v;
-    td_sim_view(sim, &v);
+    td_sim_view(sims[0], &v);
     row.step = v.step;
     row.time = v.time;
     snprintf(row.source, sizeof row.source, "%s", source ? source : "");
-    td_sim_get_params(sim, &row.p);
+    td_sim_get_params(sims[0], &row.p);
+    /* one log for the ensemble: its parameters are set on every replica at once */
+    const td_param_info *t = td_param_table(NULL);
+    for (int k = 1; k < replicas; k++) {
+        td_params p;
+        td_sim_get_params(sims[k], &p);
+        for (int i = 0; i < td_param_n_live(); i++)
+            if (td_param_get(&t[i], &p) != td_param_get(&t[i], &row.p)) {
+                td_h5_fail(err, TD_ERR_INVALID,
+                           "record: replica %d's %s differs from replica 0's; an ensemble's "
+                           "parameters are common", k, t[i].name);
+                return TD_ERR_INVALID;
+            }
+    }
     td_h5_quiet q;
     td_h5_quiet_begin(&q);
-    td_status s = TD_OK;
     if (td_h5_ext_append(&r->param_log, &row, 1) < 0) {
         td_h5_fail(err, TD_ERR_INVALID, "record: writing the parameter log of '%s' failed",
                    r->path);
@@ -732,6 +1034,12 @@ td_status td_rec_log_params(td_rec *r, const td_sim *sim, const char *source, td
     }
     td_h5_quiet_end(&q);
     return s;
+}
+
+td_status td_rec_log_params(td_rec *r, const td_sim *sim, const char *source, td_error *err)
+{
+    td_sim *s = (td_sim *)sim; /* only read */
+    return td_rec_log_params_ens(r, sim ? &s : NULL, 1, source, err);
 }
 
 td_status td_rec_close(td_rec *r, td_error *err)
@@ -754,4 +1062,5 @@ td_status td_rec_close(td_rec *r, td_error *err)
 
 int64_t td_rec_n_samples(const td_rec *r) { return r ? r->n_samples : 0; }
 int64_t td_rec_n_snapshots(const td_rec *r) { return r ? r->n_snapshots : 0; }
+int td_rec_replicas(const td_rec *r) { return r ? r->replicas : 0; }
 const char *td_rec_path(const td_rec *r) { return r ? r->path : NULL; }
