@@ -17,6 +17,7 @@
 #include <unistd.h>
 
 #include "h5util.h"
+#include "tissued/ensemble.h"
 #include "tissued/h5.h"
 #include "tissued_build.h"
 
@@ -789,19 +790,6 @@ static td_status check_replicas(const td_rec *r, td_sim *const *sims, int replic
     return TD_OK;
 }
 
-/* Mean and standard error (sample standard deviation with n - 1, over sqrt(n)) of x[0..n). */
-static void mean_se(const double *x, int n, double *mean, double *se)
-{
-    double s = 0;
-    for (int k = 0; k < n; k++)
-        s += x[k];
-    double m = s / n, q = 0;
-    for (int k = 0; k < n; k++)
-        q += (x[k] - m) * (x[k] - m);
-    *mean = m;
-    *se = n > 1 ? sqrt(q / (n - 1)) / sqrt((double)n) : 0.0;
-}
-
 td_status td_rec_sample_ens(td_rec *r, td_sim *const *sims, int replicas,
                             const td_observables *obs_in, int stage, td_error *err)
 {
@@ -835,10 +823,11 @@ td_status td_rec_sample_ens(td_rec *r, td_sim *const *sims, int replicas,
     r->pend_vals[OBS_SHEAR_RATE][k] = p.shear_rate;
     if (R > 1) {
         for (int i = 0; i < OBS_N_REPLICA; i++)
-            mean_se(&r->pend_vals[i][(size_t)k * R], R, &r->pend_mean[i][k], &r->pend_se[i][k]);
+            td_ens_mean_se(&r->pend_vals[i][(size_t)k * R], R, 1, &r->pend_mean[i][k],
+                           &r->pend_se[i][k]);
         for (int rr = 0; rr < R; rr++)
             r->t1_scratch[rr] = (double)r->pend_t1[(size_t)k * R + rr];
-        mean_se(r->t1_scratch, R, &r->pend_mean[OBS_T1][k], &r->pend_se[OBS_T1][k]);
+        td_ens_mean_se(r->t1_scratch, R, 1, &r->pend_mean[OBS_T1][k], &r->pend_se[OBS_T1][k]);
     }
     r->n_pend++;
     r->n_samples++;

@@ -59,8 +59,11 @@ test('h5-server-files', test_server_files, suite : 'h5', timeout : 60)
 
 # Ensembles (issue 10): recordings and checkpoints of R replicas. test_ens is also the helper
 # test_ens_h5.py drives (files read with h5py, restart across processes).
-test_ens = executable('test_h5_ens', 'test_ens.c', dependencies : [h5_dep, scene_dep],
+test_ens = executable('test_h5_ens', 'test_ens.c', dependencies : [h5_dep, ensemble_dep],
   include_directories : test_inc)
 test('h5-ens-errors', test_ens, args : ['errors'], suite : 'h5', timeout : 60)
 test('h5-ens-flips', test_ens, args : ['flips'], suite : 'h5', timeout : 120,
   env : ['LSAN_OPTIONS=suppressions=' + meson.current_source_dir() / 'lsan-hdf5.supp'])
+test('h5-ens-files', python3_debian,
+  args : [files('test_ens_h5.py'), test_ens, tissued_exe, meson.project_source_root()],
+  suite : 'h5', timeout : 120)

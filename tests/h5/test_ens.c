@@ -11,8 +11,9 @@
  *   test_ens flips                 every 13th byte of an ensemble checkpoint flipped in turn
  *                                  (these two in a temporary directory of their own)
  *
- * The replicas are built from one small sheared active scene with seeds derived from its
- * seed; T is each sim's thread count (results must not depend on it).
+ * The replicas are a td_ens of one small sheared active scene on T threads (results must not
+ * depend on T); the single files hold the single runs of the replicas' seeds
+ * (td_ens_replica_seed).
  */
 #include <hdf5.h>
 #include <stdbool.h>
@@ -23,6 +24,7 @@
 #include <unistd.h>
 
 #include "check.h"
+#include "tissued/ensemble.h"
 #include "tissued/h5.h"
 
 #define SCENE                                                                              \
@@ -30,10 +32,7 @@
     " \"prepare\": {\"time\": 1.0, \"relax_time\": 0.2}},"                                 \
     " \"dynamics\": {\"shear_rate\": 0.05, \"v\": 1.0}}"
 
-/* Replica seeds for these tests (any distinct seeds do: the layer stores what it is given). */
-static uint64_t replica_seed(uint64_t seed, int r) { return r == 0 ? seed : seed + 7919u * (uint64_t)r; }
-
-static td_sim **build(int R, int T)
+static td_scene scene(void)
 {
     td_scene sc;
     td_error err;
@@ -41,46 +40,77 @@ static td_sim **build(int R, int T)
         fprintf(stderr, "scene: %s\n", err.msg);
         exit(2);
     }
-    td_sim **sims = calloc((size_t)R, sizeof *sims);
-    uint64_t seed = sc.lattice.seed;
-    for (int r = 0; r < R; r++) {
-        sc.lattice.seed = replica_seed(seed, r);
-        sims[r] = td_scene_build(&sc, NULL, &err);
-        if (!sims[r] || td_sim_set_threads(sims[r], T, &err) != TD_OK) {
-            fprintf(stderr, "build replica %d: %s\n", r, err.msg);
-            exit(2);
-        }
+    return sc;
+}
+
+/* The ensemble of R replicas on T threads. */
+static td_ens *build(int R, int T)
+{
+    td_scene sc = scene();
+    td_error err;
+    td_ens *e = td_ens_create(&sc, R, T, NULL, &err);
+    if (!e) {
+        fprintf(stderr, "ensemble: %s\n", err.msg);
+        exit(2);
     }
     td_scene_free(&sc);
-    return sims;
+    return e;
 }
 
-static void step_all(td_sim *const *sims, int R, int64_t n)
+/* Replica r alone: the single run of the scene with its derived seed. */
+static td_sim *build_single(int r)
 {
+    td_scene sc = scene();
     td_error err;
-    for (int r = 0; r < R; r++)
-        if (td_sim_step(sims[r], n, &err) != TD_OK) {
-            fprintf(stderr, "step replica %d: %s\n", r, err.msg);
-            exit(2);
-        }
+    sc.lattice.seed = td_ens_replica_seed(sc.lattice.seed, r);
+    td_sim *sim = td_scene_build(&sc, NULL, &err);
+    if (!sim) {
+        fprintf(stderr, "replica %d alone: %s\n", r, err.msg);
+        exit(2);
+    }
+    td_scene_free(&sc);
+    return sim;
 }
 
-static void set_v_all(td_sim *const *sims, int R, double v)
+/* The driver's calls for an ensemble or a single sim (e NULL: sim). */
+typedef struct {
+    td_ens *e;
+    td_sim *sim;
+} run_of;
+
+static td_sim *const *sims_of(const run_of *w) { return w->e ? td_ens_sims(w->e) : &w->sim; }
+static int replicas_of(const run_of *w) { return w->e ? td_ens_replicas(w->e) : 1; }
+
+static void step_run(run_of *w, int64_t n)
 {
     td_error err;
-    for (int r = 0; r < R; r++) {
-        td_params p;
-        td_sim_get_params(sims[r], &p);
-        p.v = v;
-        if (td_sim_set_params(sims[r], &p, &err) != TD_OK) {
-            fprintf(stderr, "set: %s\n", err.msg);
-            exit(2);
-        }
+    td_status s = w->e ? td_ens_step(w->e, n, &err) : td_sim_step(w->sim, n, &err);
+    if (s != TD_OK) {
+        fprintf(stderr, "step: %s\n", err.msg);
+        exit(2);
     }
 }
 
-/* The recording schedule both the ensemble file and the single files follow. */
-static int record_run(const char *path, td_sim *const *sims, int R)
+static void set_v(run_of *w, double v)
+{
+    td_error err;
+    td_params p;
+    if (w->e)
+        td_ens_get_params(w->e, &p);
+    else
+        td_sim_get_params(w->sim, &p);
+    p.v = v;
+    td_status s = w->e ? td_ens_set_params(w->e, &p, &err) : td_sim_set_params(w->sim, &p, &err);
+    if (s != TD_OK) {
+        fprintf(stderr, "set: %s\n", err.msg);
+        exit(2);
+    }
+}
+
+/* The recording schedule both the ensemble file and the single files follow: samples every
+   20 steps (the ensemble's through td_ens_measure, as `tissued run` does), frames every 100,
+   a `set` at step 120. */
+static int record_run(const char *path, run_of *w)
 {
     td_rec_options o;
     td_rec_options_default(&o);
@@ -88,24 +118,37 @@ static int record_run(const char *path, td_sim *const *sims, int R)
     o.overwrite = true;
     o.flush_every = 4; /* several flushes, a partial last batch */
     td_error err;
-    td_rec *rec = td_rec_create_ens(path, sims, R, &o, &err);
+    int R = replicas_of(w);
+    td_rec *rec = td_rec_create_ens(path, sims_of(w), R, &o, &err);
     CHECK(rec != NULL, "create %s: %s", path, err.msg);
     if (!rec)
         return 1;
     CHECK(td_rec_replicas(rec) == R, "replicas %d", td_rec_replicas(rec));
-    CHECK(td_rec_snapshot_ens(rec, sims, R, &err) == TD_OK, "snapshot: %s", err.msg);
+    CHECK(td_rec_snapshot_ens(rec, sims_of(w), R, &err) == TD_OK, "snapshot: %s", err.msg);
+    td_ens_obs obs = {0};
     for (int k = 1; k <= 10; k++) {
-        step_all(sims, R, 20);
+        step_run(w, 20);
         if (k == 6) {
-            set_v_all(sims, R, 0.4);
-            CHECK(td_rec_log_params_ens(rec, sims, R, "set v", &err) == TD_OK, "log: %s",
+            set_v(w, 0.4);
+            CHECK(td_rec_log_params_ens(rec, sims_of(w), R, "set v", &err) == TD_OK, "log: %s",
                   err.msg);
         }
-        CHECK(td_rec_sample_ens(rec, sims, R, NULL, k < 6 ? 0 : 1, &err) == TD_OK,
+        const td_observables *ob = NULL;
+        if (w->e) {
+            CHECK(td_ens_measure(w->e, &obs, &err) == TD_OK, "measure: %s", err.msg);
+            ob = obs.replica;
+        }
+        CHECK(td_rec_sample_ens(rec, sims_of(w), R, ob, k < 6 ? 0 : 1, &err) == TD_OK,
               "sample: %s", err.msg);
         if (k % 5 == 0)
-            CHECK(td_rec_snapshot_ens(rec, sims, R, &err) == TD_OK, "snapshot: %s", err.msg);
+            CHECK(td_rec_snapshot_ens(rec, sims_of(w), R, &err) == TD_OK, "snapshot: %s",
+                  err.msg);
     }
+    td_ens_obs_free(&obs);
+    /* the wrong number of replicas is refused, the file unharmed */
+    CHECK(td_rec_sample_ens(rec, sims_of(w), R + 1, NULL, 0, &err) != TD_OK &&
+              strstr(err.msg, "replicas"),
+          "a sample of R + 1 replicas was taken: %s", err.msg);
     CHECK(td_rec_n_samples(rec) == 10 && td_rec_n_snapshots(rec) == 3, "counts");
     CHECK(td_rec_close(rec, &err) == TD_OK, "close: %s", err.msg);
     return 0;
@@ -114,17 +157,17 @@ static int record_run(const char *path, td_sim *const *sims, int R)
 static int cmd_record(const char *dir, int R)
 {
     char path[512];
-    td_sim **sims = build(R, 1);
+    run_of w = {build(R, 1), NULL};
     snprintf(path, sizeof path, "%s/ens.h5", dir);
-    record_run(path, sims, R);
-    td_ckpt_sims_free(sims, R);
-    /* each replica alone, built again from its seed: the same numbers, one tissue per file */
-    sims = build(R, 1);
+    record_run(path, &w);
+    td_ens_free(w.e);
+    /* each replica alone, the single run of its seed: one tissue per file */
     for (int r = 0; r < R; r++) {
+        run_of one = {NULL, build_single(r)};
         snprintf(path, sizeof path, "%s/single_%d.h5", dir, r);
-        record_run(path, &sims[r], 1);
+        record_run(path, &one);
+        td_sim_free(one.sim);
     }
-    td_ckpt_sims_free(sims, R);
     return check_failures ? 1 : 0;
 }
 
@@ -170,23 +213,30 @@ static void dump(const char *out, td_sim *const *sims, int R)
 
 static int cmd_straight(int R, int64_t n, int T, const char *out)
 {
-    td_sim **sims = build(R, T);
-    step_all(sims, R, n);
-    dump(out, sims, R);
-    td_ckpt_sims_free(sims, R);
+    run_of w = {build(R, T), NULL};
+    step_run(&w, n);
+    dump(out, sims_of(&w), R);
+    td_ens_free(w.e);
     return check_failures ? 1 : 0;
+}
+
+static td_schedule_cursor cursor_at(td_sim *sim)
+{
+    td_view v;
+    td_sim_view(sim, &v);
+    td_schedule_cursor cur = {0, v.step, v.time, v.gamma};
+    return cur;
 }
 
 static int cmd_ckpt(int R, int64_t n, int T, const char *path)
 {
-    td_sim **sims = build(R, T);
-    step_all(sims, R, n);
-    td_view v;
-    td_sim_view(sims[0], &v);
-    td_schedule_cursor cur = {0, v.step, v.time, v.gamma};
+    run_of w = {build(R, T), NULL};
+    step_run(&w, n);
+    td_schedule_cursor cur = cursor_at(sims_of(&w)[0]);
     td_error err;
-    CHECK(td_ckpt_write_ens(path, sims, R, SCENE, &cur, &err) == TD_OK, "write: %s", err.msg);
-    td_ckpt_sims_free(sims, R);
+    CHECK(td_ckpt_write_ens(path, sims_of(&w), R, SCENE, &cur, &err) == TD_OK, "write: %s",
+          err.msg);
+    td_ens_free(w.e);
     return check_failures ? 1 : 0;
 }
 
@@ -200,11 +250,17 @@ static int cmd_resume(const char *path, int64_t n, int T, const char *out)
         return 1;
     int R = meta.replicas;
     CHECK(meta.scene_json && strcmp(meta.scene_json, SCENE) == 0, "scene stored");
-    for (int r = 0; r < R; r++)
-        CHECK(td_sim_set_threads(sims[r], T, &err) == TD_OK, "threads: %s", err.msg);
-    step_all(sims, R, n);
-    dump(out, sims, R);
-    td_ckpt_sims_free(sims, R);
+    run_of w = {td_ens_from_sims(sims, R, T, &err), NULL};
+    CHECK(w.e != NULL, "ensemble from the checkpoint: %s", err.msg);
+    if (!w.e) {
+        td_ckpt_sims_free(sims, R);
+        td_ckpt_meta_free(&meta);
+        return 1;
+    }
+    free(sims); /* the ensemble owns the sims */
+    step_run(&w, n);
+    dump(out, sims_of(&w), R);
+    td_ens_free(w.e);
     td_ckpt_meta_free(&meta);
     return check_failures ? 1 : 0;
 }
@@ -329,11 +385,10 @@ static void expect_refused(const char *path, const char *want, const char *what)
 static int cmd_errors(void)
 {
     int R = 3;
-    td_sim **sims = build(R, 1);
-    step_all(sims, R, 50);
-    td_view v;
-    td_sim_view(sims[0], &v);
-    td_schedule_cursor cur = {0, v.step, v.time, v.gamma};
+    run_of w = {build(R, 1), NULL};
+    step_run(&w, 50);
+    td_sim *const *sims = sims_of(&w);
+    td_schedule_cursor cur = cursor_at(sims[0]);
     td_error err;
     CHECK(td_ckpt_write_ens(in_dir("good.h5"), sims, R, SCENE, &cur, &err) == TD_OK, "write: %s",
           err.msg);
@@ -396,7 +451,7 @@ static int cmd_errors(void)
     CHECK(strstr(err.msg, "replica 1") && strstr(err.msg, "v"), "message: %s", err.msg);
     struct stat sb;
     CHECK(stat(in_dir("bad.h5"), &sb) != 0, "a refused checkpoint left a file");
-    td_ckpt_sims_free(sims, R);
+    td_ens_free(w.e);
 
     expect_refused(damaged("more.h5", more_replicas), "replicas = 4 but", "R larger than stored");
     expect_refused(damaged("fewer.h5", fewer_replicas), "replicas = 2 but", "R smaller than stored");
@@ -417,14 +472,12 @@ static int cmd_errors(void)
 static int cmd_flips(void)
 {
     int R = 2;
-    td_sim **sims = build(R, 1);
-    td_view v;
-    td_sim_view(sims[0], &v);
-    td_schedule_cursor cur = {0, v.step, v.time, v.gamma};
+    run_of w = {build(R, 1), NULL};
+    td_schedule_cursor cur = cursor_at(sims_of(&w)[0]);
     td_error err;
-    CHECK(td_ckpt_write_ens(in_dir("good.h5"), sims, R, SCENE, &cur, &err) == TD_OK, "write: %s",
-          err.msg);
-    td_ckpt_sims_free(sims, R);
+    CHECK(td_ckpt_write_ens(in_dir("good.h5"), sims_of(&w), R, SCENE, &cur, &err) == TD_OK,
+          "write: %s", err.msg);
+    td_ens_free(w.e);
     td_state *good = NULL;
     td_ckpt_meta gm;
     CHECK(td_ckpt_read_ens(in_dir("good.h5"), &good, &gm, &err) == TD_OK, "read: %s", err.msg);
