@@ -41,9 +41,9 @@
 #include "tissued/engine.h"
 #include "tissued/scene.h"
 
-/* Most replicas an ensemble may hold (a scene's ensemble.replicas is also bounded by
-   memory, td_ens_check_memory). */
-#define TD_ENS_MAX_REPLICAS 1000000
+/* Most replicas an ensemble may hold: the scene's bound (scene.h; memory is checked there,
+   td_scene_check_replicas). */
+#define TD_ENS_MAX_REPLICAS TD_SCENE_MAX_REPLICAS
 
 /*
  * Replica r's seed: r = 0 gives seed itself (so a 1-replica ensemble is the
@@ -52,17 +52,6 @@
  * (scene seeds are JSON integers). Documented in docs/SCENE.md.
  */
 uint64_t td_ens_replica_seed(uint64_t seed, int r);
-
-/*
- * Rough memory a replica of this scene needs (the engine's arrays per cell
- * and vertex, measured once, plus a saved state), and the check a scene's
- * ensemble.replicas goes through before anything is allocated: TD_ERR_INVALID
- * with the figure ("ensemble.replicas: 100000 replicas of 10000 cells need
- * about 95 GiB; this machine has 24 GiB") when R replicas would not fit in
- * the machine's physical memory.
- */
-double td_ens_bytes_per_replica(int n_cells);
-td_status td_ens_check_memory(int replicas, int n_cells, td_error *err);
 
 typedef struct td_ens td_ens;
 

@@ -31,6 +31,8 @@
 
 /* Largest tissue a scene may ask for (cells); larger is an "absurd size" error. */
 #define TD_SCENE_MAX_CELLS 4000000
+/* Most replicas a scene's ensemble may have (memory is checked too). */
+#define TD_SCENE_MAX_REPLICAS 1000000
 
 /* ------------------------------------------------------------------ */
 /* Parameters in JSON: the engine's table (engine.h, TD_PARAM_ROWS).    */
@@ -138,6 +140,7 @@ typedef struct {
                            are sampled when every > 0) */
     int snapshot_every; /* full snapshot (vertex positions) every k steps, 0 = never (h5, server) */
     bool stage_ends;    /* also sample when a stage ends (default true) */
+    bool per_replica;   /* ensembles: each replica's values too (default false) */
 } td_observe;
 
 typedef struct {
@@ -151,6 +154,7 @@ typedef struct {
     char *json;          /* canonical JSON of the whole scene with defaults filled */
     int threads;         /* "threads" key: threads stepping the tissue, [1, TD_POOL_MAX_THREADS];
                             0 (key absent): the machine's cores. Results do not depend on it. */
+    int replicas;        /* "ensemble": {"replicas": R}, default 1 (ensemble.h) */
 } td_scene;
 
 /* The built-in default scene (same as parsing "{}"). */
@@ -176,6 +180,15 @@ td_sim *td_scene_build(const td_scene *s, int64_t *t1_during_prepare, td_error *
    from another thread; see td_sim_prepare_cancellable). cancel may be NULL. */
 td_sim *td_scene_build_cancellable(const td_scene *s, const atomic_int *cancel,
                                    int64_t *t1_during_prepare, td_error *err);
+/*
+ * Ensembles: rough heap of one replica of n_cells cells (the engine's arrays,
+ * measured), and the check of a replica count: [1, TD_SCENE_MAX_REPLICAS] and
+ * R replicas within the machine's physical memory, else TD_ERR_INVALID with
+ * the figure ("ensemble.replicas: 100000 replicas of 10000 cells need about
+ * 1.1 TiB; this machine has 24 GiB (about 11 MiB per replica)").
+ */
+double td_scene_replica_bytes(int n_cells);
+td_status td_scene_check_replicas(int64_t replicas, int n_cells, td_error *err);
 /* The thread count a scene asks for: its "threads" key, else the machine's cores. */
 int td_scene_threads(const td_scene *s);
 /* Check a thread count from a flag or a key ("--threads" or "threads" in the message). */

@@ -2,5 +2,5 @@
 # HDF5 output and restart), `serve` is serve.c.
 tissued_exe = executable('tissued', files('main.c', 'run.c', 'run_edit.c', 'run_h5.c', 'serve.c'),
   include_directories : [inc, build_inc],
-  dependencies : [scene_dep, engine_dep, h5_dep, server_dep, cjson_dep, m_dep, build_info_dep],
+  dependencies : [ensemble_dep, scene_dep, engine_dep, h5_dep, server_dep, cjson_dep, m_dep, build_info_dep],
   install : true)

@@ -5,7 +5,9 @@
  *   loop advancing the protocol -> per-sample callback (on_sample)
  *
  * One JSON object per sample on stdout, a summary line on stderr. The
- * engine measures observables only on sampled steps. Exit codes:
+ * engine measures observables only on sampled steps. The tissue is an
+ * ensemble (src/ensemble): the scene's ensemble.replicas replicas of it,
+ * one by default, which is exactly the single run. Exit codes:
  *   0 done, 1 internal/engine error, 2 bad scene or usage,
  *   3 numerical instability, 130 interrupted (SIGINT/SIGTERM).
  *
@@ -25,6 +27,7 @@
 #include "commands.h"
 #include "run_h5.h"
 #include "tissued/engine.h"
+#include "tissued/ensemble.h"
 #include "tissued/scene.h"
 
 enum {
@@ -47,6 +50,7 @@ typedef struct {
     run_edits edits;        /* --set, --strain, --time, --steps (run_edit.c) */
     int progress;           /* --progress / --no-progress (1 / 0); -1: when stderr is a terminal */
     int threads;            /* --threads N (wins over the scene's "threads"); 0: the scene's */
+    bool print_seeds;       /* --print-seeds: each replica's seed, then exit */
 } run_options;
 
 typedef struct {
@@ -55,15 +59,18 @@ typedef struct {
     int64_t last_sample_step; /* never sample the same step twice */
     bool write_failed;        /* stdout failed (disk full, closed pipe): stop the run */
     run_h5 *h5;               /* recording and checkpoints, NULL when none */
+    bool per_replica;         /* observe.per_replica: a line per replica after each sample */
+    td_ens_obs obs;           /* the last sample's observables */
 } run_ctx;
 
-/* Signal handlers only set a flag; the loop checks it between chunks. */
-static volatile sig_atomic_t interrupted;
+/* Signal handlers only set a flag (lock-free, so safe there); the loop checks it between
+   chunks, and the replicas' preparation checks it too. */
+static atomic_int interrupted;
 
 static void on_signal(int sig)
 {
     (void)sig;
-    interrupted = 1;
+    atomic_store(&interrupted, 1);
 }
 
 static void usage(FILE *f)
@@ -73,7 +80,11 @@ static void usage(FILE *f)
             "\n"
             "Build the scene's tissue, prepare it, run its protocol to the end and print\n"
             "one JSON object per sample on stdout (step, time, strain, stage, shear_rate,\n"
-            "v, p0, sxx, sxy, syy, sxx_aw, sxy_aw, syy_aw, energy, shape_index, t1_count).\n"
+            "v, p0, sxx, sxy, syy, sxx_aw, sxy_aw, syy_aw, energy, shape_index, area_sum,\n"
+            "min_area, t1_count, replicas). With \"ensemble\": {\"replicas\": R} in the scene\n"
+            "(R > 1) each observable is the mean over R replicas and <name>_se its standard\n"
+            "error; with \"observe\": {\"per_replica\": true} each sample line is followed by\n"
+            "one line per replica (its own single-run line plus \"replica\": r).\n"
             "No file: the built-in default scene (the paper's Table I at the DST point).\n"
             "'-': read the scene from stdin. Format: docs/SCENE.md.\n"
             "\n"
@@ -90,8 +101,11 @@ static void usage(FILE *f)
             "  --progress / --no-progress\n"
             "              a progress line on stderr (steps, strain, rate, time left);\n"
             "              default: on when stderr is a terminal\n"
-            "  --threads N threads stepping a large tissue (default: the scene's \"threads\",\n"
-            "              else the machine's cores; results do not depend on it)\n"
+            "  --threads N threads stepping a large tissue, or the replicas of an ensemble\n"
+            "              (default: the scene's \"threads\", else the machine's cores;\n"
+            "              results do not depend on it)\n"
+            "  --print-seeds  one line {\"replica\": r, \"seed\": s} per replica of the scene, and\n"
+            "              exit: `--set tissue.seed=s` (one replica) reruns replica r alone\n"
             "  --params    list the parameters (name, range, doc) and exit\n"
             "  --params-json  the same table as JSON\n"
             "  --help      this text\n"
@@ -172,6 +186,8 @@ static int parse_args(int argc, char **argv, run_options *o)
             o->progress = 1;
         } else if (strcmp(a, "--no-progress") == 0) {
             o->progress = 0;
+        } else if (strcmp(a, "--print-seeds") == 0) {
+            o->print_seeds = true;
         } else if (strcmp(a, "--threads") == 0) {
             td_error e;
             if (i + 1 >= argc) {
@@ -203,48 +219,43 @@ static double now_seconds(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-static bool observables_finite(const td_observables *o)
+/* Print one JSON object as a line; false when out of memory. */
+static bool print_line(run_ctx *ctx, cJSON *o)
 {
-    return isfinite(o->sxx) && isfinite(o->sxy) && isfinite(o->syy) && isfinite(o->sxx_aw) &&
-           isfinite(o->sxy_aw) && isfinite(o->syy_aw) && isfinite(o->energy) &&
-           isfinite(o->shape_index);
-}
-
-/* One sample: measure, check, print. Returns TD_OK or the failure. */
-static td_status on_sample(run_ctx *ctx, td_sim *sim, const td_schedule_cursor *cur,
-                           td_error *err)
-{
-    td_view v;
-    td_sim_view(sim, &v);
-    if (v.step == ctx->last_sample_step)
-        return TD_OK;
-    td_observables obs;
-    td_status st = td_sim_measure(sim, &obs, err);
-    if (st != TD_OK)
-        return st;
-    if (!observables_finite(&obs)) {
-        err->code = TD_ERR_UNSTABLE;
-        snprintf(err->msg, sizeof err->msg,
-                 "step %lld: non-finite observables (stress or energy); the tissue blew up",
-                 (long long)v.step);
-        return TD_ERR_UNSTABLE;
-    }
-    cJSON *o = td_sample_json(sim, &obs, cur);
     char *line = o ? cJSON_PrintUnformatted(o) : NULL;
     cJSON_Delete(o);
-    if (!line) {
-        err->code = TD_ERR_NOMEM;
-        snprintf(err->msg, sizeof err->msg, "out of memory formatting a sample");
-        return TD_ERR_NOMEM;
-    }
+    if (!line)
+        return false;
     fputs(line, ctx->out);
     fputc('\n', ctx->out);
     cJSON_free(line);
     if (ferror(ctx->out))
         ctx->write_failed = true;
-    st = run_h5_sample(ctx->h5, sim, &obs, cur, err);
+    return true;
+}
+
+/* One sample: measure (non-finite observables are an instability), print the ensemble's
+   line and, with per_replica, each replica's. Returns TD_OK or the failure. */
+static td_status on_sample(run_ctx *ctx, td_ens *e, const td_schedule_cursor *cur,
+                           td_error *err)
+{
+    td_view v;
+    td_sim_view(td_ens_sim(e, 0), &v);
+    if (v.step == ctx->last_sample_step)
+        return TD_OK;
+    td_status st = td_ens_measure(e, &ctx->obs, err);
     if (st != TD_OK)
         return st;
+    bool ok = print_line(ctx, td_ens_sample_json(e, &ctx->obs, cur, false));
+    for (int r = 0; ok && ctx->per_replica && r < td_ens_replicas(e); r++)
+        ok = print_line(ctx, td_ens_replica_sample_json(e, &ctx->obs, cur, r));
+    if (!ok)
+        return td_fail(err, TD_ERR_NOMEM, "out of memory formatting a sample");
+    if (ctx->h5) { /* only with one replica (run_scene refuses HDF5 output otherwise) */
+        st = run_h5_sample(ctx->h5, td_ens_sim(e, 0), &ctx->obs.replica[0], cur, err);
+        if (st != TD_OK)
+            return st;
+    }
     ctx->samples++;
     ctx->last_sample_step = v.step;
     return TD_OK;
@@ -255,10 +266,11 @@ static int64_t steps_to_multiple(int64_t step, int64_t every)
     return every - step % every;
 }
 
-/* Steps to the next point where the loop must stop (a sample; later a snapshot). */
-static int64_t next_stop(const td_scene *sc, int64_t step, int n_cells)
+/* Steps to the next point where the loop must stop (a sample; later a snapshot). cells:
+   of all replicas. */
+static int64_t next_stop(const td_scene *sc, int64_t step, int64_t cells)
 {
-    int64_t n = MAX_CHUNK_CELL_STEPS / (n_cells > 0 ? n_cells : 1);
+    int64_t n = MAX_CHUNK_CELL_STEPS / (cells > 0 ? cells : 1);
     if (n < 1)
         n = 1;
     if (sc->observe.every > 0) {
@@ -375,72 +387,103 @@ static int exit_for(td_status st)
     }
 }
 
+static int exit_for_build(td_status st)
+{
+    return st == TD_ERR_INVALID    ? RUN_BAD_SCENE
+           : st == TD_ERR_UNSTABLE ? RUN_UNSTABLE
+           : st == TD_ERR_CANCELLED ? RUN_INTERRUPTED
+                                   : RUN_ERROR;
+}
+
+/* The scene's ensemble, built and prepared (or, with one replica, restored from --restart:
+   *restarted, *cur set). Exit status in *rc when NULL. */
+static td_ens *build_ensemble(const run_options *opt, const td_scene *sc, int64_t *t1_prep,
+                              td_schedule_cursor *cur, bool *restarted, int *rc)
+{
+    td_error err = {0};
+    int threads = td_scene_threads(sc);
+    *restarted = false;
+    td_ens *e = NULL;
+    if (sc->replicas == 1) {
+        td_sim *sim = run_h5_build(&opt->h5, sc, t1_prep, cur, restarted, &err);
+        if (sim && !(e = td_ens_from_sims(&sim, 1, threads, &err)))
+            td_sim_free(sim);
+    } else {
+        e = td_ens_create(sc, sc->replicas, threads, &interrupted, &err);
+        if (e)
+            for (int r = 0; r < sc->replicas; r++)
+                *t1_prep += td_ens_prepare_t1(e, r);
+    }
+    if (!e) {
+        if (err.code == TD_ERR_CANCELLED)
+            fprintf(stderr, "tissued run: interrupted while preparing the replicas\n");
+        else
+            fprintf(stderr, "tissued run: cannot build the tissue: %s\n", err.msg);
+        *rc = exit_for_build(err.code);
+    }
+    return e;
+}
+
 static int run_scene(const run_options *opt, const td_scene *sc)
 {
     td_error err = {0};
-    run_ctx ctx = {.out = stdout, .samples = 0, .last_sample_step = -1};
+    run_ctx ctx = {.out = stdout, .samples = 0, .last_sample_step = -1,
+                   .per_replica = sc->observe.per_replica};
     double t_start = now_seconds();
     int64_t t1_prep = 0;
     td_schedule_cursor cur;
     bool restarted = false;
-    td_sim *sim = run_h5_build(&opt->h5, sc, &t1_prep, &cur, &restarted, &err);
-    if (!sim) {
-        fprintf(stderr, "tissued run: cannot build the tissue: %s\n", err.msg);
-        return err.code == TD_ERR_INVALID ? RUN_BAD_SCENE
-               : err.code == TD_ERR_UNSTABLE ? RUN_UNSTABLE
-                                             : RUN_ERROR;
-    }
-    /* a restart builds its sim from the checkpoint: give it the threads too */
-    if (td_sim_threads(sim) != td_scene_threads(sc) &&
-        td_sim_set_threads(sim, td_scene_threads(sc), &err) != TD_OK) {
-        fprintf(stderr, "tissued run: %s\n", err.msg);
-        td_sim_free(sim);
-        return RUN_ERROR;
-    }
+    int status = RUN_ERROR;
+    td_ens *e = build_ensemble(opt, sc, &t1_prep, &cur, &restarted, &status);
+    if (!e)
+        return status;
+    int R = td_ens_replicas(e);
+    td_sim *sim0 = td_ens_sim(e, 0); /* the clock; with one replica, the tissue */
     double t_run = now_seconds();
     bool write_failed = false;
 
-    td_status st = restarted ? TD_OK
-                             : td_schedule_begin(sim, sc->stages, sc->n_stages, &cur, &err);
+    td_status st = restarted ? TD_OK : td_ens_schedule_begin(e, sc->stages, sc->n_stages, &cur, &err);
     if (st == TD_OK)
-        st = run_h5_open(&opt->h5, sc, sim, &ctx.h5, &err);
+        st = run_h5_open(&opt->h5, sc, sim0, &ctx.h5, &err);
     td_view v;
-    td_sim_view(sim, &v);
+    td_sim_view(sim0, &v);
     int64_t first_step = v.step;
     if (st == TD_OK && sc->observe.every > 0)
-        st = on_sample(&ctx, sim, &cur, &err);
+        st = on_sample(&ctx, e, &cur, &err);
     progress pg;
     progress_begin(&pg, st == TD_OK && !opt->quiet &&
                             (opt->progress == 1 || (opt->progress == -1 && isatty(STDERR_FILENO))),
-                   sc, sim, &cur);
+                   sc, sim0, &cur);
 
-    while (st == TD_OK && !td_schedule_done(sc->n_stages, &cur) && !interrupted &&
+    while (st == TD_OK && !td_schedule_done(sc->n_stages, &cur) && !atomic_load(&interrupted) &&
            !ctx.write_failed) {
-        td_sim_view(sim, &v);
+        td_sim_view(sim0, &v);
         int64_t done = 0;
         bool changed = false;
-        st = td_schedule_advance(sim, sc->stages, sc->n_stages, &cur,
-                                 run_h5_next_stop(ctx.h5, v.step, next_stop(sc, v.step, v.n_cells)),
-                                 &done, &changed, &err);
+        st = td_ens_schedule_advance(
+            e, sc->stages, sc->n_stages, &cur,
+            run_h5_next_stop(ctx.h5, v.step, next_stop(sc, v.step, (int64_t)v.n_cells * R)), &done,
+            &changed, &err);
+        sim0 = td_ens_sim(e, 0); /* a failed step may have replaced the replicas' sims */
         if (st != TD_OK)
             break;
-        td_sim_view(sim, &v);
+        td_sim_view(sim0, &v);
         bool finished = td_schedule_done(sc->n_stages, &cur);
         bool due = (sc->observe.every > 0 && (v.step % sc->observe.every == 0 || finished)) ||
                    (changed && sc->observe.stage_ends);
         if (due)
-            st = on_sample(&ctx, sim, &cur, &err);
+            st = on_sample(&ctx, e, &cur, &err);
         if (st == TD_OK) {
-            st = run_h5_after_advance(ctx.h5, sim, &cur, changed, finished, &err);
+            st = run_h5_after_advance(ctx.h5, sim0, &cur, changed, finished, &err);
             write_failed = st != TD_OK;
         }
-        progress_update(&pg, sim, &cur, sc->n_stages, false);
+        progress_update(&pg, sim0, &cur, sc->n_stages, false);
     }
     progress_end(&pg);
     fflush(ctx.out);
     {
         td_error cerr = {0};
-        td_status cs = run_h5_close(ctx.h5, sim, &cur, st != TD_OK, &cerr);
+        td_status cs = run_h5_close(ctx.h5, sim0, &cur, st != TD_OK, &cerr);
         if (st == TD_OK && cs != TD_OK) {
             st = cs;
             err = cerr;
@@ -448,20 +491,20 @@ static int run_scene(const run_options *opt, const td_scene *sc)
         }
     }
 
-    td_sim_view(sim, &v);
+    td_sim_view(sim0, &v);
     double t_end = now_seconds();
     int64_t steps = v.step - first_step;
     double secs = t_end - t_run;
     /* a recording or checkpoint that cannot be written mid-run is a failed
        write (exit 1), not a bad scene, whatever status the HDF5 layer used */
-    int status = write_failed ? RUN_ERROR : exit_for(st);
+    status = write_failed ? RUN_ERROR : exit_for(st);
     if (st != TD_OK) {
         fprintf(stderr, "tissued run: %s: %s\n",
                 st == TD_ERR_UNSTABLE ? "numerical instability"
                 : write_failed        ? "write failed"
                                       : td_status_name(st),
                 err.msg);
-    } else if (interrupted) {
+    } else if (atomic_load(&interrupted)) {
         status = RUN_INTERRUPTED;
         fprintf(stderr, "tissued run: interrupted at step %lld\n", (long long)v.step);
     }
@@ -471,15 +514,39 @@ static int run_scene(const run_options *opt, const td_scene *sc)
         if (status == RUN_OK)
             status = RUN_ERROR;
     }
-    if (!opt->quiet)
+    if (!opt->quiet && R == 1)
         fprintf(stderr,
                 "tissued run: %s: %d cells, %lld steps in %.3f s (%.0f steps/s), strain %.6g, "
                 "%lld T1s (%lld during preparation), %lld samples, preparation %.3f s\n",
                 status == RUN_OK ? "done" : "stopped", v.n_cells, (long long)steps, secs,
                 secs > 0 ? (double)steps / secs : 0.0, v.gamma, (long long)v.t1_count,
                 (long long)t1_prep, (long long)ctx.samples, t_run - t_start);
-    td_sim_free(sim);
+    else if (!opt->quiet) {
+        int64_t t1 = 0;
+        for (int r = 0; r < R; r++) {
+            td_view vr;
+            td_sim_view(td_ens_sim(e, r), &vr);
+            t1 += vr.t1_count;
+        }
+        fprintf(stderr,
+                "tissued run: %s: %d replicas of %d cells on %d threads, %lld steps in %.3f s "
+                "(%.0f replica-steps/s), strain %.6g, %lld T1s in all (%lld during preparation), "
+                "%lld samples, preparation %.3f s\n",
+                status == RUN_OK ? "done" : "stopped", R, v.n_cells, td_ens_threads(e),
+                (long long)steps, secs, secs > 0 ? (double)steps * R / secs : 0.0, v.gamma,
+                (long long)t1, (long long)t1_prep, (long long)ctx.samples, t_run - t_start);
+    }
+    td_ens_obs_free(&ctx.obs);
+    td_ens_free(e);
     return status;
+}
+
+/* --print-seeds: the replicas' seeds (td_ens_replica_seed), one JSON line each. */
+static void print_seeds(const td_scene *sc)
+{
+    for (int r = 0; r < sc->replicas; r++)
+        printf("{\"replica\":%d,\"seed\":%llu}\n", r,
+               (unsigned long long)td_ens_replica_seed(sc->lattice.seed, r));
 }
 
 int tissued_run_main(int argc, char **argv)
@@ -507,6 +574,21 @@ int tissued_run_main(int argc, char **argv)
     }
     if (opt.threads > 0)
         sc.threads = opt.threads; /* the flag wins over the scene's "threads" */
+    if (sc.replicas > 1 && (opt.h5.out_path || opt.h5.restart_path || opt.h5.ckpt_file)) {
+        /* recording and checkpointing R replicas come with the HDF5 layer's ensemble support */
+        fprintf(stderr, "tissued run: --out, --restart and checkpoints are not available yet for "
+                        "an ensemble (ensemble.replicas = %d); run without them, or with one "
+                        "replica\n", sc.replicas);
+        td_scene_free(&sc);
+        run_h5_options_free(&opt.h5);
+        return RUN_BAD_SCENE;
+    }
+    if (opt.print_seeds) {
+        print_seeds(&sc);
+        td_scene_free(&sc);
+        run_h5_options_free(&opt.h5);
+        return RUN_OK;
+    }
     if (opt.check_only) {
         printf("%s\n", sc.json);
         td_scene_free(&sc);

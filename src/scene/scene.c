@@ -20,13 +20,16 @@
 #define MAX_SCENE_BYTES (64L << 20)
 
 static const char *const root_keys[] = {"name", "description", "tissue", "dynamics",
-                                        "protocol", "observe", "threads", NULL};
+                                        "protocol", "observe", "threads", "ensemble",
+                                        NULL};
 /* The tissue section's own keys; its parameters come from the table. */
 static const char *const tissue_keys[] = {"cells", "lattice", "prepare", NULL};
 static const char *const lattice_keys[] = {"cols", "rows", NULL};
 static const char *const prepare_keys[] = {"v", "Dr", "time", "relax_time",
                                            "motility_weight_sum", NULL};
-static const char *const observe_keys[] = {"every", "snapshot_every", "stage_ends", NULL};
+static const char *const observe_keys[] = {"every", "snapshot_every", "stage_ends", "per_replica",
+                                           NULL};
+static const char *const ensemble_keys[] = {"replicas", NULL};
 
 static td_status nomem(td_error *err, const char *what)
 {
@@ -211,7 +214,26 @@ static td_status parse_observe(const cJSON *o, td_observe *obs, td_error *err)
     it = cJSON_GetObjectItemCaseSensitive(o, "stage_ends");
     if (it && (s = sj_bool(it, "observe.stage_ends", &obs->stage_ends, err)) != TD_OK)
         return s;
+    it = cJSON_GetObjectItemCaseSensitive(o, "per_replica");
+    if (it && (s = sj_bool(it, "observe.per_replica", &obs->per_replica, err)) != TD_OK)
+        return s;
     return TD_OK;
+}
+
+/* "ensemble": {"replicas": R}; R is checked against memory once the tissue's size is known. */
+static td_status parse_ensemble(const cJSON *o, td_scene *sc, td_error *err)
+{
+    td_status s = sj_check_object(o, "ensemble", ensemble_keys, NULL, err);
+    if (s != TD_OK)
+        return s;
+    const cJSON *it = cJSON_GetObjectItemCaseSensitive(o, "replicas");
+    int64_t r;
+    if (it) {
+        if ((s = sj_integer(it, "ensemble.replicas", 1, TD_SCENE_MAX_REPLICAS, &r, err)) != TD_OK)
+            return s;
+        sc->replicas = (int)r;
+    }
+    return td_scene_check_replicas(sc->replicas, sc->lattice.cols * sc->lattice.rows, err);
 }
 
 static void set_defaults(td_scene *sc)
@@ -228,6 +250,8 @@ static void set_defaults(td_scene *sc)
     sc->observe.every = 100;
     sc->observe.snapshot_every = 0;
     sc->observe.stage_ends = true;
+    sc->observe.per_replica = false;
+    sc->replicas = 1;
 }
 
 /* The canonical JSON: every key, defaults filled, in a fixed order. */
@@ -274,7 +298,11 @@ static char *canonical_json(const td_scene *sc, const char *description)
         cJSON_AddNumberToObject(o, "every", sc->observe.every);
         cJSON_AddNumberToObject(o, "snapshot_every", sc->observe.snapshot_every);
         cJSON_AddBoolToObject(o, "stage_ends", sc->observe.stage_ends);
+        cJSON_AddBoolToObject(o, "per_replica", sc->observe.per_replica);
     }
+    cJSON *en = cJSON_AddObjectToObject(root, "ensemble");
+    if (en)
+        cJSON_AddNumberToObject(en, "replicas", sc->replicas);
     /* only when given: its default is the machine's, and it changes no result */
     if (sc->threads > 0)
         cJSON_AddNumberToObject(root, "threads", sc->threads);
@@ -328,6 +356,9 @@ td_status td_scene_from_cjson(const cJSON *root, td_scene *out, td_error *err)
         return sj_fail(err, "dynamics", "%s", e.msg);
     if ((it = cJSON_GetObjectItemCaseSensitive(root, "observe")) &&
         (s = parse_observe(it, &sc.observe, err)) != TD_OK)
+        return s;
+    if ((it = cJSON_GetObjectItemCaseSensitive(root, "ensemble")) &&
+        (s = parse_ensemble(it, &sc, err)) != TD_OK)
         return s;
 
     if ((it = cJSON_GetObjectItemCaseSensitive(root, "threads"))) {

@@ -543,18 +543,6 @@ static void test_create_errors(void)
     td_scene_free(&sc);
 }
 
-/* Memory estimate: the refusal carries the figure. */
-static void test_memory(void)
-{
-    td_error err = {0};
-    CHECK_TRUE(td_ens_check_memory(64, 100, &err) == TD_OK);
-    CHECK_TRUE(td_ens_check_memory(1000000, 4000000, &err) == TD_ERR_INVALID);
-    CHECK(strstr(err.msg, "1000000 replicas of 4000000 cells need about") && strstr(err.msg, "GiB"),
-          "%s", err.msg);
-    double b = td_ens_bytes_per_replica(10000);
-    CHECK(b > 1.0e7 && b < 1.5e7, "10000 cells: %g bytes", b);
-}
-
 /* Sims taken over: same step required; R = 1 gets the pool, R > 1 none. */
 static void test_from_sims(void)
 {
@@ -602,8 +590,6 @@ int main(int argc, char **argv)
         test_params();
     else if (strcmp(c, "create_errors") == 0)
         test_create_errors();
-    else if (strcmp(c, "memory") == 0)
-        test_memory();
     else if (strcmp(c, "from_sims") == 0)
         test_from_sims();
     else {

@@ -93,6 +93,10 @@ for key in ("every", "snapshot_every"):
 check(tables["observe"]["stage_ends"][0] == "true" and canon["observe"]["stage_ends"] is True,
       "observe.stage_ends default")
 check(canon["protocol"] == [{"set": {}, "for": {"strain": 1}}], "default protocol")
+check(tables["observe"]["per_replica"][0] == "false" and canon["observe"]["per_replica"] is False,
+      "observe.per_replica default")
+check(number(tables["ensemble"]["replicas"][0]) == canon["ensemble"]["replicas"] == 1,
+      "ensemble.replicas default")
 # prepare: its table is the one whose keys are v, Dr, time, relax_time with the prepare
 # defaults; read it from the lines after the prepare paragraph.
 with open(f"{ROOT}/docs/SCENE.md") as f:

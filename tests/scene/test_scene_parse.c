@@ -36,6 +36,24 @@ static void test_defaults(void)
     CHECK_TRUE(s.stages[0].set_mask == 0);
     CHECK_TRUE(s.observe.every == 100 && s.observe.snapshot_every == 0 && s.observe.stage_ends);
     CHECK_TRUE(s.json && strstr(s.json, "\"p0\":3.9"));
+    /* one replica, no per-replica output: written out in the canonical form */
+    CHECK_TRUE(s.replicas == 1 && !s.observe.per_replica);
+    CHECK_TRUE(strstr(s.json, "\"ensemble\":{\"replicas\":1}") &&
+               strstr(s.json, "\"per_replica\":false"));
+    td_scene en;
+    CHECK_TRUE(td_scene_parse("{\"ensemble\": {\"replicas\": 64}, \"observe\": {\"per_replica\": true}}",
+                              &en, &err) == TD_OK);
+    CHECK_TRUE(en.replicas == 64 && en.observe.per_replica && en.observe.every == 100);
+    CHECK_TRUE(strstr(en.json, "\"ensemble\":{\"replicas\":64}") &&
+               strstr(en.json, "\"per_replica\":true"));
+    /* the canonical form reads back to itself */
+    td_scene again;
+    CHECK_TRUE(td_scene_parse(en.json, &again, &err) == TD_OK && strcmp(again.json, en.json) == 0);
+    td_scene_free(&again);
+    td_scene_free(&en);
+    /* the memory estimate: about 1.2 kB a cell */
+    CHECK_TRUE(td_scene_replica_bytes(10000) > 1.0e7 && td_scene_replica_bytes(10000) < 1.5e7);
+    CHECK_TRUE(td_scene_check_replicas(64, 100, &err) == TD_OK);
     /* no "threads": the machine's cores, and the canonical JSON leaves it out */
     CHECK_TRUE(s.threads == 0 && td_scene_threads(&s) >= 1 && !strstr(s.json, "threads"));
     td_scene t;
@@ -197,6 +215,21 @@ static const struct {
     {"{\"observe\": {\"stage_ends\": 1}}", "observe.stage_ends: must be true or false"},
     {"{\"observe\": {\"stress\": true}}", "observe.stress: unknown key"},
     {"{\"name\": 3}", "name: must be a string"},
+    {"{\"ensemble\": {\"replicas\": 0}}", "ensemble.replicas: must be in [1, 1000000] (got 0)"},
+    {"{\"ensemble\": {\"replicas\": -4}}", "ensemble.replicas: must be in [1, 1000000] (got -4)"},
+    {"{\"ensemble\": {\"replicas\": 2.5}}", "ensemble.replicas: must be an integer (got 2.5)"},
+    {"{\"ensemble\": {\"replicas\": \"8\"}}", "ensemble.replicas: must be a number"},
+    {"{\"ensemble\": {\"replicas\": 1e7}}", "ensemble.replicas: must be in [1, 1000000]"},
+    {"{\"ensemble\": {\"replicas\": 1e999}}", "ensemble.replicas: must be finite"},
+    {"{\"ensemble\": 8}", "ensemble: must be an object"},
+    {"{\"ensemble\": {\"replica\": 8}}", "ensemble.replica: unknown key"},
+    /* 10^6 cells need ~1.2 GB a replica: 100000 of them are refused with the figure */
+    {"{\"tissue\": {\"cells\": 1000000}, \"ensemble\": {\"replicas\": 100000}}",
+     "ensemble.replicas: 100000 replicas of 1000000 cells need about 109 TiB; this machine has "},
+    {"{\"observe\": {\"per_replica\": 1}}", "observe.per_replica: must be true or false"},
+    {"{\"threads\": 0}", "threads: must be an integer in [1, 256] (got 0)"},
+    {"{\"threads\": 100000}", "threads: must be an integer in [1, 256] (got 100000)"},
+    {"{\"threads\": 1.5}", "threads: must be an integer in [1, 256] (got 1.5)"},
 };
 
 static void test_errors(void)
