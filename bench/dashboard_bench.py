@@ -1,19 +1,25 @@
 #!/usr/bin/python3
-"""Does the browser dashboard slow the simulation? (a benchmark, not a test)
+"""Does the browser dashboard slow the simulation? (a benchmark, not a test; about 2 min)
 
     /usr/bin/python3 bench/dashboard_bench.py [--tissued build/src/cli/tissued] [--browsers 3]
-        [--fps 30] [--seconds 6] [--pairs 5] [--cells 100]
+        [--fps 30] [--seconds 6] [--pairs 2] [--warmup 4] [--cells 100] [--layouts pinned,shared]
 
 One `tissued serve` runs the whole time (default scene, 100 cells, a snapshot every 1000
-steps and stress every 100, i.e. well over 30 snapshots/s to choose from). Headless
-Chromium pages (--browsers) stay open throughout. Timing windows alternate:
+steps and stress every 100: far more than 30 snapshots/s to choose from). Headless Chromium
+pages (--browsers) stay open throughout. Two layouts of the processes on the CPUs, one after
+the other, each against its own gateway-less baseline:
+  pinned: the server and the gateway on CPU 0, Chromium on CPU 1 (the pages stand in for
+          browsers on the user's laptop: they cost the server's host nothing but the gateway);
+  shared: everything on every CPU (the pages on the server's own machine, competing).
+Within a layout, timing windows alternate:
   off: no gateway process (the pages sit in their reconnect loop, doing nothing);
-  on:  the gateway runs with every page connected and drawing, at most --fps frames/s each.
-The step rate of each window is (step at end - step at start) / wall time, from two
-`status` calls. Each "on" window is paired with the "off" windows on both sides of it, so
-slow drifts of the machine's speed cancel; the figure is the median of the ratios. The
-frames each page drew during its window are counted from the page itself. The load
-average is printed: the machine may be shared.
+  on:  the gateway (default settings, --fps) with every page connected and drawing; timed
+       after --warmup seconds, so that its frame-rate adaptation has settled.
+The step rate of each window is (step at end - step at start) / wall time, from two `status`
+calls. Each on window is compared with the mean of the off windows on both sides of it (slow
+drifts of the machine cancel); a layout's figure is the median of its ratios. The frames
+each page drew in its window are counted from the page itself, the snapshots the server built
+from its `snapshot` sequence number. The load average is printed: the machine may be shared.
 """
 import argparse
 import json
@@ -43,9 +49,9 @@ def wait_for(cond, timeout, what):
     raise RuntimeError("timed out waiting for " + what)
 
 
-def cpu_seconds(pids):
-    """user + system CPU seconds of these processes and all their descendants (/proc)."""
-    kids, ticks = {}, {}
+def proc_table():
+    """{pid: (ppid, cpu ticks)} of every process (/proc)."""
+    out = {}
     for d in os.listdir("/proc"):
         if d.isdigit():
             try:
@@ -53,24 +59,52 @@ def cpu_seconds(pids):
                     st = f.read().rsplit(")", 1)[1].split()
             except OSError:
                 continue
-            kids.setdefault(int(st[1]), []).append(int(d))
-            ticks[int(d)] = int(st[11]) + int(st[12])
-    total, todo = 0, list(pids)
+            out[int(d)] = (int(st[1]), int(st[11]) + int(st[12]))
+    return out
+
+
+def tree(pids, table=None):
+    """These processes and all their descendants."""
+    table = table or proc_table()
+    kids = {}
+    for p, (pp, _) in table.items():
+        kids.setdefault(pp, []).append(p)
+    out, todo = [], list(pids)
     while todo:
         q = todo.pop()
-        total += ticks.get(q, 0)
+        out.append(q)
         todo.extend(kids.get(q, []))
-    return total / os.sysconf("SC_CLK_TCK")
+    return out
+
+
+def cpu_seconds(pids):
+    """user + system CPU seconds of these processes and all their descendants."""
+    table = proc_table()
+    return sum(table.get(p, (0, 0))[1] for p in tree(pids, table)) / os.sysconf("SC_CLK_TCK")
+
+
+def pin(pids, cpus):
+    """Every thread of these processes and their descendants onto cpus (new children and
+    threads inherit it)."""
+    for p in tree(pids):
+        try:
+            for t in os.listdir("/proc/%d/task" % p):
+                os.sched_setaffinity(int(t), cpus)
+        except OSError:  # gone meanwhile
+            pass
 
 
 def window(c, seconds, groups):
-    """steps/s of the server over a window, and the CPU share (cores) of each group of pids."""
+    """steps/s of the server over a window, the CPU share (cores) of each group of pids,
+    and the snapshots the server built."""
     c0 = [cpu_seconds(g()) for g in groups]
-    s0, t0 = c.status()["step"], time.perf_counter()
+    st0, t0 = c.status(), time.perf_counter()
     time.sleep(seconds)
-    s1, t1 = c.status()["step"], time.perf_counter()
+    st1, t1 = c.status(), time.perf_counter()
     c1 = [cpu_seconds(g()) for g in groups]
-    return (s1 - s0) / (t1 - t0), [(b - a) / (t1 - t0) for a, b in zip(c0, c1)]
+    dt = t1 - t0
+    return ((st1["step"] - st0["step"]) / dt, [(b - a) / dt for a, b in zip(c0, c1)],
+            (st1["sequences"]["snapshot"] - st0["sequences"]["snapshot"]) / dt)
 
 
 def main():
@@ -79,66 +113,94 @@ def main():
     p.add_argument("--browsers", type=int, default=3)
     p.add_argument("--fps", type=float, default=30)
     p.add_argument("--seconds", type=float, default=6, help="length of each timing window")
-    p.add_argument("--pairs", type=int, default=5, help="on windows (each between two off windows)")
+    p.add_argument("--pairs", type=int, default=2, help="on windows per layout (each between two off windows)")
+    p.add_argument("--warmup", type=float, default=4, help="seconds of an on window before it is timed")
     p.add_argument("--cells", type=int, default=100)
     p.add_argument("--snapshot-every", type=int, default=1000)
+    p.add_argument("--layouts", default="pinned,shared")
     p.add_argument("--nice-pages", type=int, default=10,
-                   help="niceness of the pages (Chromium), as the gateway's own --nice: the pages "
-                        "stand in for browsers on other machines (0: compete with the simulation)")
+                   help="niceness of the pages (Chromium), as the gateway's own --nice (0: compete "
+                        "with the simulation at its priority)")
+    p.add_argument("--gateway-args", default="", help="more arguments for the gateway, e.g. '--cpu-headroom 0'")
     args = p.parse_args()
     if args.tissued:
         args.tissued = os.path.abspath(args.tissued)
+    layouts = args.layouts.split(",")
+    ncpu = os.cpu_count()
+    all_cpus = set(range(ncpu))
+    if "pinned" in layouts and ncpu < 2:
+        sys.exit("dashboard_bench: the pinned layout needs 2 CPUs")
 
     scene = {"name": "dashboard-bench", "tissue": {"cells": args.cells, "seed": 1},
              "protocol": [{"for": {"time": 1e12}}],
              "observe": {"every": 100, "snapshot_every": args.snapshot_every}}
+    gw_args = ["--fps", str(args.fps)] + args.gateway_args.split()
     tmp = tempfile.mkdtemp(prefix="dashboard-bench-")
     browsers, gw = [], None
-    load0 = os.getloadavg()
-    print("machine: %d CPUs, load average %.2f %.2f %.2f at the start" % ((os.cpu_count(),) + load0))
+    results = {}
+    print("machine: %d CPUs, load average %.2f %.2f %.2f at the start" % ((ncpu,) + os.getloadavg()))
+    t_start = time.monotonic()
     try:
         with LocalServer(scene=scene, tissued=args.tissued) as srv, Client(srv.control) as c:
             # what starts from here on (gateway, Chromium) inherits this niceness; the
             # server, started above, keeps its own
             if args.nice_pages > 0:
                 os.nice(args.nice_pages)
-            gw = Gateway(srv.control, extra_args=["--fps", str(args.fps)]).start()
+            gw = Gateway(srv.control, extra_args=gw_args).start()
             port = gw.port
             for _ in range(args.browsers):
                 d = chromium(tmp)
                 d.get(gw.url)
                 browsers.append(d)
             c.resume()
-            groups = [lambda: [srv.proc.pid], lambda: [gw.proc.pid] if gw is not None else [],
-                      lambda: [d.service.process.pid for d in browsers]]
-            off, on, fps, cpu_off, cpu_on, ms = [], [], [], [], [], []
-            for k in range(2 * args.pairs + 1):
-                if k % 2 == 0:  # off: no gateway
-                    if gw is not None:
-                        gw.stop()
-                        gw = None
-                        wait_for(lambda: all(stats(d)["ws"] != "open" for d in browsers), 30, "pages to notice")
-                    rate, cpu = window(c, args.seconds, groups)
-                    off.append(rate)
-                    cpu_off.append(cpu)
-                    print("off  %9.0f steps/s   CPU (cores) server %.2f, pages %.2f" % (rate, cpu[0], cpu[2]),
-                          flush=True)
-                else:  # on: gateway + every page connected and drawing
-                    gw = Gateway(srv.control, port, ["--fps", str(args.fps)]).start()
-                    f0 = [stats(d)["framesDrawn"] for d in browsers]
-                    wait_for(lambda: all(stats(d)["ws"] == "open" and stats(d)["framesDrawn"] >= f + 3
-                                         for d, f in zip(browsers, f0)), 60, "pages to draw")
-                    f0 = [stats(d)["framesDrawn"] for d in browsers]
-                    t0 = time.perf_counter()
-                    rate, cpu = window(c, args.seconds, groups)
-                    dt = time.perf_counter() - t0
-                    on.append(rate)
-                    cpu_on.append(cpu)
-                    fps.append([(stats(d)["framesDrawn"] - f) / dt for d, f in zip(browsers, f0)])
-                    ms.append([(stats(d)["tissueMs"], stats(d)["plotMs"]) for d in browsers])
-                    print("on   %9.0f steps/s   CPU (cores) server %.2f, gateway %.2f, pages %.2f;"
-                          "  frames/s per page: %s" % (rate, cpu[0], cpu[1], cpu[2],
-                                                       " ".join("%.1f" % x for x in fps[-1])), flush=True)
+            page_pids = lambda: [d.service.process.pid for d in browsers]  # noqa: E731
+            groups = [lambda: [srv.proc.pid], lambda: [gw.proc.pid] if gw is not None else [], page_pids]
+            for layout in layouts:
+                server_cpus, page_cpus = ({0}, all_cpus - {0}) if layout == "pinned" else (all_cpus, all_cpus)
+                pin([srv.proc.pid], server_cpus)
+                pin(page_pids(), page_cpus)
+                load0 = os.getloadavg()
+                r = results[layout] = {"off": [], "on": [], "cpu_off": [], "cpu_on": [], "fps": [], "cap": [],
+                                       "ms": [], "snaps": [], "load0": load0}
+                print("\n%s: server%s on CPU %s, pages on CPU %s; load average %.2f" % (
+                    layout, " + gateway" if layout == "pinned" else "", ",".join(map(str, sorted(server_cpus))),
+                    ",".join(map(str, sorted(page_cpus))), load0[0]), flush=True)
+                for k in range(2 * args.pairs + 1):
+                    if k % 2 == 0:  # off: no gateway
+                        if gw is not None:
+                            gw.stop()
+                            gw = None
+                            wait_for(lambda: all(stats(d)["ws"] != "open" for d in browsers), 30, "pages to notice")
+                        rate, cpu, snaps = window(c, args.seconds, groups)
+                        r["off"].append(rate)
+                        r["cpu_off"].append(cpu)
+                        print("  off  %9.0f steps/s   CPU (cores) server %.2f, pages %.2f" % (rate, cpu[0], cpu[2]),
+                              flush=True)
+                    else:  # on: gateway + every page connected and drawing
+                        gw = Gateway(srv.control, port, gw_args)
+                        gw.start()
+                        pin([gw.proc.pid], server_cpus)
+                        wait_for(lambda: all(stats(d)["ws"] == "open" for d in browsers), 60, "pages to connect")
+                        f0 = [stats(d)["framesDrawn"] for d in browsers]
+                        wait_for(lambda: all(stats(d)["framesDrawn"] >= f + 3 for d, f in zip(browsers, f0)),
+                                 60, "pages to draw")
+                        time.sleep(args.warmup)
+                        f0 = [stats(d)["framesDrawn"] for d in browsers]
+                        t0 = time.perf_counter()
+                        rate, cpu, snaps = window(c, args.seconds, groups)
+                        dt = time.perf_counter() - t0
+                        r["on"].append(rate)
+                        r["cpu_on"].append(cpu)
+                        r["snaps"].append(snaps)
+                        ss = [stats(d) for d in browsers]
+                        r["fps"].append([(s["framesDrawn"] - f) / dt for s, f in zip(ss, f0)])
+                        r["cap"].append([s["fps"] for s in ss])
+                        r["ms"].append([(s["tissueMs"], s["plotMs"]) for s in ss])
+                        print("  on   %9.0f steps/s   CPU (cores) server %.2f, gateway %.2f, pages %.2f; "
+                              "frames/s per page %s (gateway's cap now %s); server built %.1f snapshots/s"
+                              % (rate, cpu[0], cpu[1], cpu[2], " ".join("%.1f" % x for x in r["fps"][-1]),
+                                 " ".join("%g" % x for x in r["cap"][-1]), snaps), flush=True)
+                r["load1"] = os.getloadavg()
             status = c.status()
     finally:
         for d in browsers:
@@ -146,31 +208,33 @@ def main():
         if gw is not None:
             gw.stop()
         shutil.rmtree(tmp, ignore_errors=True)
-    ratios = [on[i] / ((off[i] + off[i + 1]) / 2) for i in range(len(on))]
-    # The server's own CPU per step: what the gateway costs the server itself, whatever share
-    # of the machine the scheduler gives it (a shared machine moves the step rate far more).
+
     per_step = lambda rate, cpu: cpu[0] / rate if rate > 0 else float("nan")  # noqa: E731
-    cpu_ratios = [per_step(on[i], cpu_on[i]) / ((per_step(off[i], cpu_off[i]) + per_step(off[i + 1], cpu_off[i + 1])) / 2)
-                  for i in range(len(on))]
-    load1 = os.getloadavg()
-    print("\nratios on/off (each on window over the mean of its two off neighbours): %s" %
-          " ".join("%.3f" % r for r in ratios))
-    print("median ratio %.3f  (min %.3f, max %.3f)" % (statistics.median(ratios), min(ratios), max(ratios)))
-    print("server CPU per step, on/off: %s; median %.3f" % (" ".join("%.3f" % r for r in cpu_ratios),
-                                                             statistics.median(cpu_ratios)))
-    print("step rate: off median %.0f, on median %.0f steps/s; %d cells, snapshot every %d steps"
-          % (statistics.median(off), statistics.median(on), args.cells, args.snapshot_every))
-    allf = [x for row in fps for x in row]
-    print("frames drawn per page per second while on: median %.1f (min %.1f, max %.1f), cap %g"
-          % (statistics.median(allf), min(allf), max(allf), args.fps))
-    print("JavaScript time per draw in a page (running mean, median over pages and windows): "
-          "tissue %.1f ms, plots %.1f ms" % (statistics.median(x[0] for row in ms for x in row),
-                                             statistics.median(x[1] for row in ms for x in row)))
-    med = lambda rows, k: statistics.median(r[k] for r in rows)  # noqa: E731
-    print("CPU (cores, median): server off %.2f / on %.2f; gateway on %.2f; pages off %.2f / on %.2f"
-          % (med(cpu_off, 0), med(cpu_on, 0), med(cpu_on, 1), med(cpu_off, 2), med(cpu_on, 2)))
-    print("load average at the end: %.2f %.2f %.2f; server subscribers at the end: %s"
-          % (load1 + (json.dumps(status["subscribers"]),)))
+    med = statistics.median
+    print("\n%d cells, snapshot every %d steps, stress every 100; %d pages, --fps %g; %.0f s in all"
+          % (args.cells, args.snapshot_every, args.browsers, args.fps, time.monotonic() - t_start))
+    for layout, r in results.items():
+        off, on = r["off"], r["on"]
+        ratios = [on[i] / ((off[i] + off[i + 1]) / 2) for i in range(len(on))]
+        cpu_ratios = [per_step(on[i], r["cpu_on"][i]) /
+                      ((per_step(off[i], r["cpu_off"][i]) + per_step(off[i + 1], r["cpu_off"][i + 1])) / 2)
+                      for i in range(len(on))]
+        allf = [x for row in r["fps"] for x in row]
+        print("\n[%s] load average %.2f at its start, %.2f at its end" % (layout, r["load0"][0], r["load1"][0]))
+        print("  step rate on/off per window: %s; MEDIAN %.3f" % (" ".join("%.3f" % x for x in ratios), med(ratios)))
+        print("  server CPU per step on/off: %s; median %.3f" % (" ".join("%.3f" % x for x in cpu_ratios),
+                                                                 med(cpu_ratios)))
+        print("  step rate: off median %.0f, on median %.0f steps/s" % (med(off), med(on)))
+        print("  CPU (cores, median): server off %.2f / on %.2f; gateway on %.2f; pages off %.2f / on %.2f"
+              % (med(x[0] for x in r["cpu_off"]), med(x[0] for x in r["cpu_on"]), med(x[1] for x in r["cpu_on"]),
+                 med(x[2] for x in r["cpu_off"]), med(x[2] for x in r["cpu_on"])))
+        print("  frames drawn per page per second: median %.1f (min %.1f, max %.1f); gateway's cap at the end: %s"
+              % (med(allf), min(allf), max(allf), " ".join("%g" % x for x in r["cap"][-1])))
+        print("  snapshots the server built per second while on: median %.1f" % med(r["snaps"]))
+        print("  JavaScript per draw in a page (running mean): tissue %.1f ms, plots %.1f ms"
+              % (med(x[0] for row in r["ms"] for x in row), med(x[1] for row in r["ms"] for x in row)))
+        print("  target (on/off >= 0.95): %s" % ("MET" if med(ratios) >= 0.95 else "not met"))
+    print("\nserver subscribers at the end: %s" % json.dumps(status["subscribers"]))
 
 
 if __name__ == "__main__":

@@ -277,8 +277,11 @@ static void recount(td_server *srv)
                 t->subscribers += srv->subs[k].count;
         if (before == 0 && t->subscribers > 0 && t->has_cadence)
             schedule(srv, t);
+        /* An on-demand viewer (the dashboard) subscribes to snapshots for each frame it
+           draws: those come and go tens of times a second, so at debug level. */
         if (before != t->subscribers)
-            srv_log(&srv->log, TD_LOG_INFO, "topic %s: %d subscriber(s)", t->name, t->subscribers);
+            srv_log(&srv->log, i == SRV_TOPIC_SNAPSHOT ? TD_LOG_DEBUG : TD_LOG_INFO, "topic %s: %d subscriber(s)",
+                    t->name, t->subscribers);
     }
 }
 

@@ -78,7 +78,9 @@ def env():
     tmp = tempfile.mkdtemp(prefix="dashboard-test-")
     srv = LocalServer(scene=SCENE)
     srv.start()
-    gw = Gateway(srv.control, extra_args=["--status-hz", "5", "--nice", "0"])
+    # --cpu-headroom 0: frame rates follow the pages only, not this shared machine's load
+    # (the load rule is test_gateway_units' business)
+    gw = Gateway(srv.control, extra_args=["--status-hz", "5", "--nice", "0", "--cpu-headroom", "0"])
     browsers = []
     e = {"srv": srv, "gw": gw, "tmp": tmp, "browsers": browsers}
     second = {}
@@ -141,21 +143,46 @@ def test_tissue_drawn_from_snapshots(env):
 def test_stress_plot_grows_with_the_servers_samples(env):
     d, srv = env["d"], env["srv"]
     with Client(srv.control, timeout=10) as c2, c2.subscribe("stress", timeout=10) as sub:
-        direct = {m["step"]: m for m in sub.collect(n=100)}
-    assert len(direct) == 100
+        direct = {m["step"]: m for m in sub.collect(n=1000)}
+    assert len(direct) == 1000
     last = max(direct)
     st = until(d, lambda s: s["lastStep"] is not None and s["lastStep"] >= last, "the page has the server's samples")
     cols = d.execute_script("return {step: dashboard.cols.step, sxy: dashboard.cols.sxy, "
                             "strain: dashboard.cols.strain, sxx: dashboard.cols.sxx}")
     page = {s: (x, g, xx) for s, x, g, xx in zip(cols["step"], cols["sxy"], cols["strain"], cols["sxx"])}
-    # the page keeps every stride-th sample of a long trace (stride << 100 here)
+    # the gateway keeps one in gatewayStride (a power of two, --stress-rows 200 a second of
+    # the thousands this server makes), the page every stride-th of those of a long trace
+    every = st["stride"] * st["gatewayStride"]
+    assert st["gatewayStride"] & (st["gatewayStride"] - 1) == 0
     common = [s for s in direct if s in page]
-    assert st["stride"] < 25 and len(common) >= 2
+    assert every < 250 and len(common) >= 2
     for step in common:  # the same numbers, bit for bit, in the right fields
         m = direct[step]
         assert page[step] == (m["sxy"], m["strain"], m["sxx"])
     x0 = st["plotXmax"] if st["plotXmax"] is not None else float("-inf")
     until(d, lambda s: s["plotXmax"] is not None and s["plotXmax"] > x0, "the stress plot grows")
+
+
+def test_a_slow_page_gets_fewer_frames_and_the_server_builds_only_those(env):
+    """A page that takes 0.4 s to acknowledge a frame gets its rate lowered by the gateway;
+    and the gateway subscribes to snapshots only while a page waits for one, so the server
+    (a snapshot every 200 steps: well over a thousand a second here) builds about one per
+    frame sent."""
+    d, c = env["d"], env["c"]
+    d.execute_script("dashboard.ackDelayMs = 400")
+    try:
+        # to about 1 / (0.4 s plus the drawing)
+        st = until(d, lambda s: s["fpsWhy"] is not None and "the page draws" in s["fpsWhy"] and s["fps"] < 3.0,
+                   "the gateway lowers this page's frame rate below 3 a second")
+        WebDriverWait(d, WAIT).until(lambda drv: "frames: at most" in drv.find_element(By.ID, "events").text)
+        f0, q0, s0 = st["framesReceived"], c.status()["sequences"]["snapshot"], c.status()["step"]
+        until(d, lambda s: s["framesReceived"] >= f0 + 4, "four more frames")
+        q1, s1 = c.status()["sequences"]["snapshot"], c.status()["step"]
+    finally:
+        d.execute_script("dashboard.ackDelayMs = 0")
+    cadence = (s1 - s0) // 200
+    # the old way (always subscribed) builds all of them; on demand, a few per frame
+    assert q1 - q0 < cadence / 3, (q1 - q0, cadence)
 
 
 def test_typed_value_and_slider_reach_the_server(env):
@@ -282,6 +309,21 @@ def test_error_band_only_when_samples_carry_sxy_se(env):
     WebDriverWait(d, WAIT).until(lambda drv: "band" in drv.find_element(By.ID, "stress-info").text)
     WebDriverWait(d, WAIT).until(lambda drv: drv.execute_script(count) > no_band + 1000)
     shot(d, "band")
+    # a long trace is drawn decimated to the canvas width: at most 4 path points per pixel
+    # column and series, however many samples (sxy, sxx, syy here)
+    d.execute_script("""
+        const f = dashboard.fields, rows = [], s0 = dashboard.stats().lastStep + 1,
+              g0 = dashboard.cols.strain[dashboard.cols.strain.length - 1] + 1;
+        for (let k = 0; k < 30000; k++) {
+          const r = f.map(() => null);
+          r[f.indexOf('step')] = s0 + k; r[f.indexOf('time')] = k; r[f.indexOf('strain')] = g0 + 1e-3 * k;
+          r[f.indexOf('sxy')] = Math.sin(k); r[f.indexOf('sxx')] = Math.cos(k); r[f.indexOf('syy')] = 0.5;
+          rows.push(r);
+        }
+        dashboard.addRows(rows);""")
+    width = d.execute_script("return document.getElementById('stress').width")
+    until(d, lambda s: s["plotPoints"] > 3 * 10000 and 0 < s["plotDrawn"] <= 4 * 3 * width,
+          "the long trace drawn with at most 4 points per column")
 
 
 def test_reconnects_after_gateway_restart(env):

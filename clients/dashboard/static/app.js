@@ -76,7 +76,8 @@ function drawPlots() {
   const rate = t1Rate();
   D.t1Plot.draw([{name: "T1 rate", colour: "#9467bd", x, y: rate}]);
   const n = x.length;
-  $("stress-info").textContent = n ? n + " samples" + (D.stride > 1 ? " (1 in " + D.stride + ")" : "") +
+  const every = D.stride * (D.gatewayStride || 1);  // of the server's samples, one in every
+  $("stress-info").textContent = n ? n + " samples" + (every > 1 ? " (1 in " + every + ")" : "") +
     (D.dropped ? ", " + D.dropped + " thinned on the way" : "") +
     (series[0].band ? ", band: \u00b1 standard error" : "") : "";
   const last = rate.length ? rate[rate.length - 1] : null;
@@ -100,11 +101,13 @@ function render() {
     const seq = f.head.seq;  // frames the server published that this tab never drew
     if (seq !== null && D.lastFrameSeq !== null && seq > D.lastFrameSeq) D.framesSkipped += seq - D.lastFrameSeq - 1;
     if (seq !== null) D.lastFrameSeq = seq;
-    send({cmd: "ack"});
+    // (D.ackDelayMs: a test's stand-in for a page that draws slowly)
+    if (D.ackDelayMs) setTimeout(() => send({cmd: "ack"}), D.ackDelayMs); else send({cmd: "ack"});
     const h = f.head;
     $("tissue-info").textContent = "step " + h.step + ", strain " + h.strain.toFixed(4) + ", " +
       D.view.stats.cellsDrawn + " cells drawn, T1 count " + h.t1_count + "; frames drawn " +
-      D.view.stats.frames + ", skipped " + D.framesSkipped;
+      D.view.stats.frames + ", skipped " + D.framesSkipped +
+      (D.fpsWhy ? "; at most " + D.fps + "/s (" + D.fpsWhy + ")" : "");
   }
   if (plotsDirty && !plotTimer) {
     const wait = lastPlot + PLOT_MS - performance.now();
@@ -167,7 +170,7 @@ function connect() {
     if (was === "open") logLine("lost the gateway; reconnecting", "bad");
     waiting.clear();
     showConn();
-    setTimeout(connect, Math.min(5000, 200 * Math.pow(2, D.conn.attempt)));
+    setTimeout(connect, Math.min(2000, 200 * Math.pow(2, D.conn.attempt)));  // the gateway is near: retry often
   };
   ws.onmessage = ev => {
     if (typeof ev.data !== "string") {
@@ -198,6 +201,9 @@ function onMessage(m) {
       D.fields = m.fields;
       D.params = m.params || {};
       D.gateway = m.gateway;
+      D.fps = m.gateway.fps;
+      D.fpsWhy = null;
+      D.gatewayStride = m.gateway.stress_stride || 1;
       clearSamples();
       addRows(m.history || []);
       $("events").innerHTML = "";
@@ -219,6 +225,15 @@ function onMessage(m) {
       if (D.conn.serverOk !== false) logLine("server " + m.endpoint + ": " + m.message, "bad");
       D.conn.serverOk = false;
       showConn();
+      break;
+    case "rate":  // the gateway changed this page's frame rate (host CPU short, slow drawing)
+      D.fps = m.fps;
+      D.fpsWhy = m.why;
+      if (m.why) logLine("frames: at most " + m.fps + " a second (" + m.why + ")", "gateway");
+      break;
+    case "stride":  // the gateway keeps one stress sample in this many
+      D.gatewayStride = m.stride;
+      plotsDirty = true;
       break;
     case "stress":
       D.dropped = m.thinned;
@@ -401,6 +416,8 @@ D.stats = () => ({
   framesReceived: D.framesReceived, framesDrawn: D.view.stats.frames, cellsDrawn: D.view.stats.cellsDrawn,
   frameCells: D.view.stats.nCells, maxExtent: D.view.stats.maxExtent, frameStep: D.view.stats.step,
   samples: D.cols.step ? D.cols.step.length : 0, received: D.seen, stride: D.stride,
+  gatewayStride: D.gatewayStride || 1, fps: D.fps || null, fpsWhy: D.fpsWhy || null,
+  plotDrawn: D.stressPlot.drawnPoints || 0,
   plotXmax: D.stressPlot.xmax === undefined ? null : D.stressPlot.xmax,
   lastStep: D.cols.step && D.cols.step.length ? D.cols.step[D.cols.step.length - 1] : null, plotPoints: D.stressPlot.points || 0,
   tissueMs: D.tissueMs || 0, plotMs: D.plotMs || 0,

@@ -18,6 +18,34 @@ function fmt(v) {
   return (a >= 1e4 || a < 1e-3) ? v.toExponential(1) : String(+v.toPrecision(3));
 }
 
+// Decimation to the canvas width: walk the points in order and cut them into runs that fall
+// in one pixel column; each run is drawn as (first, min, max, last) of its screen y, which
+// looks exactly like drawing every point (the "M4" rule), so a draw costs O(points) of
+// arithmetic but only O(width) of path, whatever the number of samples. With band, each run
+// also gives the top and bottom of the error band (max of y + e, min of y - e).
+// emit(px, run, pen): pen is false after a break (a value that cannot be drawn).
+function runs(s, X, Y, fy, ok, emit, band) {
+  let col = null, r = null, pen = false;
+  const flush = () => { if (r) { emit(col, r, pen); pen = true; r = null; } };
+  for (let i = 0; i < s.x.length; i++) {
+    const y = s.y[i];
+    if (!ok(y) || !Number.isFinite(s.x[i])) { if (!band) { flush(); pen = false; } continue; }
+    let e = 0;
+    if (band) { e = s.band[i]; if (!Number.isFinite(e)) continue; }
+    const px = Math.round(X(s.x[i])), py = Y(fy(y));
+    if (px !== col) { flush(); col = px; }
+    if (band) {
+      const hi = Y(fy(y + e)), lo = Y(fy(ok(y - e) ? y - e : y));
+      if (!r) r = {hi, lo}; else { r.hi = Math.min(r.hi, hi); r.lo = Math.max(r.lo, lo); }
+    } else if (!r) {
+      r = {first: py, last: py, min: py, max: py};
+    } else {
+      r.last = py; if (py < r.min) r.min = py; if (py > r.max) r.max = py;
+    }
+  }
+  flush();
+}
+
 class Plot {
   constructor(canvas, xlabel, ylabel) {
     this.canvas = canvas;
@@ -94,41 +122,38 @@ class Plot {
 
     ctx.save();
     ctx.beginPath(); ctx.rect(m.l, m.t, pw, ph); ctx.clip();
-    const stride = s => Math.max(1, Math.floor(s.x.length / (3 * pw)));
+    let drawn = 0;
     for (const s of series) {
       if (!s.band) continue;
-      const k = stride(s), top = [], bot = [];
-      for (let i = 0; i < s.x.length; i += k) {
-        const y = s.y[i], e = s.band[i];
-        if (!ok(y) || !Number.isFinite(e)) continue;
-        top.push([X(s.x[i]), Y(fy(y + e))]);
-        bot.push([X(s.x[i]), Y(fy(ok(y - e) ? y - e : y))]);
-      }
-      if (top.length < 2) continue;
+      const top = [], bot = [];
+      runs(s, X, Y, fy, ok, (px, r) => {
+        top.push(px, r.hi);
+        bot.push(px, r.lo);
+      }, true);
+      if (top.length < 4) continue;
       ctx.globalAlpha = 0.25;
       ctx.fillStyle = s.colour;
       ctx.beginPath();
-      top.forEach(([px, py], i) => i ? ctx.lineTo(px, py) : ctx.moveTo(px, py));
-      for (let i = bot.length - 1; i >= 0; i--) ctx.lineTo(bot[i][0], bot[i][1]);
+      ctx.moveTo(top[0], top[1]);
+      for (let i = 2; i < top.length; i += 2) ctx.lineTo(top[i], top[i + 1]);
+      for (let i = bot.length - 2; i >= 0; i -= 2) ctx.lineTo(bot[i], bot[i + 1]);
       ctx.closePath();
       ctx.fill();
       ctx.globalAlpha = 1;
     }
     for (const s of series) {
-      const k = stride(s);
       ctx.strokeStyle = s.colour;
       ctx.lineWidth = s.width || 1.2;
       ctx.beginPath();
-      let pen = false;
-      for (let i = 0; i < s.x.length; i += k) {
-        const y = s.y[i];
-        if (!ok(y)) { pen = false; continue; }
-        const px = X(s.x[i]), py = Y(fy(y));
-        if (pen) ctx.lineTo(px, py); else ctx.moveTo(px, py);
-        pen = true;
-      }
+      runs(s, X, Y, fy, ok, (px, r, pen) => {
+        if (pen) ctx.lineTo(px, r.first); else ctx.moveTo(px, r.first);
+        if (r.min !== r.max) { ctx.lineTo(px, r.min); ctx.lineTo(px, r.max); }
+        if (r.last !== r.max || r.min !== r.max) ctx.lineTo(px, r.last);
+        drawn += 4;
+      }, false);
       ctx.stroke();
     }
+    this.drawnPoints = drawn;  // path points drawn: at most 4 per pixel column and series
     ctx.restore();
     ctx.lineWidth = 1;
 

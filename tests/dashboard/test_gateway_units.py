@@ -1,0 +1,49 @@
+"""The gateway's frame-rate rule (clients/dashboard/dashboard adapted_fps) on made-up host
+loads and drawing times: no browser, no server."""
+import importlib.machinery
+import importlib.util
+import os
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+PATH = os.path.join(os.path.dirname(os.path.dirname(HERE)), "clients", "dashboard", "dashboard")
+loader = importlib.machinery.SourceFileLoader("dashboard_gateway", PATH)
+spec = importlib.util.spec_from_loader(loader.name, loader)
+gw = importlib.util.module_from_spec(spec)
+loader.exec_module(gw)
+
+
+def run(steps, fps=30.0, headroom=0.1, idle=None, draw_s=None):
+    why = None
+    out = []
+    for _ in range(steps):
+        fps, why = gw.adapted_fps(fps, 30.0, idle, headroom, draw_s, why)
+        out.append((fps, why))
+    return out
+
+
+def test_short_host_cpu_lowers_the_rate_to_the_floor():
+    out = run(20, idle=0.05)
+    assert out[0] == (30.0 * 0.7, "host CPU short")
+    assert all(b[0] < a[0] for a, b in zip(out, out[1:]) if a[0] > gw.MIN_FPS)
+    assert out[-1] == (gw.MIN_FPS, "host CPU short")
+
+
+def test_the_rate_holds_between_one_and_two_headrooms_and_recovers_above():
+    fps, why = run(5, idle=0.05)[-1]
+    assert gw.adapted_fps(fps, 30.0, 0.15, 0.1, None, why) == (fps, why)  # held, reason kept
+    back = run(30, fps=fps, idle=0.5)
+    assert back[0][0] == fps * 1.25 and back[0][1] is None
+    assert back[-1] == (30.0, None)
+
+
+def test_a_slow_page_gets_the_rate_it_draws():
+    fps, why = gw.adapted_fps(30.0, 30.0, 0.9, 0.1, 0.25, None)
+    assert fps == 4.0 and why == "the page draws 4.0 frames/s"
+    # a page that keeps up is not held back; headroom 0 ignores the host
+    assert gw.adapted_fps(30.0, 30.0, 0.9, 0.1, 0.01, None) == (30.0, None)
+    assert gw.adapted_fps(30.0, 30.0, 0.0, 0.0, None, None) == (30.0, None)
+
+
+def test_host_cpu_reads_proc_stat():
+    a = gw.host_cpu()
+    assert a is not None and 0 <= a[0] <= a[1]
