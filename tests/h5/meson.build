@@ -67,3 +67,8 @@ test('h5-ens-flips', test_ens, args : ['flips'], suite : 'h5', timeout : 120,
 test('h5-ens-files', python3_debian,
   args : [files('test_ens_h5.py'), test_ens, tissued_exe, meson.project_source_root()],
   suite : 'h5', timeout : 120)
+
+# The attributes and dtypes HDF5_LAYOUT.md promises, read with h5py against the parameter table.
+test('h5-layout-types', python3_debian,
+  args : [files('test_layout_types.py'), tissued_exe, meson.project_source_root()],
+  suite : 'h5', timeout : 60)

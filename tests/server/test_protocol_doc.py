@@ -86,6 +86,20 @@ def test_doc_matches_server():
         assert schema_codes == documented
         for p in hp["parameters"]:
             assert "`%s`" % p["name"] in text, p["name"]
+        # the lists that name parameters, fixed quantities and roles say exactly what the tables do
+        live = [p["name"] for p in hp["parameters"] if p["live"]]
+        fixed = [p["name"] for p in hp["parameters"] if not p["live"]]
+        m = re.search(r"Every parameter of the engine is live\s*\(([^)]*)\); the scene-fixed ones \(([^)]*)\)",
+                      text)
+        assert m, "PROTOCOL.md's set section lost its lists"
+        assert re.findall(r"`(\w+)`", m.group(1)) == live, (m.group(1), live)
+        assert sorted(re.findall(r"`(\w+)`", m.group(2))) == sorted(fixed), (m.group(2), fixed)
+        fx = h.SCHEMAS.by_name["common.json"]["$defs"]["fixed"]
+        assert sorted(fx["properties"]) == sorted(fx["required"]) == sorted(fixed), fx
+        assert sorted(h.SCHEMAS.by_name["common.json"]["$defs"]["fixed_subset"]["properties"]) == sorted(fixed)
+        observers = sorted(c["name"] for c in hp["commands"] if c["role"] == "observer")
+        m = re.search(r"^\| observer \| ([^|]*) \|", text, re.M)
+        assert m and sorted(re.findall(r"`(\w+)`", m.group(1))) == observers, (m and m.group(1), observers)
 
 
 SPEC_DIR = os.path.join(h.ROOT, "protocol", "commands")
