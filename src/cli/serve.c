@@ -94,7 +94,9 @@ int tissued_serve_main(int argc, char **argv)
             }
             cfg.log_level = (td_log_level)lv;
         } else {
-            fprintf(stderr, "tissued serve: unexpected argument %s\n", a);
+            /* the last argument may be an option that lacks its value */
+            fprintf(stderr, "tissued serve: unexpected argument %s%s\n", a,
+                    !has_value && a[0] == '-' ? " (or its value is missing)" : "");
             usage(stderr);
             return 2;
         }

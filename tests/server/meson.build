@@ -15,9 +15,10 @@ server_tests = [
   ['server_threads', 'test_threads.py', 60],  # --threads (issue 12)
   ['server_gen_tables', 'test_gen_tables.py', 60],  # command specs -> table, schemas, doc
 ]
+server_tests += [['server_ipv6', 'test_security.py', 60, 'ipv6']]  # SKIP (77) without ::1
 foreach t : server_tests
   test(t[0], python3_debian,
-    args : [files(t[1])],
+    args : [files(t[1])] + (t.length() > 3 ? [t[3]] : []),
     env : ['TISSUED=' + tissued_exe.full_path(), 'TISSUECTL=' + tissuectl_exe.full_path()],
     depends : [tissued_exe, tissuectl_exe],
     suite : 'server', timeout : t[2])

@@ -22,6 +22,27 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 SCHEMA_DIR = os.path.join(ROOT, "protocol", "schemas")
 
+# Every wait below is a bound on a condition, never a pause: a slower build (sanitizers,
+# valgrind; tools/test sets TD_TIMEOUT_SCALE) widens the bounds, not the checks.
+TIMEOUT_SCALE = float(os.environ.get("TD_TIMEOUT_SCALE", "1"))
+
+
+def scaled(seconds):
+    return seconds * TIMEOUT_SCALE
+
+
+def wait_for(pred, timeout=5.0, what="condition"):
+    """Poll pred() until it returns a true value (returned); TimeoutError after timeout
+    (scaled) seconds."""
+    deadline = time.time() + scaled(timeout)
+    while True:
+        v = pred()
+        if v:
+            return v
+        if time.time() > deadline:
+            raise TimeoutError("%s not met within %.1f s" % (what, scaled(timeout)))
+        time.sleep(0.01)
+
 # A 16-cell tissue, prepared briefly, running a never-ending stage.
 SMALL_SCENE = {
     "name": "test16",
@@ -122,7 +143,7 @@ class Server:
         self.log_file = open(self.log_path, "w")
         self.proc = subprocess.Popen(cmd, stdout=self.log_file, stderr=self.log_file)
         _live.append(self)
-        deadline = time.time() + 30
+        deadline = time.time() + scaled(30)
         while time.time() < deadline:
             m = re.search(r"listening control=(\S+) stream=(\S+)", self.log())
             if m:
@@ -148,7 +169,7 @@ class Server:
         return self.proc is not None and self.proc.poll() is None
 
     def wait(self, timeout):
-        return self.proc.wait(timeout)
+        return self.proc.wait(scaled(timeout))
 
     def kill(self):
         """SIGTERM (a clean exit, so leak checkers can report), then SIGKILL if it lingers."""
@@ -190,7 +211,7 @@ class Client:
         self.sock.send(data)
 
     def recv_json(self, timeout=5.0):
-        if not self.sock.poll(int(timeout * 1000)):
+        if not self.sock.poll(int(scaled(timeout) * 1000)):
             raise TimeoutError("no reply within %.1f s" % timeout)
         frames = self.sock.recv_multipart()
         return json.loads(frames[-1])
@@ -249,8 +270,8 @@ class Subscriber:
 
     def recv(self, timeout=5.0):
         """(topic, header, binary frames), header validated against its schema."""
-        if not self.sock.poll(int(timeout * 1000)):
-            raise TimeoutError("no stream message within %.1f s" % timeout)
+        if not self.sock.poll(int(scaled(timeout) * 1000)):
+            raise TimeoutError("no stream message within %.1f s" % scaled(timeout))
         frames = self.sock.recv_multipart()
         topic = frames[0].decode()
         header = json.loads(frames[1])
@@ -259,12 +280,12 @@ class Subscriber:
         return topic, header, frames[2:]
 
     def recv_until(self, pred, timeout=10.0):
-        deadline = time.time() + timeout
+        deadline = time.time() + scaled(timeout)
         while True:
             left = deadline - time.time()
             if left <= 0:
                 raise TimeoutError("condition not met on the stream")
-            msg = self.recv(left)
+            msg = self.recv(left / TIMEOUT_SCALE)
             if pred(*msg):
                 return msg
 
@@ -274,13 +295,29 @@ class Subscriber:
 
 def wait_subscribed(client, topic, n=1, timeout=5.0):
     """Wait until the server counts n subscribers on topic (subscriptions travel asynchronously)."""
-    deadline = time.time() + timeout
+    deadline = time.time() + scaled(timeout)
     while time.time() < deadline:
         st = client.ok("status")
         if st["subscribers"][topic] >= n:
             return st
         time.sleep(0.02)
     raise TimeoutError("server never saw %d subscriber(s) on %s" % (n, topic))
+
+
+def start_fails(args, expect, scene=None):
+    """`tissued serve --scene S ARGS` exits 2 at start, saying `expect` on stderr (returned)."""
+    d = tempfile.mkdtemp(prefix="tdstart-")
+    try:
+        path = os.path.join(d, "scene.json")
+        with open(path, "w") as f:
+            json.dump(SMALL_SCENE if scene is None else scene, f)
+        cmd = [tissued_binary(), "serve", "--scene", path] + args
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=scaled(60))
+        assert out.returncode == 2, (args, out.returncode, out.stderr)
+        assert expect in out.stderr, (expect, out.stderr)
+        return out.stderr
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
 
 
 def run_tests(tests):

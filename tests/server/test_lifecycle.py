@@ -5,9 +5,9 @@ import json
 import math
 import os
 import signal
+import socket
 import sys
 import threading
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import tdharness as h  # noqa: E402
@@ -28,17 +28,23 @@ def load(s, stop):
     subs = [s.subscriber("stress"), s.subscriber("snapshot", rcvhwm=5)]
     h.wait_subscribed(c, "snapshot")
 
+    answered = threading.Event()
+
     def hammer():
         c2 = s.client()
         while not stop.is_set():
             try:
                 c2.call("status", timeout=1.0)
+                answered.set()
             except Exception:
                 return
 
     t = threading.Thread(target=hammer, daemon=True)
     t.start()
-    time.sleep(0.3)
+    # under load = the hammering client has been answered and both topics are flowing
+    assert answered.wait(h.scaled(5)), "the hammering client got no reply"
+    for sub in subs:
+        sub.recv()
     return c, subs, t
 
 
@@ -47,13 +53,10 @@ def stop_with_signal(sig):
         stop = threading.Event()
         c, subs, t = load(s, stop)
         assert c.ok("status")["state"] == "running"
-        t0 = time.time()
         s.proc.send_signal(sig)
-        rc = s.wait(10)
-        took = time.time() - t0
+        rc = s.wait(10)  # a bound on the exit, not a latency check (that is bench/)
         stop.set()
         assert rc == 0, rc
-        assert took < 3.0, took
         log = s.log()
         assert "signal received" in log and "closing sockets" in log, log[-2000:]
 
@@ -70,9 +73,9 @@ def test_sigint_while_paused():
     with h.Server(args=["--paused"]) as s:
         c = s.client()
         assert c.ok("status")["state"] == "paused"
-        t0 = time.time()
         s.proc.send_signal(signal.SIGINT)
-        assert s.wait(5) == 0 and time.time() - t0 < 2.0
+        assert s.wait(5) == 0
+        assert "signal received" in s.log()
 
 
 def test_shutdown_under_load():
@@ -94,8 +97,9 @@ def test_shutdown_answers_waiters():
         waiter = s.client()
         req = waiter.request("run_until", {"time": 1e9, "wait": True})
         waiter.send_raw(json.dumps(req))
-        time.sleep(0.1)
-        s.client().ok("shutdown")
+        other = s.client()
+        h.wait_for(lambda: (other.ok("status")["goal"] or {}).get("waiters") == 1, what="the waiter registered")
+        other.ok("shutdown")
         rep = waiter.recv_json()
         h.validate_reply("run_until", rep)
         assert rep["id"] == req["id"] and rep["error"]["code"] == -32006
@@ -117,9 +121,10 @@ def test_instability_pauses():
         for k in ("x", "y", "area", "perimeter", "tension", "pressure", "polarity"):
             assert all(math.isfinite(v) for v in snap[k]), k
         assert snap["step"] == hd["step"]  # the last good step
-        # it stays paused at the last good state
-        time.sleep(0.1)
-        assert c.ok("status")["step"] == st["step"]
+        # it stays paused at the last good state: a running server steps in every poll round,
+        # and each of these requests is answered in a round of its own
+        for _ in range(20):
+            assert c.ok("status")["step"] == st["step"]
         # fix the parameters and go on
         c.ok("set", {"dt": 0.01, "v": 0.1})
         r = c.ok("step", {"n": 50, "wait": True})
@@ -127,10 +132,35 @@ def test_instability_pauses():
         st2 = c.ok("status")
         assert st2["unstable"] is False and st2["state"] == "paused"
         c.ok("resume")
-        time.sleep(0.1)
-        assert c.ok("status")["step"] > r["step"]
+        h.wait_for(lambda: c.ok("status")["step"] > r["step"], what="stepping after resume")
+
+
+def test_exit_2_at_start():
+    """Every way `tissued serve` cannot start is exit 2 with a message naming the cause
+    (PROTOCOL.md, Lifecycle: bad arguments, scene or endpoint)."""
+    loop = ["--control", "tcp://127.0.0.1:*", "--stream", "tcp://127.0.0.1:*"]
+    h.start_fails(loop + ["--bogus"], "unexpected argument --bogus")
+    h.start_fails(loop + ["--log-level"], "unexpected argument --log-level (or its value is missing)")
+    h.start_fails(loop + ["--log-level", "loud"], "unknown log level loud")
+    h.start_fails(loop + ["--slice-ms", "0"], "--slice-ms needs a number in (0, 1000]")
+    h.start_fails(loop + ["--data-dir", "/nonexistent/tissued-data"], "does not exist")
+    h.start_fails(loop + ["--scene", "/nonexistent/scene.json"], "/nonexistent/scene.json: cannot open")
+    h.start_fails(loop, "tissue.cells: must be k*k with k even", scene={"tissue": {"cells": 7}})
+    h.start_fails(["--control", "tcp://127.0.0.1:notaport", "--stream", "tcp://127.0.0.1:*"],
+                  "cannot bind control socket to tcp://127.0.0.1:notaport")
+    # a port another process holds, for either socket
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        ep = "tcp://127.0.0.1:%d" % taken.getsockname()[1]
+        err = h.start_fails(["--control", ep, "--stream", "tcp://127.0.0.1:*"],
+                            "cannot bind control socket to %s: Address already in use" % ep)
+        assert "listening" not in err, err
+        h.start_fails(["--control", "tcp://127.0.0.1:*", "--stream", ep],
+                      "cannot bind stream socket to %s: Address already in use" % ep)
 
 
 if __name__ == "__main__":
     h.run_tests([test_sigterm_under_load, test_sigint_under_load, test_sigint_while_paused,
-                 test_shutdown_under_load, test_shutdown_answers_waiters, test_instability_pauses])
+                 test_shutdown_under_load, test_shutdown_answers_waiters, test_instability_pauses,
+                 test_exit_2_at_start])

@@ -281,42 +281,26 @@ def test_tissuectl_keys():
         keys.close()
 
 
-def start_fails(args, expect):
-    """tissued serve with args exits 2 at start, saying `expect`."""
-    d = tempfile.mkdtemp(prefix="tdstart-")
-    try:
-        scene = os.path.join(d, "scene.json")
-        with open(scene, "w") as f:
-            json.dump(h.SMALL_SCENE, f)
-        cmd = [h.tissued_binary(), "serve", "--scene", scene] + args
-        out = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
-        assert out.returncode == 2, (args, out.returncode, out.stderr)
-        assert expect in out.stderr, (expect, out.stderr)
-        return out.stderr
-    finally:
-        shutil.rmtree(d, ignore_errors=True)
-
-
 def test_refused_at_start():
     loop = ["--stream", "tcp://127.0.0.1:*"]
-    err = start_fails(["--control", "tcp://0.0.0.0:*"] + loop, "without CURVE")
+    err = h.start_fails(["--control", "tcp://0.0.0.0:*"] + loop, "without CURVE")
     assert "tissued keygen" in err and "--curve-secret" in err and "--insecure" in err
-    start_fails(["--control", "tcp://*:*"] + loop, "without CURVE")
-    start_fails(["--control", "tcp://127.0.0.1:*", "--stream", "tcp://192.0.2.1:*"], "without CURVE")
+    h.start_fails(["--control", "tcp://*:*"] + loop, "without CURVE")
+    h.start_fails(["--control", "tcp://127.0.0.1:*", "--stream", "tcp://192.0.2.1:*"], "without CURVE")
     keys = Keys()
     try:
         ctl_dir = os.path.join(keys.dir, "controllers")
         ep = ["--control", "tcp://127.0.0.1:*"] + loop
         os.chmod(keys.server_sec, 0o644)
-        start_fails(ep + keys.args(), "chmod 600")
+        h.start_fails(ep + keys.args(), "chmod 600")
         os.chmod(keys.server_sec, 0o600)
-        start_fails(ep + ["--curve-secret", keys.server_pub, "--controllers", ctl_dir],
+        h.start_fails(ep + ["--curve-secret", keys.server_pub, "--controllers", ctl_dir],
                     "no valid secret-key")
-        start_fails(ep + ["--curve-secret", keys.server_sec], "--controllers")
+        h.start_fails(ep + ["--curve-secret", keys.server_sec], "--controllers")
         bad = os.path.join(ctl_dir, "broken.key")
         with open(bad, "w") as f:
             f.write('curve\n    public-key = "not a z85 key"\n')
-        start_fails(ep + keys.args(), "broken.key")
+        h.start_fails(ep + keys.args(), "broken.key")
         os.unlink(bad)
         with open(keys.server_sec) as f:
             text = f.read()
@@ -325,7 +309,7 @@ def test_refused_at_start():
         with open(mixed, "w") as f:
             f.write(re.sub(r'public-key = "[^"]*"', 'public-key = "%s"' % other_pub, text))
         os.chmod(mixed, 0o600)
-        start_fails(ep + ["--curve-secret", mixed, "--controllers", ctl_dir], "does not belong")
+        h.start_fails(ep + ["--curve-secret", mixed, "--controllers", ctl_dir], "does not belong")
     finally:
         keys.close()
 
@@ -340,9 +324,6 @@ def have_ipv6_loopback():
 
 
 def test_ipv6_endpoint():
-    if not have_ipv6_loopback():
-        print("test_ipv6_endpoint: this machine has no IPv6 loopback; checked nothing")
-        return
     s = h.Server(start=False, args=[])
     s.args = ["--control", "tcp://[::1]:*", "--stream", "tcp://[::1]:*"]
     try:
@@ -359,6 +340,10 @@ def test_ipv6_endpoint():
 
 
 if __name__ == "__main__":
+    if sys.argv[1:] == ["ipv6"]:  # its own meson test: a machine without ::1 is a counted SKIP
+        if not have_ipv6_loopback():
+            print("this machine has no IPv6 loopback (::1): skipped")
+            sys.exit(77)
+        h.run_tests([test_ipv6_endpoint])
     h.run_tests([test_keygen_format_both_ways, test_roles, test_strangers_get_nothing,
-                 test_python_client_keys, test_tissuectl_keys, test_refused_at_start,
-                 test_ipv6_endpoint])
+                 test_python_client_keys, test_tissuectl_keys, test_refused_at_start])
