@@ -156,6 +156,10 @@ typedef struct {
     uint64_t seed;       /* seeds the random generator (types, polarities, noise, T1 order) */
 } td_lattice;
 
+/* The fixed rows of a lattice (bidispersity, seed) against their table ranges; td_sim_create
+   calls it. cols and rows have their own shape rules (lattice.c). */
+td_status td_lattice_validate_fixed(const td_lattice *lat, td_error *err);
+
 /* Randomisation then relaxation (the paper's preparation). Times of 0 skip a phase. */
 typedef struct {
     double v;          /* motility during randomisation (paper: 4.0) */

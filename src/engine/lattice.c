@@ -33,11 +33,8 @@ td_sim *td_sim_create(const td_lattice *lat, const td_params *params, td_error *
                 lat->rows);
         return NULL;
     }
-    if (!isfinite(lat->bidispersity) || lat->bidispersity < 1.0 || lat->bidispersity > 10.0) {
-        td_fail(err, TD_ERR_INVALID, "bidispersity: must be in [1, 10] (got %g)",
-                lat->bidispersity);
+    if (td_lattice_validate_fixed(lat, err))
         return NULL;
-    }
     int cols = lat->cols, rows = lat->rows, N = cols * rows;
     td_sim *s = td_sim_alloc(N, 16, err);
     if (!s)

@@ -160,6 +160,15 @@ td_status td_params_validate(const td_params *p, td_error *err)
     return TD_OK;
 }
 
+td_status td_lattice_validate_fixed(const td_lattice *lat, td_error *err)
+{
+    td_status st;
+    for (int i = N_LIVE; i < N_ROWS; i++)
+        if ((st = td_param_check(&table[i], td_param_get(&table[i], lat), err)) != TD_OK)
+            return st;
+    return TD_OK;
+}
+
 /* P0 follows p0 and each cell's A0. */
 void td_update_targets(td_sim *s)
 {

@@ -470,6 +470,24 @@ static void test_params(void)
     CHECK(memcmp(&now, &p, sizeof p) == 0, "failed set must change nothing");
     td_lattice bad = {4, 3, 1.4, 1};
     CHECK(td_sim_create(&bad, &p, &err) == NULL && strstr(err.msg, "even"), "%s", err.msg);
+    /* the fixed rows' ranges come from the parameter table (bidispersity [1, 10], seed up to
+       2^53), at the table's edges and beyond them */
+    const struct { double b; uint64_t seed; const char *why; } fixed[] = {
+        {0.999, 1, "bidispersity: must be >= 1"}, {10.001, 1, "bidispersity: must be <= 10"},
+        {NAN, 1, "bidispersity: must be a finite"}, {1.4, (1ull << 53) + 2, "seed: must be <="},
+        {1.0, 1, NULL}, {10.0, 1ull << 53, NULL}};
+    for (size_t i = 0; i < sizeof fixed / sizeof fixed[0]; i++) {
+        td_lattice lat = {4, 4, fixed[i].b, fixed[i].seed};
+        td_error e = {0};
+        td_sim *t = td_sim_create(&lat, &p, &e);
+        if (fixed[i].why)
+            CHECK(!t && e.code == TD_ERR_INVALID && strstr(e.msg, fixed[i].why), "%g %llu: %s",
+                  fixed[i].b, (unsigned long long)fixed[i].seed, e.msg);
+        else
+            CHECK(t != NULL, "%g %llu refused: %s", fixed[i].b, (unsigned long long)fixed[i].seed,
+                  e.msg);
+        td_sim_free(t);
+    }
     td_sim_free(s);
 }
 
