@@ -32,6 +32,10 @@ td_pool *td_pool_create(int nthreads, char *msg, int msg_size);
 void td_pool_free(td_pool *pool);
 int td_pool_threads(const td_pool *pool);
 void td_pool_run(td_pool *pool, td_pool_fn fn, void *arg, int nparts);
+/* The same with a fixed assignment: part k runs on thread k mod n (thread 0
+   is the caller), so that runs which split the same data alike keep each
+   range in one core's cache. For equal parts; a slow part is not shared out. */
+void td_pool_run_static(td_pool *pool, td_pool_fn fn, void *arg, int nparts);
 
 /* Processors available to this process (sched affinity), at least 1. */
 int td_pool_cpu_count(void);

@@ -14,9 +14,11 @@
 /* Sub-steps the preparation may take for a step whose move is too large. */
 #define TD_PREPARE_SUBSTEPS 64
 /* Below this many cells a step runs on the calling thread alone, whatever the
-   thread count: the fork-joins of a step cost more than they save (measured,
-   docs/BENCHMARKS.md). */
-#define TD_THREADS_MIN_CELLS 4096
+   thread count: the fork-joins of a step cost more than they save. Measured
+   on 2 cores (docs/BENCHMARKS.md): 2 threads 0.81x at 100 cells, 1.39x at 256. */
+#ifndef TD_THREADS_MIN_CELLS /* a -D overrides it, to measure the threshold */
+#define TD_THREADS_MIN_CELLS 256
+#endif
 /* The polarity noise of a tissue of more than this many cells is drawn in
    blocks of this many cells, each from its own generator (block 0 from the
    sim's, the others seeded by one draw from it per step), so that blocks can

@@ -271,7 +271,7 @@ static move_report move_euler(td_sim *s, double h, const td_box *box_new, double
     int nparts = td_sim_parts(s);
     if (nparts > 1) {
         move_job j = {s, h, limit * limit, box_new, xo, yo, nparts, {0}};
-        td_pool_run(s->pool, move_part, &j, nparts);
+        td_pool_run_static(s->pool, move_part, &j, nparts);
         for (int k = 0; k < nparts; k++)
             over += j.over[k];
     } else {

@@ -5,10 +5,15 @@
  * out. The caller claims parts too and returns once every worker has
  * checked out, so the next run cannot overlap this one.
  *
+ * td_pool_run_static instead gives part k to thread k mod n (the caller is
+ * thread 0): a caller whose runs split the same data the same way keeps
+ * each range in one core's cache from run to run.
+ *
  * Waiting spins briefly (a step of a large tissue is a few fork-joins
  * hundreds of microseconds apart, and waking a sleeping thread costs tens
  * of microseconds), then sleeps on a condition variable, so an idle pool
- * uses no CPU.
+ * uses no CPU. A worker that saw the run while spinning takes no lock, and
+ * the caller takes one to wake workers only when one sleeps.
  */
 #define _GNU_SOURCE
 #include "tissued/pool.h"
@@ -24,19 +29,27 @@
 /* Spins before sleeping (each a load and a pause: some tens of microseconds). */
 #define POOL_SPINS 2000
 
+typedef struct {
+    struct td_pool *pool;
+    int index;              /* 1 .. n - 1: the caller is thread 0 */
+} worker_arg;
+
 struct td_pool {
     int n;                  /* threads in all, the caller's included */
     pthread_t *threads;     /* n - 1 workers */
+    worker_arg *args;
     int started;
     pthread_mutex_t mu;
     pthread_cond_t wake, done;
     atomic_uint gen;        /* bumped by each run */
     atomic_int next;        /* next unclaimed part */
     atomic_int active;      /* workers not yet checked out of this generation */
+    atomic_int sleepers;    /* workers waiting on `wake` (or about to) */
     td_pool_fn fn;
     void *arg;
     int nparts;
-    bool stop;
+    bool fixed;             /* this run: part k on thread k mod n */
+    atomic_bool stop;
 };
 
 static inline void cpu_relax(void)
@@ -58,7 +71,8 @@ static void claim_parts(td_pool *p)
 
 static void *worker(void *arg)
 {
-    td_pool *p = arg;
+    const worker_arg *wa = arg;
+    td_pool *p = wa->pool;
     unsigned seen = 0;
     for (;;) {
         int spins = 0;
@@ -66,15 +80,26 @@ static void *worker(void *arg)
             cpu_relax();
             spins++;
         }
-        pthread_mutex_lock(&p->mu);
-        while (atomic_load(&p->gen) == seen && !p->stop)
-            pthread_cond_wait(&p->wake, &p->mu);
-        bool stop = p->stop;
-        pthread_mutex_unlock(&p->mu);
-        if (stop)
+        if (atomic_load(&p->gen) == seen) {
+            /* sleepers is raised before gen is checked again under the lock, and
+               the caller reads it after raising gen (both seq_cst): either this
+               thread sees the new gen or the caller sees it sleeping and
+               broadcasts under the same lock; no wake-up is lost */
+            pthread_mutex_lock(&p->mu);
+            atomic_fetch_add(&p->sleepers, 1);
+            while (atomic_load(&p->gen) == seen && !atomic_load(&p->stop))
+                pthread_cond_wait(&p->wake, &p->mu);
+            atomic_fetch_sub(&p->sleepers, 1);
+            pthread_mutex_unlock(&p->mu);
+        }
+        if (atomic_load(&p->stop))
             return NULL;
         seen = atomic_load(&p->gen);
-        claim_parts(p);
+        if (p->fixed)
+            for (int k = wa->index; k < p->nparts; k += p->n)
+                p->fn(p->arg, k);
+        else
+            claim_parts(p);
         if (atomic_fetch_sub(&p->active, 1) == 1) {
             pthread_mutex_lock(&p->mu);
             pthread_cond_signal(&p->done);
@@ -91,7 +116,10 @@ td_pool *td_pool_create(int nthreads, char *msg, int msg_size)
         return NULL;
     }
     td_pool *p = calloc(1, sizeof *p);
-    if (!p || (nthreads > 1 && !(p->threads = calloc((size_t)nthreads - 1, sizeof(pthread_t))))) {
+    if (!p || (nthreads > 1 && (!(p->threads = calloc((size_t)nthreads - 1, sizeof(pthread_t))) ||
+                                !(p->args = calloc((size_t)nthreads - 1, sizeof(worker_arg)))))) {
+        if (p)
+            free(p->threads);
         free(p);
         snprintf(msg, (size_t)msg_size, "threads: out of memory for a pool of %d", nthreads);
         return NULL;
@@ -103,8 +131,11 @@ td_pool *td_pool_create(int nthreads, char *msg, int msg_size)
     atomic_init(&p->gen, 0);
     atomic_init(&p->next, 0);
     atomic_init(&p->active, 0);
+    atomic_init(&p->sleepers, 0);
     for (int i = 0; i < nthreads - 1; i++) {
-        int rc = pthread_create(&p->threads[i], NULL, worker, p);
+        p->args[i].pool = p;
+        p->args[i].index = i + 1;
+        int rc = pthread_create(&p->threads[i], NULL, worker, &p->args[i]);
         if (rc) {
             snprintf(msg, (size_t)msg_size, "threads: could not start thread %d of %d: %s",
                      i + 2, nthreads, strerror(rc));
@@ -121,7 +152,8 @@ void td_pool_free(td_pool *p)
     if (!p)
         return;
     pthread_mutex_lock(&p->mu);
-    p->stop = true;
+    atomic_store(&p->stop, true);
+    atomic_fetch_add(&p->gen, 1); /* spinning workers see it too */
     pthread_cond_broadcast(&p->wake);
     pthread_mutex_unlock(&p->mu);
     for (int i = 0; i < p->started; i++)
@@ -130,6 +162,7 @@ void td_pool_free(td_pool *p)
     pthread_cond_destroy(&p->wake);
     pthread_cond_destroy(&p->done);
     free(p->threads);
+    free(p->args);
     free(p);
 }
 
@@ -138,7 +171,7 @@ int td_pool_threads(const td_pool *p)
     return p ? p->n : 1;
 }
 
-void td_pool_run(td_pool *p, td_pool_fn fn, void *arg, int nparts)
+static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, bool fixed)
 {
     if (!p || p->n == 1 || nparts <= 1) {
         for (int k = 0; k < nparts; k++)
@@ -148,13 +181,20 @@ void td_pool_run(td_pool *p, td_pool_fn fn, void *arg, int nparts)
     p->fn = fn;
     p->arg = arg;
     p->nparts = nparts;
+    p->fixed = fixed;
     atomic_store(&p->next, 0);
     atomic_store(&p->active, p->n - 1);
-    pthread_mutex_lock(&p->mu);
     atomic_fetch_add(&p->gen, 1);
-    pthread_cond_broadcast(&p->wake);
-    pthread_mutex_unlock(&p->mu);
-    claim_parts(p);
+    if (atomic_load(&p->sleepers) > 0) {
+        pthread_mutex_lock(&p->mu);
+        pthread_cond_broadcast(&p->wake);
+        pthread_mutex_unlock(&p->mu);
+    }
+    if (fixed)
+        for (int k = 0; k < nparts; k += p->n)
+            fn(arg, k);
+    else
+        claim_parts(p);
     int spins = 0;
     while (atomic_load(&p->active) != 0 && spins < POOL_SPINS) {
         cpu_relax();
@@ -164,6 +204,16 @@ void td_pool_run(td_pool *p, td_pool_fn fn, void *arg, int nparts)
     while (atomic_load(&p->active) != 0)
         pthread_cond_wait(&p->done, &p->mu);
     pthread_mutex_unlock(&p->mu);
+}
+
+void td_pool_run(td_pool *p, td_pool_fn fn, void *arg, int nparts)
+{
+    run(p, fn, arg, nparts, false);
+}
+
+void td_pool_run_static(td_pool *p, td_pool_fn fn, void *arg, int nparts)
+{
+    run(p, fn, arg, nparts, true);
 }
 
 int td_pool_cpu_count(void)

@@ -3,12 +3,15 @@
 #include "check.h"
 #include "tissued/pool.h"
 
+#include <pthread.h>
 #include <stdatomic.h>
+#include <stdbool.h>
 #include <stdlib.h>
 #include <string.h>
 
 typedef struct {
     atomic_int *hits;
+    pthread_t *who;     /* per part: the thread that ran it */
     atomic_int running; /* parts of this run in flight */
     int run;            /* which run this is */
     atomic_int *last_run; /* per part: the run that last touched it */
@@ -19,6 +22,7 @@ static void part(void *arg, int k)
     job *j = arg;
     atomic_fetch_add(&j->running, 1);
     atomic_fetch_add(&j->hits[k], 1);
+    j->who[k] = pthread_self();
     atomic_store(&j->last_run[k], j->run);
     atomic_fetch_sub(&j->running, 1);
 }
@@ -51,9 +55,14 @@ int main(void)
                     atomic_init(&hits[k], 0);
                     atomic_init(&last[k], -1);
                 }
-                job j = {hits, 0, rep, last};
+                pthread_t who[64];
+                job j = {hits, who, 0, rep, last};
                 atomic_init(&j.running, 0);
-                td_pool_run(p, part, &j, n);
+                bool fixed = rep % 2 == 1;
+                if (fixed)
+                    td_pool_run_static(p, part, &j, n);
+                else
+                    td_pool_run(p, part, &j, n);
                 /* on return every part has run once and none is still running */
                 CHECK(atomic_load(&j.running) == 0, "parts still running after the run");
                 for (int k = 0; k < 64; k++) {
@@ -64,6 +73,21 @@ int main(void)
                         break;
                     }
                 }
+                /* static runs: part k on thread k mod n, the caller's thread 0 */
+                for (int k = 0; fixed && k < n; k++) {
+                    int T = threads[a];
+                    bool same = k < T ? (k == 0 ? pthread_equal(who[k], pthread_self()) != 0
+                                                : pthread_equal(who[k], pthread_self()) == 0)
+                                      : pthread_equal(who[k], who[k % T]) != 0;
+                    if (!same) {
+                        CHECK(0, "%d threads, %d parts: static part %d on the wrong thread", T, n, k);
+                        break;
+                    }
+                }
+                for (int k = 1; fixed && k < n && k < threads[a]; k++)
+                    for (int i = 1; i < k; i++)
+                        CHECK(!pthread_equal(who[k], who[i]), "static parts %d and %d share a thread",
+                              i, k);
             }
         }
         td_pool_free(p);
