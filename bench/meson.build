@@ -11,3 +11,9 @@ serve_bench = executable('serve_bench', 'serve_bench.c',
 # built here so that it keeps compiling against the current one.
 engine_compare_drv = executable('engine_compare_drv', 'engine_compare.c',
   dependencies : [engine_dep])
+
+# Ensembles (issue 10): replica-steps/s for R = 1, 2, 8, 64 at T = 1, 2 against a single sim,
+# and memory per replica. `meson test -C build --benchmark ensemble` or run it directly.
+ensemble_bench = executable('ensemble_bench', 'ensemble_bench.c',
+  dependencies : [ensemble_dep])
+benchmark('ensemble', ensemble_bench, timeout : 300)

@@ -6,12 +6,13 @@
 
 /*
  * Heap of one prepared replica (sim, its scratch, the T1 lists, the state
- * the ensemble saves at each step call), measured with mallinfo2 after td_ens_create and
- * 20 steps: 1720 bytes per cell at 16 cells, 1225 at 100, 1134-1144 from 1024 to
- * 40000, i.e. about 1140 per cell plus 9 KiB; rounded up (T1s grow cell lists).
+ * the ensemble saves at each step call), measured with mallinfo2 after
+ * td_ens_create with the default preparation and a step: 161 kB at 100 cells,
+ * 1.22 MB at 1024 (and, with a short preparation, 11.4 MB at 10000): about
+ * 1150 bytes a cell plus some 45 kB; rounded up (T1s grow the cell lists).
  */
 #define BYTES_PER_CELL 1200.0
-#define BYTES_FIXED 10240.0
+#define BYTES_FIXED 49152.0
 
 double td_scene_replica_bytes(int n_cells)
 {
