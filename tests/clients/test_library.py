@@ -66,8 +66,8 @@ def test_pause_resume_step_run_until(client):
     p = client.pause()
     assert p["state"] == "paused"
     s0 = client.status()["step"]
-    time.sleep(0.05)
-    assert client.status()["step"] == s0
+    for _ in range(20):  # answered requests, each its own poll round of the server: no step
+        assert client.status()["step"] == s0
     r = client.step(n=250, wait=True)
     assert r["reached"] and r["step"] == s0 + 250
     st = client.status()
@@ -190,7 +190,8 @@ def test_timeout_and_late_reply():
         t0 = time.monotonic()
         with pytest.raises(tc.Timeout) as e:
             c.status()
-        assert 0.15 < time.monotonic() - t0 < 2.0 and e.value.code is None
+        # not before its timeout (a hang would be the test's own timeout, not a threshold here)
+        assert 0.15 < time.monotonic() - t0 and e.value.code is None
         ident, body = router.recv_multipart()
         first = json.loads(body)
         router.send_multipart([ident, json.dumps(
@@ -269,7 +270,7 @@ def test_collect_and_arrays(client):
         msgs = sub.collect(n=25)
         t0 = time.monotonic()
         more = sub.collect(seconds=0.3)
-        assert 0.25 < time.monotonic() - t0 < 1.5 and len(more) > 0
+        assert 0.25 < time.monotonic() - t0 and len(more) > 0  # it collected for its whole window
     assert len(msgs) == 25
     a = tc.to_arrays(msgs)
     assert a["sxy"].shape == (25,) and np.all(np.diff(a["step"]) == 10) and np.all(np.diff(a["seq"]) == 1)

@@ -2,8 +2,9 @@
 
     test_periodic.py TISSUED
 
-1. --checkpoint 'p_{step}.h5' --checkpoint-minutes 0.002 (0.12 s) on a run of
-   about a second: several checkpoints at different steps, each a valid one.
+1. --checkpoint 'p_{step}.h5' --checkpoint-minutes 0.002 (0.12 s) on an endless run,
+   stopped once three files exist: checkpoints at different steps, each a valid one, the
+   last at the step the interrupt stopped it.
 2. A scene's "checkpoint" section with "every": steps at multiples only.
 3. SIGTERM mid-run: exit 130 and a final checkpoint at the step where it stopped,
    from which --restart continues.
@@ -24,14 +25,15 @@ from h5check import check, finish
 tissued = os.path.abspath(sys.argv[1])
 
 
-def interrupted(args, cwd, after):
-    """Run `tissued run ARGS`, send it SIGTERM after `after` seconds; (rc, stdout, stderr)."""
+def interrupted(args, cwd, lines):
+    """Run `tissued run ARGS`, send it SIGTERM once it has printed `lines` sample lines (so it
+    is stepping, its handlers installed, however slow the machine); (rc, stdout, stderr)."""
     p = subprocess.Popen([tissued, "run"] + args, cwd=cwd, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
-    time.sleep(after)
+    head = "".join(p.stdout.readline() for _ in range(lines))
     p.send_signal(signal.SIGTERM)
     out, err = p.communicate(timeout=30)
-    return p.returncode, out, err
+    return p.returncode, head + out, err
 
 
 def ckpt_step(path):
@@ -49,24 +51,26 @@ def scene(steps, **extra):
 
 
 with tempfile.TemporaryDirectory() as d:
-    # measure the speed, to size a run of about a second
-    with open(os.path.join(d, "probe.json"), "w") as f:
-        json.dump(scene(20000), f)
-    t0 = time.time()
-    subprocess.run([tissued, "run", "-q", "probe.json"], cwd=d, stdout=subprocess.DEVNULL, check=True)
-    rate = 20000 / max(time.time() - t0, 1e-3)
-    steps = int(min(max(rate * 1.0, 20000), 2000000)) // 1000 * 1000
-
+    # an endless run with a checkpoint every 0.12 s of wall time, stopped once three are there
+    # (a wait on the files, not on the clock: a loaded machine only makes it take longer)
     with open(os.path.join(d, "wall.json"), "w") as f:
-        json.dump(scene(steps), f)
-    r = subprocess.run([tissued, "run", "-q", "wall.json", "--checkpoint", "p_{step}.h5",
-                        "--checkpoint-minutes", "0.002"], cwd=d, capture_output=True, text=True)
-    check(r.returncode == 0, "wall-clock run: %s" % r.stderr)
+        json.dump(scene(100000000), f)
+    p = subprocess.Popen([tissued, "run", "-q", "wall.json", "--checkpoint", "p_{step}.h5",
+                          "--checkpoint-minutes", "0.002"], cwd=d, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while len(glob.glob(os.path.join(d, "p_*.h5"))) < 3 and p.poll() is None and time.time() < deadline:
+        time.sleep(0.02)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=30)
+    check(p.returncode == 130, "wall-clock run exit %s: %s" % (p.returncode, err))
     files = sorted(glob.glob(os.path.join(d, "p_*.h5")))
     got = sorted(ckpt_step(p) for p in files)
     print("time-based checkpoints at steps", got)
     check(len(got) >= 3, "expected several time-based checkpoints, got %s" % got)
-    check(got[-1] == steps, "no final checkpoint at the end (%s)" % got)
+    m = re.search(r"interrupted at step (\d+)", err)
+    check(m is not None and got and got[-1] == int(m.group(1)),
+          "the last checkpoint (%s) is not at the interrupt (%s)" % (got[-1:], err))
     check(len(set(got)) == len(got), "duplicate steps")
 
     with open(os.path.join(d, "every.json"), "w") as f:
@@ -79,7 +83,7 @@ with tempfile.TemporaryDirectory() as d:
     # an interrupt writes a final checkpoint
     with open(os.path.join(d, "long.json"), "w") as f:
         json.dump(scene(100000000), f)
-    rc, out, err = interrupted(["long.json", "--checkpoint", "int.h5"], d, 0.8)
+    rc, out, err = interrupted(["long.json", "--checkpoint", "int.h5"], d, 2)  # steps 0, 1000
     check(rc == 130, "interrupted run exit %s: %s" % (rc, err))
     m = re.search(r"interrupted at step (\d+)", err)
     check(m is not None, "no 'interrupted at step' in %r" % err)
@@ -88,7 +92,7 @@ with tempfile.TemporaryDirectory() as d:
         check(s == int(m.group(1)) and s > 0, "interrupt checkpoint at %d, stopped at %s" % (s, m.group(1)))
         # the protocol is endless: run the restart a moment, interrupt it, and check it
         # started where the checkpoint was
-        qrc, qout, qerr = interrupted(["-q", "--restart", "int.h5"], d, 0.5)
+        qrc, qout, qerr = interrupted(["-q", "--restart", "int.h5"], d, 1)
         check(qrc == 130, "restart exit %s: %s" % (qrc, qerr))
         first = json.loads(qout.splitlines()[0]) if qout.strip() else {}
         check(first.get("step") == s, "restart began at %s, checkpoint at %d" % (first.get("step"), s))

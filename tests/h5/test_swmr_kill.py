@@ -60,11 +60,15 @@ with tempfile.TemporaryDirectory() as tmp:
             d = f["observables/stress_xy/value"]
             s = f["observables/stress_xy/step"]
             n1 = d.shape[0]
-            time.sleep(1.5)
-            for x in (d, s, f["particles/vertices/position/value"], f["tissue/cells/offsets"],
-                      f["tissue/cells/indices"], f["tissue/cells/start"]):
-                x.refresh()
-            n2 = min(d.shape[0], s.shape[0])
+            deadline = time.time() + 60  # the writer flushes at least once a second
+            while True:  # until the reader sees samples the writer appended since
+                for x in (d, s, f["particles/vertices/position/value"], f["tissue/cells/offsets"],
+                          f["tissue/cells/indices"], f["tissue/cells/start"]):
+                    x.refresh()
+                n2 = min(d.shape[0], s.shape[0])
+                if n2 > n1 or time.time() > deadline or proc.poll() is not None:
+                    break
+                time.sleep(0.05)
             check(n2 > n1, "no new samples seen by the reader (%d -> %d)" % (n1, n2))
             steps = s[:n2]
             check(np.all(np.diff(steps) == 100), "sample steps not every 100")

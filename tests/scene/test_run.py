@@ -300,8 +300,8 @@ def test_example_scenes():
 
 def test_write_error():
     """Samples that cannot be written make the run fail (exit 1) and stop it early."""
-    if not os.path.exists("/dev/full"):
-        return
+    # Linux always has /dev/full; without it this test would check nothing, so it fails
+    check(os.path.exists("/dev/full"), "no /dev/full: cannot test a write error")
     with open("/dev/full", "w") as full:
         p = subprocess.run([EXE, "run", os.path.join(ROOT, "scenes", "quick.json")],
                            stdout=full, stderr=subprocess.PIPE, text=True, timeout=60)
@@ -313,13 +313,11 @@ def test_interrupt():
     """SIGINT stops the run between chunks: exit 130, complete lines only, a summary."""
     import signal
     import tempfile
-    import time
     with tempfile.TemporaryFile(mode="w+") as errf:
         p = subprocess.Popen([EXE, "run"], stdout=subprocess.PIPE, stderr=errf, text=True)
         try:
             # The first line of output means the handlers are installed and the loop runs.
             out = p.stdout.readline()
-            time.sleep(0.1)
             p.send_signal(signal.SIGINT)
             out += p.stdout.read()
             p.wait(timeout=30)

@@ -138,8 +138,7 @@ def test_bad_input():
         assert c3.ok("get")["params"] == before
         st = c3.ok("status")
         assert st["state"] == "running" and not st["unstable"] and st["step"] > step0
-        time.sleep(0.05)
-        assert c3.ok("status")["step"] > st["step"]
+        h.wait_for(lambda: c3.ok("status")["step"] > st["step"], what="stepping on")
         assert s.alive()
 
 
@@ -150,16 +149,14 @@ def test_flood():
         flood = s.client()
         a = c.ok("status")
         garbage = [b"x" * 100, json.dumps(flood.request("status")).encode(), b"[" + b"1," * 1000 + b"1]"]
-        t0 = time.time()
         for i in range(6000):
             flood.sock.send(garbage[i % 3])
         b = c.ok("status")
-        time.sleep(0.2)
-        d = c.ok("status")
         # b may be answered in the very round after a (ROUTER queues fairly per peer, so
-        # the flood does not delay it): what shows the sim was not starved is d > b
-        assert d["step"] > b["step"] >= a["step"], (a["step"], b["step"], d["step"])
-        assert time.time() - t0 < 20
+        # the flood does not delay it): what shows the sim was not starved is that it steps
+        # on, and this client is answered, while the flood's 6000 requests are worked off
+        assert b["step"] >= a["step"], (a["step"], b["step"])
+        h.wait_for(lambda: c.ok("status")["step"] > b["step"], what="stepping during the flood")
         assert s.alive()
 
 

@@ -83,9 +83,9 @@ def test_pause_resume_step():
         r2 = c.ok("pause")
         assert r2["changed"] is False
         a = c.ok("status")
-        time.sleep(0.1)
-        b = c.ok("status")
-        assert a["step"] == b["step"] and b["state"] == "paused" and b["pause_reason"] == "user"
+        for _ in range(20):  # 20 answered requests, each its own poll round: no step taken
+            b = c.ok("status")
+            assert a["step"] == b["step"] and b["state"] == "paused" and b["pause_reason"] == "user"
         r = c.ok("step", {"n": 7, "wait": True})
         assert r["reached"] and r["step"] == a["step"] + 7
         st = c.ok("status")
@@ -100,8 +100,7 @@ def test_pause_resume_step():
         r = c.ok("resume")
         assert r["state"] == "running" and r["changed"] is True
         assert c.ok("resume")["changed"] is False
-        time.sleep(0.05)
-        assert c.ok("status")["step"] > st["step"] + 1000
+        h.wait_for(lambda: c.ok("status")["step"] > st["step"] + 1000, what="stepping after resume")
         c.error("step", {"n": 0}, code=-32602)
         c.error("step", {"n": 1.5}, code=-32602)
 
@@ -134,7 +133,7 @@ def test_run_until():
         c2 = s.client()
         req = c2.request("run_until", {"time": 1e8, "wait": True})
         c2.send_raw(json.dumps(req))
-        time.sleep(0.1)
+        h.wait_for(lambda: (c.ok("status")["goal"] or {}).get("waiters") == 1, what="the waiter registered")
         c.ok("step", {"n": 3})
         e = c2.recv_json()
         h.validate_reply("run_until", e)
@@ -201,8 +200,7 @@ def test_reset_command():
     data = tempfile.mkdtemp(prefix="tdreset-")
     with h.Server(args=["--data-dir", data]) as s:
         c = s.client()
-        time.sleep(0.05)
-        assert c.ok("status")["step"] > 0
+        h.wait_for(lambda: c.ok("status")["step"] > 0, what="the first steps")
         r = c.ok("reset")
         assert r["step"] == 0 and r["fixed"]["n_cells"] == 16 and r["name"] == "test16"
         scene = dict(h.SMALL_SCENE, name="bigger", tissue={"cells": 36, "prepare": {"time": 0, "relax_time": 0}})

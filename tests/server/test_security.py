@@ -331,10 +331,21 @@ def test_ipv6_endpoint():
         c = s.ctx.socket(zmq.DEALER)
         c.setsockopt(zmq.LINGER, 0)
         c.setsockopt(zmq.IPV6, 1)
+        assert s.control.startswith("tcp://[::1]:"), s.control
         c.connect(s.control)
-        r = rpc(c, "status")
-        assert r and "result" in r, r
+        r = rpc(c, "hello")
+        assert r and r["result"]["endpoints"]["control"] == s.control, r
+        assert r["result"]["endpoints"]["stream"] == s.stream, r
+        rpc(c, "stream", {"topic": "stress", "every_steps": 1}, id=2)
         c.close(0)
+        sub = s.ctx.socket(zmq.SUB)  # the stream socket serves over IPv6 too
+        sub.setsockopt(zmq.LINGER, 0)
+        sub.setsockopt(zmq.IPV6, 1)
+        sub.setsockopt(zmq.SUBSCRIBE, b"stress")
+        sub.connect(s.stream)
+        assert sub.poll(int(h.scaled(10) * 1000)), "no stress message over IPv6"
+        assert sub.recv_multipart()[0] == b"stress"
+        sub.close(0)
     finally:
         s.kill()
 

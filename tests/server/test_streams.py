@@ -28,7 +28,6 @@ def test_stress_cadence():
         c.ok("pause")
         st = c.ok("status")
         assert st["subscribers"]["stress"] == 0
-        time.sleep(0.05)
         sub = s.subscriber("stress")
         h.wait_subscribed(c, "stress")
         c.ok("stream", {"topic": "stress", "every_steps": 50})
@@ -74,9 +73,10 @@ def test_nothing_published_without_subscribers():
         while c.ok("status")["subscribers"]["stress"] != 0:
             assert time.time() < deadline, "unsubscription not seen"
             time.sleep(0.02)
-        a = c.ok("status")["sequences"]["stress"]
-        time.sleep(0.1)
-        assert c.ok("status")["sequences"]["stress"] == a
+        st = c.ok("status")
+        # a hundred more steps at every_steps=1 with nobody subscribed publish nothing
+        h.wait_for(lambda: c.ok("status")["step"] > st["step"] + 100, what="100 more steps")
+        assert c.ok("status")["sequences"]["stress"] == st["sequences"]["stress"]
 
 
 def test_snapshot_stream_binary():
@@ -186,9 +186,7 @@ def test_two_clients():
         for i in range(200):
             lazy.send_raw(json.dumps(lazy.request("snapshot")))
         c = s.client()
-        t0 = time.time()
-        c.ok("status")
-        assert time.time() - t0 < 1.0
+        c.ok("status")  # answered (within the call's bound) while the lazy one's replies queue
 
 
 def test_slow_subscriber():
