@@ -100,12 +100,16 @@ def main(argv):
         fmt = prov.attrs.get("format", b"?") if prov is not None else b"?"
         fmt = fmt.decode() if isinstance(fmt, bytes) else str(fmt)
         print("%s: opened (%s), format %s" % (path, how, fmt))
+        if prov is not None and "replicas" in prov.attrs:
+            # an ensemble (docs/HDF5_LAYOUT.md "Ensembles"): values are means, snapshots per replica
+            print("  replicas: %d" % int(prov.attrs["replicas"]))
         if "observables" in f:
             step, _, sxy = series(f, "stress_xy")
             last = int(step[-1]) if len(step) else None
             print("  samples: %d (last step %s)" % (len(step), last))
         if "particles/vertices/position" in f:
-            print("  snapshots: %d" % f["particles/vertices/position/value"].shape[0])
+            print("  snapshots: %d%s" % (f["particles/vertices/position/value"].shape[0],
+                                         " (per replica)" if "replicas" in f else ""))
         if prov is not None and "last_flush_utc" in prov:
             print("  last flush: %s" % prov["last_flush_utc"][()].decode().rstrip("\0"))
     return 0

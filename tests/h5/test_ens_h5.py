@@ -15,6 +15,7 @@ TEST_H5_ENS is tests/h5/test_ens.c (see its header). Checks:
   N1 steps, a checkpoint and a new process for N2 steps are the same bytes, across T = 1, 2.
 """
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -27,6 +28,8 @@ from h5layout import live_params, manifest
 
 helper, tissued, root = (os.path.abspath(a) for a in sys.argv[1:4])
 here = os.path.join(root, "tests", "h5")
+sys.path.insert(0, os.path.join(root, "clients", "python"))
+from tissued_client.h5 import Recording, checkpoint_replicas, read_checkpoint  # noqa: E402
 R = 3
 PER_REPLICA = ["stress_xx", "stress_xy", "stress_yy", "stress_xx_aw", "stress_xy_aw",
                "stress_yy_aw", "energy", "shape_index", "min_area", "area_sum", "t1_count"]
@@ -119,6 +122,39 @@ with tempfile.TemporaryDirectory() as d:
     check(ens["replicas/1/particles/vertices/position/value"].shape[0] == 3, "3 frames")
     ens.close()
 
+    # the doc's ensemble example runs on this file
+    doc = open(os.path.join(root, "docs", "HDF5_LAYOUT.md")).read()
+    m = re.search(r"<!-- example: ensemble.*?-->\s*```python\n(.*?)```", doc, re.S)
+    check(m is not None, "no ensemble example in docs/HDF5_LAYOUT.md")
+    if m:
+        r = subprocess.run(["/usr/bin/python3", "-c", m.group(1)], cwd=d, capture_output=True,
+                           text=True, timeout=60)
+        check(r.returncode == 0 and "R 3 seeds" in r.stdout and "samples 10 vertices 72" in r.stdout,
+              "the doc's example: %s %s" % (r.stdout, r.stderr))
+
+    # the Python client's reader: means with _se, one replica's series, frames per replica
+    with Recording(os.path.join(d, "ens.h5")) as rec:
+        check(rec.replicas == R and np.array_equal(rec.replica_seeds, seeds), "reader R, seeds")
+        obs = rec.observables()
+        check(np.array_equal(obs["sxy"], obs["stress_xy"]) and "sxy_se" in obs and
+              "t1_count_se" in obs and "strain_se" not in obs, "reader keys %s" % sorted(obs))
+        check(rec.per_replica("stress_xy").shape == (10, R), "per_replica shape")
+        for r in range(R):
+            with Recording(os.path.join(d, "single_%d.h5" % r)) as one:
+                mine, alone = rec.observables(replica=r), one.observables()
+                check(one.replicas == 1 and sorted(mine) == sorted(alone),
+                      "replica %d keys %s vs %s" % (r, sorted(mine), sorted(alone)))
+                for k in alone:
+                    check(np.array_equal(mine[k], alone[k]), "reader: replica %d %s" % (r, k))
+                a, b = rec.snapshot(-1, replica=r), one.snapshot(-1)
+                check(np.array_equal(a.positions, b.positions) and a.t1_count == b.t1_count and
+                      rec.frames(r) == one.n_frames == 3, "reader: replica %d's last frame" % r)
+        try:
+            rec.snapshot(0, replica=R)
+            check(False, "replica R accepted")
+        except IndexError as e:
+            check("0 to 2" in str(e), "message: %s" % e)
+
     # R = 1 keeps the single-run layout exactly
     check(manifest(os.path.join(d, "single_0.h5"), params) == pinned("layout_r1_recording.txt"),
           "a 1-replica recording's structure differs from the single-run layout")
@@ -143,6 +179,11 @@ with tempfile.TemporaryDirectory() as d:
             check(int(g.attrs["seed"]) == int(seeds[r]) and int(g.attrs["step"]) == 400,
                   "replica %d seed/step" % r)
             check(g["x"].shape == (int(g.attrs["n_vertices"]),), "replica %d x" % r)
+            snap = read_checkpoint(ck, replica=r)
+            check(np.array_equal(snap.positions[:, 0], g["x"][()]) and snap.step == 400,
+                  "read_checkpoint replica %d" % r)
+    check(checkpoint_replicas(ck) == R and checkpoint_replicas(os.path.join(d, "one.h5")) == 1,
+          "checkpoint_replicas")
 
     # restart of the whole ensemble across processes, T = 1 and 2: the same bytes
     outs = {}

@@ -8,6 +8,12 @@
 
     snap = read_checkpoint("ckpt.h5")    # a checkpoint's state as a Snapshot
 
+Ensembles (R > 1 replicas, docs/HDF5_LAYOUT.md "Ensembles"): rec.replicas is R and
+rec.replica_seeds their seeds; observables() gives the ensemble means under the usual names
+plus `<name>_se` (standard errors, as the live stream's); observables(replica=r) one replica's
+series, as its single run would have recorded them; per_replica("stress_xy") the [n, R] array;
+snapshot(k, replica=r) and read_checkpoint(path, replica=r) one replica's tissue.
+
 Needs python3-h5py. Recordings still being written are opened with SWMR
 (swmr=True); a series is cut to the shortest of its step/time/value datasets,
 as the layout asks. A file whose writer was killed needs `h5clear -s` first
@@ -64,6 +70,7 @@ class Recording:
             name = fmt or "not a tissued file"
             self.f.close()
             raise ValueError("%s is not a tissued recording (%s)" % (path, name))
+        self.replicas = int(prov.attrs.get("replicas", 1))
         self.layout_version = _text(prov.attrs.get("layout_version"))
         if self.layout_version and self.layout_version.split(".")[0] != "1":
             self.f.close()
@@ -100,6 +107,14 @@ class Recording:
         return out
 
     @property
+    def replica_seeds(self):
+        """Each replica's seed (replica r alone is the single run with tissue.seed = seeds[r])."""
+        prov = self.f["provenance"]
+        if self.replicas == 1:
+            return np.array([prov.attrs["seed"]], dtype=np.uint64)
+        return prov["replica_seeds"][()]
+
+    @property
     def scene(self):
         """The canonical scene the run came from (a dict)."""
         return json.loads(_text(self.f["provenance/scene_json"][()]))
@@ -113,21 +128,56 @@ class Recording:
 
     # ---- observables ----
 
-    def observables(self, names=None):
+    def _check_replica(self, replica):
+        if not 0 <= replica < self.replicas:
+            raise IndexError("replica %d out of range: the recording holds %d (0 to %d)"
+                             % (replica, self.replicas, self.replicas - 1))
+
+    def observables(self, names=None, replica=None):
         """Time series as numpy arrays: step, time and each observable (default: all),
         cut to the common shortest length. Keys are the layout's names (stress_xy, ...)
-        plus aliases sxx/sxy/syy matching the live stream's."""
+        plus aliases sxx/sxy/syy matching the live stream's.
+
+        An ensemble (R > 1): each observable is the ensemble mean, and `<name>_se` its
+        standard error (std(ddof=1)/sqrt(R)); replica=r gives replica r's own series
+        instead (as its single run records them; no _se)."""
         g = self.f["observables"]
         names = list(names) if names is not None else list(g.keys())
-        n = min(min(g[k]["step"].shape[0], g[k]["time"].shape[0], g[k]["value"].shape[0]) for k in names)
+        ens = self.replicas > 1
+        if replica is not None:
+            self._check_replica(replica)
+        lengths = []
+        for k in names:
+            for ds in ("step", "time", "value", "se", "replicas"):
+                if ds in g[k]:
+                    lengths.append(g[k][ds].shape[0])
+        n = min(lengths)
         first = g[names[0]]
         out = {"step": first["step"][:n], "time": first["time"][:n]}
         for k in names:
-            out[k] = g[k]["value"][:n]
+            per = ens and "replicas" in g[k]
+            if per and replica is not None:
+                out[k] = g[k]["replicas"][:n, replica]
+            else:
+                out[k] = g[k]["value"][:n]
+                if per:
+                    out[k + "_se"] = g[k]["se"][:n]
         for alias, k in (("sxx", "stress_xx"), ("sxy", "stress_xy"), ("syy", "stress_yy")):
-            if k in out:
-                out[alias] = out[k]
+            for suffix in ("", "_se"):
+                if k + suffix in out:
+                    out[alias + suffix] = out[k + suffix]
         return out
+
+    def per_replica(self, name):
+        """An observable of every replica: an array [n, R] (R = 1: the series as a column)."""
+        g = self.f["observables"][name]
+        if "replicas" in g:
+            n = min(g["step"].shape[0], g["replicas"].shape[0])
+            return g["replicas"][:n]
+        if self.replicas > 1:
+            raise KeyError("%s is common to every replica (no per-replica values)" % name)
+        n = min(g["step"].shape[0], g["value"].shape[0])
+        return g["value"][:n][:, None]
 
     # ---- plots ----
 
@@ -155,23 +205,34 @@ class Recording:
 
     # ---- snapshots ----
 
-    @property
-    def n_frames(self):
-        t = self.f["tissue"]
+    def _frames(self, replica):
+        """The group holding replica r's frames (/ for a single run, replicas/<r>/)."""
+        self._check_replica(replica)
+        return self.f if self.replicas == 1 else self.f["replicas/%d" % replica]
+
+    def frames(self, replica=0):
+        """The number of snapshot frames (of replica r)."""
+        f = self._frames(replica)
+        t = f["tissue"]
         return min(t["cells/start"].shape[0], t["cells/count"].shape[0], t["cells/offsets"].shape[0],
-                   self.f["particles/vertices/position/value"].shape[0],
+                   f["particles/vertices/position/value"].shape[0],
                    t["lees_edwards/offset"].shape[0])
 
-    def snapshot(self, k=-1):
-        """Frame k (negative counts from the end) as a Snapshot (source "hdf5")."""
-        n = self.n_frames
+    @property
+    def n_frames(self):
+        return self.frames(0)
+
+    def snapshot(self, k=-1, replica=0):
+        """Frame k (negative counts from the end) of replica r as a Snapshot (source "hdf5")."""
+        n = self.frames(replica)
         if n == 0:
             raise IndexError("%s has no snapshot frames (observe.snapshot_every = 0?)" % self.path)
         if k < 0:
             k += n
         if not 0 <= k < n:
             raise IndexError("frame %d out of range (%d frames)" % (k, n))
-        f, t = self.f, self.f["tissue"]
+        f = self._frames(replica)
+        t = f["tissue"]
         Lx, Ly = (float(x) for x in f["particles/vertices/box"].attrs["edges"])
         pos = f["particles/vertices/position/value"][k]
         s0 = int(t["cells/start"][k])
@@ -185,11 +246,12 @@ class Recording:
         params = self._params_at(step)
         t1 = None
         try:
-            obs = f["observables/t1_count"]
+            obs = self.f["observables/t1_count"]
             steps = obs["step"][:]
             hit = np.nonzero(steps == step)[0]
             if len(hit):
-                t1 = int(obs["value"][hit[0]])
+                t1 = int(obs["replicas"][hit[0], replica] if self.replicas > 1
+                         else obs["value"][hit[0]])
         except KeyError:
             pass
         return Snapshot(step=step, time=time, strain=float(t["lees_edwards/strain"][k]),
@@ -197,10 +259,10 @@ class Recording:
                         cell_offsets=offsets, cell_indices=flat, cell_type=ctype, t1_count=t1,
                         params=params, source="hdf5", **fields)
 
-    def snapshots(self):
-        """Every frame in order, as Snapshots."""
-        for k in range(self.n_frames):
-            yield self.snapshot(k)
+    def snapshots(self, replica=0):
+        """Every frame (of replica r) in order, as Snapshots."""
+        for k in range(self.frames(replica)):
+            yield self.snapshot(k, replica)
 
     def _params_at(self, step):
         try:
@@ -216,14 +278,24 @@ class Recording:
         return {k: v for k, v in cur.items() if k not in ("step", "time", "source")}
 
 
-def read_snapshot(path, frame=-1):
-    """One frame of a recording (default: the last) as a Snapshot."""
+def read_snapshot(path, frame=-1, replica=0):
+    """One frame of a recording (default: the last; of replica r) as a Snapshot."""
     with Recording(path) as rec:
-        return rec.snapshot(frame)
+        return rec.snapshot(frame, replica)
 
 
-def read_checkpoint(path):
-    """The state in a checkpoint (format "tissued-checkpoint") as a Snapshot.
+def checkpoint_replicas(path):
+    """How many replicas a checkpoint holds (1: a single run)."""
+    f = open_file(path, swmr=False)
+    try:
+        return int(f["checkpoint"].attrs.get("replicas", 1))
+    finally:
+        f.close()
+
+
+def read_checkpoint(path, replica=0):
+    """The state in a checkpoint (format "tissued-checkpoint"; of replica r for an
+    ensemble's) as a Snapshot.
 
     A checkpoint holds positions, polygons, A0, polarity and types; area,
     perimeter, P0 (= p0 sqrt(A0)), tension and pressure are computed here from
@@ -235,7 +307,10 @@ def read_checkpoint(path):
         fmt = _text(ck.attrs.get("format")) if ck is not None else None
         if fmt != "tissued-checkpoint":
             raise ValueError("%s is not a tissued checkpoint" % path)
-        st = ck["state"]
+        R = int(ck.attrs.get("replicas", 1))
+        if not 0 <= replica < R:
+            raise IndexError("replica %d out of range: the checkpoint holds %d" % (replica, R))
+        st = ck["state"] if R == 1 else ck["replicas/%d" % replica]
         a = st.attrs
         par = st["params"][()]
         params = {k: (par[k].item() if hasattr(par[k], "item") else par[k]) for k in par.dtype.names}
