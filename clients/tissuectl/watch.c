@@ -2,7 +2,10 @@
  * tissuectl watch TOPIC: a SUB socket on the server's stream endpoint and a
  * live view. For stress: the newest values, rates over the last seconds, a
  * sparkline of sxy over the last window of samples, and the messages lost
- * (jumps in the topic's sequence number).
+ * (jumps in the topic's sequence number). A server running an ensemble sends
+ * means with their standard errors (<name>_se, "replicas": R): shown as
+ * mean +- SE, with the replicas' own values when it sends them ("per_replica")
+ * and its steady-state estimate ("steady").
  */
 #include "ctl.h"
 
@@ -68,6 +71,43 @@ static double get(const cJSON *o, const char *k)
     return cJSON_IsNumber(v) ? v->valuedouble : NAN;
 }
 
+/* "+0.01234 +- 0.0005" for an ensemble's mean with its standard error, "+0.01234" alone. */
+static const char *mean_se(const cJSON *o, const char *k, char *buf, size_t size)
+{
+    char se_key[64];
+    snprintf(se_key, sizeof se_key, "%s_se", k);
+    double se = get(o, se_key);
+    if (isnan(se))
+        snprintf(buf, size, "%+.5g", get(o, k));
+    else
+        snprintf(buf, size, "%+.5g \u00b1 %.2g", get(o, k), se);
+    return buf;
+}
+
+/* The replicas' values of one observable ("per_replica": {k: [R]}), at most `max` of them. */
+static void replica_values(const cJSON *o, const char *k, int max, char *buf, size_t size)
+{
+    const cJSON *a = cJSON_GetObjectItemCaseSensitive(cJSON_GetObjectItemCaseSensitive(o, "per_replica"), k);
+    buf[0] = '\0';
+    if (!cJSON_IsArray(a))
+        return;
+    size_t len = 0;
+    int n = cJSON_GetArraySize(a), i = 0;
+    double lo = INFINITY, hi = -INFINITY;
+    const cJSON *v;
+    cJSON_ArrayForEach(v, a)
+    {
+        if (!cJSON_IsNumber(v))
+            continue;
+        lo = v->valuedouble < lo ? v->valuedouble : lo;
+        hi = v->valuedouble > hi ? v->valuedouble : hi;
+        if (i++ < max && len + 16 < size)
+            len += (size_t)snprintf(buf + len, size - len, "%s%+.3g", i > 1 ? " " : "", v->valuedouble);
+    }
+    if (n > max && len + 64 < size)
+        snprintf(buf + len, size - len, " ... (%d in all, %+.3g to %+.3g)", n, lo, hi);
+}
+
 /* Eight-level sparkline of the ring, oldest first. */
 static void sparkline(const view *w, char *out, size_t size, double *lo, double *hi)
 {
@@ -117,12 +157,30 @@ static void draw_stress(const view *w, bool tty, double wall, const char *ep)
     char spark[1024];
     double lo, hi;
     sparkline(w, spark, sizeof spark, &lo, &hi);
+    double R = get(m, "replicas");
+    bool ens = R >= 2;
+    char bxy[64], bxx[64], byy[64], reps[512];
+    mean_se(m, "sxy", bxy, sizeof bxy);
+    mean_se(m, "sxx", bxx, sizeof bxx);
+    mean_se(m, "syy", byy, sizeof byy);
+    replica_values(m, "sxy", 8, reps, sizeof reps);
+    const cJSON *steady = cJSON_GetObjectItemCaseSensitive(m, "steady");
     if (tty) {
         printf("\033[H\033[2J");
         printf("tissued %s   stress   (Ctrl-C to stop)\n\n", ep);
         printf("  step %-12.0f time %-12.6g strain %-10.6g stage %.0f\n", get(m, "step"), get(m, "time"),
                get(m, "strain"), get(m, "stage"));
-        printf("  sxy  %-+12.5g sxx  %-+12.5g syy    %-+12.5g\n", get(m, "sxy"), get(m, "sxx"), get(m, "syy"));
+        if (ens)
+            printf("  ensemble of %.0f replicas: means \u00b1 standard error\n", R);
+        printf("  sxy  %-*s sxx  %-*s syy    %s\n", ens ? 22 : 12, bxy, ens ? 22 : 12, bxx, byy);
+        if (reps[0])
+            printf("  sxy of each replica: %s\n", reps);
+        if (cJSON_IsObject(steady)) {
+            const cJSON *flag = cJSON_GetObjectItemCaseSensitive(steady, "steady");
+            printf("  steady: %s since strain %.4g, sxy %+.5g \u00b1 %.2g (%.0f blocks)\n",
+                   cJSON_IsTrue(flag) ? "yes" : "not yet", get(steady, "since_strain"), get(steady, "sxy_mean"),
+                   get(steady, "sxy_err"), get(steady, "blocks"));
+        }
         printf("  shear_rate %-10.4g v %-8.4g p0 %-8.4g shape index %.4f  energy %.5g\n",
                get(m, "shear_rate"), get(m, "v"), get(m, "p0"), get(m, "shape_index"), get(m, "energy"));
         printf("  T1 count %.0f\n\n", get(m, "t1_count"));
@@ -131,10 +189,13 @@ static void draw_stress(const view *w, bool tty, double wall, const char *ep)
         printf("  lost  %.0f message(s) in %d gap(s)   received %.0f\n\n", w->lost, w->gaps, w->count);
         printf("  sxy over the last %d refreshes (mean per refresh): [%+.4g, %+.4g]\n  %s\n", w->n, lo, hi, spark);
     } else {
-        printf("step %.0f strain %.6g sxy %+.6g sxx %+.6g syy %+.6g t1 %.0f | %.1f samples/s %.0f steps/s | "
+        char rs[32] = "";
+        if (ens)
+            snprintf(rs, sizeof rs, "replicas %.0f ", R);
+        printf("step %.0f strain %.6g %ssxy %s sxx %s syy %s t1 %.0f | %.1f samples/s %.0f steps/s | "
                "lost %.0f | %s\n",
-               get(m, "step"), get(m, "strain"), get(m, "sxy"), get(m, "sxx"), get(m, "syy"), get(m, "t1_count"),
-               rate_msg, rate_step, w->lost, spark);
+               get(m, "step"), get(m, "strain"), rs, bxy, bxx, byy, get(m, "t1_count"), rate_msg, rate_step,
+               w->lost, spark);
     }
     fflush(stdout);
 }

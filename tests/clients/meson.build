@@ -20,6 +20,7 @@ clients_tests = [
   ['daily', 'test_daily.py', 300],
   ['steady', 'test_steady.py', 60],
   ['plots', 'test_plots.py', 300],
+  ['ensemble-clients', 'test_ensemble.py', 180],
 ]
 foreach t : clients_tests
   test(t[0], python3_debian,

@@ -165,7 +165,7 @@ def test_flow_curve_headless(tmp_path):
     assert [float(r["rate"]) for r in rows] == pytest.approx([1e-3, 10 ** -2.5, 1e-2])
     for r in rows:
         assert float(r["sxy_mean"]) > 0 and float(r["sxy_err"]) > 0 and int(r["n_seeds"]) == 2
-        assert int(r["n_blocks"]) == 20
+        assert int(r["n_runs"]) == 2  # the two seeds, pooled by pool_means
     j = json.load(open(str(prefix) + ".json"))
     c = j["curves"]["0.12"]
     assert len(c["G"]) == 2 and set(c["onsets"]) >= {"rate_thick", "rate_thin", "G_max"}

@@ -265,6 +265,10 @@ const STATE_ROWS = [
   ["steps / s", s => Math.round(s.steps_per_second)],
   ["T1 count", s => s.t1_count],
   ["cells", s => s.fixed.n_cells],
+  ["replicas", s => (s.replicas || 1) + (s.threads ? " on " + s.threads + " thread" + (s.threads > 1 ? "s" : "") : "")],
+  ["steady", s => !s.steady ? "–" : (s.steady.steady ? "yes" : "not yet") +
+    (s.steady.sxy_mean !== null && s.steady.sxy_mean !== undefined ?
+      ", σxy " + s.steady.sxy_mean.toPrecision(4) + " ± " + s.steady.sxy_err.toPrecision(2) : "")],
   ["stage", s => !s.protocol || !s.protocol.loaded ? "no protocol" :
     (s.protocol.active ? (s.protocol.stage + 1) + " of " + s.protocol.n_stages +
       (s.protocol.steps_left >= 0 ? ", " + s.protocol.steps_left + " steps left" : "")

@@ -278,11 +278,14 @@ class Client:
         timeout applies to the whole run). Returns {"step", "time", "strain", "goal", "reached"}."""
         return self.call("step", _params(n=n, wait=True if wait else None) or None, timeout=timeout)
 
-    def run_until(self, time=None, strain=None, steps=None, wait=False, timeout="default"):
+    def run_until(self, time=None, strain=None, steps=None, wait=False, steady=None, timeout="default"):
         """Run until the time, the strain or the step counter reaches a target (give exactly
-        one), then pause. wait=True: reply when reached."""
+        one), then pause. wait=True: reply when reached. steady=True: stop as soon as the
+        server's steady-state estimate says steady (status "steady"), the target being the
+        cap: run_until(steady=True, strain=st["strain"] + 2) (protocol/PROTOCOL.md)."""
         return self.call("run_until",
-                         _params(time=time, strain=strain, steps=steps, wait=True if wait else None),
+                         _params(time=time, strain=strain, steps=steps, wait=True if wait else None,
+                                 steady=True if steady else None),
                          timeout=timeout)
 
     def run_for(self, time=None, strain=None, steps=None, wait=False, timeout="default"):
@@ -323,13 +326,14 @@ class Client:
         """Drop the protocol (the parameters it set stay)."""
         return self.protocol("clear", timeout=timeout)
 
-    def snapshot(self, arrays=True, raw=False, timeout="default"):
+    def snapshot(self, arrays=True, raw=False, replica=None, timeout="default"):
         """The full configuration now: a Snapshot (numpy arrays, polygons), or with
-        arrays=False / raw=True the reply dict (header, params, sequences).
+        arrays=False / raw=True the reply dict (header, params, sequences). replica: which
+        replica of an ensemble (default 0).
 
         JSON numbers carry about 15 significant digits; the binary snapshots of the
         "snapshot" stream (subscribe("snapshot")) and checkpoints are exact."""
-        r = self.call("snapshot", {"arrays": bool(arrays)}, timeout=timeout)
+        r = self.call("snapshot", _params(arrays=bool(arrays), replica=replica), timeout=timeout)
         if raw or not arrays:
             return r
         return Snapshot.from_reply(r)

@@ -61,6 +61,9 @@ def _jsonl(path):
                 rows.append(json.loads(line))
             except ValueError as e:
                 raise ValueError("%s line %d is not JSON: %s" % (path, i + 1, e))
+    # an ensemble's per-replica lines ("replica": r after each ensemble line): the Run is the
+    # ensemble's (its means, and <name>_se); tissued_client.ensemble.Series has the replicas
+    rows = [r for r in rows if "replica" not in r]
     if not rows:
         raise ValueError("%s has no samples" % path)
     need = ("time", "strain", "sxx", "sxy", "syy", "t1_count")
@@ -111,7 +114,8 @@ def title_and_labels(runs):
 
 
 def plot_runs(runs, x="strain", title=None, t1_window=5, fig=None):
-    """Three panels sharing the x axis (strain, or time): sxy, N1 = sxx - syy, T1 rate.
+    """Three panels sharing the x axis (strain, or time): sxy (with its band, mean +- standard
+    error, for an ensemble's run), N1 = sxx - syy, T1 rate.
     x="strain" falls back to time when no run's strain changes. Returns the Figure."""
     import matplotlib.pyplot as plt
     if not runs:
@@ -129,6 +133,9 @@ def plot_runs(runs, x="strain", title=None, t1_window=5, fig=None):
         xs = s[x]
         col = "C%d" % (i % 10)
         axes[0].plot(xs, s["sxy"], lw=1, color=col, label=lab)
+        if "sxy_se" in s:  # an ensemble: the mean with its standard error
+            axes[0].fill_between(xs, s["sxy"] - s["sxy_se"], s["sxy"] + s["sxy_se"], color=col, alpha=0.25,
+                                 lw=0)
         axes[1].plot(xs, r.n1, lw=1, color=col)
         axes[2].plot(xs, t1_rate(s["time"], s["t1_count"], t1_window), lw=1, color=col)
     axes[0].set_ylabel(r"shear stress $\sigma_{xy}$")
