@@ -49,7 +49,8 @@ class Keys:
         self.ctl_pub, self.ctl_sec = keygen(own, "alice")
         self.obs_pub, self.obs_sec = zmq.auth.create_certificates(own, "bob")
         self.str_pub, self.str_sec = keygen(own, "mallory")
-        os.chmod(self.server_sec, 0o600)  # pyzmq leaves the mode to the umask
+        for sec in (self.server_sec, self.obs_sec):
+            os.chmod(sec, 0o600)  # pyzmq leaves the mode to the umask
         shutil.copy(self.ctl_pub, os.path.join(self.dir, "controllers"))
         shutil.copy(self.obs_pub, os.path.join(self.dir, "observers"))
 
@@ -245,6 +246,28 @@ def test_python_client_keys():
                     raise AssertionError("an unlisted key got an answer")
                 except tc.Timeout:
                     pass
+            # a secret key file others may read is refused before any connection, as the
+            # server refuses its own: with its path and the fix in the message
+            loose = os.path.join(keys.dir, "own", "loose.key_secret")
+            shutil.copy(keys.ctl_sec, loose)
+            for mode in (0o644, 0o640, 0o604):
+                os.chmod(loose, mode)
+                for how in ("argument", "environment"):
+                    try:
+                        if how == "argument":
+                            tc.Client(s.control, server_key=keys.server_pub, client_key=loose)
+                        else:
+                            os.environ["TISSUED_SERVER_KEY"], os.environ["TISSUED_KEY"] = keys.server_pub, loose
+                            try:
+                                tc.Client(s.control)
+                            finally:
+                                del os.environ["TISSUED_SERVER_KEY"], os.environ["TISSUED_KEY"]
+                        raise AssertionError("a secret key of mode %o was accepted (%s)" % (mode, how))
+                    except PermissionError as e:
+                        assert loose in str(e) and "chmod 600" in str(e) and "%04o" % mode in str(e), e
+            os.chmod(loose, 0o400)  # owner-only, read-only: fine
+            with tc.Client(s.control, timeout=5, server_key=keys.server_pub, client_key=loose) as ok:
+                assert ok.get()["params"]["v"] == 0.3
     finally:
         keys.close()
 
@@ -265,7 +288,6 @@ def test_tissuectl_keys():
             with_keys = ["--server-key", keys.server_pub, "--key", keys.ctl_sec]
             r = run(with_keys + ["set", "v=0.25"])
             assert r.returncode == 0, r.stderr
-            os.chmod(keys.obs_sec, 0o600)
             r = run(["get", "v"], env={"TISSUED_SERVER_KEY": keys.server_pub,
                                        "TISSUED_KEY": keys.obs_sec})
             assert r.returncode == 0 and "0.25" in r.stdout, (r.stdout, r.stderr)

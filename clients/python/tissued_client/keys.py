@@ -8,10 +8,11 @@ give the server's public ``server.key`` and your own ``NAME.key_secret``. A
 client, the secret key, whose public half is derived).
 
 The environment variables TISSUED_SERVER_KEY and TISSUED_KEY are used when the
-arguments are not given.
+arguments are not given. A secret key file that other users may read is refused
+(PermissionError), as the server refuses its own and tissuectl refuses yours:
+``chmod 600`` it (pyzmq's create_certificates leaves the mode to the umask).
 """
 import os
-import warnings
 
 import zmq
 import zmq.auth
@@ -30,10 +31,9 @@ def _load(key, want_secret):
     if want_secret:
         mode = os.stat(path).st_mode
         if mode & 0o077:
-            # the server refuses its own loose secret; a client's is its owner's business,
-            # but say so (pyzmq's create_certificates leaves the mode to the umask)
-            warnings.warn("secret key file %s is open to other users (mode %04o): chmod 600 it"
-                          % (path, mode & 0o7777), RuntimeWarning, stacklevel=3)
+            # anyone who can read it can act as you: refused like the server's own
+            raise PermissionError("secret key file %s is open to other users (mode %04o): "
+                                  "chmod 600 %s" % (path, mode & 0o7777, path))
     public, secret = zmq.auth.load_certificate(path)
     if want_secret and not secret:
         raise ValueError("%s holds no secret key: give NAME.key_secret, not NAME.key" % path)
