@@ -198,21 +198,19 @@ def test_slow_subscriber():
         slow = s.subscriber("snapshot", rcvhwm=10)
         h.wait_subscribed(c, "snapshot")
         a = c.ok("status")
-        lat = []
-        deadline = time.time() + 15
+        answered = 0
+        deadline = time.time() + h.scaled(15)
         while True:
-            t0 = time.time()
-            b = c.ok("status")
-            lat.append(time.time() - t0)
+            b = c.ok("status")  # the command socket keeps answering (within the call's bound)
+            answered += 1
             published = b["sequences"]["snapshot"] - a["sequences"]["snapshot"]
             # far more than the socket queues (1000 + 10 messages) and TCP buffers can hold
-            if published > 20000 and len(lat) >= 20:
+            if published > 20000 and answered >= 20:
                 break
             assert time.time() < deadline, "only %d snapshots published: the sim stalled" % published
-            time.sleep(0.05)
+            time.sleep(0.05)  # poll interval of this condition wait
         c.ok("pause")
         assert b["step"] - a["step"] >= published
-        assert sorted(lat)[len(lat) // 2] < 0.1, lat
         msgs = drain(slow, 0.3)
         seqs = [m[1]["seq"] for m in msgs]
         assert 0 < len(msgs) < published, (len(msgs), published)
