@@ -10,11 +10,6 @@ static uint64_t splitmix64(uint64_t *x)
     return z ^ (z >> 31);
 }
 
-static inline uint64_t rotl(uint64_t x, int k)
-{
-    return (x << k) | (x >> (64 - k));
-}
-
 void td_rng_seed(td_rng *r, uint64_t seed)
 {
     uint64_t x = seed;
@@ -31,16 +26,7 @@ void td_rng_seed_stream(td_rng *r, uint64_t key, uint64_t j)
 
 uint64_t td_rng_next(td_rng *r)
 {
-    uint64_t *s = r->s;
-    const uint64_t result = rotl(s[1] * 5, 7) * 9;
-    const uint64_t t = s[1] << 17;
-    s[2] ^= s[0];
-    s[3] ^= s[1];
-    s[1] ^= s[2];
-    s[0] ^= s[3];
-    s[2] ^= t;
-    s[3] = rotl(s[3], 45);
-    return result;
+    return td_rng_next_inline(r);
 }
 
 double td_rng_uniform(td_rng *r)
@@ -115,8 +101,12 @@ static double uniform_open0(td_rng *r)
 
 double td_rng_normal_zig(td_rng *r, const td_ziggurat *z)
 {
-    for (;;) {
-        uint64_t u = td_rng_next(r);
+    return td_rng_normal_zig_slow(r, z, td_rng_next(r));
+}
+
+double td_rng_normal_zig_slow(td_rng *r, const td_ziggurat *z, uint64_t u)
+{
+    for (;; u = td_rng_next(r)) {
         int iz = (int)(u & 255);
         int32_t hz = (int32_t)(uint32_t)(u >> 32);
         double x = hz * z->w[iz];

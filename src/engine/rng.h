@@ -44,5 +44,37 @@ typedef struct {
 
 void td_ziggurat_init(td_ziggurat *z);
 double td_rng_normal_zig(td_rng *r, const td_ziggurat *z);
+/* The rare rest of a draw (tail and wedges) after a first 64-bit number u
+   that fell outside its layer's rectangle. */
+double td_rng_normal_zig_slow(td_rng *r, const td_ziggurat *z, uint64_t u);
+
+/* xoshiro256** inline, for loops that draw many numbers. */
+static inline uint64_t td_rng_next_inline(td_rng *r)
+{
+    uint64_t *s = r->s;
+    const uint64_t x = s[1] * 5;
+    const uint64_t result = ((x << 7) | (x >> 57)) * 9;
+    const uint64_t t = s[1] << 17;
+    s[2] ^= s[0];
+    s[3] ^= s[1];
+    s[1] ^= s[2];
+    s[0] ^= s[3];
+    s[2] ^= t;
+    s[3] = (s[3] << 45) | (s[3] >> 19);
+    return result;
+}
+
+/* td_rng_normal_zig's common case inline (the same numbers): one draw, a
+   table look-up and a compare. */
+static inline double td_rng_normal_zig_inline(td_rng *r, const td_ziggurat *z)
+{
+    uint64_t u = td_rng_next_inline(r);
+    int iz = (int)(u & 255);
+    int32_t hz = (int32_t)(uint32_t)(u >> 32);
+    uint32_t ahz = hz < 0 ? (uint32_t)(-(int64_t)hz) : (uint32_t)hz;
+    if (ahz < z->k[iz])
+        return hz * z->w[iz];
+    return td_rng_normal_zig_slow(r, z, u);
+}
 
 #endif

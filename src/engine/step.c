@@ -404,7 +404,7 @@ static void noise_range(const td_sim *s, td_rng *r, double amp, double *th_new, 
     const double *th = s->theta;
     for (int c = c0; c < c1; c++) {
         /* keep the angle in [-pi, pi): cheap argument reduction for sin/cos */
-        double t = th[c] + amp * td_rng_normal_zig(r, &s->zig);
+        double t = th[c] + amp * td_rng_normal_zig_inline(r, &s->zig);
         if (t >= TD_PI || t < -TD_PI)
             t -= TD_TWO_PI * floor((t + TD_PI) / TD_TWO_PI);
         th_new[c] = t;
