@@ -101,7 +101,6 @@ static void edge_pass(const td_sim *s, const double *x, const double *y, const t
         ey[e] = y[b] - y[a];
     }
     const td_box bx = *box;
-    double *restrict exs = c->exs, *restrict eys = c->eys;
     for (int e = e0; e < e1; e++) {
         double dx = ex[e], dy = ey[e];
         td_min_image(&bx, &dx, &dy);
@@ -111,13 +110,13 @@ static void edge_pass(const td_sim *s, const double *x, const double *y, const t
         len[e] = l;
         inv[e] = 1.0 / l;
     }
-    /* a loop of its own: with these interleaved stores in the loop above, GCC
-       vectorises neither */
+    /* the pairs in a loop of their own: with these interleaved stores in the
+       loop above, GCC vectorises neither */
+    td_v2 *restrict es = c->es;
     for (int e = e0; e < e1; e++) {
-        exs[2 * e] = ex[e]; /* as the edge's left cell walks it, then its right */
-        exs[2 * e + 1] = -ex[e];
-        eys[2 * e] = ey[e];
-        eys[2 * e + 1] = -ey[e];
+        td_v2 d = {ex[e], ey[e]};
+        es[2 * e] = d; /* as the edge's left cell walks it, then its right */
+        es[2 * e + 1] = -d;
     }
 }
 
@@ -150,19 +149,22 @@ static int near_scan_part(const td_sim *s, double threshold, int e0, int e1)
 static int cell_pass(const td_sim *s, double *area, double *perim, bool motile, int c0, int c1)
 {
     const td_scratch *sc = &s->sc;
-    const double kA = s->p.kA, kP = s->p.kP;
-    const double *exs = sc->exs, *eys = sc->eys, *len = sc->len;
+    const td_v2 k2 = {s->p.kA, s->p.kP};
+    const td_v2 *es = sc->es;
+    const double *len = sc->len;
     int bad = -1;
     for (int c = c0; c < c1; c++) {
         const int *ce = s->cell_e + (size_t)c * (size_t)s->stride;
         int m = s->cell_nv[c];
-        double X = 0, Y = 0, twiceA = 0, P = 0;
+        td_v2 XY = {0, 0};
+        double twiceA = 0, P = 0;
         for (int i = 0; i < m; i++) {
             int k = ce[i];
-            double dx = exs[k], dy = eys[k];
-            twiceA += X * dy - Y * dx;
-            X += dx;
-            Y += dy;
+            td_v2 d = es[k];
+            /* (X dy, Y dx): twiceA += X dy - Y dx, as the scalar chain */
+            td_v2 q = XY * __builtin_shuffle(d, (td_v2i){1, 0});
+            twiceA += q[0] - q[1];
+            XY += d;
             P += len[k >> 1];
         }
         double A = 0.5 * twiceA;
@@ -174,8 +176,8 @@ static int cell_pass(const td_sim *s, double *area, double *perim, bool motile, 
             A = s->A0[c]; /* keep the forces finite; the evaluation is rejected anyway */
             P = s->P0[c];
         }
-        sc->pa[c] = kA * (A - s->A0[c]);
-        sc->tp[c] = kP * (P - s->P0[c]);
+        td_v2 ap = {A - s->A0[c], P - s->P0[c]};
+        sc->pt[c] = k2 * ap;
     }
     if (motile) {
         const double *th = s->theta;
@@ -189,6 +191,11 @@ static int cell_pass(const td_sim *s, double *area, double *perim, bool motile, 
         else
             for (int c = c0; c < c1; c++)
                 td_sincos(th[c], &ny[c], &nx[c]);
+        td_v2 *restrict n = sc->n;
+        for (int c = c0; c < c1; c++) {
+            td_v2 v = {nx[c], ny[c]};
+            n[c] = v;
+        }
     }
     return bad;
 }
@@ -205,27 +212,24 @@ static void edge_force_pass(const td_sim *s, bool motile, int e0, int e1)
 {
     const td_scratch *c = &s->sc;
     const int *ec = s->edge_c;
-    const double *pa = c->pa, *tp = c->tp, *ex = c->ex, *ey = c->ey, *inv = c->inv;
-    double *restrict fex = c->fex, *restrict fey = c->fey;
+    const td_v2 *pt = c->pt, *es = c->es, *n = c->n;
+    const double *inv = c->inv, *len = c->len;
+    td_v2 *restrict fe = c->fe, *restrict ml = c->ml;
+    const td_v2 flip = {1.0, -1.0};
     for (int e = e0; e < e1; e++) {
         int L = ec[2 * e], R = ec[2 * e + 1];
-        double hp = 0.5 * (pa[R] - pa[L]);
-        double t = (tp[L] + tp[R]) * inv[e];
-        double gx = hp * ey[e], gy = -hp * ex[e];
-        double tx = t * ex[e], ty = t * ey[e];
-        fex[2 * e] = gx + tx;
-        fey[2 * e] = gy + ty;
-        fex[2 * e + 1] = gx - tx;
-        fey[2 * e + 1] = gy - ty;
-    }
-    if (motile) {
-        const double *nx = c->nx, *ny = c->ny, *len = c->len;
-        double *restrict mlx = c->mlx, *restrict mly = c->mly;
-        for (int e = e0; e < e1; e++) {
-            int L = ec[2 * e], R = ec[2 * e + 1];
-            mlx[e] = len[e] * (nx[L] + nx[R]);
-            mly[e] = len[e] * (ny[L] + ny[R]);
-        }
+        /* (pa_R - pa_L, tp_R + tp_L): tp_R - (-tp_L) is the same sum exactly */
+        td_v2 v = pt[R] - pt[L] * flip;
+        double hp = 0.5 * v[0];
+        double t = v[1] * inv[e];
+        td_v2 d = es[2 * e];                                  /* (ex, ey) */
+        td_v2 h2 = {hp, -hp};
+        td_v2 g = h2 * __builtin_shuffle(d, (td_v2i){1, 0});  /* (hp ey, -hp ex) */
+        td_v2 tv = t * d;
+        fe[2 * e] = g + tv;
+        fe[2 * e + 1] = g - tv;
+        if (motile)
+            ml[e] = len[e] * (n[L] + n[R]);
     }
 }
 
@@ -234,22 +238,31 @@ static void vertex_pass(const td_sim *s, td_forces *f, bool motile, int v0, int 
 {
     const td_scratch *c = &s->sc;
     const int *ve = s->vedge;
-    const double *fex = c->fex, *fey = c->fey;
+    const td_v2 *fe = c->fe;
     double *restrict fx = f->fx, *restrict fy = f->fy;
+    if (!motile) {
+        for (int v = v0; v < v1; v++) {
+            td_v2 F = fe[ve[3 * v]] + fe[ve[3 * v + 1]] + fe[ve[3 * v + 2]];
+            fx[v] = F[0];
+            fy[v] = F[1];
+        }
+        return;
+    }
+    const td_v2 *ml = c->ml;
+    const double *len = c->len;
+    double *restrict mx = f->mx, *restrict my = f->my, *restrict ls = f->lsum;
     for (int v = v0; v < v1; v++) {
         int k0 = ve[3 * v], k1 = ve[3 * v + 1], k2 = ve[3 * v + 2];
-        fx[v] = fex[k0] + fex[k1] + fex[k2];
-        fy[v] = fey[k0] + fey[k1] + fey[k2];
-    }
-    if (motile) {
-        const double *mlx = c->mlx, *mly = c->mly, *len = c->len;
-        double *restrict mx = f->mx, *restrict my = f->my, *restrict ls = f->lsum;
-        for (int v = v0; v < v1; v++) {
-            int k0 = ve[3 * v] >> 1, k1 = ve[3 * v + 1] >> 1, k2 = ve[3 * v + 2] >> 1;
-            mx[v] = mlx[k0] + mlx[k1] + mlx[k2];
-            my[v] = mly[k0] + mly[k1] + mly[k2];
-            ls[v] = 2.0 * (len[k0] + len[k1] + len[k2]); /* each edge counts in both its cells */
-        }
+        td_v2 F = fe[k0] + fe[k1] + fe[k2];
+        fx[v] = F[0];
+        fy[v] = F[1];
+        k0 >>= 1;
+        k1 >>= 1;
+        k2 >>= 1;
+        td_v2 M = ml[k0] + ml[k1] + ml[k2];
+        mx[v] = M[0];
+        my[v] = M[1];
+        ls[v] = 2.0 * (len[k0] + len[k1] + len[k2]); /* each edge counts in both its cells */
     }
 }
 

@@ -32,27 +32,31 @@ static bool forces_alloc(td_forces *f, int nv)
 
 static void scratch_free(td_scratch *c)
 {
-    double **all[] = {&c->ex, &c->ey, &c->len, &c->inv, &c->fex, &c->fey, &c->exs, &c->eys,
-                      &c->mlx, &c->mly, &c->pa, &c->tp, &c->nx, &c->ny};
+    double **all[] = {&c->ex, &c->ey, &c->len, &c->inv, &c->nx, &c->ny};
     for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
         free(*all[i]);
+    td_v2 **pairs[] = {&c->es, &c->fe, &c->ml, &c->pt, &c->n};
+    for (size_t i = 0; i < sizeof pairs / sizeof pairs[0]; i++)
+        free(*pairs[i]);
     free(c->near_e);
 }
 
 static bool scratch_alloc(td_scratch *c, size_t N, size_t E)
 {
-    double **edge[] = {&c->ex, &c->ey, &c->len, &c->inv, &c->mlx, &c->mly};
-    double **cell[] = {&c->pa, &c->tp, &c->nx, &c->ny};
+    double **edge[] = {&c->ex, &c->ey, &c->len, &c->inv};
+    double **cell[] = {&c->nx, &c->ny};
     bool ok = true;
     for (size_t i = 0; i < sizeof edge / sizeof edge[0]; i++)
         ok = (*edge[i] = calloc(E, sizeof(double))) && ok;
     for (size_t i = 0; i < sizeof cell / sizeof cell[0]; i++)
         ok = (*cell[i] = calloc(N, sizeof(double))) && ok;
-    ok = (c->fex = calloc(2 * E, sizeof(double))) && ok;
+    /* malloc's 16-byte alignment is what td_v2 needs */
+    ok = (c->es = calloc(2 * E, sizeof(td_v2))) && ok;
+    ok = (c->fe = calloc(2 * E, sizeof(td_v2))) && ok;
+    ok = (c->ml = calloc(E, sizeof(td_v2))) && ok;
+    ok = (c->pt = calloc(N, sizeof(td_v2))) && ok;
+    ok = (c->n = calloc(N, sizeof(td_v2))) && ok;
     ok = (c->near_e = calloc(E, sizeof(int))) && ok;
-    ok = (c->fey = calloc(2 * E, sizeof(double))) && ok;
-    ok = (c->exs = calloc(2 * E, sizeof(double))) && ok;
-    ok = (c->eys = calloc(2 * E, sizeof(double))) && ok;
     return ok;
 }
 

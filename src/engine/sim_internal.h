@@ -50,12 +50,20 @@ typedef struct td_t1_undo td_t1_undo;
  * force it exerts on its two ends and its motility term; per cell -Pi, T and
  * the polarity vector.
  */
+/* Two doubles that the compiler keeps in one SSE register (GCC/Clang vector
+   extension): an (x, y) pair of the scratch below moves with one load and is
+   summed with one add. Each lane computes exactly what the scalar code did. */
+typedef double td_v2 __attribute__((vector_size(16)));
+typedef long long td_v2i __attribute__((vector_size(16))); /* lane indices for shuffles */
+
 typedef struct {
     double *ex, *ey, *len, *inv;     /* edge a -> b */
-    double *exs, *eys;               /* [2e + r]: the edge as walked by its cell edge_c[2e + r] */
-    double *fex, *fey;               /* [2e + r]: force of the edge's two cells on its end r */
-    double *mlx, *mly;               /* |e| (n_left + n_right) */
-    double *pa, *tp, *nx, *ny;       /* per cell: kA (A - A0), kP (P - P0), polarity */
+    td_v2 *es;                       /* [2e + r]: the edge as walked by its cell edge_c[2e + r] */
+    td_v2 *fe;                       /* [2e + r]: force of the edge's two cells on its end r */
+    td_v2 *ml;                       /* |e| (n_left + n_right) */
+    td_v2 *pt;                       /* per cell: (kA (A - A0), kP (P - P0)) */
+    td_v2 *n;                        /* per cell: the polarity (cos, sin) */
+    double *nx, *ny;                 /* the same, as the vectorised sin/cos loop writes it */
     int *near_e;                     /* threaded near scan: part k's edges from its range start */
 } td_scratch;
 
