@@ -251,8 +251,8 @@ static td_status on_sample(run_ctx *ctx, td_ens *e, const td_schedule_cursor *cu
         ok = print_line(ctx, td_ens_replica_sample_json(e, &ctx->obs, cur, r));
     if (!ok)
         return td_fail(err, TD_ERR_NOMEM, "out of memory formatting a sample");
-    if (ctx->h5) { /* only with one replica (run_scene refuses HDF5 output otherwise) */
-        st = run_h5_sample(ctx->h5, td_ens_sim(e, 0), &ctx->obs.replica[0], cur, err);
+    if (ctx->h5) {
+        st = run_h5_sample(ctx->h5, e, &ctx->obs, cur, err);
         if (st != TD_OK)
             return st;
     }
@@ -395,8 +395,8 @@ static int exit_for_build(td_status st)
                                    : RUN_ERROR;
 }
 
-/* The scene's ensemble, built and prepared (or, with one replica, restored from --restart:
-   *restarted, *cur set). Exit status in *rc when NULL. */
+/* The scene's ensemble, built and prepared (or restored from --restart: *restarted, *cur
+   set). Exit status in *rc when NULL. */
 static td_ens *build_ensemble(const run_options *opt, const td_scene *sc, int64_t *t1_prep,
                               td_schedule_cursor *cur, bool *restarted, int *rc)
 {
@@ -404,8 +404,11 @@ static td_ens *build_ensemble(const run_options *opt, const td_scene *sc, int64_
     int threads = td_scene_threads(sc);
     *restarted = false;
     td_ens *e = NULL;
-    if (sc->replicas == 1) {
-        td_sim *sim = run_h5_build(&opt->h5, sc, t1_prep, cur, restarted, &err);
+    if (opt->h5.restart_path) {
+        e = run_h5_restore(&opt->h5, sc, threads, cur, &err);
+        *restarted = e != NULL;
+    } else if (sc->replicas == 1) {
+        td_sim *sim = td_scene_build(sc, t1_prep, &err);
         if (sim && !(e = td_ens_from_sims(&sim, 1, threads, &err)))
             td_sim_free(sim);
     } else {
@@ -444,7 +447,7 @@ static int run_scene(const run_options *opt, const td_scene *sc)
 
     td_status st = restarted ? TD_OK : td_ens_schedule_begin(e, sc->stages, sc->n_stages, &cur, &err);
     if (st == TD_OK)
-        st = run_h5_open(&opt->h5, sc, sim0, &ctx.h5, &err);
+        st = run_h5_open(&opt->h5, sc, e, &ctx.h5, &err);
     td_view v;
     td_sim_view(sim0, &v);
     int64_t first_step = v.step;
@@ -474,7 +477,7 @@ static int run_scene(const run_options *opt, const td_scene *sc)
         if (due)
             st = on_sample(&ctx, e, &cur, &err);
         if (st == TD_OK) {
-            st = run_h5_after_advance(ctx.h5, sim0, &cur, changed, finished, &err);
+            st = run_h5_after_advance(ctx.h5, e, &cur, changed, finished, &err);
             write_failed = st != TD_OK;
         }
         progress_update(&pg, sim0, &cur, sc->n_stages, false);
@@ -483,7 +486,7 @@ static int run_scene(const run_options *opt, const td_scene *sc)
     fflush(ctx.out);
     {
         td_error cerr = {0};
-        td_status cs = run_h5_close(ctx.h5, sim0, &cur, st != TD_OK, &cerr);
+        td_status cs = run_h5_close(ctx.h5, e, &cur, st != TD_OK, &cerr);
         if (st == TD_OK && cs != TD_OK) {
             st = cs;
             err = cerr;
@@ -574,15 +577,6 @@ int tissued_run_main(int argc, char **argv)
     }
     if (opt.threads > 0)
         sc.threads = opt.threads; /* the flag wins over the scene's "threads" */
-    if (sc.replicas > 1 && (opt.h5.out_path || opt.h5.restart_path || opt.h5.ckpt_file)) {
-        /* recording and checkpointing R replicas come with the HDF5 layer's ensemble support */
-        fprintf(stderr, "tissued run: --out, --restart and checkpoints are not available yet for "
-                        "an ensemble (ensemble.replicas = %d); run without them, or with one "
-                        "replica\n", sc.replicas);
-        td_scene_free(&sc);
-        run_h5_options_free(&opt.h5);
-        return RUN_BAD_SCENE;
-    }
     if (opt.print_seeds) {
         print_seeds(&sc);
         td_scene_free(&sc);

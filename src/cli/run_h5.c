@@ -217,12 +217,12 @@ td_status run_h5_load_scene(run_h5_options *o, const char *scene_path, td_scene 
             return fail(err, TD_ERR_INVALID,
                         "--restart takes the scene stored in the checkpoint; do not also give "
                         "a scene (got '%s')", scene_path);
-        td_state st;
+        td_state *st = NULL;
         td_ckpt_meta meta;
-        s = td_ckpt_read(o->restart_path, &st, &meta, err);
+        s = td_ckpt_read_ens(o->restart_path, &st, &meta, err);
         if (s != TD_OK)
             return s;
-        td_state_free(&st);
+        td_ckpt_states_free(st, meta.replicas); /* read again, as sims, by run_h5_restore */
         if (!meta.scene_json || !meta.scene_json[0])
             s = td_scene_default(sc, err);
         else
@@ -272,28 +272,32 @@ td_status run_h5_load_scene(run_h5_options *o, const char *scene_path, td_scene 
     return TD_OK;
 }
 
-td_sim *run_h5_build(const run_h5_options *o, const td_scene *sc, int64_t *t1_prep,
-                     td_schedule_cursor *cur, bool *restarted, td_error *err)
+td_ens *run_h5_restore(const run_h5_options *o, const td_scene *sc, int threads,
+                       td_schedule_cursor *cur, td_error *err)
 {
-    *restarted = false;
-    if (!o->restart_path)
-        return td_scene_build(sc, t1_prep, err);
     td_ckpt_meta meta;
-    td_sim *sim = td_ckpt_load_sim(o->restart_path, &meta, err);
-    if (!sim)
+    td_sim **sims = td_ckpt_load_sims(o->restart_path, &meta, err);
+    if (!sims)
         return NULL;
+    int R = meta.replicas;
     *cur = meta.cursor;
     td_ckpt_meta_free(&meta);
-    if (cur->stage > sc->n_stages) {
-        td_sim_free(sim);
+    td_ens *e = NULL;
+    if (cur->stage > sc->n_stages)
         fail(err, TD_ERR_STATE, "checkpoint '%s': protocol stage beyond the scene's protocol",
              o->restart_path);
+    else if (R != sc->replicas)
+        td_fail(err, TD_ERR_STATE,
+                "checkpoint '%.200s' holds %d replica%s but its scene's ensemble.replicas is %d",
+                o->restart_path, R, R == 1 ? "" : "s", sc->replicas);
+    else
+        e = td_ens_from_sims(sims, R, threads, err);
+    if (!e) {
+        td_ckpt_sims_free(sims, R);
         return NULL;
     }
-    if (t1_prep)
-        *t1_prep = 0;
-    *restarted = true;
-    return sim;
+    free(sims); /* the ensemble owns the sims */
+    return e;
 }
 
 /* The checkpoint file name for a step ("{step}" replaced). */
@@ -307,32 +311,38 @@ static void ckpt_name(const char *tmpl, int64_t step, char *out, size_t n)
     snprintf(out, n, "%.*s%" PRId64 "%s", (int)(p - tmpl), tmpl, step, p + 6);
 }
 
-static td_status write_checkpoint(run_h5 *h, td_sim *sim, const td_schedule_cursor *cur,
-                                  td_error *err)
+static int64_t ens_step(const td_ens *e)
 {
     td_view v;
-    td_sim_view(sim, &v);
+    td_sim_view(td_ens_sims(e)[0], &v);
+    return v.step;
+}
+
+static td_status write_checkpoint(run_h5 *h, td_ens *e, const td_schedule_cursor *cur,
+                                  td_error *err)
+{
+    int64_t step = ens_step(e);
     char name[4096];
-    ckpt_name(h->ckpt_file, v.step, name, sizeof name);
-    td_status s = td_ckpt_write_sim(name, sim, h->scene_json, cur, err);
+    ckpt_name(h->ckpt_file, step, name, sizeof name);
+    td_status s = td_ckpt_write_ens(name, td_ens_sims(e), td_ens_replicas(e), h->scene_json, cur,
+                                    err);
     if (s == TD_OK) {
-        h->last_ckpt_step = v.step;
+        h->last_ckpt_step = step;
         h->last_ckpt_wall = wall_now();
     }
     return s;
 }
 
-static td_status snapshot(run_h5 *h, td_sim *sim, td_error *err)
+static td_status snapshot(run_h5 *h, td_ens *e, td_error *err)
 {
-    td_view v;
-    td_sim_view(sim, &v);
-    if (!h->rec || h->snapshot_every <= 0 || v.step == h->last_snapshot_step)
+    int64_t step = ens_step(e);
+    if (!h->rec || h->snapshot_every <= 0 || step == h->last_snapshot_step)
         return TD_OK;
-    h->last_snapshot_step = v.step;
-    return td_rec_snapshot(h->rec, sim, err);
+    h->last_snapshot_step = step;
+    return td_rec_snapshot_ens(h->rec, td_ens_sims(e), td_ens_replicas(e), err);
 }
 
-td_status run_h5_open(const run_h5_options *o, const td_scene *sc, td_sim *sim, run_h5 **out,
+td_status run_h5_open(const run_h5_options *o, const td_scene *sc, td_ens *e, run_h5 **out,
                       td_error *err)
 {
     *out = NULL;
@@ -341,8 +351,7 @@ td_status run_h5_open(const run_h5_options *o, const td_scene *sc, td_sim *sim, 
     run_h5 *h = calloc(1, sizeof *h);
     if (!h)
         return fail(err, TD_ERR_NOMEM, "%s", "out of memory");
-    td_view v;
-    td_sim_view(sim, &v);
+    int64_t step = ens_step(e);
     h->scene_json = o->scene_json;
     h->snapshot_every = sc->observe.snapshot_every;
     h->last_snapshot_step = -1;
@@ -350,19 +359,19 @@ td_status run_h5_open(const run_h5_options *o, const td_scene *sc, td_sim *sim, 
     h->ckpt_every = o->ckpt_every;
     h->ckpt_seconds = 60.0 * o->ckpt_minutes;
     h->last_ckpt_wall = wall_now();
-    h->last_ckpt_step = v.step; /* the starting state is not worth a checkpoint */
-    h->start_step = v.step;
+    h->last_ckpt_step = step; /* the starting state is not worth a checkpoint */
+    h->start_step = step;
     if (o->out_path) {
         td_rec_options ro;
         td_rec_options_default(&ro);
         ro.scene_json = o->scene_json;
         ro.overwrite = o->overwrite;
-        h->rec = td_rec_create(o->out_path, sim, &ro, err);
+        h->rec = td_rec_create_ens(o->out_path, td_ens_sims(e), td_ens_replicas(e), &ro, err);
         if (!h->rec) {
             free(h);
             return err->code;
         }
-        td_status s = snapshot(h, sim, err); /* the recording's first frame */
+        td_status s = snapshot(h, e, err); /* the recording's first frame */
         if (s != TD_OK) {
             td_rec_close(h->rec, NULL);
             free(h);
@@ -373,33 +382,33 @@ td_status run_h5_open(const run_h5_options *o, const td_scene *sc, td_sim *sim, 
     return TD_OK;
 }
 
-td_status run_h5_sample(run_h5 *h, td_sim *sim, const td_observables *obs,
+td_status run_h5_sample(run_h5 *h, td_ens *e, const td_ens_obs *obs,
                         const td_schedule_cursor *cur, td_error *err)
 {
     if (!h || !h->rec)
         return TD_OK;
-    return td_rec_sample(h->rec, sim, obs, cur ? cur->stage : -1, err);
+    return td_rec_sample_ens(h->rec, td_ens_sims(e), td_ens_replicas(e),
+                             obs ? obs->replica : NULL, cur ? cur->stage : -1, err);
 }
 
-td_status run_h5_after_advance(run_h5 *h, td_sim *sim, const td_schedule_cursor *cur,
+td_status run_h5_after_advance(run_h5 *h, td_ens *e, const td_schedule_cursor *cur,
                                bool stage_changed, bool finished, td_error *err)
 {
     if (!h)
         return TD_OK;
-    td_view v;
-    td_sim_view(sim, &v);
+    int64_t step = ens_step(e);
     td_status s = TD_OK;
     if (h->rec && stage_changed) {
         char src[48];
         snprintf(src, sizeof src, finished ? "protocol finished" : "stage %d", cur->stage);
-        s = td_rec_log_params(h->rec, sim, src, err);
+        s = td_rec_log_params_ens(h->rec, td_ens_sims(e), td_ens_replicas(e), src, err);
     }
-    if (s == TD_OK && h->snapshot_every > 0 && (v.step % h->snapshot_every == 0 || finished))
-        s = snapshot(h, sim, err);
-    if (s == TD_OK && h->ckpt_file && v.step != h->last_ckpt_step && !finished &&
-        ((h->ckpt_every > 0 && v.step % h->ckpt_every == 0) ||
+    if (s == TD_OK && h->snapshot_every > 0 && (step % h->snapshot_every == 0 || finished))
+        s = snapshot(h, e, err);
+    if (s == TD_OK && h->ckpt_file && step != h->last_ckpt_step && !finished &&
+        ((h->ckpt_every > 0 && step % h->ckpt_every == 0) ||
          (h->ckpt_seconds > 0 && wall_now() - h->last_ckpt_wall >= h->ckpt_seconds)))
-        s = write_checkpoint(h, sim, cur, err);
+        s = write_checkpoint(h, e, cur, err);
     return s;
 }
 
@@ -420,18 +429,18 @@ int64_t run_h5_next_stop(const run_h5 *h, int64_t step, int64_t n)
     return n;
 }
 
-td_status run_h5_close(run_h5 *h, td_sim *sim, const td_schedule_cursor *cur, bool failed,
+td_status run_h5_close(run_h5 *h, td_ens *e, const td_schedule_cursor *cur, bool failed,
                        td_error *err)
 {
     if (!h)
         return TD_OK;
     td_status s = TD_OK;
-    td_view v;
-    td_sim_view(sim, &v);
+    int64_t step = ens_step(e);
     /* The final state is worth keeping (also after an interrupt); after an engine failure
-       the sim is the last good state, but the run is suspect: keep the last periodic one. */
-    if (!failed && h->ckpt_file && (v.step != h->last_ckpt_step || v.step == h->start_step))
-        s = write_checkpoint(h, sim, cur, err);
+       the ensemble is at its last good state, but the run is suspect: keep the last periodic
+       one. */
+    if (!failed && h->ckpt_file && (step != h->last_ckpt_step || step == h->start_step))
+        s = write_checkpoint(h, e, cur, err);
     td_error e2;
     td_status s2 = td_rec_close(h->rec, &e2);
     if (s == TD_OK && s2 != TD_OK) {

@@ -13,6 +13,10 @@
  * the same way. --checkpoint/--checkpoint-every/--checkpoint-minutes
  * override it. A checkpoint is also written when the run ends or is
  * interrupted, if a checkpoint file is set.
+ *
+ * Everything works on the run's ensemble (td_ens): with R > 1 replicas the recording and
+ * the checkpoints hold every replica (docs/HDF5_LAYOUT.md "Ensembles"); with R = 1 they are
+ * a single run's files.
  */
 #ifndef TISSUED_CLI_RUN_H5_H
 #define TISSUED_CLI_RUN_H5_H
@@ -22,6 +26,7 @@
 #include <stdio.h>
 
 #include "tissued/engine.h"
+#include "tissued/ensemble.h"
 #include "tissued/scene.h"
 #include "run_edit.h"
 
@@ -56,25 +61,26 @@ void run_h5_usage(FILE *f);
  */
 td_status run_h5_load_scene(run_h5_options *o, const char *scene_path, td_scene *sc,
                             td_error *err);
-/* With --restart: the sim and cursor from the checkpoint (*restarted = true); otherwise
-   td_scene_build. */
-td_sim *run_h5_build(const run_h5_options *o, const td_scene *sc, int64_t *t1_prep,
-                     td_schedule_cursor *cur, bool *restarted, td_error *err);
+/* With --restart: the ensemble (its replicas from the checkpoint, on `threads` threads) and
+   the cursor; NULL with err set when the file is refused or its replica count is not its
+   scene's ensemble.replicas. */
+td_ens *run_h5_restore(const run_h5_options *o, const td_scene *sc, int threads,
+                       td_schedule_cursor *cur, td_error *err);
 /* Open the recording (if --out) once the protocol has begun; *out may be set to NULL when
    there is nothing to do. */
-td_status run_h5_open(const run_h5_options *o, const td_scene *sc, td_sim *sim,
-                      run_h5 **out, td_error *err);
-/* A sample the runner has measured and printed. */
-td_status run_h5_sample(run_h5 *h, td_sim *sim, const td_observables *obs,
+td_status run_h5_open(const run_h5_options *o, const td_scene *sc, td_ens *e, run_h5 **out,
+                      td_error *err);
+/* A sample the runner has measured (obs: td_ens_measure's) and printed. */
+td_status run_h5_sample(run_h5 *h, td_ens *e, const td_ens_obs *obs,
                         const td_schedule_cursor *cur, td_error *err);
 /* After each protocol advance: parameter log on a stage change, snapshots, periodic
    checkpoints. */
-td_status run_h5_after_advance(run_h5 *h, td_sim *sim, const td_schedule_cursor *cur,
+td_status run_h5_after_advance(run_h5 *h, td_ens *e, const td_schedule_cursor *cur,
                                bool stage_changed, bool finished, td_error *err);
 /* Shorten a chunk so the loop stops at snapshot and checkpoint steps. */
 int64_t run_h5_next_stop(const run_h5 *h, int64_t step, int64_t n);
 /* Final checkpoint (if a file is set and the run did not fail), close the recording, free. */
-td_status run_h5_close(run_h5 *h, td_sim *sim, const td_schedule_cursor *cur, bool failed,
+td_status run_h5_close(run_h5 *h, td_ens *e, const td_schedule_cursor *cur, bool failed,
                        td_error *err);
 
 #endif

@@ -7,13 +7,15 @@
 - --threads 1 and 2 give identical bytes;
 - a replica that blows up stops the run (exit 3) at the last common good step, naming it;
 - bad ensemble input is refused with the key's path (exit 2); HDF5 output with R > 1 is
-  refused clearly until the recorder takes replicas.
+  written (its contents are checked in tests/h5/test_ens_run.py).
 
 usage: test_run_ensemble.py TISSUED_EXE
 """
 import json
+import os
 import subprocess
 import sys
+import tempfile
 
 import numpy as np
 
@@ -152,8 +154,11 @@ def test_bad_input():
         check(rc == 2 and msg in err and out == "", f"{scene}: exit {rc}, {err!r}")
     rc, _, err = run(["--threads", "0"], {})
     check(rc == 2 and "--threads: must be an integer in [1, 256] (got 0)" in err, err)
-    rc, _, err = run(["--out", "/tmp/never_written.h5"], with_key(SCENE, "ensemble", "replicas", 2))
-    check(rc == 2 and "not available yet for an ensemble" in err, f"--out with R > 1: {rc} {err}")
+    # HDF5 output with R > 1 works (its contents: tests/h5/test_ens_run.py)
+    with tempfile.TemporaryDirectory() as d:
+        out = os.path.join(d, "ens.h5")
+        rc, _, err = run(["--out", out], with_key(SCENE, "ensemble", "replicas", 2))
+        check(rc == 0 and os.path.getsize(out) > 0, f"--out with R > 1: {rc} {err}")
     rc, out, _ = run(["--check"], with_key(SCENE, "ensemble", "replicas", 3))
     canon = json.loads(out)
     check(rc == 0 and canon["ensemble"] == {"replicas": 3} and canon["observe"]["per_replica"] is False,

@@ -72,3 +72,6 @@ test('h5-ens-files', python3_debian,
 test('h5-layout-types', python3_debian,
   args : [files('test_layout_types.py'), tissued_exe, meson.project_source_root()],
   suite : 'h5', timeout : 60)
+test('h5-ens-run', python3_debian,
+  args : [files('test_ens_run.py'), tissued_exe, test_ens, meson.project_source_root()],
+  suite : 'h5', timeout : 120)
