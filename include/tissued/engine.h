@@ -175,6 +175,11 @@ typedef struct td_sim td_sim;
 
 /* Build the hexagonal tissue, assign small/large cells at random, random polarities. */
 td_sim *td_sim_create(const td_lattice *lat, const td_params *params, td_error *err);
+/* The same, returning NULL with TD_ERR_CANCELLED ("cancelled") soon after *cancel becomes
+   non-zero (another thread sets it; looked at every 65536 cells: a 4,000,000-cell tissue
+   takes seconds to build). cancel may be NULL. */
+td_sim *td_sim_create_cancellable(const td_lattice *lat, const td_params *params,
+                                  const atomic_int *cancel, td_error *err);
 void td_sim_free(td_sim *sim);
 
 /*

@@ -20,6 +20,12 @@ static int cell_index(int r, int c, int rows, int cols)
 
 td_sim *td_sim_create(const td_lattice *lat, const td_params *params, td_error *err)
 {
+    return td_sim_create_cancellable(lat, params, NULL, err);
+}
+
+td_sim *td_sim_create_cancellable(const td_lattice *lat, const td_params *params,
+                                  const atomic_int *cancel, td_error *err)
+{
     if (td_params_validate(params, err))
         return NULL;
     if (lat->cols < 2 || lat->rows < 2 || lat->rows % 2 != 0) {
@@ -48,7 +54,12 @@ td_sim *td_sim_create(const td_lattice *lat, const td_params *params, td_error *
     s->Ly = 1.5 * rows;
     td_sim_set_strain(s, 0.0);
 
+    int rows_per_look = cols >= TD_CANCEL_STRIDE ? 1 : TD_CANCEL_STRIDE / cols;
     for (int r = 0; r < rows; r++) {
+        if (r % rows_per_look == 0 && td_cancelled(cancel, 0, err)) {
+            td_sim_free(s);
+            return NULL;
+        }
         for (int c = 0; c < cols; c++) {
             int k = r * cols + c;
             double cx = h * (c + 0.5 + 0.5 * (r % 2));
@@ -75,7 +86,7 @@ td_sim *td_sim_create(const td_lattice *lat, const td_params *params, td_error *
     for (int i = 0; i < s->n_vertices; i++)
         td_wrap_any(&b, &s->x[i], &s->y[i]);
 
-    if (td_topology_build(s, err)) {
+    if (td_topology_build_cancellable(s, cancel, err)) {
         td_sim_free(s);
         return NULL;
     }

@@ -154,6 +154,13 @@ td_status td_sim_grow_stride(td_sim *s, int new_stride);
 
 /* topology.c: vertex adjacency and the edge arrays from the cell lists */
 td_status td_topology_build(td_sim *s, td_error *err);
+/* The same, stopping with TD_ERR_CANCELLED soon after *cancel becomes non-zero (NULL: never):
+   on a 4,000,000-cell tissue the build takes seconds. */
+td_status td_topology_build_cancellable(td_sim *s, const atomic_int *cancel, td_error *err);
+/* true (and err set to TD_ERR_CANCELLED) when *cancel is set; looked at only every
+   TD_CANCEL_STRIDE-th i, so a loop can ask at every iteration. cancel may be NULL. */
+#define TD_CANCEL_STRIDE 65536
+bool td_cancelled(const atomic_int *cancel, int64_t i, td_error *err);
 /* Sort vertex v's neighbour slots (vnbr, vedge) by neighbour index. Kept so
    through T1s, this makes the order in which a vertex sums its three edges'
    forces a function of the state alone, as a checkpoint stores it: a

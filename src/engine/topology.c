@@ -23,7 +23,20 @@ static int slot_of(const int *three, int value)
     return -1;
 }
 
+bool td_cancelled(const atomic_int *cancel, int64_t i, td_error *err)
+{
+    if (!cancel || i % TD_CANCEL_STRIDE != 0 || !atomic_load_explicit(cancel, memory_order_relaxed))
+        return false;
+    td_fail(err, TD_ERR_CANCELLED, "cancelled");
+    return true;
+}
+
 td_status td_topology_build(td_sim *s, td_error *err)
+{
+    return td_topology_build_cancellable(s, NULL, err);
+}
+
+td_status td_topology_build_cancellable(td_sim *s, const atomic_int *cancel, td_error *err)
 {
     int V = s->n_vertices;
     int *ncell = calloc((size_t)V, sizeof(int));
@@ -35,6 +48,10 @@ td_status td_topology_build(td_sim *s, td_error *err)
     }
     td_status st = TD_OK;
     for (int c = 0; c < s->n_cells && !st; c++) {
+        if (td_cancelled(cancel, c, err)) {
+            st = TD_ERR_CANCELLED;
+            break;
+        }
         const int *cv = s->cell_v + (size_t)c * (size_t)s->stride;
         int m = s->cell_nv[c];
         for (int i = 0; i < m && !st; i++) {
@@ -62,7 +79,9 @@ td_status td_topology_build(td_sim *s, td_error *err)
     /* Edges: numbered in the order of their lower vertex, so that edge data
        stays as local in memory as the vertices. */
     int E = 0;
-    for (int i = 0; i < V; i++)
+    for (int i = 0; i < V; i++) {
+        if (td_cancelled(cancel, i, err))
+            return TD_ERR_CANCELLED;
         for (int k = 0; k < 3; k++) {
             int j = s->vnbr[3 * i + k];
             if (j < i)
@@ -77,10 +96,14 @@ td_status td_topology_build(td_sim *s, td_error *err)
             s->vedge[3 * j + kj] = 2 * E + 1;
             E++;
         }
+    }
     if (E != s->n_edges)
         return td_fail(err, TD_ERR_TOPOLOGY, "%d edges, expected 3N = %d", E, s->n_edges);
-    for (int c = 0; c < s->n_cells; c++)
+    for (int c = 0; c < s->n_cells; c++) {
+        if (td_cancelled(cancel, c, err))
+            return TD_ERR_CANCELLED;
         td_cell_edges_derive(s, c);
+    }
     for (int i = 0; i < V; i++)
         td_vertex_slots_sort(s, i);
     for (int e = 0; e < E; e++)

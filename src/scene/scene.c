@@ -567,7 +567,7 @@ td_sim *td_scene_build(const td_scene *s, int64_t *t1_during_prepare, td_error *
 td_sim *td_scene_build_cancellable(const td_scene *s, const atomic_int *cancel,
                                    int64_t *t1_during_prepare, td_error *err)
 {
-    td_sim *sim = td_sim_create(&s->lattice, &s->params, err);
+    td_sim *sim = td_sim_create_cancellable(&s->lattice, &s->params, cancel, err);
     if (!sim)
         return NULL;
     /* before the preparation, which is most of the steps of a short run */

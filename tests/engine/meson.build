@@ -23,6 +23,6 @@ test('engine-pool', test_pool, suite : 'engine', timeout : 120)
 test_cancel = executable('test_prepare_cancel', 'test_prepare_cancel.c',
   include_directories : test_inc,
   dependencies : [engine_dep, dependency('threads')])
-foreach t : ['preset', 'from_thread', 'unset_same']
+foreach t : ['preset', 'from_thread', 'unset_same', 'create_preset', 'create_unset_same']
   test('engine-prepare_cancel_' + t, test_cancel, args : [t], suite : 'engine', timeout : 120)
 endforeach

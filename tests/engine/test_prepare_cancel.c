@@ -1,5 +1,6 @@
 /* td_sim_prepare_cancellable: a set flag stops the preparation with TD_ERR_CANCELLED and
-   leaves a sim that frees cleanly; an unset flag changes no number. */
+   leaves a sim that frees cleanly; an unset flag changes no number. The same for
+   td_sim_create_cancellable (a 4,000,000-cell tissue takes seconds to build). */
 #include "check.h"
 #include "tissued/engine.h"
 
@@ -109,13 +110,69 @@ static void test_unset_same(void)
     td_sim_free(b);
 }
 
+/* td_sim_create_cancellable: a set flag returns NULL with TD_ERR_CANCELLED (and frees what
+   it had made: ASan and valgrind check), on a tissue small and one over the look stride. */
+static void test_create_preset(void)
+{
+    td_params p;
+    td_params_default(&p);
+    const int sizes[][2] = {{4, 4}, {300, 300}};
+    for (int i = 0; i < 2; i++) {
+        td_lattice lat = {sizes[i][0], sizes[i][1], 1.4, 5};
+        atomic_int cancel;
+        atomic_init(&cancel, 1);
+        td_error err = {0};
+        td_sim *s = td_sim_create_cancellable(&lat, &p, &cancel, &err);
+        CHECK(!s && err.code == TD_ERR_CANCELLED && strcmp(err.msg, "cancelled") == 0,
+              "%d x %d: %p, %s", lat.cols, lat.rows, (void *)s, err.msg);
+        td_sim_free(s);
+        /* a bad lattice is still refused as such, not as cancelled */
+        td_lattice bad = {sizes[i][0], 3, 1.4, 5};
+        CHECK(!td_sim_create_cancellable(&bad, &p, &cancel, &err) && err.code == TD_ERR_INVALID,
+              "%s", err.msg);
+    }
+}
+
+/* An unset flag: the same tissue as td_sim_create, on 90 000 cells (the flag is looked at). */
+static void test_create_unset_same(void)
+{
+    td_params p;
+    td_params_default(&p);
+    td_lattice lat = {300, 300, 1.4, 5};
+    atomic_int cancel;
+    atomic_init(&cancel, 0);
+    td_error err = {0};
+    td_sim *a = td_sim_create(&lat, &p, &err);
+    td_sim *b = td_sim_create_cancellable(&lat, &p, &cancel, &err);
+    CHECK(a && b, "%s", err.msg);
+    if (!a || !b) {
+        td_sim_free(a);
+        td_sim_free(b);
+        return;
+    }
+    td_view va, vb;
+    td_sim_view(a, &va);
+    td_sim_view(b, &vb);
+    bool same = va.n_vertices == vb.n_vertices && va.n_cells == vb.n_cells && va.n_cells == 90000;
+    for (int i = 0; same && i < va.n_vertices; i++)
+        same = va.x[i] == vb.x[i] && va.y[i] == vb.y[i] &&
+               memcmp(va.vertex_neighbors + 3 * i, vb.vertex_neighbors + 3 * i, 3 * sizeof(int)) == 0 &&
+               memcmp(va.vertex_cells + 3 * i, vb.vertex_cells + 3 * i, 3 * sizeof(int)) == 0;
+    for (int c = 0; same && c < va.n_cells; c++)
+        same = va.theta[c] == vb.theta[c] && va.A0[c] == vb.A0[c] && va.cell_type[c] == vb.cell_type[c];
+    CHECK(same, "the same tissue with and without the flag");
+    td_sim_free(a);
+    td_sim_free(b);
+}
+
 int main(int argc, char **argv)
 {
     static const struct {
         const char *name;
         void (*fn)(void);
     } tests[] = {{"preset", test_preset}, {"from_thread", test_from_thread},
-                 {"unset_same", test_unset_same}};
+                 {"unset_same", test_unset_same}, {"create_preset", test_create_preset},
+                 {"create_unset_same", test_create_unset_same}};
     int ran = 0;
     for (size_t i = 0; i < sizeof tests / sizeof tests[0]; i++) {
         if (argc > 1 && strcmp(argv[1], tests[i].name) != 0)
