@@ -130,6 +130,24 @@ int64_t td_schedule_steps_left(const td_sim *sim, const td_stage *stages, int n,
                                const td_schedule_cursor *cur);
 /* true when the schedule is finished. */
 bool td_schedule_done(int n, const td_schedule_cursor *cur);
+/*
+ * What a schedule drives, for layers above one sim (the ensemble): the
+ * stages are counted on clock()'s step, time, strain and parameters (asked
+ * anew at each use: a failed step may replace it), step() advances the
+ * whole target and set_params() changes it all or not at all. td_schedule_begin
+ * and td_schedule_advance are these with one sim as clock and target.
+ */
+typedef struct {
+    void *ctx;
+    td_sim *(*clock)(void *ctx);
+    td_status (*step)(void *ctx, int64_t nsteps, td_error *err);
+    td_status (*set_params)(void *ctx, const td_params *p, td_error *err);
+} td_schedule_target;
+td_status td_schedule_begin_target(const td_schedule_target *t, const td_stage *stages, int n,
+                                   td_schedule_cursor *cur, td_error *err);
+td_status td_schedule_advance_target(const td_schedule_target *t, const td_stage *stages, int n,
+                                     td_schedule_cursor *cur, int64_t max_steps, int64_t *steps_done,
+                                     bool *stage_changed, td_error *err);
 
 /* ------------------------------------------------------------------ */
 /* Scenes                                                               */
@@ -204,6 +222,17 @@ td_status td_threads_parse(const char *text, const char *what, int *out, td_erro
  */
 cJSON *td_sample_json(const td_sim *sim, const td_observables *obs,
                       const td_schedule_cursor *cur);
+/*
+ * The sample's observables as a table, in output order: sxx, sxy, syy, sxx_aw,
+ * sxy_aw, syy_aw, energy, shape_index, area_sum, min_area (td_observables'
+ * fields), then t1_count (the view's, always last). td_sample_quantity reads
+ * quantity q (obs may be NULL for t1_count alone); _put stores a value into
+ * obs's field (not t1_count).
+ */
+#define TD_SAMPLE_N_QUANTITIES 11
+const char *td_sample_quantity_name(int q);
+double td_sample_quantity(const td_observables *obs, const td_view *v, int q);
+void td_sample_quantity_put(td_observables *obs, int q, double x);
 /* A number as td_sample_json writes it: the fewest digits that read back as exactly the
    same double (null if not finite, which a checked sample never has); add it to o. */
 cJSON *td_sample_number(double v);

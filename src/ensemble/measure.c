@@ -2,30 +2,16 @@
 #include "ens_internal.h"
 
 #include <math.h>
-#include <stddef.h>
 #include <stdlib.h>
 #include <string.h>
 
-static const struct {
-    const char *name;
-    ptrdiff_t offset; /* into td_observables; -1: t1_count, from the view */
-} quantities[TD_ENS_N_OBS] = {
-    {"sxx", offsetof(td_observables, sxx)},
-    {"sxy", offsetof(td_observables, sxy)},
-    {"syy", offsetof(td_observables, syy)},
-    {"sxx_aw", offsetof(td_observables, sxx_aw)},
-    {"sxy_aw", offsetof(td_observables, sxy_aw)},
-    {"syy_aw", offsetof(td_observables, syy_aw)},
-    {"energy", offsetof(td_observables, energy)},
-    {"shape_index", offsetof(td_observables, shape_index)},
-    {"area_sum", offsetof(td_observables, area_sum)},
-    {"min_area", offsetof(td_observables, min_area)},
-    {"t1_count", -1},
-};
+/* the ensemble's quantities are the sample's, in its order */
+_Static_assert(TD_ENS_N_OBS == TD_SAMPLE_N_QUANTITIES && TD_ENS_T1_COUNT == TD_ENS_N_OBS - 1,
+               "td_ens_quantity follows the sample's table (scene.h)");
 
 const char *td_ens_quantity_name(int q)
 {
-    return q >= 0 && q < TD_ENS_N_OBS ? quantities[q].name : NULL;
+    return td_sample_quantity_name(q);
 }
 
 void td_ens_mean_se(const double *x, int n, int stride, double *mean, double *se)
@@ -69,8 +55,7 @@ static void measure_part(void *arg, int r)
     td_sim_view(sim, &v);
     double *row = &j->out->values[(size_t)r * TD_ENS_N_OBS];
     for (int q = 0; q < TD_ENS_N_OBS; q++)
-        row[q] = quantities[q].offset < 0 ? (double)v.t1_count
-                                          : *(const double *)((const char *)o + quantities[q].offset);
+        row[q] = td_sample_quantity(o, &v, q);
     for (int q = 0; q < TD_ENS_N_OBS; q++)
         if (!isfinite(row[q])) {
             j->st[r] = td_fail(&j->errs[r], TD_ERR_UNSTABLE,
@@ -120,8 +105,7 @@ td_status td_ens_measure(td_ens *e, td_ens_obs *out, td_error *err)
         return s;
     for (int q = 0; q < TD_ENS_N_OBS; q++) {
         td_ens_mean_se(&out->values[q], R, TD_ENS_N_OBS, &out->mean[q], &out->se[q]);
-        if (quantities[q].offset >= 0)
-            *(double *)((char *)&out->mean_obs + quantities[q].offset) = out->mean[q];
+        td_sample_quantity_put(&out->mean_obs, q, out->mean[q]);
     }
     return TD_OK;
 }

@@ -2,6 +2,7 @@
 #include "tissued/scene.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -29,6 +30,45 @@ void td_sample_add_number(cJSON *o, const char *name, double v)
     cJSON_AddItemToObject(o, name, td_sample_number(v));
 }
 
+/* The observables of a sample, in output order: the engine's td_observables, then the
+   T1 count from the view. The ensemble's statistics walk the same table. */
+static const struct {
+    const char *name;
+    ptrdiff_t offset; /* into td_observables; -1: t1_count, from the view */
+} quantities[TD_SAMPLE_N_QUANTITIES] = {
+    {"sxx", offsetof(td_observables, sxx)},
+    {"sxy", offsetof(td_observables, sxy)},
+    {"syy", offsetof(td_observables, syy)},
+    {"sxx_aw", offsetof(td_observables, sxx_aw)},
+    {"sxy_aw", offsetof(td_observables, sxy_aw)},
+    {"syy_aw", offsetof(td_observables, syy_aw)},
+    {"energy", offsetof(td_observables, energy)},
+    {"shape_index", offsetof(td_observables, shape_index)},
+    /* area_sum equals Lx*Ly in a valid tissue and min_area > 0: a live check of
+       the tissue for anyone reading the stream, without a snapshot */
+    {"area_sum", offsetof(td_observables, area_sum)},
+    {"min_area", offsetof(td_observables, min_area)},
+    {"t1_count", -1},
+};
+
+const char *td_sample_quantity_name(int q)
+{
+    return q >= 0 && q < TD_SAMPLE_N_QUANTITIES ? quantities[q].name : NULL;
+}
+
+double td_sample_quantity(const td_observables *obs, const td_view *v, int q)
+{
+    if (q == TD_SAMPLE_N_QUANTITIES - 1)
+        return (double)v->t1_count;
+    return *(const double *)((const char *)obs + quantities[q].offset);
+}
+
+void td_sample_quantity_put(td_observables *obs, int q, double x)
+{
+    if (q >= 0 && q < TD_SAMPLE_N_QUANTITIES - 1)
+        *(double *)((char *)obs + quantities[q].offset) = x;
+}
+
 cJSON *td_sample_json(const td_sim *sim, const td_observables *obs,
                       const td_schedule_cursor *cur)
 {
@@ -48,20 +88,8 @@ cJSON *td_sample_json(const td_sim *sim, const td_observables *obs,
     td_sample_add_number(o, "shear_rate", p.shear_rate);
     td_sample_add_number(o, "v", p.v);
     td_sample_add_number(o, "p0", p.p0);
-    if (obs) {
-        td_sample_add_number(o, "sxx", obs->sxx);
-        td_sample_add_number(o, "sxy", obs->sxy);
-        td_sample_add_number(o, "syy", obs->syy);
-        td_sample_add_number(o, "sxx_aw", obs->sxx_aw);
-        td_sample_add_number(o, "sxy_aw", obs->sxy_aw);
-        td_sample_add_number(o, "syy_aw", obs->syy_aw);
-        td_sample_add_number(o, "energy", obs->energy);
-        td_sample_add_number(o, "shape_index", obs->shape_index);
-        /* area_sum equals Lx*Ly in a valid tissue and min_area > 0: a live check of
-           the tissue for anyone reading the stream, without a snapshot */
-        td_sample_add_number(o, "area_sum", obs->area_sum);
-        td_sample_add_number(o, "min_area", obs->min_area);
-    }
-    td_sample_add_number(o, "t1_count", (double)v.t1_count);
+    /* the observables if measured; t1_count (the last) always */
+    for (int q = obs ? 0 : TD_SAMPLE_N_QUANTITIES - 1; q < TD_SAMPLE_N_QUANTITIES; q++)
+        td_sample_add_number(o, quantities[q].name, td_sample_quantity(obs, &v, q));
     return o;
 }

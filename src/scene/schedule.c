@@ -228,26 +228,52 @@ static void mark_start(const td_sim *sim, td_schedule_cursor *cur, int stage)
     cur->stage_start_gamma = v.gamma;
 }
 
-static td_status enter_stage(td_sim *sim, const td_stage *stages, int n, td_schedule_cursor *cur,
-                             int stage, td_error *err)
+static td_status enter_stage(const td_schedule_target *t, const td_stage *stages, int n,
+                             td_schedule_cursor *cur, int stage, td_error *err)
 {
     if (stage < n) {
         td_params p;
-        td_sim_get_params(sim, &p);
+        td_sim_get_params(t->clock(t->ctx), &p);
         td_stage_apply_set(&stages[stage], &p);
         td_error e = {0};
-        if (td_sim_set_params(sim, &p, &e) != TD_OK) {
+        if (t->set_params(t->ctx, &p, &e) != TD_OK) {
             return td_fail(err, e.code, "protocol[%d].set: %.280s", stage, e.msg);
         }
     }
-    mark_start(sim, cur, stage);
+    mark_start(t->clock(t->ctx), cur, stage);
     return TD_OK;
+}
+
+/* One sim as a schedule's target. */
+static td_sim *sim_clock(void *ctx)
+{
+    return ctx;
+}
+static td_status sim_step(void *ctx, int64_t n, td_error *err)
+{
+    return td_sim_step(ctx, n, err);
+}
+static td_status sim_set_params(void *ctx, const td_params *p, td_error *err)
+{
+    return td_sim_set_params(ctx, p, err);
+}
+static td_schedule_target sim_target(td_sim *sim)
+{
+    return (td_schedule_target){.ctx = sim, .clock = sim_clock, .step = sim_step,
+                                .set_params = sim_set_params};
+}
+
+td_status td_schedule_begin_target(const td_schedule_target *t, const td_stage *stages, int n,
+                                   td_schedule_cursor *cur, td_error *err)
+{
+    return enter_stage(t, stages, n, cur, 0, err);
 }
 
 td_status td_schedule_begin(td_sim *sim, const td_stage *stages, int n, td_schedule_cursor *cur,
                             td_error *err)
 {
-    return enter_stage(sim, stages, n, cur, 0, err);
+    td_schedule_target t = sim_target(sim);
+    return td_schedule_begin_target(&t, stages, n, cur, err);
 }
 
 bool td_schedule_done(int n, const td_schedule_cursor *cur)
@@ -296,9 +322,9 @@ int64_t td_schedule_steps_left(const td_sim *sim, const td_stage *stages, int n,
     return 0;
 }
 
-td_status td_schedule_advance(td_sim *sim, const td_stage *stages, int n, td_schedule_cursor *cur,
-                              int64_t max_steps, int64_t *steps_done, bool *stage_changed,
-                              td_error *err)
+td_status td_schedule_advance_target(const td_schedule_target *t, const td_stage *stages, int n,
+                                     td_schedule_cursor *cur, int64_t max_steps, int64_t *steps_done,
+                                     bool *stage_changed, td_error *err)
 {
     if (steps_done)
         *steps_done = 0;
@@ -306,28 +332,36 @@ td_status td_schedule_advance(td_sim *sim, const td_stage *stages, int n, td_sch
         *stage_changed = false;
     if (cur->stage >= n || max_steps <= 0)
         return TD_OK;
-    int64_t left = td_schedule_steps_left(sim, stages, n, cur);
+    int64_t left = td_schedule_steps_left(t->clock(t->ctx), stages, n, cur);
     if (left < 0) {
         return td_fail(err, TD_ERR_INVALID, "protocol[%d]: strain stage with shear_rate 0 never ends", cur->stage);
     }
     if (left > 0) {
         int64_t chunk = left < max_steps ? left : max_steps;
         td_view before, after;
-        td_sim_view(sim, &before);
-        td_status s = td_sim_step(sim, chunk, err);
-        td_sim_view(sim, &after);
+        td_sim_view(t->clock(t->ctx), &before);
+        td_status s = t->step(t->ctx, chunk, err);
+        td_sim_view(t->clock(t->ctx), &after); /* the clock may be another sim after a failure */
         if (steps_done)
             *steps_done = after.step - before.step;
         if (s != TD_OK)
             return s;
-        left = td_schedule_steps_left(sim, stages, n, cur);
+        left = td_schedule_steps_left(t->clock(t->ctx), stages, n, cur);
     }
     if (left == 0) {
-        td_status s = enter_stage(sim, stages, n, cur, cur->stage + 1, err);
+        td_status s = enter_stage(t, stages, n, cur, cur->stage + 1, err);
         if (s != TD_OK)
             return s;
         if (stage_changed)
             *stage_changed = true;
     }
     return TD_OK;
+}
+
+td_status td_schedule_advance(td_sim *sim, const td_stage *stages, int n, td_schedule_cursor *cur,
+                              int64_t max_steps, int64_t *steps_done, bool *stage_changed,
+                              td_error *err)
+{
+    td_schedule_target t = sim_target(sim);
+    return td_schedule_advance_target(&t, stages, n, cur, max_steps, steps_done, stage_changed, err);
 }

@@ -55,7 +55,8 @@ echo "fuzz_short: building the target with $CLANG (ASan + UBSan + libFuzzer)"
 "$CLANG" -std=c17 -g -O1 -D_POSIX_C_SOURCE=200809L -DTISSUED_LIBFUZZER \
     -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
     -I"$root/include" -I"$root/src/server" -I"$work" \
-    "$root"/src/pool/*.c "$root"/src/engine/*.c "$root"/src/scene/*.c "$root"/src/server/*.c $extra_src "$here/fuzz_server.c" \
+    "$root"/src/pool/*.c "$root"/src/engine/*.c "$root"/src/scene/*.c "$root"/src/ensemble/*.c \
+    "$root"/src/steady/*.c "$root"/src/server/*.c $extra_src "$here/fuzz_server.c" \
     $(pkg-config --cflags --libs libzmq libcjson) $extra_libs -lm -pthread -o "$work/fuzz_server"
 
 mkdir -p "$work/corpus"
