@@ -532,11 +532,11 @@ static int run_scene(const run_options *opt, const td_scene *sc)
             t1 += vr.t1_count;
         }
         fprintf(stderr,
-                "tissued run: %s: %d replicas of %d cells on %d threads, %lld steps in %.3f s "
+                "tissued run: %s: %d replicas of %d cells on %d thread%s, %lld steps in %.3f s "
                 "(%.0f replica-steps/s), strain %.6g, %lld T1s in all (%lld during preparation), "
                 "%lld samples, preparation %.3f s\n",
                 status == RUN_OK ? "done" : "stopped", R, v.n_cells, td_ens_threads(e),
-                (long long)steps, secs, secs > 0 ? (double)steps * R / secs : 0.0, v.gamma,
+                td_ens_threads(e) == 1 ? "" : "s", (long long)steps, secs, secs > 0 ? (double)steps * R / secs : 0.0, v.gamma,
                 (long long)t1, (long long)t1_prep, (long long)ctx.samples, t_run - t_start);
     }
     td_ens_obs_free(&ctx.obs);

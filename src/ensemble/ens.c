@@ -85,7 +85,7 @@ static void build_part(void *arg, int r)
     }
     td_lattice lat = j->scene->lattice;
     lat.seed = td_ens_replica_seed(lat.seed, r);
-    td_sim *sim = td_sim_create(&lat, &j->scene->params, err);
+    td_sim *sim = td_sim_create_cancellable(&lat, &j->scene->params, j->cancel, err);
     if (sim) {
         /* threads as the ensemble steps it, before the preparation (most of a short run) */
         td_sim_attach_pool(sim, j->e->replicas == 1 ? j->e->pool : NULL);

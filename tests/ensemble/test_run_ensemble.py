@@ -159,6 +159,15 @@ def test_bad_input():
         out = os.path.join(d, "ens.h5")
         rc, _, err = run(["--out", out], with_key(SCENE, "ensemble", "replicas", 2))
         check(rc == 0 and os.path.getsize(out) > 0, f"--out with R > 1: {rc} {err}")
+    # --threads wins over the scene's "threads" (the summary line names the count)
+    two = with_key(SCENE, "ensemble", "replicas", 2)
+    two["threads"] = 2
+    p = subprocess.run([EXE, "run", "-", "--threads", "1", "--no-progress"], input=json.dumps(two),
+                       capture_output=True, text=True, timeout=120)
+    check(p.returncode == 0 and "2 replicas of 16 cells on 1 thread," in p.stderr, p.stderr)
+    p = subprocess.run([EXE, "run", "-", "--no-progress"], input=json.dumps(two),
+                       capture_output=True, text=True, timeout=120)
+    check(p.returncode == 0 and "2 replicas of 16 cells on 2 threads" in p.stderr, p.stderr)
     rc, out, _ = run(["--check"], with_key(SCENE, "ensemble", "replicas", 3))
     canon = json.loads(out)
     check(rc == 0 and canon["ensemble"] == {"replicas": 3} and canon["observe"]["per_replica"] is False,
