@@ -375,3 +375,47 @@ def test_local_server_log_level():
         log = srv.log()
         # the debug level reaches the server: read-only commands are logged at debug
         assert "listening" in log and "command status" in log, log
+
+
+def test_methods_cover_the_command_specs():
+    """Every command (protocol/commands/NAME.json) has a Client method of its name that
+    accepts each of its params by name, or takes the live parameters (set)."""
+    import inspect
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    folder = os.path.join(root, "protocol", "commands")
+    specs = [json.load(open(os.path.join(folder, f))) for f in sorted(os.listdir(folder)) if f.endswith(".json")]
+    assert len(specs) >= 17
+    for spec in specs:
+        method = getattr(Client, spec["name"], None)
+        assert callable(method), "Client has no method %s" % spec["name"]
+        sig = inspect.signature(method).parameters
+        if spec.get("params_from"):
+            assert any(p.kind == p.VAR_KEYWORD for p in sig.values()), spec["name"]
+        for p in spec["params"]:
+            assert p["name"] in sig, "Client.%s does not take %s" % (spec["name"], p["name"])
+
+
+def test_reset_cancel_from_another_client(client, server):
+    """Client.reset(cancel=True) abandons a reset another client is waiting for (Cancelled)."""
+    import threading
+    slow = {"tissue": {"cells": 16, "prepare": {"time": 1e6}}}  # minutes: only a cancel ends it
+    got = {}
+
+    def waiting():
+        with Client(server.control, timeout=60) as other:
+            try:
+                other.reset(scene=slow)
+            except tc.TissuedError as e:
+                got["error"] = e
+
+    t = threading.Thread(target=waiting)
+    t.start()
+    deadline = time.time() + 30
+    while True:  # until the other client's reset is there to cancel ("cancelled": false before)
+        r = client.reset(cancel=True)
+        if r["cancelled"] or time.time() > deadline:
+            break
+        time.sleep(0.01)
+    t.join(60)
+    assert r["cancelled"] is True and isinstance(got.get("error"), tc.Cancelled), (r, got)
+    assert r["fixed"]["n_cells"] == 16 and client.status()["fixed"]["n_cells"] == 16  # the old tissue

@@ -338,11 +338,12 @@ class Client:
             return r
         return Snapshot.from_reply(r)
 
-    def reset(self, scene=None, scene_file=None, seed=None, timeout="default"):
+    def reset(self, scene=None, scene_file=None, seed=None, cancel=None, timeout="default"):
         """Build a new tissue: from a scene dict, a scene file on the server, or (neither)
-        the current scene again; seed overrides the scene's seed."""
-        return self.call("reset", _params(scene=scene, scene_file=scene_file, seed=seed) or None,
-                         timeout=timeout)
+        the current scene again; seed overrides the scene's seed. cancel=True (alone, from
+        another client) abandons the reset being built; its caller gets Cancelled."""
+        return self.call("reset", _params(scene=scene, scene_file=scene_file, seed=seed,
+                                          cancel=cancel) or None, timeout=timeout)
 
     def shutdown(self, timeout="default"):
         """Ask the server to stop at the step boundary and exit 0."""
