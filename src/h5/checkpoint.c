@@ -109,16 +109,22 @@ uint64_t td_state_checksum(const td_state *st)
     return f.h;
 }
 
+/* What both formats' file checksums end with: the schedule cursor, then the scene. */
+static uint64_t hash_cursor_scene(fnv *f, const char *scene, const td_schedule_cursor *c)
+{
+    fnv_i64(f, c->stage);
+    fnv_i64(f, c->stage_start_step);
+    fnv_f64(f, c->stage_start_time);
+    fnv_f64(f, c->stage_start_gamma);
+    fnv_bytes(f, scene, strlen(scene));
+    return f->h;
+}
+
 static uint64_t ckpt_checksum(const td_state *st, const char *scene, const td_schedule_cursor *c)
 {
     fnv f = {14695981039346656037ull};
     hash_state(&f, st);
-    fnv_i64(&f, c->stage);
-    fnv_i64(&f, c->stage_start_step);
-    fnv_f64(&f, c->stage_start_time);
-    fnv_f64(&f, c->stage_start_gamma);
-    fnv_bytes(&f, scene, strlen(scene));
-    return f.h;
+    return hash_cursor_scene(&f, scene, c);
 }
 
 /* Format 2 (R > 1): the replica count, each replica's state checksum, the cursor, the scene. */
@@ -128,12 +134,7 @@ static uint64_t ens_checksum(const uint64_t *state_sums, int replicas, const cha
     fnv f = {14695981039346656037ull};
     fnv_i64(&f, replicas);
     fnv_bytes(&f, state_sums, sizeof *state_sums * (size_t)replicas);
-    fnv_i64(&f, c->stage);
-    fnv_i64(&f, c->stage_start_step);
-    fnv_f64(&f, c->stage_start_time);
-    fnv_f64(&f, c->stage_start_gamma);
-    fnv_bytes(&f, scene, strlen(scene));
-    return f.h;
+    return hash_cursor_scene(&f, scene, c);
 }
 
 /*

@@ -16,18 +16,8 @@
 #include <unistd.h>
 
 #include "check.h"
+#include "test_dir.h"
 #include "tissued/h5.h"
-
-static char dir[64];
-
-static const char *path_in(const char *name)
-{
-    static char buf[8][256];
-    static int k;
-    k = (k + 1) % 8;
-    snprintf(buf[k], sizeof buf[k], "%s/%s", dir, name);
-    return buf[k];
-}
 
 /* A small sheared active tissue that does T1s quickly. */
 static td_sim *make_sim(uint64_t seed)
@@ -248,7 +238,7 @@ static int test_errors(void)
     const char *text = "{\"this is\": \"a scene, not a checkpoint\"}\n";
     write_bytes(path_in("text.h5"), text, strlen(text));
     expect_refused(path_in("text.h5"), "not an HDF5 file", "text file");
-    expect_refused(dir, "not a regular file", "directory");
+    expect_refused(test_dir, "not a regular file", "directory");
     for (size_t cut = 0; cut < 3; cut++) {
         size_t len = cut == 0 ? n / 2 : cut == 1 ? n - 1 : 600;
         write_bytes(path_in("trunc.h5"), good, len);
@@ -328,7 +318,7 @@ static int test_errors(void)
     struct stat dn;
     CHECK(lstat(fifo, &dn) == 0 && S_ISFIFO(dn.st_mode), "the FIFO was replaced");
     CHECK(access(path_in("fifo.h5.tmp"), F_OK) != 0, "a temporary file was made");
-    CHECK(td_ckpt_write(dir, &st, "", &cur, &err) != TD_OK, "a checkpoint replaced a directory");
+    CHECK(td_ckpt_write(test_dir, &st, "", &cur, &err) != TD_OK, "a checkpoint replaced a directory");
     char link[300];
     snprintf(link, sizeof link, "%s", path_in("link.h5"));
     CHECK(symlink(path_in("good.h5"), link) == 0, "symlink");
@@ -364,10 +354,10 @@ static int test_errors(void)
     setrlimit(RLIMIT_FSIZE, &old_fsize);
     signal(SIGXFSZ, old_xfsz);
     CHECK(ws != TD_OK, "a write over the file-size limit succeeded");
-    CHECK(strstr(err.msg, "good.h5") && !strstr(err.msg, dir), "message '%s' should name the file "
+    CHECK(strstr(err.msg, "good.h5") && !strstr(err.msg, test_dir), "message '%s' should name the file "
           "and not its directory", err.msg);
     td_sim_free(later);
-    DIR *dd = opendir(dir);
+    DIR *dd = opendir(test_dir);
     int leftovers = 0;
     for (struct dirent *de; dd && (de = readdir(dd));)
         if (strstr(de->d_name, ".tmp"))
@@ -455,11 +445,8 @@ int main(int argc, char **argv)
         fprintf(stderr, "usage: test_ckpt roundtrip|restart|errors|flips\n");
         return 2;
     }
-    snprintf(dir, sizeof dir, "/tmp/td_h5_ckpt_XXXXXX");
-    if (!mkdtemp(dir)) {
-        perror("mkdtemp");
+    if (test_dir_make("/tmp/td_h5_ckpt_XXXXXX") < 0)
         return 1;
-    }
     int rc = 2;
     if (strcmp(argv[1], "roundtrip") == 0)
         rc = test_roundtrip();
@@ -471,10 +458,7 @@ int main(int argc, char **argv)
         rc = test_flips();
     else
         fprintf(stderr, "unknown test '%s'\n", argv[1]);
-    char cmd[128];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
-    if (system(cmd) != 0)
-        fprintf(stderr, "cleanup failed\n");
+    test_dir_remove();
     if (check_failures)
         fprintf(stderr, "%d failures\n", check_failures);
     return rc ? rc : check_failures ? 1 : 0;

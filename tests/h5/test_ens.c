@@ -24,6 +24,7 @@
 #include <unistd.h>
 
 #include "check.h"
+#include "test_dir.h"
 #include "tissued/ensemble.h"
 #include "tissued/h5.h"
 
@@ -267,16 +268,6 @@ static int cmd_resume(const char *path, int64_t n, int T, const char *out)
 
 /* ---- refusals ---- */
 
-static char dir[64];
-
-static const char *in_dir(const char *name)
-{
-    static char buf[4][512];
-    static int k;
-    k = (k + 1) % 4;
-    snprintf(buf[k], sizeof buf[k], "%s/%s", dir, name);
-    return buf[k];
-}
 
 static void copy(const char *from, const char *to)
 {
@@ -296,8 +287,8 @@ typedef void (*damage_fn)(hid_t file);
 
 static const char *damaged(const char *name, damage_fn fn)
 {
-    const char *p = in_dir(name);
-    copy(in_dir("good.h5"), p);
+    const char *p = path_in(name);
+    copy(path_in("good.h5"), p);
     hid_t f = H5Fopen(p, H5F_ACC_RDWR, H5P_DEFAULT);
     CHECK(f >= 0, "open %s", p);
     fn(f);
@@ -390,13 +381,13 @@ static int cmd_errors(void)
     td_sim *const *sims = sims_of(&w);
     td_schedule_cursor cur = cursor_at(sims[0]);
     td_error err;
-    CHECK(td_ckpt_write_ens(in_dir("good.h5"), sims, R, SCENE, &cur, &err) == TD_OK, "write: %s",
+    CHECK(td_ckpt_write_ens(path_in("good.h5"), sims, R, SCENE, &cur, &err) == TD_OK, "write: %s",
           err.msg);
 
     /* the good file reads back with every replica, bit for bit */
     td_state *st = NULL;
     td_ckpt_meta meta;
-    CHECK(td_ckpt_read_ens(in_dir("good.h5"), &st, &meta, &err) == TD_OK, "read: %s", err.msg);
+    CHECK(td_ckpt_read_ens(path_in("good.h5"), &st, &meta, &err) == TD_OK, "read: %s", err.msg);
     CHECK(meta.replicas == R, "replicas %d", meta.replicas);
     for (int r = 0; st && r < meta.replicas; r++) {
         td_state e;
@@ -412,24 +403,24 @@ static int cmd_errors(void)
 
     /* the single-tissue readers name the ensemble instead of taking replica 0 */
     td_state one;
-    CHECK(td_ckpt_read(in_dir("good.h5"), &one, &meta, &err) != TD_OK, "single read accepted");
+    CHECK(td_ckpt_read(path_in("good.h5"), &one, &meta, &err) != TD_OK, "single read accepted");
     CHECK(strstr(err.msg, "ensemble of 3 replicas") != NULL, "message: %s", err.msg);
-    CHECK(td_ckpt_load_sim(in_dir("good.h5"), &meta, &err) == NULL, "single load accepted");
+    CHECK(td_ckpt_load_sim(path_in("good.h5"), &meta, &err) == NULL, "single load accepted");
     CHECK(strstr(err.msg, "ensemble of 3 replicas") != NULL, "message: %s", err.msg);
 
     /* a 1-replica ensemble checkpoint is today's format 1: the single readers take it, and
        the ensemble reader reads today's files as R = 1 */
-    CHECK(td_ckpt_write_ens(in_dir("one.h5"), sims, 1, SCENE, &cur, &err) == TD_OK, "write 1");
-    td_sim *s1 = td_ckpt_load_sim(in_dir("one.h5"), &meta, &err);
+    CHECK(td_ckpt_write_ens(path_in("one.h5"), sims, 1, SCENE, &cur, &err) == TD_OK, "write 1");
+    td_sim *s1 = td_ckpt_load_sim(path_in("one.h5"), &meta, &err);
     CHECK(s1 != NULL, "single load of a 1-replica file: %s", err.msg);
     td_sim_free(s1);
     td_ckpt_meta_free(&meta);
-    CHECK(td_ckpt_write_sim(in_dir("single.h5"), sims[0], SCENE, &cur, &err) == TD_OK, "write");
-    td_sim **back = td_ckpt_load_sims(in_dir("single.h5"), &meta, &err);
+    CHECK(td_ckpt_write_sim(path_in("single.h5"), sims[0], SCENE, &cur, &err) == TD_OK, "write");
+    td_sim **back = td_ckpt_load_sims(path_in("single.h5"), &meta, &err);
     CHECK(back != NULL && meta.replicas == 1, "ensemble load of a single file: %s", err.msg);
     td_ckpt_sims_free(back, meta.replicas);
     td_ckpt_meta_free(&meta);
-    hid_t f = H5Fopen(in_dir("one.h5"), H5F_ACC_RDONLY, H5P_DEFAULT);
+    hid_t f = H5Fopen(path_in("one.h5"), H5F_ACC_RDONLY, H5P_DEFAULT);
     int32_t ver = 0;
     hid_t a = H5Aopen_by_name(f, "checkpoint", "format_version", H5P_DEFAULT, H5P_DEFAULT);
     H5Aread(a, H5T_NATIVE_INT32, &ver);
@@ -446,11 +437,11 @@ static int cmd_errors(void)
     td_sim_get_params(sims[1], &p);
     p.v = 0.7;
     td_sim_set_params(sims[1], &p, &err);
-    CHECK(td_ckpt_write_ens(in_dir("bad.h5"), sims, R, SCENE, &cur, &err) != TD_OK,
+    CHECK(td_ckpt_write_ens(path_in("bad.h5"), sims, R, SCENE, &cur, &err) != TD_OK,
           "replicas with different parameters written");
     CHECK(strstr(err.msg, "replica 1") && strstr(err.msg, "v"), "message: %s", err.msg);
     struct stat sb;
-    CHECK(stat(in_dir("bad.h5"), &sb) != 0, "a refused checkpoint left a file");
+    CHECK(stat(path_in("bad.h5"), &sb) != 0, "a refused checkpoint left a file");
     td_ens_free(w.e);
 
     expect_refused(damaged("more.h5", more_replicas), "replicas = 4 but", "R larger than stored");
@@ -475,13 +466,13 @@ static int cmd_flips(void)
     run_of w = {build(R, 1), NULL};
     td_schedule_cursor cur = cursor_at(sims_of(&w)[0]);
     td_error err;
-    CHECK(td_ckpt_write_ens(in_dir("good.h5"), sims_of(&w), R, SCENE, &cur, &err) == TD_OK,
+    CHECK(td_ckpt_write_ens(path_in("good.h5"), sims_of(&w), R, SCENE, &cur, &err) == TD_OK,
           "write: %s", err.msg);
     td_ens_free(w.e);
     td_state *good = NULL;
     td_ckpt_meta gm;
-    CHECK(td_ckpt_read_ens(in_dir("good.h5"), &good, &gm, &err) == TD_OK, "read: %s", err.msg);
-    FILE *f = fopen(in_dir("good.h5"), "rb");
+    CHECK(td_ckpt_read_ens(path_in("good.h5"), &good, &gm, &err) == TD_OK, "read: %s", err.msg);
+    FILE *f = fopen(path_in("good.h5"), "rb");
     fseek(f, 0, SEEK_END);
     long n = ftell(f);
     unsigned char *bytes = malloc((size_t)n);
@@ -491,13 +482,13 @@ static int cmd_flips(void)
     int refused = 0, harmless = 0;
     for (long i = 0; i < n; i += 13) {
         bytes[i] ^= 0x5a;
-        FILE *o = fopen(in_dir("flip.h5"), "wb");
+        FILE *o = fopen(path_in("flip.h5"), "wb");
         fwrite(bytes, 1, (size_t)n, o);
         fclose(o);
         bytes[i] ^= 0x5a;
         td_state *st = NULL;
         td_ckpt_meta m;
-        if (td_ckpt_read_ens(in_dir("flip.h5"), &st, &m, &err) != TD_OK) {
+        if (td_ckpt_read_ens(path_in("flip.h5"), &st, &m, &err) != TD_OK) {
             refused++;
             continue;
         }
@@ -531,16 +522,10 @@ int main(int argc, char **argv)
     else if (strcmp(m, "resume") == 0 && argc == 6)
         rc = cmd_resume(argv[2], atoll(argv[3]), atoi(argv[4]), argv[5]);
     else if ((strcmp(m, "errors") == 0 || strcmp(m, "flips") == 0) && argc == 2) {
-        snprintf(dir, sizeof dir, "/tmp/td_h5_ens_XXXXXX");
-        if (!mkdtemp(dir)) {
-            perror("mkdtemp");
+        if (test_dir_make("/tmp/td_h5_ens_XXXXXX") < 0)
             return 1;
-        }
         rc = m[0] == 'e' ? cmd_errors() : cmd_flips();
-        char cmd[300];
-        snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
-        if (system(cmd) != 0)
-            fprintf(stderr, "cleanup failed\n");
+        test_dir_remove();
     } else
         fprintf(stderr, "usage: test_ens record DIR R | straight R N T OUT | ckpt R N T CKPT |"
                         " resume CKPT N T OUT | errors | flips\n");
