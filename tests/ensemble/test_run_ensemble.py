@@ -174,8 +174,39 @@ def test_bad_input():
           f"canonical form has the ensemble keys: {out}")
 
 
+def test_interrupt():
+    """SIGINT stops an ensemble between chunks: exit 130, whole groups of lines."""
+    import signal
+    import tempfile
+    R = 3
+    long = with_key(with_key(SCENE, "ensemble", "replicas", R), "observe", "per_replica", True)
+    long["protocol"] = [{"for": {"steps": 10 ** 9}}]
+    long["observe"]["every"] = 10
+    with tempfile.TemporaryFile(mode="w+") as errf:
+        p = subprocess.Popen([EXE, "run", "-", "--no-progress"], stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, stderr=errf, text=True)
+        try:
+            p.stdin.write(json.dumps(long))
+            p.stdin.close()
+            out = p.stdout.readline()  # output flows: the loop runs
+            p.send_signal(signal.SIGINT)
+            out += p.stdout.read()
+            p.wait(timeout=60)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        errf.seek(0)
+        err = errf.read()
+    lines = [json.loads(line) for line in out.splitlines()]  # every line parses
+    check(p.returncode == 130 and "interrupted at step" in err, f"interrupt: {p.returncode} {err!r}")
+    check(len(lines) >= R + 1 and len(lines) % (R + 1) == 0 and "replicas" in lines[-R - 1],
+          f"interrupt: {len(lines)} lines, not whole groups of {R + 1}")
+
+
 test_replicas_and_stats()
 test_instability()
 test_bad_input()
+test_interrupt()
 print(f"{len(failures)} failure(s)" if failures else "run over an ensemble: all checks passed")
 sys.exit(1 if failures else 0)
