@@ -104,7 +104,9 @@ function render() {
     // (D.ackDelayMs: a test's stand-in for a page that draws slowly)
     if (D.ackDelayMs) setTimeout(() => send({cmd: "ack"}), D.ackDelayMs); else send({cmd: "ack"});
     const h = f.head;
-    $("tissue-info").textContent = "step " + h.step + ", strain " + h.strain.toFixed(4) + ", " +
+    const reps = D.status && D.status.replicas > 1 ? D.status.replicas : 0;  // an ensemble: which tissue
+    $("tissue-info").textContent = (reps ? "replica " + (h.replica || 0) + " of " + reps + ": " : "") +
+      "step " + h.step + ", strain " + h.strain.toFixed(4) + ", " +
       D.view.stats.cellsDrawn + " cells drawn, T1 count " + h.t1_count + "; frames drawn " +
       D.view.stats.frames + ", skipped " + D.framesSkipped +
       (D.fpsWhy ? "; at most " + D.fps + "/s (" + D.fpsWhy + ")" : "");
