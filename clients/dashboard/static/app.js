@@ -229,9 +229,12 @@ function onMessage(m) {
       showConn();
       break;
     case "rate":  // the gateway changed this page's frame rate (host CPU short, slow drawing)
+      // logged when the reason changes, not at every step of the rate (shown under the tissue)
+      const kind = w => (w || "").replace(/[0-9.]+/g, "");  // the reason without its figures
+      if (kind(m.why) !== kind(D.fpsWhy))
+        logLine(m.why ? "frames: at most " + m.fps + " a second (" + m.why + ")" : "frames: full rate again", "gateway");
       D.fps = m.fps;
       D.fpsWhy = m.why;
-      if (m.why) logLine("frames: at most " + m.fps + " a second (" + m.why + ")", "gateway");
       break;
     case "stride":  // the gateway keeps one stress sample in this many
       D.gatewayStride = m.stride;
