@@ -3,7 +3,7 @@
  *
  * Each part saves its replica's state, then steps it in short chunks; a part
  * whose step fails publishes the failing step (an atomic minimum) and the
- * others stop at the last step before it instead of stepping on to the end.
+ * others stop there instead of stepping on to the end.
  * After the region, replicas that are not at that common step (or may be
  * mid-step: a failed sub-stepped step leaves the last good sub-step) are
  * restored from their saved state and stepped to it, which is exact.
@@ -44,7 +44,10 @@ static void step_part(void *arg, int r)
     }
     int64_t at = j->s0, end = j->s0 + j->n;
     while (at < end) {
-        int64_t stop = atomic_load(&j->fail_step) - 1; /* the common step, as known so far */
+        /* Step up to the lowest failing step known so far, trying that step too: a
+           replica that fails at the same step must find out, so that the lowest such r is
+           named whatever the timing (one step too far is undone like the rest). */
+        int64_t stop = atomic_load(&j->fail_step);
         int64_t to = end < stop ? end : stop;
         if (to - at > STEP_CHUNK)
             to = at + STEP_CHUNK;

@@ -437,6 +437,26 @@ static void test_instability(int max_substeps)
         td_ens_free(e);
     }
 
+    /* Two replicas failing at the same step: the lower is named, whatever the timing
+       (the same tissue twice, after one that survives longer). */
+    int other = worst == 0 ? 1 : 0;
+    for (int trial = 0; trial < 8; trial++) {
+        td_sim *sims[3] = {single(&sc, other), single(&sc, worst), single(&sc, worst)};
+        td_error err = {0};
+        td_ens *e = td_ens_from_sims(sims, 3, 2, &err);
+        CHECK(e != NULL, "%s", err.msg);
+        if (!e)
+            break;
+        CHECK_TRUE(td_ens_step(e, MAX, &err) == TD_ERR_UNSTABLE);
+        char want[64];
+        snprintf(want, sizeof want, "replica 1: step %lld", (long long)least + 1);
+        CHECK(strncmp(err.msg, want, strlen(want)) == 0, "trial %d: '%s' should start '%s'", trial,
+              err.msg, want);
+        for (int r = 0; r < 3; r++)
+            CHECK_TRUE(step_of(td_ens_sim(e, r)) == least);
+        td_ens_free(e);
+    }
+
     /* R = 1: the engine's own behaviour and message, no prefix */
     td_ens *e = create(&sc, 1, 2);
     td_error err = {0};

@@ -19,7 +19,8 @@ fuzz_scene_replay = executable('fuzz_scene_replay', 'fuzz_scene.c',
 test('scene_fuzz_replay', fuzz_scene_replay,
   args : files('../../scenes/default.json', '../../scenes/step_shear.json',
                '../../scenes/blowup.json', '../../scenes/quick.json',
-               '../../scenes/dst_high.json', '../../scenes/paper_dst.json'),
+               '../../scenes/dst_high.json', '../../scenes/paper_dst.json',
+               '../../scenes/ensemble.json'),
   suite : 'scene', timeout : 60)
 if cc.get_id() == 'clang' and cc.has_argument('-fsanitize=fuzzer-no-link')
   executable('fuzz_scene', 'fuzz_scene.c',
