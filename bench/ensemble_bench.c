@@ -18,8 +18,8 @@
  *       instruction counts of the windows alone:
  *       valgrind --tool=callgrind --toggle-collect='window_*' build/bench/ensemble_bench --only 8
  *
- * Defaults: N = 100, K = 8, 20000 replica-steps a window (about 0.3 s at T = 1):
- * about a minute and a half on an idle 2-core machine, preparation included.
+ * Defaults: N = 100, K = 10, 40000 replica-steps a window (about 0.3 s at T = 1 on
+ * an idle machine): some 40 s there, preparation included; minutes under load.
  * Not a test: its figures depend on the machine; docs/BENCHMARKS.md
  * "Ensembles" records them with the load average.
  */
@@ -121,8 +121,8 @@ static void loadavg(char *buf, size_t n)
 
 int main(int argc, char **argv)
 {
-    int cells = 100, rounds = 8, only = -1;
-    long window = 20000;
+    int cells = 100, rounds = 10, only = -1;
+    long window = 40000;
     for (int i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--cells") == 0 && i + 1 < argc)
             cells = atoi(argv[++i]);
