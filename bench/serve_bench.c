@@ -32,14 +32,14 @@ static double loop_run(td_server *srv, int64_t steps, bool stress, void *sub, in
 {
     srv->topics[SRV_TOPIC_STRESS].enabled = stress;
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     int64_t end = v.step + steps;
     char buf[4096];
     double t0 = cpu_now();
     while (v.step < end) {
         srv_run_slice(srv, srv->slice_s, end - v.step);
         srv_streams_flush(srv, false); /* as the event loop does after each poll round */
-        td_sim_view(srv->sim, &v);
+        srv_view(srv, &v);
         while (sub && zmq_recv(sub, buf, sizeof buf, ZMQ_DONTWAIT) >= 0) {
             int more = 0;
             size_t sz = sizeof more;

@@ -29,7 +29,7 @@ struct srv_h5 {
     char rec_name[256];   /* as the client gave it */
     int64_t every, snapshot_every;
     int64_t last_sample_step, last_snapshot_step;
-    const td_sim *rec_sim; /* the tissue being recorded: a reset replaces it */
+    const td_ens *rec_ens; /* the tissue being recorded: a reset replaces it */
     int rec_cells;
     dev_t rec_dev;         /* the recording's file, so that nothing else writes over it */
     ino_t rec_ino;
@@ -82,18 +82,18 @@ static void record_final(td_server *srv)
 {
     srv_h5 *h = srv->h5;
     td_view v;
-    td_sim_view(srv->sim, &v);
-    if (h->rec_sim != srv->sim || v.n_cells != h->rec_cells || v.step < h->last_sample_step)
+    srv_view(srv, &v);
+    if (h->rec_ens != srv->ens || v.n_cells != h->rec_cells || v.step < h->last_sample_step)
         return;
     td_error e = {0};
     td_status s = TD_OK;
     if (h->every > 0 && v.step != h->last_sample_step) {
-        s = td_rec_sample(h->rec, srv->sim, NULL, srv->schedule_loaded ? srv->cursor.stage : -1,
+        s = td_rec_sample(h->rec, srv_sim0(srv), NULL, srv->schedule_loaded ? srv->cursor.stage : -1,
                           &e);
         h->last_sample_step = v.step;
     }
     if (s == TD_OK && h->snapshot_every > 0 && v.step != h->last_snapshot_step) {
-        s = td_rec_snapshot(h->rec, srv->sim, &e);
+        s = td_rec_snapshot(h->rec, srv_sim0(srv), &e);
         h->last_snapshot_step = v.step;
     }
     if (s != TD_OK)
@@ -105,7 +105,7 @@ static void stop_recording(td_server *srv, cJSON *reply)
     srv_h5 *h = srv->h5;
     if (!h || !h->rec)
         return;
-    if (srv->sim)
+    if (srv->ens)
         record_final(srv);
     td_error e = {0};
     int64_t ns = td_rec_n_samples(h->rec), nf = td_rec_n_snapshots(h->rec);
@@ -128,9 +128,9 @@ static bool tissue_replaced(td_server *srv)
 {
     srv_h5 *h = srv->h5;
     td_view v;
-    td_sim_view(srv->sim, &v);
-    /* a new sim may reuse the old one's address: a step going back or a new size tells too */
-    if (h->rec_sim == srv->sim && v.step >= h->last_sample_step && v.n_cells == h->rec_cells)
+    srv_view(srv, &v);
+    /* a new ensemble may reuse the old one's address: a step going back or a new size tells too */
+    if (h->rec_ens == srv->ens && v.step >= h->last_sample_step && v.n_cells == h->rec_cells)
         return false;
     srv_log(&srv->log, TD_LOG_WARN, "the tissue was replaced: recording %s stopped", h->rec_name);
     srv_stream_event(srv, "record_stopped", "the tissue was replaced (reset)", NULL);
@@ -193,6 +193,11 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, srv
         srv_rpc_error_set(err, TD_RPC_BUSY, "already recording to %s; stop it first", h->rec_name);
         return -1;
     }
+    if (td_ens_replicas(srv->ens) > 1) { /* TEMP until the _ens HDF5 calls are wired */
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "recording an ensemble of %d replicas is not available yet",
+                          td_ens_replicas(srv->ens));
+        return -1;
+    }
     char path[PATH_MAX];
     if (!resolve(srv, params, false, path, sizeof path, err))
         return -1;
@@ -206,7 +211,7 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, srv
     o.scene_json = srv->scene.json;
     o.overwrite = cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(params, "overwrite"));
     td_error e = {0};
-    h->rec = td_rec_create(path, srv->sim, &o, &e);
+    h->rec = td_rec_create(path, srv_sim0(srv), &o, &e);
     if (!h->rec) {
         set_h5_error(srv, err, JR_INTERNAL_ERROR, e.msg);
         return -1;
@@ -223,17 +228,17 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, srv
     h->every = every;
     h->snapshot_every = snap;
     h->last_sample_step = h->last_snapshot_step = -1;
-    h->rec_sim = srv->sim;
+    h->rec_ens = srv->ens;
     td_view v0;
-    td_sim_view(srv->sim, &v0);
+    srv_view(srv, &v0);
     h->rec_cells = v0.n_cells;
     /* the first sample and frame are written now, whatever the cadence */
-    td_status s = td_rec_sample(h->rec, srv->sim, NULL,
+    td_status s = td_rec_sample(h->rec, srv_sim0(srv), NULL,
                                 srv->schedule_loaded ? srv->cursor.stage : -1, &e);
     if (s == TD_OK && h->snapshot_every > 0)
-        s = td_rec_snapshot(h->rec, srv->sim, &e);
+        s = td_rec_snapshot(h->rec, srv_sim0(srv), &e);
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     h->last_sample_step = h->last_snapshot_step = v.step;
     if (s != TD_OK) {
         stop_recording(srv, NULL);
@@ -311,7 +316,7 @@ int64_t srv_h5_steps_to_due(td_server *srv)
     if (!h || !h->rec)
         return INT64_MAX;
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     int64_t n = INT64_MAX;
     if (h->every > 0)
         n = to_multiple(v.step, h->every);
@@ -337,7 +342,7 @@ void srv_h5_after_steps(td_server *srv, bool stage_changed)
     if (!h || !h->rec || tissue_replaced(srv))
         return;
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     td_error e = {0};
     td_status s = TD_OK;
     if (stage_changed) {
@@ -345,15 +350,15 @@ void srv_h5_after_steps(td_server *srv, bool stage_changed)
         snprintf(src, sizeof src, td_schedule_done(srv->n_stages, &srv->cursor) ? "protocol finished"
                                                                               : "stage %d",
                  srv->cursor.stage);
-        s = td_rec_log_params(h->rec, srv->sim, src, &e);
+        s = td_rec_log_params(h->rec, srv_sim0(srv), src, &e);
     }
     if (s == TD_OK && h->every > 0 && v.step % h->every == 0 && v.step != h->last_sample_step) {
-        s = td_rec_sample(h->rec, srv->sim, NULL, srv->schedule_loaded ? srv->cursor.stage : -1, &e);
+        s = td_rec_sample(h->rec, srv_sim0(srv), NULL, srv->schedule_loaded ? srv->cursor.stage : -1, &e);
         h->last_sample_step = v.step;
     }
     if (s == TD_OK && h->snapshot_every > 0 && v.step % h->snapshot_every == 0 &&
         v.step != h->last_snapshot_step) {
-        s = td_rec_snapshot(h->rec, srv->sim, &e);
+        s = td_rec_snapshot(h->rec, srv_sim0(srv), &e);
         h->last_snapshot_step = v.step;
     }
     if (s != TD_OK)
@@ -366,7 +371,7 @@ void srv_h5_params_changed(td_server *srv, const char *source)
     if (!h || !h->rec || tissue_replaced(srv))
         return;
     td_error e = {0};
-    if (td_rec_log_params(h->rec, srv->sim, source, &e) != TD_OK)
+    if (td_rec_log_params(h->rec, srv_sim0(srv), source, &e) != TD_OK)
         record_failed(srv, &e);
 }
 
@@ -380,7 +385,7 @@ static char *scene_for_checkpoint(td_server *srv, td_schedule_cursor *cur)
     if (!root)
         return NULL;
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     if (srv->schedule_loaded && srv->n_stages > 0) {
         cJSON_ReplaceItemInObjectCaseSensitive(root, "protocol",
                                                td_schedule_to_json(srv->stages, srv->n_stages));
@@ -400,6 +405,11 @@ static char *scene_for_checkpoint(td_server *srv, td_schedule_cursor *cur)
 int srv_cmd_checkpoint(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
                       srv_rpc_error *err)
 {
+    if (td_ens_replicas(srv->ens) > 1) { /* TEMP until the _ens HDF5 calls are wired */
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "checkpoints of an ensemble of %d replicas are not available yet",
+                          td_ens_replicas(srv->ens));
+        return -1;
+    }
     char path[PATH_MAX];
     if (!resolve(srv, params, false, path, sizeof path, err))
         return -1;
@@ -410,7 +420,7 @@ int srv_cmd_checkpoint(td_server *srv, const cJSON *params, const srv_call *call
         return -1;
     }
     td_error e = {0};
-    td_status s = td_ckpt_write_sim(path, srv->sim, scene, &cur, &e);
+    td_status s = td_ckpt_write_sim(path, srv_sim0(srv), scene, &cur, &e);
     cJSON_free(scene);
     if (s != TD_OK) {
         set_h5_error(srv, err, JR_INTERNAL_ERROR, e.msg);
@@ -421,7 +431,7 @@ int srv_cmd_checkpoint(td_server *srv, const cJSON *params, const srv_call *call
     cJSON_AddStringToObject(r, "file", file->valuestring);
     srv_add_state(r, srv);
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     cJSON_AddNumberToObject(r, "t1_count", (double)v.t1_count);
     cJSON_AddNumberToObject(r, "stage", cur.stage);
     srv_stream_event(srv, "checkpoint_written", NULL, cJSON_Duplicate(r, 1));
@@ -475,6 +485,7 @@ int srv_cmd_restore(td_server *srv, const cJSON *params, const srv_call *call, c
     }
     td_scene sc;
     td_sim *sim = NULL;
+    td_ens *ens = NULL;
     td_status s = parse_stored_scene(meta.scene_json, &sc, &e);
     if (s == TD_OK) {
         if (meta.cursor.stage > sc.n_stages) {
@@ -486,13 +497,13 @@ int srv_cmd_restore(td_server *srv, const cJSON *params, const srv_call *call, c
             td_scene_free(&sc);
             s = TD_ERR_STATE;
         } else {
-            if (srv->threads_flag)
-                sc.threads = srv->threads_flag;
-            if ((s = td_sim_set_threads(sim, td_scene_threads(&sc), &e)) != TD_OK) {
+            int threads = srv->threads_flag > 0 ? srv->threads_flag : td_scene_threads(&sc);
+            if (!(ens = td_ens_from_sims(&sim, 1, threads, &e))) {
+                s = e.code;
                 td_sim_free(sim);
-                sim = NULL;
                 td_scene_free(&sc);
             }
+            sim = NULL; /* the ensemble's now */
         }
     }
     td_state_free(&st);
@@ -505,7 +516,7 @@ int srv_cmd_restore(td_server *srv, const cJSON *params, const srv_call *call, c
     }
     td_stage *stages = NULL;
     if (sc.n_stages > 0 && !(stages = malloc(sizeof *stages * (size_t)sc.n_stages))) {
-        td_sim_free(sim);
+        td_ens_free(ens);
         td_scene_free(&sc);
         td_ckpt_meta_free(&meta);
         srv_rpc_error_set(err, JR_INTERNAL_ERROR, "out of memory");
@@ -521,7 +532,7 @@ int srv_cmd_restore(td_server *srv, const cJSON *params, const srv_call *call, c
         stop_recording(srv, rec);
     }
     int n_stages = sc.n_stages;
-    srv_replace_tissue(srv, sim, &sc, "the tissue was restored from a checkpoint");
+    srv_replace_tissue(srv, ens, &sc, "the tissue was restored from a checkpoint");
     /* the checkpoint's place in its schedule, not a fresh start of it */
     srv->stages = stages;
     srv->n_stages = n_stages;
@@ -532,7 +543,7 @@ int srv_cmd_restore(td_server *srv, const cJSON *params, const srv_call *call, c
     cJSON_AddStringToObject(r, "file", file->valuestring);
     srv_add_state(r, srv);
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     cJSON_AddNumberToObject(r, "t1_count", (double)v.t1_count);
     cJSON_AddNumberToObject(r, "n_cells", v.n_cells);
     cJSON_AddNumberToObject(r, "stage", srv->cursor.stage);

@@ -15,6 +15,7 @@
 #include "streams.h"
 #include "server_internal.h"
 #include "cmd_h5.h"
+#include "observe.h"
 #include "reset.h"
 
 #include <inttypes.h>
@@ -45,7 +46,7 @@ static bool is_fixed(const char *name)
 cJSON *srv_fixed_json(const td_server *srv)
 {
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     cJSON *o = cJSON_CreateObject();
     double derived[N_DERIVED] = {v.n_cells, v.n_vertices, srv->scene.lattice.cols,
                                  srv->scene.lattice.rows, v.Lx, v.Ly};
@@ -62,7 +63,7 @@ cJSON *srv_fixed_json(const td_server *srv)
 void srv_add_state(cJSON *o, const td_server *srv)
 {
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     cJSON_AddNumberToObject(o, "step", (double)v.step);
     cJSON_AddNumberToObject(o, "time", v.time);
     cJSON_AddNumberToObject(o, "strain", v.gamma);
@@ -218,6 +219,8 @@ static cJSON *goal_json(const td_server *srv)
     cJSON_AddStringToObject(o, "kind", kinds[g->kind]);
     cJSON_AddNumberToObject(o, "target", g->kind == SRV_GOAL_STEPS ? (double)g->target_step : g->target);
     cJSON_AddNumberToObject(o, "waiters", g->n_waiters);
+    if (g->until_steady)
+        cJSON_AddBoolToObject(o, "until_steady", true);
     return o;
 }
 
@@ -231,7 +234,7 @@ static cJSON *protocol_state_json(td_server *srv, bool with_stages)
     cJSON_AddNumberToObject(o, "stage", srv->schedule_loaded ? srv->cursor.stage : 0);
     cJSON_AddNumberToObject(o, "stage_start_step", (double)srv->cursor.stage_start_step);
     cJSON_AddNumberToObject(o, "steps_left",
-                            active ? (double)td_schedule_steps_left(srv->sim, srv->stages, srv->n_stages, &srv->cursor)
+                            active ? (double)td_ens_schedule_steps_left(srv->ens, srv->stages, srv->n_stages, &srv->cursor)
                                    : 0.0);
     cJSON_AddBoolToObject(o, "pause_at_end", srv->pause_at_schedule_end);
     if (with_stages)
@@ -240,13 +243,27 @@ static cJSON *protocol_state_json(td_server *srv, bool with_stages)
     return o;
 }
 
+/* T1 transitions so far, the mean over the replicas (replica 0's own count when R = 1). */
+static double mean_t1_count(const td_server *srv)
+{
+    int R = td_ens_replicas(srv->ens);
+    td_sim *const *sims = td_ens_sims(srv->ens);
+    double sum = 0;
+    for (int r = 0; r < R; r++) {
+        td_view v;
+        td_sim_view(sims[r], &v);
+        sum += (double)v.t1_count;
+    }
+    return sum / R;
+}
+
 static int cmd_status(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
                       srv_rpc_error *err)
 {
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     td_params p;
-    td_sim_get_params(srv->sim, &p);
+    srv_params(srv, &p);
     cJSON *r = cJSON_CreateObject();
     cJSON_AddStringToObject(r, "state", state_name(srv));
     if (srv->pause_reason && !srv->running)
@@ -255,7 +272,7 @@ static int cmd_status(td_server *srv, const cJSON *params, const srv_call *call,
         cJSON_AddNullToObject(r, "pause_reason");
     srv_add_state(r, srv);
     cJSON_AddNumberToObject(r, "offset", v.delta);
-    cJSON_AddNumberToObject(r, "t1_count", (double)v.t1_count);
+    cJSON_AddNumberToObject(r, "t1_count", mean_t1_count(srv));
     cJSON_AddNumberToObject(r, "steps_per_second", srv->running ? srv->steps_per_second : 0.0);
     double smax = srv->slice_max_last > srv->slice_max_window ? srv->slice_max_last : srv->slice_max_window;
     cJSON_AddNumberToObject(r, "slice_max_ms", 1e3 * smax);
@@ -273,6 +290,9 @@ static int cmd_status(td_server *srv, const cJSON *params, const srv_call *call,
     cJSON_AddItemToObject(r, "sequences", srv_sequences_json(srv));
     cJSON_AddItemToObject(r, "goal", goal_json(srv));
     cJSON_AddItemToObject(r, "protocol", protocol_state_json(srv, false));
+    cJSON_AddNumberToObject(r, "replicas", td_ens_replicas(srv->ens));
+    cJSON_AddNumberToObject(r, "threads", td_ens_threads(srv->ens));
+    cJSON_AddItemToObject(r, "steady", srv_steady_json(srv));
     *result = r;
     return 0;
 }
@@ -284,7 +304,7 @@ static int cmd_get(td_server *srv, const cJSON *params, const srv_call *call, cJ
 {
     const cJSON *names = cJSON_GetObjectItemCaseSensitive(params, "names");
     td_params p;
-    td_sim_get_params(srv->sim, &p);
+    srv_params(srv, &p);
     cJSON *all = td_params_to_json(&p);
     cJSON *fixed = srv_fixed_json(srv);
     cJSON *r = cJSON_CreateObject();
@@ -329,7 +349,7 @@ static int cmd_set(td_server *srv, const cJSON *params, const srv_call *call, cJ
         return -1;
     }
     td_params cur, next;
-    td_sim_get_params(srv->sim, &cur);
+    srv_params(srv, &cur);
     next = cur;
     for (const cJSON *m = params->child; m; m = m->next) {
         char name[64];
@@ -364,14 +384,15 @@ static int cmd_set(td_server *srv, const cJSON *params, const srv_call *call, cJ
         }
     }
     td_error e = {0};
-    /* All or nothing: the engine validates the whole new set before anything changes. */
-    if (td_params_validate(&next, &e) != TD_OK || td_sim_set_params(srv->sim, &next, &e) != TD_OK) {
+    /* All or nothing, on every replica: the whole new set is validated before anything changes. */
+    if (td_ens_set_params(srv->ens, &next, &e) != TD_OK) {
         srv_rpc_error_set(err, JR_INVALID_PARAMS, "%s", e.msg);
         return -1;
     }
+    srv_steady_params_changed(srv);
     cJSON *r = cJSON_CreateObject();
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     cJSON_AddNumberToObject(r, "applied_at_step", (double)v.step);
     cJSON_AddNumberToObject(r, "time", v.time);
     cJSON *changed = cJSON_AddObjectToObject(r, "changed");
@@ -468,9 +489,10 @@ static int cmd_step(td_server *srv, const cJSON *params, const srv_call *call, c
     int64_t steps = n ? (int64_t)n->valuedouble : 1;
     replace_goal(srv);
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     srv->goal.kind = SRV_GOAL_STEPS;
     srv->goal.origin = "step";
+    srv->goal.until_steady = false;
     srv->goal.start_step = v.step;
     srv->goal.target_step = v.step + steps;
     return start_goal(srv, params, call, result, err);
@@ -482,14 +504,16 @@ static int cmd_run_until(td_server *srv, const cJSON *params, const srv_call *ca
     const cJSON *t = cJSON_GetObjectItemCaseSensitive(params, "time");
     const cJSON *s = cJSON_GetObjectItemCaseSensitive(params, "strain");
     const cJSON *k = cJSON_GetObjectItemCaseSensitive(params, "steps");
+    bool until_steady = cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(params, "steady"));
     if ((t != NULL) + (s != NULL) + (k != NULL) != 1) {
-        srv_rpc_error_set(err, JR_INVALID_PARAMS, "run_until needs exactly one of time, strain, steps");
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, until_steady ? "run_until steady needs a cap: exactly one of "
+                          "time, strain, steps" : "run_until needs exactly one of time, strain, steps");
         return -1;
     }
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     td_params p;
-    td_sim_get_params(srv->sim, &p);
+    srv_params(srv, &p);
     if (s && s->valuedouble != v.gamma && p.shear_rate * (s->valuedouble - v.gamma) <= 0) {
         srv_rpc_error_set(err, JR_INVALID_PARAMS,
                          "strain %.17g cannot be reached from %.17g with shear_rate %.17g", s->valuedouble, v.gamma,
@@ -500,6 +524,7 @@ static int cmd_run_until(td_server *srv, const cJSON *params, const srv_call *ca
     srv_goal *g = &srv->goal;
     g->origin = "run_until";
     g->start_step = v.step;
+    g->until_steady = until_steady;
     if (t) {
         g->kind = SRV_GOAL_TIME;
         g->target = t->valuedouble;
@@ -555,7 +580,7 @@ static int cmd_protocol(td_server *srv, const cJSON *params, const srv_call *cal
     int n = 0;
     td_error e = {0};
     td_params p;
-    td_sim_get_params(srv->sim, &p);
+    srv_params(srv, &p);
     if (td_schedule_from_cjson(stages, &st, &n, &e) != TD_OK || td_schedule_check(st, n, &p, &e) != TD_OK) {
         free(st);
         srv_rpc_error_set(err, JR_INVALID_PARAMS, "%s", e.msg);
@@ -568,7 +593,7 @@ static int cmd_protocol(td_server *srv, const cJSON *params, const srv_call *cal
     srv->pause_at_schedule_end = cJSON_IsTrue(pae);
     cJSON *r = cJSON_CreateObject();
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     cJSON_AddNumberToObject(r, "loaded_at_step", (double)v.step);
     cJSON_AddItemToObject(r, "protocol", protocol_state_json(srv, true));
     *result = r;
@@ -581,13 +606,23 @@ static int cmd_snapshot(td_server *srv, const cJSON *params, const srv_call *cal
                         srv_rpc_error *err)
 {
     const cJSON *arrays = cJSON_GetObjectItemCaseSensitive(params, "arrays");
+    const cJSON *rep = cJSON_GetObjectItemCaseSensitive(params, "replica");
+    int R = td_ens_replicas(srv->ens);
+    double r = rep ? rep->valuedouble : 0;
+    if (!(r >= 0 && r < R)) {
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "replica %.17g is out of range: this ensemble has %d replica%s, "
+                          "0 to %d", r, R, R == 1 ? "" : "s", R - 1);
+        err->data = cJSON_CreateObject();
+        cJSON_AddStringToObject(err->data, "param", "replica");
+        return -1;
+    }
     td_error e = {0};
-    cJSON *r = srv_snapshot_json(srv, arrays ? cJSON_IsTrue(arrays) : true, &e);
-    if (!r) {
+    cJSON *res = srv_snapshot_json(srv, (int)r, arrays ? cJSON_IsTrue(arrays) : true, &e);
+    if (!res) {
         srv_rpc_error_set(err, JR_INTERNAL_ERROR, "%s", e.msg);
         return -1;
     }
-    *result = r;
+    *result = res;
     return 0;
 }
 
@@ -610,6 +645,8 @@ static int cmd_reset(td_server *srv, const cJSON *params, const srv_call *call, 
         cJSON_AddStringToObject(r, "state", state_name(srv));
         cJSON_AddItemToObject(r, "fixed", srv_fixed_json(srv));
         cJSON_AddNumberToObject(r, "t1_during_prepare", 0);
+        cJSON_AddNumberToObject(r, "replicas", td_ens_replicas(srv->ens));
+        cJSON_AddNumberToObject(r, "threads", td_ens_threads(srv->ens));
         cJSON_AddStringToObject(r, "name", srv->scene.name ? srv->scene.name : "");
         cJSON_AddBoolToObject(r, "cancelled", had);
         *result = r;
@@ -676,16 +713,13 @@ static int cmd_reset(td_server *srv, const cJSON *params, const srv_call *call, 
         }
         return SRV_HANDLER_DEFERRED;
     }
-    int64_t t1 = 0;
-    if (srv->threads_flag)
-        sc.threads = srv->threads_flag; /* tissued serve --threads wins over the scene */
-    td_sim *sim = td_scene_build(&sc, &t1, &e);
-    if (!sim) {
+    td_ens *ens = srv_ens_build(&sc, srv->threads_flag, NULL, &e);
+    if (!ens) {
         td_scene_free(&sc);
         srv_rpc_error_set(err, e.code == TD_ERR_UNSTABLE ? TD_RPC_UNSTABLE : TD_RPC_SCENE, "%s", e.msg);
         return -1;
     }
-    *result = srv_reset_install(srv, &sc, sim, t1);
+    *result = srv_reset_install(srv, &sc, ens);
     return 0;
 }
 

@@ -322,7 +322,7 @@ int td_server_run(td_server *srv, volatile sig_atomic_t *stop_flag)
     if (stop_flag && *stop_flag)
         srv_log(&srv->log, TD_LOG_INFO, "signal received: stopping");
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     srv_log(&srv->log, TD_LOG_INFO, "stopped at step %lld; closing sockets", (long long)v.step);
     srv_goal_cancel(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");
     srv_reset_abandon(srv, TD_RPC_SHUTTING_DOWN, "the server is stopping");

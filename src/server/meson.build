@@ -13,6 +13,7 @@ server_src = files(
   'zap.c',     # CURVE: the ZAP handler and the roles
   'reset.c',   # reset builds the new tissue on a worker thread
   'ratelimit.c',  # per-connection request rate
+  'observe.c',    # the ensemble's measurement and the steady estimate
 )
 # ZeroMQ certificates: the server, `tissued keygen` and tissuectl read and write them.
 keys_lib = static_library('tissued_keys', 'keys.c', dependencies : [zmq_dep])
@@ -20,8 +21,8 @@ keys_dep = declare_dependency(link_with : keys_lib, include_directories : includ
   dependencies : [zmq_dep])
 server_lib = static_library('tissued_server', server_src,
   include_directories : [inc, build_inc],
-  dependencies : [scene_dep, engine_dep, h5_dep, cjson_dep, zmq_dep, m_dep, build_info_dep, keys_dep,
+  dependencies : [ensemble_dep, steady_dep, scene_dep, engine_dep, h5_dep, cjson_dep, zmq_dep, m_dep, build_info_dep, keys_dep,
     threads_dep])
 server_dep = declare_dependency(link_with : server_lib,
   include_directories : [inc, include_directories('.')],
-  dependencies : [scene_dep, engine_dep, h5_dep, cjson_dep, zmq_dep, m_dep, keys_dep, threads_dep])
+  dependencies : [ensemble_dep, steady_dep, scene_dep, engine_dep, h5_dep, cjson_dep, zmq_dep, m_dep, keys_dep, threads_dep])

@@ -24,8 +24,8 @@ struct srv_reset_job {
     atomic_int cancel; /* set by the loop: stop building */
     srv_reset_job *next; /* on srv->reset_gone */
     td_scene scene;
-    td_sim *sim;
-    int64_t t1;
+    int threads_flag;  /* tissued serve --threads (0: the scene's) */
+    td_ens *ens;
     td_error err;
     srv_peer peer;    /* who asked, and the request id to answer */
     cJSON *id;
@@ -35,25 +35,34 @@ struct srv_reset_job {
 static void job_free(srv_reset_job *j)
 {
     pthread_join(j->thread, NULL);
-    td_sim_free(j->sim);
+    td_ens_free(j->ens);
     td_scene_free(&j->scene);
     cJSON_Delete(j->id);
     free(j);
 }
 
+td_ens *srv_ens_build(const td_scene *sc, int threads_flag, const atomic_int *cancel, td_error *err)
+{
+    /* the scene's parser has checked the replica count against the machine's memory */
+    /* tissued serve --threads wins over the scene's "threads" */
+    int threads = threads_flag > 0 ? threads_flag : td_scene_threads(sc);
+    return td_ens_create(sc, sc->replicas, threads, cancel, err);
+}
+
 static void *build(void *arg)
 {
     srv_reset_job *j = arg;
-    j->sim = td_scene_build_cancellable(&j->scene, &j->cancel, &j->t1, &j->err);
+    j->ens = srv_ens_build(&j->scene, j->threads_flag, &j->cancel, &j->err);
     atomic_store(&j->done, 1);
     return NULL;
 }
 
-cJSON *srv_reset_install(td_server *srv, td_scene *sc, td_sim *sim, int64_t t1)
+cJSON *srv_reset_install(td_server *srv, td_scene *sc, td_ens *ens)
 {
     td_error e = {0};
+    int64_t t1 = td_ens_prepare_t1(ens, 0);
     /* The new tissue replaces the old one only once it exists. */
-    srv_replace_tissue(srv, sim, sc, "the tissue was reset");
+    srv_replace_tissue(srv, ens, sc, "the tissue was reset");
     if (srv->scene.n_stages > 0) {
         td_stage *copy = malloc(sizeof(td_stage) * (size_t)srv->scene.n_stages);
         if (copy) {
@@ -68,6 +77,8 @@ cJSON *srv_reset_install(td_server *srv, td_scene *sc, td_sim *sim, int64_t t1)
     cJSON_AddStringToObject(r, "state", srv->running ? "running" : "paused");
     cJSON_AddItemToObject(r, "fixed", srv_fixed_json(srv));
     cJSON_AddNumberToObject(r, "t1_during_prepare", (double)t1);
+    cJSON_AddNumberToObject(r, "replicas", td_ens_replicas(srv->ens));
+    cJSON_AddNumberToObject(r, "threads", td_ens_threads(srv->ens));
     cJSON_AddStringToObject(r, "name", srv->scene.name ? srv->scene.name : "");
     srv_stream_event(srv, "reset", NULL, cJSON_Duplicate(r, 1));
     return r;
@@ -84,6 +95,7 @@ bool srv_reset_start(td_server *srv, td_scene *sc, const srv_call *call, srv_rpc
         return false;
     }
     j->scene = *sc;
+    j->threads_flag = srv->threads_flag;
     j->peer = *call->peer;
     j->id = id;
     atomic_init(&j->done, 0);
@@ -136,14 +148,14 @@ void srv_reset_poll(td_server *srv)
     if (!j || !atomic_load(&j->done))
         return;
     srv->reset_job = NULL;
-    if (!j->sim) {
+    if (!j->ens) {
         srv_log(&srv->log, TD_LOG_INFO, "reset failed: %s", j->err.msg);
         answer(srv, j, jr_error(j->id, j->err.code == TD_ERR_UNSTABLE ? TD_RPC_UNSTABLE : TD_RPC_SCENE,
                                 j->err.msg, NULL));
     } else {
-        td_sim *sim = j->sim;
-        j->sim = NULL;
-        cJSON *r = srv_reset_install(srv, &j->scene, sim, j->t1);
+        td_ens *ens = j->ens;
+        j->ens = NULL;
+        cJSON *r = srv_reset_install(srv, &j->scene, ens);
         srv_log(&srv->log, TD_LOG_INFO, "reset: new tissue installed");
         answer(srv, j, jr_result(j->id, r));
     }

@@ -9,6 +9,7 @@
 #ifndef SRV_RESET_H
 #define SRV_RESET_H
 
+#include <stdatomic.h>
 #include <stdbool.h>
 #include <stdint.h>
 
@@ -17,8 +18,12 @@
 struct td_server;
 typedef struct srv_reset_job srv_reset_job;
 
-/* Replace the tissue by sim, built from sc (both taken over); the reply's result. */
-cJSON *srv_reset_install(struct td_server *srv, td_scene *sc, td_sim *sim, int64_t t1);
+/* Build and prepare sc's ensemble (its ensemble.replicas, threads_flag > 0 winning over its
+   "threads"); cancellable (cancel may be NULL). Touches no server:
+   the reset worker calls it. */
+td_ens *srv_ens_build(const td_scene *sc, int threads_flag, const atomic_int *cancel, td_error *err);
+/* Replace the tissue by ens, built from sc (both taken over); the reply's result. */
+cJSON *srv_reset_install(struct td_server *srv, td_scene *sc, td_ens *ens);
 
 /* Start building sc (taken over) for the caller, who gets the reply later. false: no thread
    could be started (err filled). */

@@ -9,6 +9,7 @@
 #include "streams.h"
 #include "server_internal.h"
 #include "cmd_h5.h"
+#include "observe.h"
 
 #include <inttypes.h>
 #include <math.h>
@@ -46,7 +47,7 @@ int64_t srv_steps_to_strain(double now, double target, double rate_dt)
 static cJSON *state_fields(const td_server *srv)
 {
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     cJSON *o = cJSON_CreateObject();
     cJSON_AddNumberToObject(o, "step", (double)v.step);
     cJSON_AddNumberToObject(o, "time", v.time);
@@ -135,9 +136,9 @@ int srv_goal_drop_connection(td_server *srv, int fd)
 static int64_t goal_steps_left(td_server *srv)
 {
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     td_params p;
-    td_sim_get_params(srv->sim, &p);
+    srv_params(srv, &p);
     switch (srv->goal.kind) {
     case SRV_GOAL_NONE: return INT64_MAX;
     case SRV_GOAL_STEPS: return srv->goal.target_step > v.step ? srv->goal.target_step - v.step : 0;
@@ -150,10 +151,12 @@ static int64_t goal_steps_left(td_server *srv)
 static bool goal_reached(td_server *srv)
 {
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     td_params p;
-    td_sim_get_params(srv->sim, &p);
+    srv_params(srv, &p);
     const srv_goal *g = &srv->goal;
+    if (g->kind != SRV_GOAL_NONE && g->until_steady && srv_steady_now(srv))
+        return true;
     switch (g->kind) {
     case SRV_GOAL_NONE: return false;
     case SRV_GOAL_STEPS: return v.step >= g->target_step;
@@ -176,6 +179,12 @@ static void goal_complete(td_server *srv)
         cJSON_AddNumberToObject(res, "target", (double)g->target_step);
     else
         cJSON_AddNumberToObject(res, "target", g->target);
+    if (g->until_steady) {
+        /* steady, or stopped at the cap (target) without it */
+        cJSON_AddBoolToObject(res, "until_steady", true);
+        cJSON_AddBoolToObject(res, "steady_reached", srv_steady_now(srv));
+        cJSON_AddItemToObject(res, "steady", srv_steady_json(srv));
+    }
     for (int i = 0; i < g->n_waiters; i++)
         srv_send_reply(srv, &g->waiters[i].peer,
                              jr_result(g->waiters[i].id, cJSON_Duplicate(res, 1)));
@@ -197,17 +206,18 @@ bool srv_goal_check(td_server *srv)
 
 /* ---- tissue replacement (reset and restore) ---- */
 
-void srv_replace_tissue(td_server *srv, td_sim *sim, td_scene *sc, const char *why)
+void srv_replace_tissue(td_server *srv, td_ens *ens, td_scene *sc, const char *why)
 {
     srv_goal_cancel(srv, TD_RPC_CANCELLED, why);
     srv_schedule_clear(srv);
-    td_sim_free(srv->sim);
+    td_ens_free(srv->ens);
     td_scene_free(&srv->scene);
-    srv->sim = sim;
+    srv->ens = ens;
     srv->scene = *sc;
     memset(sc, 0, sizeof *sc);
     srv->unstable = false;
     srv->last_error[0] = '\0';
+    srv_observe_replaced(srv);
     srv_streams_reschedule(srv);
 }
 
@@ -231,7 +241,8 @@ static void stage_event(td_server *srv)
     cJSON_AddNumberToObject(d, "stage", srv->cursor.stage);
     cJSON_AddNumberToObject(d, "n_stages", srv->n_stages);
     td_params p;
-    td_sim_get_params(srv->sim, &p);
+    srv_params(srv, &p);
+    srv_steady_params_changed(srv); /* a stage's set is a parameter change */
     if (td_schedule_done(srv->n_stages, &srv->cursor)) {
         srv_log(&srv->log, TD_LOG_INFO, "protocol finished");
         srv_stream_event(srv, "protocol_finished", NULL, d);
@@ -251,7 +262,7 @@ td_status srv_schedule_install(td_server *srv, td_stage *stages, int n, td_error
     srv_schedule_clear(srv);
     srv->stages = stages;
     srv->n_stages = n;
-    if (td_schedule_begin(srv->sim, stages, n, &srv->cursor, err) != TD_OK) {
+    if (td_ens_schedule_begin(srv->ens, stages, n, &srv->cursor, err) != TD_OK) {
         srv_schedule_clear(srv);
         return err->code;
     }
@@ -265,13 +276,18 @@ td_status srv_schedule_install(td_server *srv, td_stage *stages, int n, td_error
 static void on_failure(td_server *srv, td_status st, const td_error *err)
 {
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     snprintf(srv->last_error, sizeof srv->last_error, "%s", err->msg);
     srv->unstable = true;
     srv_log(&srv->log, st == TD_ERR_UNSTABLE ? TD_LOG_WARN : TD_LOG_ERROR,
            "stepping stopped at step %" PRId64 " (%s): %s", v.step, td_status_name(st), err->msg);
     cJSON *d = cJSON_CreateObject();
     cJSON_AddStringToObject(d, "status", td_status_name(st));
+    /* the ensemble names the failing replica first ("replica r: ..."; not when R = 1) */
+    int r;
+    if (td_ens_replicas(srv->ens) > 1 && sscanf(err->msg, "replica %d:", &r) == 1)
+        cJSON_AddNumberToObject(d, "replica", r);
+    srv->obs_step = -1; /* the ensemble went back to its last common good state */
     srv_stream_event(srv, st == TD_ERR_UNSTABLE ? "instability" : "error", err->msg, d);
     srv_goal_cancel(srv, TD_RPC_UNSTABLE, err->msg);
     srv_set_paused(srv, "instability");
@@ -327,7 +343,7 @@ static int64_t schedule_steps_to_due(td_server *srv)
 {
     if (!srv->schedule_loaded || td_schedule_done(srv->n_stages, &srv->cursor))
         return INT64_MAX;
-    int64_t left = td_schedule_steps_left(srv->sim, srv->stages, srv->n_stages, &srv->cursor);
+    int64_t left = td_ens_schedule_steps_left(srv->ens, srv->stages, srv->n_stages, &srv->cursor);
     return left < 0 ? INT64_MAX : left; /* -1: a strain stage at shear rate 0 never ends */
 }
 
@@ -344,6 +360,12 @@ static bool recorder_after(td_server *srv, bool stage_changed)
     return false;
 }
 
+static bool steady_after(td_server *srv, bool stage_changed)
+{
+    srv_steady_after_steps(srv);
+    return false;
+}
+
 static bool goal_after(td_server *srv, bool stage_changed)
 {
     return srv_goal_check(srv);
@@ -353,6 +375,7 @@ static const srv_duty duties[] = {
     {"streams", srv_streams_steps_to_due, streams_after},
     {"schedule", schedule_steps_to_due, schedule_after},
     {"recorder", srv_h5_steps_to_due, recorder_after},
+    {"steady", srv_steady_steps_to_due, steady_after}, /* before the goal: run_until steady */
     {"goal", goal_steps_left, goal_after},
 };
 
@@ -385,19 +408,19 @@ void srv_run_slice(td_server *srv, double budget_s, int64_t max_steps)
             chunk = max_steps - taken;
 
         td_view v;
-        td_sim_view(srv->sim, &v);
+        srv_view(srv, &v);
         int64_t before = v.step;
         td_error err = {0};
         td_status st;
         bool stage_changed = false;
         double c0 = srv_now();
         if (srv->schedule_loaded && !td_schedule_done(srv->n_stages, &srv->cursor))
-            st = td_schedule_advance(srv->sim, srv->stages, srv->n_stages, &srv->cursor, chunk, NULL,
-                                     &stage_changed, &err);
+            st = td_ens_schedule_advance(srv->ens, srv->stages, srv->n_stages, &srv->cursor, chunk, NULL,
+                                         &stage_changed, &err);
         else
-            st = td_sim_step(srv->sim, chunk, &err);
+            st = td_ens_step(srv->ens, chunk, &err);
         double c1 = srv_now();
-        td_sim_view(srv->sim, &v);
+        srv_view(srv, &v);
         account_rate(srv, v.step - before, c1 - c0);
         taken += v.step - before;
         if (st != TD_OK) {

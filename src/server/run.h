@@ -17,9 +17,10 @@ int srv_goal_drop_connection(struct td_server *srv, int fd);
 bool srv_goal_check(struct td_server *srv);
 void srv_schedule_clear(struct td_server *srv);
 /* Put a new tissue in place of the current one (reset, restore): cancels the goal (its
-   waiters get -32003 with why), clears the schedule, frees the old sim and scene, takes
-   over sim and *sc (zeroed), clears the instability and reschedules the streams. */
-void srv_replace_tissue(struct td_server *srv, td_sim *sim, td_scene *sc, const char *why);
+   waiters get -32003 with why), clears the schedule, frees the old ensemble and scene, takes
+   over ens and *sc (zeroed), clears the instability, restarts the steady estimate and
+   reschedules the streams. */
+void srv_replace_tissue(struct td_server *srv, td_ens *ens, td_scene *sc, const char *why);
 /* Install and begin stages (taken over); publishes stage_entered. */
 td_status srv_schedule_install(struct td_server *srv, td_stage *stages, int n, td_error *err);
 void srv_set_paused(struct td_server *srv, const char *reason);

@@ -9,6 +9,7 @@
 #include "reset.h"
 #include "ratelimit.h"
 #include "cmd_h5.h"
+#include "observe.h"
 
 #include <inttypes.h>
 #include <math.h>
@@ -147,14 +148,13 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
     srv_log(&srv->log, TD_LOG_INFO, "building the tissue (%d x %d cells, preparation %g + %g)",
            srv->scene.lattice.cols, srv->scene.lattice.rows, srv->scene.prepare.time,
            srv->scene.prepare.relax_time);
-    int64_t t1_prep = 0;
-    if (srv->threads_flag)
-        srv->scene.threads = srv->threads_flag;
-    srv->sim = td_scene_build(&srv->scene, &t1_prep, err);
-    if (!srv->sim) {
+    srv->obs_step = -1;
+    srv->ens = srv_ens_build(&srv->scene, srv->threads_flag, NULL, err);
+    if (!srv->ens || !srv_observe_start(srv, err)) {
         td_server_free(srv);
         return NULL;
     }
+    int64_t t1_prep = td_ens_prepare_t1(srv->ens, 0);
     if (srv->scene.observe.every > 0)
         srv->topics[SRV_TOPIC_STRESS].every_steps = srv->scene.observe.every;
     if (srv->scene.observe.snapshot_every > 0)
@@ -177,8 +177,9 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
     srv->running = !cfg->start_paused;
     srv->pause_reason = cfg->start_paused ? "start" : NULL;
     srv_streams_reschedule(srv);
-    srv_log(&srv->log, TD_LOG_INFO, "tissue ready: %d cells, %" PRId64 " T1s during preparation",
-           srv->scene.lattice.cols * srv->scene.lattice.rows, t1_prep);
+    srv_log(&srv->log, TD_LOG_INFO, "tissue ready: %d replica(s) of %d cells on %d thread(s), %" PRId64
+            " T1s during replica 0's preparation", td_ens_replicas(srv->ens),
+            srv->scene.lattice.cols * srv->scene.lattice.rows, td_ens_threads(srv->ens), t1_prep);
     return srv;
 }
 
@@ -190,7 +191,8 @@ void td_server_free(td_server *srv)
     srv_h5_free(srv);
     srv_schedule_clear(srv);
     srv_streams_free(srv);
-    td_sim_free(srv->sim);
+    srv_observe_free(srv);
+    td_ens_free(srv->ens);
     td_scene_free(&srv->scene);
     srv_reset_free(srv);
     srv_auth_free(&srv->auth);

@@ -22,7 +22,9 @@
 #include "server.h"
 #include "zap.h"
 #include "tissued/engine.h"
+#include "tissued/ensemble.h"
 #include "tissued/scene.h"
+#include "tissued/steady.h"
 
 /* Requests larger than this get a TD_RPC_TOO_LARGE reply; ZMQ drops far larger ones. */
 #define SRV_MAX_REQUEST_BYTES (1 << 20)
@@ -75,6 +77,7 @@ typedef struct {
     int64_t target_step;
     double target;      /* time or strain */
     double direction;   /* strain goals: +1 or -1, the sign of (target - strain at start) */
+    bool until_steady;  /* run_until steady: ends when the estimate is steady, the target is a cap */
     int64_t start_step;
     srv_waiter *waiters;
     int n_waiters;
@@ -116,8 +119,19 @@ struct td_server {
     int max_reset_cells;
     int threads_flag;        /* --threads (0: each scene's own "threads" or the cores) */
 
-    td_scene scene;     /* the scene the current sim was built from */
-    td_sim *sim;
+    td_scene scene;     /* the scene the current ensemble was built from */
+    td_ens *ens;        /* the R replicas; every command applies to all of them at one step */
+
+    /* The latest ensemble measurement (stress stream and steady estimate share it). */
+    td_ens_obs obs;
+    int64_t obs_step;   /* the step obs was measured at, -1: none */
+    /* The steady-state estimate of sxy since the last parameter change (steady.c). */
+    td_steady *steady;
+    td_params steady_params; /* the parameters it was reset with */
+    int64_t steady_every;    /* sample every this many steps */
+    int snapshot_replica;    /* the replica the snapshot stream shows */
+    int64_t steady_last;     /* the step of the last sample (or of the restart) */
+    double *steady_x;        /* R: one sample's sxy per replica */
 
     bool running;       /* false: paused */
     const char *pause_reason; /* "user", "start", "goal", "instability", "step" */
@@ -170,6 +184,27 @@ struct td_server {
     double started_at;
     int64_t total_steps;
 };
+
+/* Replica 0's sim: the ensemble's step, time, strain, box and parameters are its (they are
+   every replica's). Valid until the next stepping or tissue replacement. */
+static inline td_sim *srv_sim0(const struct td_server *srv)
+{
+    return td_ens_sims(srv->ens)[0];
+}
+static inline void srv_view(const struct td_server *srv, td_view *v)
+{
+    td_sim_view(srv_sim0(srv), v);
+}
+static inline void srv_params(const struct td_server *srv, td_params *p)
+{
+    td_ens_get_params(srv->ens, p);
+}
+
+/* The scene's observe.per_replica: per-replica arrays in the stress stream. */
+static inline bool srv_per_replica(const struct td_server *srv)
+{
+    return srv->scene.observe.per_replica;
+}
 
 /* server.c */
 double srv_now(void);

@@ -55,10 +55,11 @@ static td_status cell_data_get(td_sim *sim, cell_data *c, td_error *err)
     return TD_OK;
 }
 
-static cJSON *header_fields(td_server *srv)
+/* The common header of replica r's snapshot (command reply and stream message). */
+static cJSON *header_fields(td_server *srv, td_sim *sim, int r)
 {
     td_view v;
-    td_sim_view(srv->sim, &v);
+    td_sim_view(sim, &v);
     cJSON *o = cJSON_CreateObject();
     cJSON_AddNumberToObject(o, "step", (double)v.step);
     cJSON_AddNumberToObject(o, "time", v.time);
@@ -69,27 +70,34 @@ static cJSON *header_fields(td_server *srv)
     cJSON_AddNumberToObject(box, "Ly", v.Ly);
     cJSON_AddNumberToObject(o, "n_cells", v.n_cells);
     cJSON_AddNumberToObject(o, "n_vertices", v.n_vertices);
-    cJSON_AddNumberToObject(o, "n_cell_entries", td_sim_total_cell_vertices(srv->sim));
+    cJSON_AddNumberToObject(o, "n_cell_entries", td_sim_total_cell_vertices(sim));
     cJSON_AddNumberToObject(o, "t1_count", (double)v.t1_count);
+    cJSON_AddNumberToObject(o, "replica", r);
+    cJSON_AddNumberToObject(o, "replicas", td_ens_replicas(srv->ens));
     return o;
 }
 
-cJSON *srv_snapshot_json(td_server *srv, bool with_arrays, td_error *err)
+cJSON *srv_snapshot_json(td_server *srv, int replica, bool with_arrays, td_error *err)
 {
-    cJSON *o = header_fields(srv);
+    td_sim *sim = td_ens_sim(srv->ens, replica);
+    if (!sim) {
+        td_fail(err, TD_ERR_INVALID, "replica %d out of range [0, %d]", replica, td_ens_replicas(srv->ens) - 1);
+        return NULL;
+    }
+    cJSON *o = header_fields(srv, sim, replica);
     td_params p;
-    td_sim_get_params(srv->sim, &p);
+    srv_params(srv, &p);
     cJSON_AddItemToObject(o, "params", td_params_to_json(&p));
     cJSON_AddItemToObject(o, "sequences", srv_sequences_json(srv));
     if (!with_arrays)
         return o;
     cell_data c;
-    if (cell_data_get(srv->sim, &c, err) != TD_OK) {
+    if (cell_data_get(sim, &c, err) != TD_OK) {
         cJSON_Delete(o);
         return NULL;
     }
     td_view v;
-    td_sim_view(srv->sim, &v);
+    td_sim_view(sim, &v);
     cJSON_AddItemToObject(o, "x", cJSON_CreateDoubleArray(v.x, v.n_vertices));
     cJSON_AddItemToObject(o, "y", cJSON_CreateDoubleArray(v.y, v.n_vertices));
     cJSON_AddItemToObject(o, "cell_offsets", cJSON_CreateIntArray(c.offsets, c.n_cells + 1));
@@ -149,13 +157,15 @@ static void add_frame_desc(cJSON *frames, const char *name, const char *dtype, i
 void srv_snapshot_publish(td_server *srv)
 {
     td_error err = {0};
+    int r = srv->snapshot_replica < td_ens_replicas(srv->ens) ? srv->snapshot_replica : 0;
+    td_sim *sim = td_ens_sim(srv->ens, r);
     cell_data c;
-    if (cell_data_get(srv->sim, &c, &err) != TD_OK) {
+    if (cell_data_get(sim, &c, &err) != TD_OK) {
         srv_warn(srv, "snapshot not published: %s", err.msg);
         return;
     }
     td_view v;
-    td_sim_view(srv->sim, &v);
+    td_sim_view(sim, &v);
     size_t nv = (size_t)v.n_vertices, nc = (size_t)c.n_cells;
     void *buf[F_COUNT] = {0};
     size_t size[F_COUNT];
@@ -197,7 +207,7 @@ void srv_snapshot_publish(td_server *srv)
         free(i32);
     }
     if (ok) {
-        cJSON *h = header_fields(srv);
+        cJSON *h = header_fields(srv, sim, r);
         cJSON *frames = cJSON_AddArrayToObject(h, "frames");
         add_frame_desc(frames, "positions", "<f8", v.n_vertices, 2);
         add_frame_desc(frames, "cell_offsets", "<i4", c.n_cells + 1, 1);

@@ -7,6 +7,7 @@
  * block: a subscriber past its high-water mark loses messages and sees a gap
  * in the sequence numbers.
  */
+#include "observe.h"
 #include "run.h"
 #include "snapshot.h"
 #include "streams.h"
@@ -61,7 +62,7 @@ static bool wanted(const td_server *srv, const srv_topic *t)
 static void schedule(td_server *srv, srv_topic *t)
 {
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     if (t->every_steps > 0)
         t->next_step = (v.step / t->every_steps + 1) * t->every_steps;
     if (t->every_time > 0)
@@ -78,9 +79,9 @@ void srv_streams_reschedule(td_server *srv)
 int64_t srv_streams_steps_to_due(td_server *srv)
 {
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     td_params p;
-    td_sim_get_params(srv->sim, &p);
+    srv_params(srv, &p);
     int64_t best = INT64_MAX;
     for (int i = 0; i < SRV_N_TOPICS; i++) {
         const srv_topic *t = &srv->topics[i];
@@ -191,30 +192,33 @@ void srv_stream_send(td_server *srv, srv_topic *t, cJSON *header, int n_frames, 
     send_message(srv, t, header, n_frames, frames, sizes);
 }
 
+/* The ensemble's sample (td_ens_sample_json: means, _se, replicas, per_replica when the
+   scene asks) and the steady estimate. */
 static void publish_stress(td_server *srv)
 {
-    td_observables obs;
     td_error err = {0};
-    if (td_sim_measure(srv->sim, &obs, &err) != TD_OK) {
+    const td_ens_obs *obs = srv_measure(srv, &err);
+    if (!obs) {
         srv_warn(srv, "stress not measured: %s", err.msg);
         return;
     }
     bool in_protocol = srv->schedule_loaded;
-    cJSON *h = td_sample_json(srv->sim, &obs, in_protocol ? &srv->cursor : NULL);
+    cJSON *h = td_ens_sample_json(srv->ens, obs, in_protocol ? &srv->cursor : NULL, srv_per_replica(srv));
     if (!h)
         return;
+    cJSON_AddItemToObject(h, "steady", srv_steady_json(srv));
     send_message(srv, &srv->topics[SRV_TOPIC_STRESS], h, 0, NULL, NULL);
 }
 
 static bool due(td_server *srv, const srv_topic *t)
 {
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     if (t->every_steps > 0)
         return v.step >= t->next_step;
     if (t->every_time > 0) {
         td_params p;
-        td_sim_get_params(srv->sim, &p);
+        srv_params(srv, &p);
         return v.time >= t->next_time - 1e-6 * p.dt;
     }
     return false;
@@ -242,7 +246,7 @@ void srv_stream_event(td_server *srv, const char *type, const char *message, cJS
         return;
     }
     td_view v;
-    td_sim_view(srv->sim, &v);
+    srv_view(srv, &v);
     cJSON *h = cJSON_CreateObject();
     cJSON_AddStringToObject(h, "type", type);
     cJSON_AddNumberToObject(h, "step", (double)v.step);
