@@ -17,6 +17,11 @@
    time 1/Dr at the paper's Dr = 0.5). */
 #define SRV_STEADY_MIN_STRAIN 1.0
 #define SRV_STEADY_MIN_TIME 100.0
+/* The window must resolve a drift of a fifth of the mean (Python's flow_curve rule asks for
+   half, after a fixed transient of strain 3; here the window starts at the change, so the
+   rule itself must see the transient: at 0.5 a 16-cell tissue still rising by a quarter of
+   its stress across the window passed as steady). */
+#define SRV_STEADY_RESOLVE 0.2
 
 const td_ens_obs *srv_measure(td_server *srv, td_error *err)
 {
@@ -51,7 +56,10 @@ static void steady_restart(td_server *srv)
 bool srv_observe_start(td_server *srv, td_error *err)
 {
     int R = td_ens_replicas(srv->ens);
-    td_steady *s = td_steady_create(NULL, R, err);
+    td_steady_config c;
+    td_steady_config_default(&c);
+    c.resolve = SRV_STEADY_RESOLVE;
+    td_steady *s = td_steady_create(&c, R, err);
     double *x = s ? malloc(sizeof *x * (size_t)R) : NULL;
     if (!s || !x) {
         td_steady_free(s);

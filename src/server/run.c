@@ -372,10 +372,12 @@ static bool goal_after(td_server *srv, bool stage_changed)
 }
 
 static const srv_duty duties[] = {
+    /* first, so that a stress message carries the sample of its own step; before the goal
+       for run_until steady */
+    {"steady", srv_steady_steps_to_due, steady_after},
     {"streams", srv_streams_steps_to_due, streams_after},
     {"schedule", schedule_steps_to_due, schedule_after},
     {"recorder", srv_h5_steps_to_due, recorder_after},
-    {"steady", srv_steady_steps_to_due, steady_after}, /* before the goal: run_until steady */
     {"goal", goal_steps_left, goal_after},
 };
 
