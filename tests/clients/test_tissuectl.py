@@ -39,6 +39,18 @@ def test_help_for_every_subcommand():
         assert h2.returncode == 0 and h2.stdout == h.stdout
 
 
+def test_every_server_command_has_a_subcommand():
+    """Each command spec (protocol/commands/NAME.json) is reachable by a subcommand of its name
+    (run_until: run-until; help: server-help), listed in tissuectl --help."""
+    folder = os.path.join(ROOT, "protocol", "commands")
+    names = [f[:-5] for f in os.listdir(folder) if f.endswith(".json")]
+    assert len(names) >= 17
+    listed = subprocess.run([TISSUECTL, "--help"], capture_output=True, text=True).stdout
+    for name in names:
+        sub = "server-help" if name == "help" else name.replace("_", "-")
+        assert sub in SUBCOMMANDS and ("  " + sub + " ") in listed, (name, sub)
+
+
 def test_usage_errors_exit_2():
     for args in (["nonsense"], ["set"], ["set", "v"], ["step", "x"], ["run-until", "time=1", "strain=2"],
                  ["protocol"], ["protocol", "frob"], ["watch"], ["watch", "nothing"], ["--timeout", "-1", "status"],
