@@ -427,8 +427,10 @@ static void noise_part(void *arg, int k)
     int B = s->noise_block, c0 = k * B, c1 = c0 + B < s->n_cells ? c0 + B : s->n_cells;
     /* a local generator: drawing on s->rng in place would write a cache line
        (next to the ziggurat tables) that the other blocks' threads read */
-    td_rng r = s->rng;
-    if (k > 0)
+    td_rng r;
+    if (k == 0)
+        r = s->rng;
+    else
         td_rng_seed_stream(&r, j->key, (uint64_t)k);
     noise_range(s, &r, j->amp, j->th_new, c0, c1);
     if (k == 0)
