@@ -88,35 +88,52 @@ static bool near_push(td_forces *f, int a, int b)
 /* Pass 1, edges [e0, e1): minimum-image vector, length, inverse length. The
    gather of the end points and the arithmetic are separate loops so that the
    second one vectorises. */
+/* The raw vectors of n edges. Not vectorised: without gather instructions
+   (portable x86-64) GCC's emulated gathers cost more than scalar loads. */
+__attribute__((optimize("no-tree-vectorize")))
+static void gather_edges(const int *ev, const double *x, const double *y, double *restrict ex,
+                         double *restrict ey, int n)
+{
+    for (int i = 0; i < n; i++) {
+        int a = ev[2 * i], b = ev[2 * i + 1];
+        ex[i] = x[b] - x[a];
+        ey[i] = y[b] - y[a];
+    }
+}
+
 static void edge_pass(const td_sim *s, const double *x, const double *y, const td_box *box,
                       int e0, int e1)
 {
     const td_scratch *c = &s->sc;
     const int *ev = s->edge_v;
-    double *restrict ex = c->ex, *restrict ey = c->ey;
     double *restrict len = c->len, *restrict inv = c->inv;
-    for (int e = e0; e < e1; e++) {
-        int a = ev[2 * e], b = ev[2 * e + 1];
-        ex[e] = x[b] - x[a];
-        ey[e] = y[b] - y[a];
-    }
-    const td_box bx = *box;
-    for (int e = e0; e < e1; e++) {
-        double dx = ex[e], dy = ey[e];
-        td_min_image(&bx, &dx, &dy);
-        double l = sqrt(dx * dx + dy * dy);
-        ex[e] = dx;
-        ey[e] = dy;
-        len[e] = l;
-        inv[e] = 1.0 / l;
-    }
-    /* the pairs in a loop of their own: with these interleaved stores in the
-       loop above, GCC vectorises neither */
     td_v2 *restrict es = c->es;
-    for (int e = e0; e < e1; e++) {
-        td_v2 d = {ex[e], ey[e]};
-        es[2 * e] = d; /* as the edge's left cell walks it, then its right */
-        es[2 * e + 1] = -d;
+    const td_box bx = *box;
+    /* blocks of EDGE_BLOCK edges through a buffer on the stack (in L1): only
+       the results go to memory, which bounds a large tissue's step */
+    enum { EDGE_BLOCK = 256 };
+    double ex[EDGE_BLOCK], ey[EDGE_BLOCK];
+    for (int b0 = e0; b0 < e1; b0 += EDGE_BLOCK) {
+        int n = e1 - b0 < EDGE_BLOCK ? e1 - b0 : EDGE_BLOCK;
+        gather_edges(ev + 2 * b0, x, y, ex, ey, n);
+        double *restrict lb = len + b0, *restrict ib = inv + b0;
+        for (int i = 0; i < n; i++) {
+            double dx = ex[i], dy = ey[i];
+            td_min_image(&bx, &dx, &dy);
+            double l = sqrt(dx * dx + dy * dy);
+            ex[i] = dx;
+            ey[i] = dy;
+            lb[i] = l;
+            ib[i] = 1.0 / l;
+        }
+        /* the pairs in a loop of their own: with these interleaved stores in
+           the loop above, GCC vectorises neither */
+        td_v2 *restrict esb = es + 2 * b0;
+        for (int i = 0; i < n; i++) {
+            td_v2 d = {ex[i], ey[i]};
+            esb[2 * i] = d; /* as the edge's left cell walks it, then its right */
+            esb[2 * i + 1] = -d;
+        }
     }
 }
 

@@ -32,7 +32,7 @@ static bool forces_alloc(td_forces *f, int nv)
 
 static void scratch_free(td_scratch *c)
 {
-    double **all[] = {&c->ex, &c->ey, &c->len, &c->inv, &c->nx, &c->ny};
+    double **all[] = {&c->len, &c->inv, &c->nx, &c->ny};
     for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
         free(*all[i]);
     td_v2 **pairs[] = {&c->es, &c->fe, &c->ml, &c->pt, &c->n};
@@ -43,7 +43,7 @@ static void scratch_free(td_scratch *c)
 
 static bool scratch_alloc(td_scratch *c, size_t N, size_t E)
 {
-    double **edge[] = {&c->ex, &c->ey, &c->len, &c->inv};
+    double **edge[] = {&c->len, &c->inv};
     double **cell[] = {&c->nx, &c->ny};
     bool ok = true;
     for (size_t i = 0; i < sizeof edge / sizeof edge[0]; i++)

@@ -57,7 +57,7 @@ typedef double td_v2 __attribute__((vector_size(16)));
 typedef long long td_v2i __attribute__((vector_size(16))); /* lane indices for shuffles */
 
 typedef struct {
-    double *ex, *ey, *len, *inv;     /* edge a -> b */
+    double *len, *inv;               /* edge a -> b: length, 1 / length */
     td_v2 *es;                       /* [2e + r]: the edge as walked by its cell edge_c[2e + r] */
     td_v2 *fe;                       /* [2e + r]: force of the edge's two cells on its end r */
     td_v2 *ml;                       /* |e| (n_left + n_right) */
