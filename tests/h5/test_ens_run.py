@@ -114,6 +114,8 @@ with tempfile.TemporaryDirectory() as tmp:
         check(list(obs["step"]) == [r["step"] for r in tail], "restart recording's steps")
         check(list(obs["sxy_se"]) == [r["sxy_se"] for r in tail], "reader: sxy_se")
         check(rec.replicas == R and rec.frames(1) == 3, "restart recording frames")
+        run_ = rec.run()  # what plot_runs draws: the means with their error band
+        check(np.array_equal(run_.series["sxy_se"], obs["sxy_se"]), "Recording.run() lacks sxy_se")
 
     # refusals: replicas against the stored scene, the single-tissue reader
     d = dirs["c"]
