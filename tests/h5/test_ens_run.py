@@ -11,14 +11,15 @@ C: a new process on 1 thread: --restart ck_1000.h5 --out r.h5 runs the last 1000
 Checks: the lines of B and C from step 1000 on are A's, byte for byte; C's final checkpoint
 holds A's final states (every array of every replica) bit for bit; a.h5's means and
 standard errors are the ensemble lines' numbers, its per-replica columns the replica lines';
-the Python client's Recording gives the same; a checkpoint whose replica count is not its
-scene's, and an ensemble checkpoint given to the single-tissue reader, are refused.
+the Python client's Recording gives the same; a SWMR reader follows a live ensemble
+recording; a checkpoint whose replica count is not its scene's is refused.
 """
 import json
 import os
 import subprocess
 import sys
 import tempfile
+import time
 
 import h5py
 import numpy as np
@@ -116,6 +117,39 @@ with tempfile.TemporaryDirectory() as tmp:
         check(rec.replicas == R and rec.frames(1) == 3, "restart recording frames")
         run_ = rec.run()  # what plot_runs draws: the means with their error band
         check(np.array_equal(run_.series["sxy_se"], obs["sxy_se"]), "Recording.run() lacks sxy_se")
+
+    # a SWMR reader follows a live ensemble recording (bounded polling, not sleeps as waits)
+    live = dict(scene, protocol=[{"for": {"steps": 10 ** 7}}], observe={"every": 10})
+    with open(os.path.join(dirs["a"], "live.json"), "w") as f:
+        json.dump(live, f)
+    p = subprocess.Popen([tissued, "run", "--quiet", "live.json", "--threads", "1", "--out",
+                          "live.h5"], cwd=dirs["a"], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE)
+    try:
+        path = os.path.join(dirs["a"], "live.h5")
+        deadline = time.time() + 60
+        while not os.path.exists(path) and time.time() < deadline and p.poll() is None:
+            time.sleep(0.02)
+        seen = []
+        with h5py.File(path, "r", libver="latest", swmr=True) as f:
+            g = f["observables/stress_xy"]
+            while time.time() < deadline and len(seen) < 3:
+                for k in ("step", "value", "se", "replicas"):
+                    g[k].refresh()
+                n = min(g[k].shape[0] for k in ("step", "value", "se", "replicas"))
+                if not seen or n > seen[-1]:
+                    seen.append(n)
+                time.sleep(0.02)
+            n = seen[-1] if seen else 0
+            x = g["replicas"][:n]
+            check(len(seen) >= 3 and seen[-1] > seen[0], "the live recording did not grow: %s" % seen)
+            check(x.shape == (n, R) and np.allclose(g["value"][:n], x.mean(axis=1), rtol=1e-14,
+                                                    atol=0), "live rows are not consistent")
+    finally:
+        p.terminate()
+        p.wait(30)
+    check(p.returncode in (0, 130, 143, -15), "the live run ended with %s: %s"
+          % (p.returncode, p.stderr.read()))
 
     # refusals: replicas against the stored scene, the single-tissue reader
     d = dirs["c"]
