@@ -170,3 +170,76 @@ def test_tissuectl_watch_shows_mean_and_error_of_an_ensemble():
     se = standard_error([0.01, 0.011, 0.012, 0.013])
     assert "replicas 4 " in last and ("sxy +0.0115 \u00b1 %.2g " % se) in last, last
     assert "sxx +0.02 \u00b1 0.0001 " in last
+
+
+# ---- a live server running an ensemble (tissued serve with "ensemble": {"replicas": 3}) ----
+
+@pytest.fixture(scope="module")
+def ens_server():
+    from tdserver import Server
+    sc = ensemble_scene(3, steps=10 ** 9, every=20)
+    srv = Server(scene=sc)
+    srv.start()
+    try:
+        yield srv
+    finally:
+        srv.stop()
+
+
+def test_live_stream_carries_means_errors_and_replicas(ens_server):
+    from tissued_client import Client
+    with Client(ens_server.control, timeout=10) as c:
+        st = c.status()
+        assert st["replicas"] == 3 and st["state"] == "running"
+        with c.subscribe("stress", timeout=10) as sub:
+            msgs = sub.collect(n=20)
+    s = Series.from_samples(msgs)
+    assert s.n == 20 and s.replicas == 3
+    np.testing.assert_allclose(s.mean["sxy"], s.per_replica["sxy"].mean(axis=1), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(s.se["sxy"], [standard_error(r) for r in s.per_replica["sxy"]], rtol=1e-9)
+    assert "steady" in msgs[-1]  # the server's steady-state estimate rides along
+
+
+def test_live_snapshot_of_a_replica_and_run_until_steady(ens_server):
+    from tissued_client import Client, InvalidParams
+    with Client(ens_server.control, timeout=30) as c:
+        c.pause()
+        a, b = c.snapshot(replica=0), c.snapshot(replica=2)
+        assert a.step == b.step and not np.array_equal(a.positions, b.positions)
+        with pytest.raises(InvalidParams):
+            c.snapshot(replica=3)
+        st = c.status()
+        cap = st["strain"] + 0.02
+        r = c.run_until(steady=True, strain=cap, wait=True)
+        after = c.status()
+        assert after["state"] == "paused"
+        # stopped because the estimate said steady, or at the cap
+        assert after["steady"]["steady"] or after["strain"] == pytest.approx(cap, abs=2e-5), (r, after["steady"])
+        c.resume()
+
+
+def test_live_tissuectl_watch_monitor_and_step_shear(ens_server, tmp_path):
+    import os
+    p = subprocess.run([os.environ.get("TISSUECTL", "tissuectl"), "--endpoint", ens_server.control,
+                        "watch", "stress", "--count", "20", "--seconds", "20"],
+                       capture_output=True, text=True, timeout=30)
+    assert p.returncode == 0, p.stderr
+    last = [line for line in p.stdout.splitlines() if line.startswith("step ")][-1]
+    assert "replicas 3 " in last and last.count("\u00b1") == 3, last
+    data = tmp_path / "mon.csv"
+    p = run_script("monitor", "-e", ens_server.control, "--png", tmp_path / "mon.png", "--seconds", "2",
+                   "--refresh", "0.5", "--data", data, "--quiet", timeout=60)
+    assert p.returncode == 0, p.stderr
+    rows = list(csv.DictReader(open(data)))
+    assert rows and all(r["replicas"] == "3" and float(r["sxy_se"]) > 0 for r in rows)
+
+
+def test_step_shear_averages_an_ensemble_with_its_band(tmp_path):
+    prefix = tmp_path / "ss"
+    p = run_script("step_shear", "--serve", "--quick", "--no-down", "--replicas", "3", "-o", prefix, "--quiet",
+                   timeout=120)
+    assert p.returncode == 0, p.stderr
+    s = json.load(open(str(prefix) + ".json"))
+    assert s["replicas"] == 3 and "mean of 3 replicas" in p.stdout
+    rows = list(csv.DictReader(open(str(prefix) + ".csv")))
+    assert rows and all(float(r["sxy_se"]) >= 0 for r in rows) and any(float(r["sxy_se"]) > 0 for r in rows)
