@@ -121,6 +121,11 @@ def main():
     p.add_argument("--nice-pages", type=int, default=10,
                    help="niceness of the pages (Chromium), as the gateway's own --nice (0: compete "
                         "with the simulation at its priority)")
+    p.add_argument("--server-nice", type=int, default=0,
+                   help="run the server at this niceness and everything else that much higher too "
+                        "(the pages at it + --nice-pages, the gateway + its --nice): on a machine "
+                        "others load, -10 shields the whole experiment from them without changing "
+                        "its priorities relative to the server (needs root; default 0)")
     p.add_argument("--gateway-args", default="", help="more arguments for the gateway, e.g. '--cpu-headroom 0'")
     args = p.parse_args()
     if args.tissued:
@@ -138,14 +143,18 @@ def main():
     tmp = tempfile.mkdtemp(prefix="dashboard-bench-")
     browsers, gw = [], None
     results = {}
-    print("machine: %d CPUs, load average %.2f %.2f %.2f at the start" % ((ncpu,) + os.getloadavg()))
+    print("machine: %d CPUs, load average %.2f %.2f %.2f at the start; server niceness %d, pages %d, "
+          "gateway %d + its --nice" % ((ncpu,) + os.getloadavg() + (args.server_nice, args.server_nice + args.nice_pages,
+                                                                   args.server_nice + args.nice_pages)))
     t_start = time.monotonic()
     try:
         with LocalServer(scene=scene, tissued=args.tissued) as srv, Client(srv.control) as c:
             # what starts from here on (gateway, Chromium) inherits this niceness; the
             # server, started above, keeps its own
-            if args.nice_pages > 0:
-                os.nice(args.nice_pages)
+            if args.server_nice:
+                for t in os.listdir("/proc/%d/task" % srv.proc.pid):
+                    os.setpriority(os.PRIO_PROCESS, int(t), args.server_nice)
+            os.setpriority(os.PRIO_PROCESS, 0, args.server_nice + args.nice_pages)
             gw = Gateway(srv.control, extra_args=gw_args).start()
             port = gw.port
             for _ in range(args.browsers):
