@@ -2,7 +2,7 @@
  * Server commands of the HDF5 layer:
  *   record      {"action": "start", "file", "every", "snapshot_every", "overwrite"}
  *               {"action": "stop"} | {"action": "status"}
- *   checkpoint  {"file", "overwrite"}: the sim, the scene and the server's protocol
+ *   checkpoint  {"file", "overwrite"}: every replica, the scene and the server's protocol
  *               with its cursor, written atomically
  *   restore     {"file"}: replace the tissue by a checkpoint's (bit-for-bit continuation)
  * File names are relative to the data directory (--data-dir); see td_h5_safe_path.
@@ -10,6 +10,7 @@
 /* realpath is XSI */
 #define _XOPEN_SOURCE 700
 #include "cmd_h5.h"
+#include "observe.h"
 #include "reset.h"
 #include "run.h"
 #include "streams.h"
@@ -59,6 +60,27 @@ static void set_h5_error(td_server *srv, srv_rpc_error *err, int code, const cha
     srv_rpc_error_set(err, code, "%s", clean);
 }
 
+/* The recording's calls over every replica (R = 1 writes the single-tissue layout). A sample
+   uses the ensemble's measurement of this step when the stream or the steady estimate made
+   one (the recorder measures itself otherwise). */
+static td_status rec_sample(td_server *srv, td_error *e)
+{
+    td_error me = {0};
+    const td_ens_obs *o = srv_measure(srv, &me);
+    return td_rec_sample_ens(srv->h5->rec, td_ens_sims(srv->ens), td_ens_replicas(srv->ens), o ? o->replica : NULL,
+                             srv->schedule_loaded ? srv->cursor.stage : -1, e);
+}
+
+static td_status rec_snapshot(td_server *srv, td_error *e)
+{
+    return td_rec_snapshot_ens(srv->h5->rec, td_ens_sims(srv->ens), td_ens_replicas(srv->ens), e);
+}
+
+static td_status rec_log_params(td_server *srv, const char *source, td_error *e)
+{
+    return td_rec_log_params_ens(srv->h5->rec, td_ens_sims(srv->ens), td_ens_replicas(srv->ens), source, e);
+}
+
 td_status srv_h5_init(td_server *srv, const char *data_dir, td_error *err)
 {
     const char *d = data_dir && data_dir[0] ? data_dir : ".";
@@ -83,17 +105,17 @@ static void record_final(td_server *srv)
     srv_h5 *h = srv->h5;
     td_view v;
     srv_view(srv, &v);
-    if (h->rec_ens != srv->ens || v.n_cells != h->rec_cells || v.step < h->last_sample_step)
+    if (h->rec_ens != srv->ens || v.n_cells != h->rec_cells || v.step < h->last_sample_step ||
+        td_rec_replicas(h->rec) != td_ens_replicas(srv->ens))
         return;
     td_error e = {0};
     td_status s = TD_OK;
     if (h->every > 0 && v.step != h->last_sample_step) {
-        s = td_rec_sample(h->rec, srv_sim0(srv), NULL, srv->schedule_loaded ? srv->cursor.stage : -1,
-                          &e);
+        s = rec_sample(srv, &e);
         h->last_sample_step = v.step;
     }
     if (s == TD_OK && h->snapshot_every > 0 && v.step != h->last_snapshot_step) {
-        s = td_rec_snapshot(h->rec, srv_sim0(srv), &e);
+        s = rec_snapshot(srv, &e);
         h->last_snapshot_step = v.step;
     }
     if (s != TD_OK)
@@ -130,7 +152,8 @@ static bool tissue_replaced(td_server *srv)
     td_view v;
     srv_view(srv, &v);
     /* a new ensemble may reuse the old one's address: a step going back or a new size tells too */
-    if (h->rec_ens == srv->ens && v.step >= h->last_sample_step && v.n_cells == h->rec_cells)
+    if (h->rec_ens == srv->ens && v.step >= h->last_sample_step && v.n_cells == h->rec_cells &&
+        td_rec_replicas(h->rec) == td_ens_replicas(srv->ens))
         return false;
     srv_log(&srv->log, TD_LOG_WARN, "the tissue was replaced: recording %s stopped", h->rec_name);
     srv_stream_event(srv, "record_stopped", "the tissue was replaced (reset)", NULL);
@@ -193,11 +216,6 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, srv
         srv_rpc_error_set(err, TD_RPC_BUSY, "already recording to %s; stop it first", h->rec_name);
         return -1;
     }
-    if (td_ens_replicas(srv->ens) > 1) { /* TEMP until the _ens HDF5 calls are wired */
-        srv_rpc_error_set(err, JR_INVALID_PARAMS, "recording an ensemble of %d replicas is not available yet",
-                          td_ens_replicas(srv->ens));
-        return -1;
-    }
     char path[PATH_MAX];
     if (!resolve(srv, params, false, path, sizeof path, err))
         return -1;
@@ -211,7 +229,7 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, srv
     o.scene_json = srv->scene.json;
     o.overwrite = cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(params, "overwrite"));
     td_error e = {0};
-    h->rec = td_rec_create(path, srv_sim0(srv), &o, &e);
+    h->rec = td_rec_create_ens(path, td_ens_sims(srv->ens), td_ens_replicas(srv->ens), &o, &e);
     if (!h->rec) {
         set_h5_error(srv, err, JR_INTERNAL_ERROR, e.msg);
         return -1;
@@ -233,10 +251,9 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, srv
     srv_view(srv, &v0);
     h->rec_cells = v0.n_cells;
     /* the first sample and frame are written now, whatever the cadence */
-    td_status s = td_rec_sample(h->rec, srv_sim0(srv), NULL,
-                                srv->schedule_loaded ? srv->cursor.stage : -1, &e);
+    td_status s = rec_sample(srv, &e);
     if (s == TD_OK && h->snapshot_every > 0)
-        s = td_rec_snapshot(h->rec, srv_sim0(srv), &e);
+        s = rec_snapshot(srv, &e);
     td_view v;
     srv_view(srv, &v);
     h->last_sample_step = h->last_snapshot_step = v.step;
@@ -350,15 +367,15 @@ void srv_h5_after_steps(td_server *srv, bool stage_changed)
         snprintf(src, sizeof src, td_schedule_done(srv->n_stages, &srv->cursor) ? "protocol finished"
                                                                               : "stage %d",
                  srv->cursor.stage);
-        s = td_rec_log_params(h->rec, srv_sim0(srv), src, &e);
+        s = rec_log_params(srv, src, &e);
     }
     if (s == TD_OK && h->every > 0 && v.step % h->every == 0 && v.step != h->last_sample_step) {
-        s = td_rec_sample(h->rec, srv_sim0(srv), NULL, srv->schedule_loaded ? srv->cursor.stage : -1, &e);
+        s = rec_sample(srv, &e);
         h->last_sample_step = v.step;
     }
     if (s == TD_OK && h->snapshot_every > 0 && v.step % h->snapshot_every == 0 &&
         v.step != h->last_snapshot_step) {
-        s = td_rec_snapshot(h->rec, srv_sim0(srv), &e);
+        s = rec_snapshot(srv, &e);
         h->last_snapshot_step = v.step;
     }
     if (s != TD_OK)
@@ -371,7 +388,7 @@ void srv_h5_params_changed(td_server *srv, const char *source)
     if (!h || !h->rec || tissue_replaced(srv))
         return;
     td_error e = {0};
-    if (td_rec_log_params(h->rec, srv_sim0(srv), source, &e) != TD_OK)
+    if (rec_log_params(srv, source, &e) != TD_OK)
         record_failed(srv, &e);
 }
 
@@ -405,11 +422,6 @@ static char *scene_for_checkpoint(td_server *srv, td_schedule_cursor *cur)
 int srv_cmd_checkpoint(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
                       srv_rpc_error *err)
 {
-    if (td_ens_replicas(srv->ens) > 1) { /* TEMP until the _ens HDF5 calls are wired */
-        srv_rpc_error_set(err, JR_INVALID_PARAMS, "checkpoints of an ensemble of %d replicas are not available yet",
-                          td_ens_replicas(srv->ens));
-        return -1;
-    }
     char path[PATH_MAX];
     if (!resolve(srv, params, false, path, sizeof path, err))
         return -1;
@@ -420,7 +432,7 @@ int srv_cmd_checkpoint(td_server *srv, const cJSON *params, const srv_call *call
         return -1;
     }
     td_error e = {0};
-    td_status s = td_ckpt_write_sim(path, srv_sim0(srv), scene, &cur, &e);
+    td_status s = td_ckpt_write_ens(path, td_ens_sims(srv->ens), td_ens_replicas(srv->ens), scene, &cur, &e);
     cJSON_free(scene);
     if (s != TD_OK) {
         set_h5_error(srv, err, JR_INTERNAL_ERROR, e.msg);
@@ -469,10 +481,10 @@ int srv_cmd_restore(td_server *srv, const cJSON *params, const srv_call *call, c
     char path[PATH_MAX];
     if (!resolve(srv, params, true, path, sizeof path, err))
         return -1;
-    td_state st;
     td_ckpt_meta meta;
     td_error e = {0};
-    if (td_ckpt_read(path, &st, &meta, &e) != TD_OK) {
+    td_sim **sims = td_ckpt_load_sims(path, &meta, &e); /* every replica, verified */
+    if (!sims) {
         /* name the file as the client did, not by the server's absolute path */
         const char *why = strstr(e.msg, "': ");
         const cJSON *file = cJSON_GetObjectItemCaseSensitive(params, "file");
@@ -483,30 +495,29 @@ int srv_cmd_restore(td_server *srv, const cJSON *params, const srv_call *call, c
         srv_rpc_error_set(err, JR_INVALID_PARAMS, "checkpoint '%s': %s", name, clean);
         return -1;
     }
+    int R = meta.replicas;
     td_scene sc;
-    td_sim *sim = NULL;
     td_ens *ens = NULL;
     td_status s = parse_stored_scene(meta.scene_json, &sc, &e);
     if (s == TD_OK) {
         if (meta.cursor.stage > sc.n_stages) {
-            td_scene_free(&sc);
-            s = TD_ERR_STATE;
-            snprintf(e.msg, sizeof e.msg, "protocol stage %d beyond the stored protocol (%d stages)",
-                     meta.cursor.stage, sc.n_stages);
-        } else if (!(sim = td_sim_from_state(&st, &e))) {
-            td_scene_free(&sc);
-            s = TD_ERR_STATE;
+            s = td_fail(&e, TD_ERR_STATE, "protocol stage %d beyond the stored protocol (%d stages)",
+                        meta.cursor.stage, sc.n_stages);
+        } else if (sc.replicas != R) {
+            s = td_fail(&e, TD_ERR_STATE, "it holds %d replica%s but its scene's ensemble.replicas is %d", R,
+                        R == 1 ? "" : "s", sc.replicas);
         } else {
             int threads = srv->threads_flag > 0 ? srv->threads_flag : td_scene_threads(&sc);
-            if (!(ens = td_ens_from_sims(&sim, 1, threads, &e))) {
+            if (!(ens = td_ens_from_sims(sims, R, threads, &e)))
                 s = e.code;
-                td_sim_free(sim);
-                td_scene_free(&sc);
-            }
-            sim = NULL; /* the ensemble's now */
         }
+        if (s != TD_OK)
+            td_scene_free(&sc);
     }
-    td_state_free(&st);
+    if (ens)
+        free(sims); /* the ensemble owns the sims */
+    else
+        td_ckpt_sims_free(sims, R);
     if (s != TD_OK) {
         td_ckpt_meta_free(&meta);
         char clean[320];

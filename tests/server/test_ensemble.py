@@ -11,6 +11,7 @@ import copy
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -259,6 +260,46 @@ def test_reset_changes_replicas_and_bad_input():
         assert m["replicas"] == 2 and len(m["per_replica"]["sxy"]) == 2, m
 
 
+def test_record_checkpoint_restore():
+    """record holds every replica (the stream's per-replica sxy, sample for sample); a checkpoint
+    of R = 3 restores every replica, and the ensemble then continues bit for bit."""
+    import h5py
+    data = tempfile.mkdtemp(prefix="tdens-")
+    try:
+        with h.Server(scene=ens_scene(3), args=["--paused", "--data-dir", data]) as s:
+            c = s.client()
+            sub = s.subscriber("stress")
+            h.wait_subscribed(c, "stress")
+            c.ok("record", {"action": "start", "file": "ens.h5", "every": 100})
+            c.ok("step", {"n": 300, "wait": True})
+            streamed = [sub.recv()[1] for _ in range(3)]
+            c.ok("checkpoint", {"file": "ens.ckpt.h5"})
+            r = c.ok("record", {"action": "stop"})
+            assert r["samples"] == 4, r  # steps 0, 100, 200, 300
+            c.ok("step", {"n": 150, "wait": True})
+            after = [positions(c, k) for k in range(3)]
+            r = c.ok("restore", {"file": "ens.ckpt.h5"})
+            assert r["step"] == 300 and c.ok("status")["replicas"] == 3, r
+            c.ok("step", {"n": 150, "wait": True})
+            again = [positions(c, k) for k in range(3)]
+            assert again == after, "the restored ensemble did not continue bit for bit"
+            # a checkpoint of another R restores that R
+            c.ok("reset", {"scene": ens_scene(2)}, timeout=60)
+            c.ok("restore", {"file": "ens.ckpt.h5"})
+            assert c.ok("status")["replicas"] == 3
+        with h5py.File(os.path.join(data, "ens.h5"), "r") as f:
+            assert int(f["provenance"].attrs["replicas"]) == 3
+            g = f["observables/stress_xy"]
+            rec = g["replicas"][()]
+            assert rec.shape == (4, 3), rec.shape
+            for m in streamed:
+                k = list(g["step"][()]).index(m["step"])
+                assert list(rec[k]) == m["per_replica"]["sxy"], (rec[k], m["per_replica"]["sxy"])
+                assert g["value"][k] == m["sxy"] and g["se"][k] == m["sxy_se"]
+    finally:
+        shutil.rmtree(data, ignore_errors=True)
+
+
 def test_default_scene_64_replicas():
     """The brief's "done when": the default scene with 64 replicas serves and streams means with
     their errors (and nothing per replica unless asked)."""
@@ -280,4 +321,5 @@ def test_default_scene_64_replicas():
 if __name__ == "__main__":
     h.run_tests([test_status_replicas_threads, test_commands_on_every_replica, test_stress_means_and_se,
                  test_instability_in_one_replica, test_snapshot_replica, test_run_until_steady,
-                 test_reset_changes_replicas_and_bad_input, test_default_scene_64_replicas])
+                 test_reset_changes_replicas_and_bad_input, test_record_checkpoint_restore,
+                 test_default_scene_64_replicas])
