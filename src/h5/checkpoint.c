@@ -649,30 +649,32 @@ static td_status read_replicas(rd *r, hid_t c, td_state **out, int *replicas, ui
         snprintf(v, sizeof v, "%lld", (long long)R);
         return bad(r, "replicas = %s is out of range (an ensemble checkpoint holds 2 or more)", v);
     }
-    td_state *st = calloc((size_t)R, sizeof *st);
-    uint64_t *seeds = malloc(sizeof *seeds * (size_t)R);
-    *sums = malloc(sizeof **sums * (size_t)R);
-    *out = st;
+    *out = NULL;
     *replicas = 0;
-    if (!st || !seeds || !*sums) {
-        free(seeds);
-        td_h5_fail(r->err, TD_ERR_NOMEM, "checkpoint: out of memory");
-        return TD_ERR_NOMEM;
-    }
     hid_t reps = H5Lexists(c, "replicas", H5P_DEFAULT) > 0 ? H5Gopen2(c, "replicas", H5P_DEFAULT)
                                                            : -1;
-    if (reps < 0) {
-        free(seeds);
+    if (reps < 0)
         return bad(r, "%s", "missing /checkpoint/replicas (damaged file)");
-    }
-    /* the count first: a wrong R is named as such, not as a seed list of the wrong size */
+    /* the count first, before allocating for R (a hostile R needs R groups really there),
+       and so that a wrong R is named as such, not as a seed list of the wrong size */
     H5G_info_t gi;
     memset(&gi, 0, sizeof gi);
     if (H5Gget_info(reps, &gi) < 0 || gi.nlinks != (hsize_t)R) {
         char m[96];
         snprintf(m, sizeof m, "replicas = %lld but /checkpoint/replicas holds %llu groups",
                  (long long)R, (unsigned long long)gi.nlinks);
-        e = bad(r, "%s", m);
+        H5Gclose(reps);
+        return bad(r, "%s", m);
+    }
+    td_state *st = calloc((size_t)R, sizeof *st);
+    uint64_t *seeds = malloc(sizeof *seeds * (size_t)R);
+    *sums = malloc(sizeof **sums * (size_t)R);
+    *out = st;
+    if (!st || !seeds || !*sums) {
+        free(seeds);
+        H5Gclose(reps);
+        td_h5_fail(r->err, TD_ERR_NOMEM, "checkpoint: out of memory");
+        return TD_ERR_NOMEM;
     }
     if (!e)
         e = get_array(r, c, "replica_seeds", H5T_NATIVE_UINT64, seeds, (hsize_t)R);
