@@ -243,3 +243,22 @@ def test_step_shear_averages_an_ensemble_with_its_band(tmp_path):
     assert s["replicas"] == 3 and "mean of 3 replicas" in p.stdout
     rows = list(csv.DictReader(open(str(prefix) + ".csv")))
     assert rows and all(float(r["sxy_se"]) >= 0 for r in rows) and any(float(r["sxy_se"]) > 0 for r in rows)
+
+
+def test_an_ensembles_recording_plots_with_its_band(tmp_path):
+    """tissued run --out of 3 replicas (e6's layout): load_run gives the means and their
+    _se, plot_runs the band; the same means as the run's own sample lines."""
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib.collections import PolyCollection
+    from tissued_client.plot import load_run, plot_runs
+    scene = ensemble_scene(3)
+    out = tmp_path / "r3.h5"
+    p = subprocess.run([find_tissued(), "run", "--quiet", "--out", str(out), "-"], input=json.dumps(scene),
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+    lines = Series.from_samples([json.loads(x) for x in p.stdout.splitlines()])
+    r = load_run(str(out))
+    np.testing.assert_array_equal(r.series["sxy"], lines.mean["sxy"])
+    np.testing.assert_allclose(r.series["sxy_se"], lines.se["sxy"], rtol=1e-12)
+    assert any(isinstance(c, PolyCollection) for c in plot_runs([r]).axes[0].collections)
