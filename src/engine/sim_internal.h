@@ -15,9 +15,11 @@
 #define TD_PREPARE_SUBSTEPS 64
 /* Below this many cells a step runs on the calling thread alone, whatever the
    thread count: the fork-joins of a step cost more than they save. Measured
-   on 2 cores (docs/BENCHMARKS.md): 2 threads 0.81x at 100 cells, 1.39x at 256. */
+   on 2 cores (docs/BENCHMARKS.md): the break-even moved between 150 and 800
+   cells with the machine's kernel load; at 1024 cells 2 threads gained 1.1x to
+   1.7x, never less. */
 #ifndef TD_THREADS_MIN_CELLS /* a -D overrides it, to measure the threshold */
-#define TD_THREADS_MIN_CELLS 256
+#define TD_THREADS_MIN_CELLS 1024
 #endif
 /* The polarity noise of a tissue of more than this many cells is drawn in
    blocks of this many cells, each from its own generator (block 0 from the
