@@ -75,3 +75,8 @@ test('h5-layout-types', python3_debian,
 test('h5-ens-run', python3_debian,
   args : [files('test_ens_run.py'), tissued_exe, test_ens, meson.project_source_root()],
   suite : 'h5', timeout : 120)
+test('h5-server-ens', python3_debian,
+  args : [files('test_server_ens.py')],
+  env : ['TISSUED=' + tissued_exe.full_path()],
+  depends : tissued_exe,
+  suite : 'h5', timeout : 120)
