@@ -37,6 +37,16 @@ static void test_t1_near_list(void)
     td_sim_free(b);
 }
 
+/* A k x k tissue (a failed creation is a failed check). */
+static td_sim *square_sim(int k, uint64_t seed, const td_params *p)
+{
+    td_lattice lat = {k, k, 1.4, seed};
+    td_error err;
+    td_sim *s = td_sim_create(&lat, p, &err);
+    CHECK(s != NULL, "%s", err.msg);
+    return s;
+}
+
 /* Bytes of every topology array and of the positions, to compare before/after. */
 static unsigned char *topology_bytes(const td_sim *s, size_t *n)
 {
@@ -74,10 +84,8 @@ static void test_t1_journal(void)
 {
     td_params p;
     td_params_default(&p);
-    td_lattice lat = {12, 12, 1.4, 5};
     td_error err;
-    td_sim *s = td_sim_create(&lat, &p, &err);
-    CHECK(s != NULL, "%s", err.msg);
+    td_sim *s = square_sim(12, 5, &p);
     if (!s)
         return;
     CHECK(td_sim_step(s, 50, &err) == TD_OK, "%s", err.msg);
@@ -108,10 +116,8 @@ static void test_noise_blocks(void)
     td_params p;
     td_params_default(&p);
     p.Dr = 1.0;
-    td_lattice lat = {40, 40, 1.4, 9};
     td_error err;
-    td_sim *s = td_sim_create(&lat, &p, &err);
-    CHECK(s != NULL, "%s", err.msg);
+    td_sim *s = square_sim(40, 9, &p);
     if (!s)
         return;
     const int B = 64, N = s->n_cells;
