@@ -18,6 +18,12 @@
 
 /* Longest chunk handed to the engine in one call, whatever the clock says. */
 #define TD_MAX_CHUNK 100000
+/* Shortest chunk of an ensemble of R > 1 (unless a boundary comes sooner): each td_ens_step
+   call first saves every replica's state (what makes an instability's rollback exact), which
+   costs about what half a step does, so chunks of the 1 ms slice (3 steps of 64 replicas of
+   100 cells) spent 40 % of the time saving; at 32 steps it is ~2 %, at the price of a command
+   waiting up to 32 ensemble steps (10 ms at R = 64, N = 100). docs/BENCHMARKS.md "Ensembles". */
+#define SRV_ENS_MIN_CHUNK 32
 
 int64_t srv_steps_to_time(double now, double target, double dt)
 {
@@ -404,6 +410,8 @@ void srv_run_slice(td_server *srv, double budget_s, int64_t max_steps)
             limit = 1;
         double want = remain * 1e9 / (srv->ns_per_step > 1 ? srv->ns_per_step : 1);
         int64_t chunk = want < 1 ? 1 : (want > TD_MAX_CHUNK ? TD_MAX_CHUNK : (int64_t)want);
+        if (chunk < SRV_ENS_MIN_CHUNK && td_ens_replicas(srv->ens) > 1)
+            chunk = SRV_ENS_MIN_CHUNK;
         if (chunk > limit)
             chunk = limit;
         if (chunk > max_steps - taken)
