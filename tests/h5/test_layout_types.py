@@ -4,7 +4,7 @@ parameter row is an attribute of /parameters, a field of the parameter log and o
 checkpoint's params compound, in table order, with the dtype its type needs and the value the
 run had; the documented datasets have their documented dtypes and shapes. The doc itself names
 every parameter row, and its server-commands table every param of the record, checkpoint and
-restore specs (protocol/commands/).
+restore specs (protocol/commands/) and only result fields their result schemas have.
 
     test_layout_types.py TISSUED SOURCE_ROOT
 """
@@ -164,6 +164,19 @@ for name in ("record", "checkpoint", "restore"):
     check(m is not None, "HDF5_LAYOUT.md has no row for " + name)
     for p in spec["params"] if m else []:
         check("`%s`" % p["name"] in m.group(1), "HDF5_LAYOUT.md's %s row lacks `%s`" % (name, p["name"]))
+    # every result field the row names is one the command's result schema has
+    m = re.search(r"^\| `%s` \| [^|]* \| ([^|]*) \|" % name, table, re.M)
+    fields = set()
+    stack = [spec["result"]]
+    while stack:
+        s = stack.pop()
+        if isinstance(s, dict):
+            fields |= set(s.get("properties", {}))
+            stack += [v for k, v in s.items() if k in ("oneOf", "anyOf", "allOf")]
+        elif isinstance(s, list):
+            stack += s
+    for word in re.findall(r"`(\w+)`", m.group(1) if m else ""):
+        check(word in fields, "HDF5_LAYOUT.md's %s result `%s` is not in its result schema" % (name, word))
 
 if failures:
     print("%d failure(s)" % len(failures), file=sys.stderr)
