@@ -268,9 +268,13 @@ def test_collect_and_arrays(client):
     client.resume()
     with client.subscribe("stress", timeout=3) as sub:
         msgs = sub.collect(n=25)
+        # messages published before the window opens are there to collect, however loaded the
+        # machine (the server stepping during a 0.3 s window is not guaranteed)
+        _publish_far_ahead(client, sub, ahead=5)
         t0 = time.monotonic()
         more = sub.collect(seconds=0.3)
-        assert 0.25 < time.monotonic() - t0 and len(more) > 0  # it collected for its whole window
+        assert 0.25 < time.monotonic() - t0 and len(more) >= 5, len(more)  # its whole window
+        assert more[0]["seq"] == msgs[-1]["seq"] + 1, (msgs[-1]["seq"], more[0]["seq"])
     assert len(msgs) == 25
     a = tc.to_arrays(msgs)
     assert a["sxy"].shape == (25,) and np.all(np.diff(a["step"]) == 10) and np.all(np.diff(a["seq"]) == 1)
