@@ -82,7 +82,8 @@ static void rollback_part(void *arg, int r)
     td_sim_get_params(sim, &p);
     bool maybe_mid_step = j->st[r] != TD_OK && p.max_substeps > 1;
     j->rst[r] = TD_OK;
-    if (v.step == j->target && !maybe_mid_step)
+    /* no saved state: its export failed and it took no step (it is at the target) */
+    if (!j->e->saved[r].x || (v.step == j->target && !maybe_mid_step))
         return;
     td_sim *back = td_sim_from_state(&j->e->saved[r], &j->rerr[r]);
     if (!back) {
