@@ -10,6 +10,7 @@
  *   test_ensemble CASE   (cases: see main)
  */
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -563,6 +564,40 @@ static void test_create_errors(void)
     td_scene_free(&sc);
 }
 
+typedef struct {
+    const td_scene *sc;
+    const atomic_int *cancel;
+    td_ens *e;
+    td_error err;
+} create_job;
+
+static void *create_thread(void *arg)
+{
+    create_job *j = arg;
+    j->e = td_ens_create(j->sc, 4, 2, j->cancel, &j->err);
+    return NULL;
+}
+
+/* The flag set from another thread while replicas prepare far too long to finish: create
+   returns cancelled (a flag not passed on would hang the test until meson's timeout). */
+static void test_cancel_from_thread(void)
+{
+    td_scene sc;
+    parse(SCENE, &sc);
+    sc.prepare.time = 1e7;
+    atomic_int cancel;
+    atomic_init(&cancel, 0);
+    create_job j = {.sc = &sc, .cancel = &cancel};
+    pthread_t t;
+    CHECK_TRUE(pthread_create(&t, NULL, create_thread, &j) == 0);
+    atomic_store(&cancel, 1);
+    pthread_join(t, NULL);
+    CHECK(!j.e && j.err.code == TD_ERR_CANCELLED && strcmp(j.err.msg, "cancelled") == 0, "%d %s",
+          j.err.code, j.err.msg);
+    td_ens_free(j.e);
+    td_scene_free(&sc);
+}
+
 /* Sims taken over: same step required; R = 1 gets the pool, R > 1 none. */
 static void test_from_sims(void)
 {
@@ -610,6 +645,8 @@ int main(int argc, char **argv)
         test_params();
     else if (strcmp(c, "create_errors") == 0)
         test_create_errors();
+    else if (strcmp(c, "cancel_from_thread") == 0)
+        test_cancel_from_thread();
     else if (strcmp(c, "from_sims") == 0)
         test_from_sims();
     else {
