@@ -105,6 +105,33 @@ def test_client_still_usable_after_interrupt():
         assert waiters(c) == 0
 
 
+class _SendThenInterrupt:
+    """A socket whose send delivers the message and then raises KeyboardInterrupt, as pyzmq
+    does when a Ctrl-C lands while zmq_send returns (the server already has the request)."""
+
+    def __init__(self, sock):
+        self._sock = sock
+
+    def send(self, data, *a, **kw):
+        self._sock.send(data, *a, **kw)
+        raise KeyboardInterrupt
+
+    def __getattr__(self, name):
+        return getattr(self._sock, name)
+
+
+def test_ctrl_c_as_send_returns_is_the_short_message_and_drops_the_wait():
+    with Server(cells=16, paused=True) as srv, Client(srv.control, timeout=10) as c, \
+            Client(srv.control, timeout=10) as watcher:
+        c._sock = _SendThenInterrupt(c._sock)
+        with pytest.raises(KeyboardInterrupt, match="interrupted while waiting for the reply to run_until"):
+            c.run_until(steps=10 ** 12, wait=True, timeout=None)
+        # the connection that carried the wait was closed: the server drops its waiter
+        wait_for(lambda: waiters(watcher) == 0,
+                 "the server to drop the interrupted client's waiter")
+        assert c.pause()["state"] == "paused"  # the client works on its fresh socket
+
+
 def test_normal_disconnect_is_not_an_alarm():
     with Server(cells=16, paused=True) as srv:
         for _ in range(3):

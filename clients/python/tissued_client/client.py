@@ -122,14 +122,17 @@ class Client:
         req = {"jsonrpc": "2.0", "method": method, "id": rid}
         if params is not None:
             req["params"] = params
-        self._sock.send(json.dumps(req, allow_nan=False).encode("utf-8"))
-        return self._result(self._wait_reply_interruptible(rid, method, timeout))
+        data = json.dumps(req, allow_nan=False).encode("utf-8")
+        return self._result(self._send_and_wait(data, rid, method, timeout))
 
-    def _wait_reply_interruptible(self, rid, method, timeout):
-        """_wait_reply, where Ctrl-C (KeyboardInterrupt) closes the connection, so the
-        server drops a pending wait (no stale waiter in status), and opens a fresh one:
-        the client stays usable and a late reply cannot be mistaken for another."""
+    def _send_and_wait(self, data, rid, method, timeout):
+        """Send, then _wait_reply, where Ctrl-C (KeyboardInterrupt) closes the connection, so
+        the server drops a pending wait (no stale waiter in status), and opens a fresh one:
+        the client stays usable and a late reply cannot be mistaken for another. The send is
+        inside: a Ctrl-C can land while pyzmq returns from it, after the server has the
+        request."""
         try:
+            self._sock.send(data)
             return self._wait_reply(rid, method, timeout)
         except KeyboardInterrupt:
             self._sock.close(0)
@@ -161,8 +164,8 @@ class Client:
             if params is not None:
                 r["params"] = params
             reqs.append(r)
-        self._sock.send(json.dumps(reqs, allow_nan=False).encode("utf-8"))
-        replies = self._wait_reply_interruptible(ids, "batch", timeout)
+        replies = self._send_and_wait(json.dumps(reqs, allow_nan=False).encode("utf-8"), ids,
+                                      "batch", timeout)
         if isinstance(replies, dict):  # the whole batch was refused
             raise error_from_reply(replies.get("error", {}))
         by_id = {r.get("id"): r for r in replies}
