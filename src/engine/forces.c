@@ -90,7 +90,7 @@ static bool near_push(td_forces *f, int a, int b)
    second one vectorises. */
 /* The raw vectors of n edges. Not vectorised: without gather instructions
    (portable x86-64) GCC's emulated gathers cost more than scalar loads. */
-__attribute__((optimize("no-tree-vectorize")))
+TD_NO_TREE_VECTORIZE
 static void gather_edges(const int *ev, const double *x, const double *y, double *restrict ex,
                          double *restrict ey, int n)
 {
@@ -179,7 +179,7 @@ static int cell_pass(const td_sim *s, double *area, double *perim, bool motile, 
             int k = ce[i];
             td_v2 d = es[k];
             /* (X dy, Y dx): twiceA += X dy - Y dx, as the scalar chain */
-            td_v2 q = XY * __builtin_shuffle(d, (td_v2i){1, 0});
+            td_v2 q = XY * td_v2_swap(d);
             twiceA += q[0] - q[1];
             XY += d;
             P += len[k >> 1];
@@ -241,7 +241,7 @@ static void edge_force_pass(const td_sim *s, bool motile, int e0, int e1)
         double t = v[1] * inv[e];
         td_v2 d = es[2 * e];                                  /* (ex, ey) */
         td_v2 h2 = {hp, -hp};
-        td_v2 g = h2 * __builtin_shuffle(d, (td_v2i){1, 0});  /* (hp ey, -hp ex) */
+        td_v2 g = h2 * td_v2_swap(d);  /* (hp ey, -hp ex) */
         td_v2 tv = t * d;
         fe[2 * e] = g + tv;
         fe[2 * e + 1] = g - tv;

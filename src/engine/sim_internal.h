@@ -58,6 +58,25 @@ typedef struct td_t1_undo td_t1_undo;
 typedef double td_v2 __attribute__((vector_size(16)));
 typedef long long td_v2i __attribute__((vector_size(16))); /* lane indices for shuffles */
 
+/* (a, b) -> (b, a). GCC and clang spell the shuffle differently; the fuzz target is
+   built with clang (tests/server/fuzz_short.sh). */
+static inline td_v2 td_v2_swap(td_v2 d)
+{
+#if defined(__clang__)
+    return __builtin_shufflevector(d, d, 1, 0);
+#else
+    return __builtin_shuffle(d, (td_v2i){1, 0});
+#endif
+}
+
+/* Keep GCC from vectorising a function (clang has no such attribute; it is only a
+   performance hint). */
+#if defined(__GNUC__) && !defined(__clang__)
+#define TD_NO_TREE_VECTORIZE __attribute__((optimize("no-tree-vectorize")))
+#else
+#define TD_NO_TREE_VECTORIZE
+#endif
+
 typedef struct {
     double *len, *inv;               /* edge a -> b: length, 1 / length */
     td_v2 *es;                       /* [2e + r]: the edge as walked by its cell edge_c[2e + r] */
