@@ -741,6 +741,7 @@ static int cmd_stream(td_server *srv, const cJSON *params, const srv_call *call,
     const cJSON *ks = cJSON_GetObjectItemCaseSensitive(params, "every_steps");
     const cJSON *kt = cJSON_GetObjectItemCaseSensitive(params, "every_time");
     const cJSON *en = cJSON_GetObjectItemCaseSensitive(params, "enabled");
+    const cJSON *rep = cJSON_GetObjectItemCaseSensitive(params, "replica");
     srv_topic *t = NULL;
     if (topic) {
         t = srv_topic_find(srv, topic->valuestring);
@@ -750,7 +751,7 @@ static int cmd_stream(td_server *srv, const cJSON *params, const srv_call *call,
             srv_rpc_error_set(err, JR_INVALID_PARAMS, "no topic \"%s\"", name);
             return -1;
         }
-    } else if (ks || kt || en) {
+    } else if (ks || kt || en || rep) {
         srv_rpc_error_set(err, JR_INVALID_PARAMS, "configuring a stream needs \"topic\"");
         return -1;
     }
@@ -762,6 +763,20 @@ static int cmd_stream(td_server *srv, const cJSON *params, const srv_call *call,
         srv_rpc_error_set(err, JR_INVALID_PARAMS, "the %s topic has no cadence", t->name);
         return -1;
     }
+    if (rep && t != &srv->topics[SRV_TOPIC_SNAPSHOT]) {
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "\"replica\" goes with the snapshot topic");
+        return -1;
+    }
+    int R = td_ens_replicas(srv->ens);
+    if (rep && !(rep->valuedouble >= 0 && rep->valuedouble < R)) {
+        srv_rpc_error_set(err, JR_INVALID_PARAMS, "replica %.17g is out of range: this ensemble has %d replica%s, "
+                          "0 to %d", rep->valuedouble, R, R == 1 ? "" : "s", R - 1);
+        err->data = cJSON_CreateObject();
+        cJSON_AddStringToObject(err->data, "param", "replica");
+        return -1;
+    }
+    if (rep)
+        srv->snapshot_replica = (int)rep->valuedouble;
     if (t) {
         if (ks) {
             t->every_steps = (int64_t)ks->valuedouble;
@@ -780,6 +795,8 @@ static int cmd_stream(td_server *srv, const cJSON *params, const srv_call *call,
     cJSON *topics = cJSON_AddObjectToObject(r, "topics");
     for (int i = 0; i < SRV_N_TOPICS; i++)
         cJSON_AddItemToObject(topics, srv->topics[i].name, srv_topic_json(&srv->topics[i]));
+    cJSON_AddNumberToObject(cJSON_GetObjectItemCaseSensitive(topics, "snapshot"), "replica",
+                            srv_snapshot_replica(srv));
     srv_add_state(r, srv);
     *result = r;
     return 0;

@@ -206,6 +206,13 @@ static inline bool srv_per_replica(const struct td_server *srv)
     return srv->scene.observe.per_replica;
 }
 
+/* The replica the snapshot stream shows (`stream` {"topic": "snapshot", "replica": r}); 0 when
+   a reset or restore left fewer replicas. */
+static inline int srv_snapshot_replica(const struct td_server *srv)
+{
+    return srv->snapshot_replica < td_ens_replicas(srv->ens) ? srv->snapshot_replica : 0;
+}
+
 /* server.c */
 double srv_now(void);
 /* Send (socket) or keep (in process) a reply object; takes it over. */

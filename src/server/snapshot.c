@@ -157,7 +157,7 @@ static void add_frame_desc(cJSON *frames, const char *name, const char *dtype, i
 void srv_snapshot_publish(td_server *srv)
 {
     td_error err = {0};
-    int r = srv->snapshot_replica < td_ens_replicas(srv->ens) ? srv->snapshot_replica : 0;
+    int r = srv_snapshot_replica(srv);
     td_sim *sim = td_ens_sim(srv->ens, r);
     cell_data c;
     if (cell_data_get(sim, &c, &err) != TD_OK) {

@@ -194,7 +194,22 @@ def test_snapshot_replica():
         c.ok("step", {"n": 10, "wait": True})
         _, hdr, frames = sub.recv()
         assert hdr["replica"] == 0 and hdr["replicas"] == 3 and len(frames) == 11
-        assert c.ok("status")["step"] == 30  # nothing above stepped or changed the ensemble
+        # the stream shows the replica asked for: its positions are that replica's snapshot's
+        r = c.ok("stream", {"topic": "snapshot", "replica": 2})
+        assert r["topics"]["snapshot"]["replica"] == 2, r
+        e = c.error("stream", {"topic": "snapshot", "replica": 3}, code=-32602)
+        assert "0 to 2" in e["message"], e
+        e = c.error("stream", {"topic": "stress", "replica": 1}, code=-32602)
+        assert "snapshot topic" in e["message"], e
+        c.ok("step", {"n": 10, "wait": True})
+        _, hdr, frames = sub.recv()
+        xy = np.frombuffer(frames[0], dtype="<f8").reshape(-1, 2)
+        snap = c.ok("snapshot", {"replica": 2})
+        assert hdr["replica"] == 2 and hdr["step"] == snap["step"] == 40, hdr
+        assert list(xy[:, 0]) == snap["x"] and list(xy[:, 1]) == snap["y"]
+        c.ok("reset", {"scene": ens_scene(2)}, timeout=60)  # fewer replicas: back to 0
+        assert c.ok("stream", {"topic": "snapshot"})["topics"]["snapshot"]["replica"] == 0
+        assert c.ok("status")["step"] == 0
 
 
 # A small sheared tissue: its stress creeps up from ~0.05 near strain 1 to ~0.095 by strain 10
