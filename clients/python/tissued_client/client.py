@@ -352,11 +352,13 @@ class Client:
         """Ask the server to stop at the step boundary and exit 0."""
         return self.call("shutdown", timeout=timeout)
 
-    def stream(self, topic=None, every_steps=None, every_time=None, enabled=None, timeout="default"):
+    def stream(self, topic=None, every_steps=None, every_time=None, enabled=None, replica=None,
+               timeout="default"):
         """What each topic publishes and how often; with topic, configure it: every_steps or
-        every_time (cadence), enabled (on/off). Returns {"topics": {...}, ...}."""
+        every_time (cadence), enabled (on/off), replica (snapshot topic: which replica of an
+        ensemble it shows). Returns {"topics": {...}, ...}."""
         return self.call("stream", _params(topic=topic, every_steps=every_steps,
-                                           every_time=every_time, enabled=enabled) or None,
+                                           every_time=every_time, enabled=enabled, replica=replica) or None,
                          timeout=timeout)
 
     # The HDF5 layer's commands (file names are relative to the server's --data-dir).
