@@ -92,7 +92,7 @@ void ctl_print_status(const cJSON *st)
     printf("\n");
     printf("step        %.0f\ntime        %.6g\nstrain      %.6g\n", num(st, "step"), num(st, "time"),
            num(st, "strain"));
-    printf("t1_count    %.0f\nsteps/s     %.0f\nuptime      %.1f s\n", num(st, "t1_count"),
+    printf("t1_count    %.6g\nsteps/s     %.0f\nuptime      %.1f s\n", num(st, "t1_count"),
            num(st, "steps_per_second"), num(st, "uptime_s"));
     const cJSON *le = item(st, "last_error");
     if (cJSON_IsString(le))
@@ -101,6 +101,19 @@ void ctl_print_status(const cJSON *st)
     if (fixed)
         printf("tissue      %.0f cells, %.0f vertices, box %.6g x %.6g, seed %.0f\n", num(fixed, "n_cells"),
                num(fixed, "n_vertices"), num(fixed, "Lx"), num(fixed, "Ly"), num(fixed, "seed"));
+    if (num(st, "replicas") > 1)
+        printf("ensemble    %.0f replicas on %.0f thread(s); t1_count is their mean\n",
+               num(st, "replicas"), num(st, "threads"));
+    const cJSON *steady = item(st, "steady");
+    if (cJSON_IsObject(steady)) {
+        const cJSON *reason = item(steady, "reason");
+        printf("steady      %s", cJSON_IsTrue(item(steady, "steady")) ? "yes" : "no");
+        if (cJSON_IsNumber(item(steady, "sxy_mean")))
+            printf(", sxy %.6g +- %.2g", num(steady, "sxy_mean"), num(steady, "sxy_err"));
+        if (cJSON_IsString(reason))
+            printf(" (%s)", reason->valuestring);
+        printf("\n");
+    }
     const cJSON *proto = item(st, "protocol");
     if (cJSON_IsTrue(item(proto, "loaded")))
         printf("protocol    stage %.0f of %.0f%s, %.0f steps left\n", num(proto, "stage"),

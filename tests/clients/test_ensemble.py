@@ -226,6 +226,10 @@ def test_live_tissuectl_watch_monitor_and_step_shear(ens_server, tmp_path):
     assert p.returncode == 0, p.stderr
     last = [line for line in p.stdout.splitlines() if line.startswith("step ")][-1]
     assert "replicas 3 " in last and last.count("\u00b1") == 3, last
+    p = subprocess.run([os.environ.get("TISSUECTL", "tissuectl"), "--endpoint", ens_server.control, "status"],
+                       capture_output=True, text=True, timeout=30)
+    assert p.returncode == 0, p.stderr
+    assert "ensemble    3 replicas on " in p.stdout and "\nsteady      " in p.stdout, p.stdout
     data = tmp_path / "mon.csv"
     p = run_script("monitor", "-e", ens_server.control, "--png", tmp_path / "mon.png", "--seconds", "2",
                    "--refresh", "0.5", "--data", data, "--quiet", timeout=60)
