@@ -20,6 +20,8 @@ import tempfile
 import numpy as np
 
 EXE = sys.argv[1]
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "include"))
+from run_interrupt import interrupt_run  # noqa: E402
 failures = []
 M64 = (1 << 64) - 1
 QUANTITIES = ["sxx", "sxy", "syy", "sxx_aw", "sxy_aw", "syy_aw", "energy", "shape_index",
@@ -176,30 +178,13 @@ def test_bad_input():
 
 def test_interrupt():
     """SIGINT stops an ensemble between chunks: exit 130, whole groups of lines."""
-    import signal
-    import tempfile
     R = 3
     long = with_key(with_key(SCENE, "ensemble", "replicas", R), "observe", "per_replica", True)
     long["protocol"] = [{"for": {"steps": 10 ** 9}}]
     long["observe"]["every"] = 10
-    with tempfile.TemporaryFile(mode="w+") as errf:
-        p = subprocess.Popen([EXE, "run", "-", "--no-progress"], stdin=subprocess.PIPE,
-                             stdout=subprocess.PIPE, stderr=errf, text=True)
-        try:
-            p.stdin.write(json.dumps(long))
-            p.stdin.close()
-            out = p.stdout.readline()  # output flows: the loop runs
-            p.send_signal(signal.SIGINT)
-            out += p.stdout.read()
-            p.wait(timeout=60)
-        finally:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
-        errf.seek(0)
-        err = errf.read()
+    rc, out, err = interrupt_run([EXE, "run", "-", "--no-progress"], json.dumps(long))
     lines = [json.loads(line) for line in out.splitlines()]  # every line parses
-    check(p.returncode == 130 and "interrupted at step" in err, f"interrupt: {p.returncode} {err!r}")
+    check(rc == 130 and "interrupted at step" in err, f"interrupt: {rc} {err!r}")
     check(len(lines) >= R + 1 and len(lines) % (R + 1) == 0 and "replicas" in lines[-R - 1],
           f"interrupt: {len(lines)} lines, not whole groups of {R + 1}")
 

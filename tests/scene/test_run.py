@@ -14,6 +14,8 @@ import tempfile
 import sys
 
 EXE, ROOT = sys.argv[1], sys.argv[2]
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "include"))
+from run_interrupt import interrupt_run  # noqa: E402
 failures = []
 
 SMALL = {"tissue": {"cells": 16, "prepare": {"time": 0.5, "relax_time": 0.2}}}
@@ -311,23 +313,9 @@ def test_write_error():
 
 def test_interrupt():
     """SIGINT stops the run between chunks: exit 130, complete lines only, a summary."""
-    import signal
-    import tempfile
-    with tempfile.TemporaryFile(mode="w+") as errf:
-        p = subprocess.Popen([EXE, "run"], stdout=subprocess.PIPE, stderr=errf, text=True)
-        try:
-            # The first line of output means the handlers are installed and the loop runs.
-            out = p.stdout.readline()
-            p.send_signal(signal.SIGINT)
-            out += p.stdout.read()
-            p.wait(timeout=30)
-        finally:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
-        errf.seek(0)
-        err = errf.read()
-    check(p.returncode == 130, f"interrupt exit {p.returncode}, expected 130: {err!r}")
+    # interrupt_run waits for the first line of output: the handlers are installed and the loop runs
+    rc, out, err = interrupt_run([EXE, "run"], timeout=30)
+    check(rc == 130, f"interrupt exit {rc}, expected 130: {err!r}")
     check("interrupted at step" in err, f"interrupt message: {err!r}")
     s = samples(out)  # every line parses: no half-written sample
     check(len(s) >= 1 and s[0]["step"] == 0, "interrupt: samples printed")
