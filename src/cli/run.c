@@ -25,6 +25,7 @@
 #include <unistd.h>
 
 #include "commands.h"
+#include "jsonprint.h"
 #include "run_h5.h"
 #include "tissued/engine.h"
 #include "tissued/ensemble.h"
@@ -138,19 +139,28 @@ static void print_params(FILE *f)
     }
 }
 
-/* The parameter table as JSON, for tools/gen_tables.py (schemas and docs made from it). */
-static void print_params_json(FILE *f)
+/* The parameter table as JSON, for tools/gen_tables.py (schemas and docs made from it), one
+ * row a line. Printed with the server's exact printer: cJSON's own prints 15 digits when they
+ * read back within a relative epsilon, which turned the seed's maximum 2^53 into
+ * 9.00719925474099e+15. */
+static int print_params_json(FILE *f)
 {
     int n;
     const td_param_info *tab = td_param_table(&n);
-    cJSON *arr = cJSON_CreateArray();
-    for (int i = 0; arr && i < n; i++)
-        cJSON_AddItemToArray(arr, td_param_info_json(&tab[i]));
-    char *text = cJSON_Print(arr);
-    if (text)
-        fprintf(f, "%s\n", text);
-    free(text);
-    cJSON_Delete(arr);
+    fputs("[", f);
+    for (int i = 0; i < n; i++) {
+        cJSON *row = td_param_info_json(&tab[i]);
+        char *text = row ? srv_json_print(row, true) : NULL;
+        cJSON_Delete(row);
+        if (!text) {
+            fprintf(stderr, "tissued run: out of memory\n");
+            return RUN_ERROR;
+        }
+        fprintf(f, "%s\n%s", i ? "," : "", text);
+        free(text);
+    }
+    fputs("\n]\n", f);
+    return RUN_OK;
 }
 
 /* Returns -1 to go on, else an exit status. */
@@ -176,8 +186,7 @@ static int parse_args(int argc, char **argv, run_options *o)
             print_params(stdout);
             return RUN_OK;
         } else if (strcmp(a, "--params-json") == 0) {
-            print_params_json(stdout);
-            return RUN_OK;
+            return print_params_json(stdout);
         } else if (strcmp(a, "--check") == 0) {
             o->check_only = true;
         } else if (strcmp(a, "--quiet") == 0 || strcmp(a, "-q") == 0) {

@@ -9,6 +9,7 @@ usage: test_run.py TISSUED_EXE SOURCE_ROOT
 import json
 import math
 import os
+import re
 import subprocess
 import tempfile
 import sys
@@ -73,6 +74,39 @@ def test_usage():
     check(top.returncode == 0 and "run" in top.stdout, "tissued --help")
     top = subprocess.run([EXE, "frobnicate"], capture_output=True, text=True)
     check(top.returncode == 2 and "frobnicate" in top.stderr, "unknown command -> 2")
+
+
+def test_params_json():
+    """--params-json prints the table's numbers exactly: the seed's maximum is 2^53, the largest
+    seed the scene parser accepts (cJSON's printer once made it 9.00719925474099e+15), and the
+    integer rows' numbers are JSON integers."""
+    p = subprocess.run([EXE, "run", "--params-json"], capture_output=True, text=True, timeout=30)
+    check(p.returncode == 0, f"--params-json: exit {p.returncode}")
+    rows = {r["name"]: r for r in json.loads(p.stdout)}
+    check(rows["seed"]["max"] == 2**53 and isinstance(rows["seed"]["max"], int),
+          f"seed max printed as {rows['seed']['max']!r}, the table says 2^53")
+    for r in rows.values():
+        if r["type"] == "integer":
+            for k in ("min", "max", "default"):
+                check(isinstance(r[k], int), f"{r['name']}.{k} = {r[k]!r} is not a JSON integer")
+    quick = os.path.join(ROOT, "scenes", "quick.json")
+    top = rows["seed"]["max"]
+    rc, _, err = run(["--check", "--set", f"tissue.seed={top}", quick])
+    check(rc == 0, f"seed = the printed maximum {top} refused: {err!r}")
+    rc, _, err = run(["--check", "--set", f"tissue.seed={top + 2}", quick])
+    check(rc == 2 and "tissue.seed" in err, f"seed above the printed maximum: exit {rc}, {err!r}")
+    # and every row agrees with the --params listing's range column (%.16g there)
+    rc, out, _ = run(["--params"])
+    for line in out.splitlines()[1:]:
+        m = re.match(r"(\S+)\s+\S+\s+([\[(]\S+, \S+[\])]|\S+)", line)
+        name, rng = m.group(1), m.group(2)
+        r = rows[name]
+        if "enum" in r:
+            check(rng == "|".join(r["enum"]), f"{name}: --params range {rng} vs {r['enum']}")
+            continue
+        lo, hi = (float(x) for x in rng[1:-1].split(","))
+        check(lo == r["min"] and hi == r["max"], f"{name}: --params [{lo}, {hi}] vs "
+              f"--params-json [{r['min']}, {r['max']}]")
 
 
 BAD = [
@@ -321,7 +355,7 @@ def test_interrupt():
     check(len(s) >= 1 and s[0]["step"] == 0, "interrupt: samples printed")
 
 
-for t in [test_usage, test_write_error, test_interrupt, test_bad_scenes, test_determinism, test_threads, test_sample_fields_and_boundaries,
+for t in [test_usage, test_params_json, test_write_error, test_interrupt, test_bad_scenes, test_determinism, test_threads, test_sample_fields_and_boundaries,
           test_blowup, test_blowup_names_p0, test_set_and_length_overrides, test_progress_line_on_a_terminal,
           test_example_scenes]:
     t()
