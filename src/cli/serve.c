@@ -30,7 +30,8 @@ static void usage(FILE *out)
             "  --scene FILE       scene to build (default: the built-in default scene)\n"
             "  --control ENDPOINT JSON-RPC 2.0 commands, ROUTER (default %s)\n"
             "  --stream ENDPOINT  stress/snapshot/event streams, XPUB (default %s)\n"
-            "                     a port of * picks a free one; the log says which\n"
+            "                     ENDPOINT is tcp://HOST:PORT or ipc://PATH; a port of * picks\n"
+            "                     a free one, the log says which\n"
             "  --paused           start paused (resume or step to run)\n"
             "  --slice-ms MS      stepping between polls (default 1)\n"
             "  --threads N        threads stepping a large tissue (default: the scene's\n"
@@ -44,6 +45,29 @@ static void usage(FILE *out)
             "Without CURVE only loopback and ipc:// endpoints are allowed.\n"
             "Protocol: protocol/PROTOCOL.md. SIGINT/SIGTERM stop cleanly (exit 0).\n",
             TD_SERVER_DEFAULT_CONTROL, TD_SERVER_DEFAULT_STREAM);
+}
+
+/* The transports a client of this daemon can reach: tcp (any machine, loopback unless CURVE or
+ * --insecure) and ipc (this machine). Anything else is refused here, naming the transport,
+ * rather than by the non-loopback check (which would blame CURVE for foo://) or by libzmq's
+ * bind (inproc:// binds, but no other process can ever connect to it). */
+#define SERVE_TRANSPORTS "tcp://HOST:PORT or ipc://PATH"
+
+static bool endpoint_ok(const char *option, const char *ep)
+{
+    if (!ep || strncmp(ep, "tcp://", 6) == 0 || strncmp(ep, "ipc://", 6) == 0)
+        return true;
+    const char *sep = strstr(ep, "://");
+    if (!sep)
+        fprintf(stderr, "tissued serve: %s %s: not an endpoint (use " SERVE_TRANSPORTS ")\n",
+                option, ep);
+    else if (strncmp(ep, "inproc://", 9) == 0)
+        fprintf(stderr, "tissued serve: %s %s: inproc:// reaches only this process, no client "
+                "could connect (use " SERVE_TRANSPORTS ")\n", option, ep);
+    else
+        fprintf(stderr, "tissued serve: %s %s: unknown transport %.*s:// (use " SERVE_TRANSPORTS
+                ")\n", option, ep, (int)(sep - ep) > 20 ? 20 : (int)(sep - ep), ep);
+    return false;
 }
 
 int tissued_serve_main(int argc, char **argv)
@@ -101,6 +125,9 @@ int tissued_serve_main(int argc, char **argv)
             return 2;
         }
     }
+
+    if (!endpoint_ok("--control", cfg.control_ep) || !endpoint_ok("--stream", cfg.stream_ep))
+        return 2;
 
     struct sigaction sa;
     memset(&sa, 0, sizeof sa);

@@ -148,6 +148,16 @@ def test_exit_2_at_start():
     h.start_fails(loop, "tissue.cells: must be k*k with k even", scene={"tissue": {"cells": 7}})
     h.start_fails(["--control", "tcp://127.0.0.1:notaport", "--stream", "tcp://127.0.0.1:*"],
                   "cannot bind control socket to tcp://127.0.0.1:notaport")
+    # a transport the server cannot serve is named as such (not refused as non-loopback), with
+    # the accepted ones
+    accepted = "(use tcp://HOST:PORT or ipc://PATH)"
+    err = h.start_fails(["--control", "foo://x", "--stream", "tcp://127.0.0.1:*"],
+                        "--control foo://x: unknown transport foo:// " + accepted)
+    assert "CURVE" not in err and "loopback" not in err, err
+    h.start_fails(["--control", "tcp://127.0.0.1:*", "--stream", "pgm://eth0;239.1.1.1:5555"],
+                  "--stream pgm://eth0;239.1.1.1:5555: unknown transport pgm:// " + accepted)
+    h.start_fails(["--control", "5555"], "--control 5555: not an endpoint " + accepted)
+    h.start_fails(["--control", "inproc://x"], "inproc:// reaches only this process")
     # a port another process holds, for either socket
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
