@@ -22,9 +22,7 @@
 
 static td_status zfail(td_error *err, const char *what, const char *ep)
 {
-    err->code = TD_ERR_INVALID;
-    snprintf(err->msg, sizeof err->msg, "%s %s: %s", what, ep ? ep : "", zmq_strerror(zmq_errno()));
-    return TD_ERR_INVALID;
+    return td_fail(err, TD_ERR_INVALID, "%s %s: %s", what, ep ? ep : "", zmq_strerror(zmq_errno()));
 }
 
 void srv_close_sockets(td_server *srv)

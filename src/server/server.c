@@ -72,16 +72,10 @@ static td_status setup_auth(td_server *srv, const td_server_config *cfg, td_erro
 {
     char msg[sizeof err->msg];
     if (srv_auth_load(&srv->auth, cfg->curve_secret, cfg->controllers_dir, cfg->observers_dir, msg,
-                      sizeof msg) != 0) {
-        err->code = TD_ERR_INVALID;
-        snprintf(err->msg, sizeof err->msg, "%s", msg);
-        return TD_ERR_INVALID;
-    }
-    if (!cfg->curve_secret && cfg->observers_dir) {
-        err->code = TD_ERR_INVALID;
-        snprintf(err->msg, sizeof err->msg, "--observers goes with --curve-secret and --controllers");
-        return TD_ERR_INVALID;
-    }
+                      sizeof msg) != 0)
+        return td_fail(err, TD_ERR_INVALID, "%s", msg);
+    if (!cfg->curve_secret && cfg->observers_dir)
+        return td_fail(err, TD_ERR_INVALID, "--observers goes with --curve-secret and --controllers");
     srv->insecure = cfg->insecure;
     const char *eps[2] = {srv->control_ep_cfg, srv->stream_ep_cfg};
     for (int i = 0; i < 2; i++) {
@@ -93,13 +87,11 @@ static td_status setup_auth(td_server *srv, const td_server_config *cfg, td_erro
                     "no encryption: anyone who reaches it can steer this server", eps[i]);
             continue;
         }
-        err->code = TD_ERR_INVALID;
-        snprintf(err->msg, sizeof err->msg,
-                 "refusing %.40s without CURVE (anyone reaching it could steer this server): "
-                 "make keys with tissued keygen server and tissued keygen NAME, put NAME.key in "
-                 "DIR, start with --curve-secret server.key_secret --controllers DIR; or keep "
-                 "loopback and use an SSH tunnel; --insecure overrides", eps[i]);
-        return TD_ERR_INVALID;
+        return td_fail(err, TD_ERR_INVALID,
+                       "refusing %.40s without CURVE (anyone reaching it could steer this server): "
+                       "make keys with tissued keygen server and tissued keygen NAME, put NAME.key "
+                       "in DIR, start with --curve-secret server.key_secret --controllers DIR; or "
+                       "keep loopback and use an SSH tunnel; --insecure overrides", eps[i]);
     }
     if (srv->auth.curve)
         srv_log(&srv->log, TD_LOG_INFO, "CURVE on: server key %s, %d controller key(s), %d observer "
@@ -120,8 +112,7 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
 {
     td_server *srv = calloc(1, sizeof *srv);
     if (!srv) {
-        err->code = TD_ERR_NOMEM;
-        snprintf(err->msg, sizeof err->msg, "out of memory");
+        td_fail(err, TD_ERR_NOMEM, "out of memory");
         return NULL;
     }
     srv->log.min_level = cfg->log_level;
@@ -135,8 +126,7 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
     srv->rate_window_start = srv->started_at;
     srv_streams_init(srv);
     if (!srv->control_ep_cfg || !srv->stream_ep_cfg) {
-        err->code = TD_ERR_NOMEM;
-        snprintf(err->msg, sizeof err->msg, "out of memory");
+        td_fail(err, TD_ERR_NOMEM, "out of memory");
         td_server_free(srv);
         return NULL;
     }
@@ -163,8 +153,7 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
         size_t bytes = sizeof(td_stage) * (size_t)srv->scene.n_stages;
         td_stage *copy = malloc(bytes);
         if (!copy) {
-            err->code = TD_ERR_NOMEM;
-            snprintf(err->msg, sizeof err->msg, "out of memory");
+            td_fail(err, TD_ERR_NOMEM, "out of memory");
             td_server_free(srv);
             return NULL;
         }

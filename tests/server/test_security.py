@@ -306,7 +306,12 @@ def test_tissuectl_keys():
 def test_refused_at_start():
     loop = ["--stream", "tcp://127.0.0.1:*"]
     err = h.start_fails(["--control", "tcp://0.0.0.0:*"] + loop, "without CURVE")
-    assert "tissued keygen" in err and "--curve-secret" in err and "--insecure" in err
+    # the whole message, word for word (it is the user's only guide to making keys)
+    assert err == ("tissued serve: refusing tcp://0.0.0.0:* without CURVE (anyone reaching it "
+                   "could steer this server): make keys with tissued keygen server and tissued "
+                   "keygen NAME, put NAME.key in DIR, start with --curve-secret "
+                   "server.key_secret --controllers DIR; or keep loopback and use an SSH tunnel; "
+                   "--insecure overrides\n"), err
     h.start_fails(["--control", "tcp://*:*"] + loop, "without CURVE")
     h.start_fails(["--control", "tcp://127.0.0.1:*", "--stream", "tcp://192.0.2.1:*"], "without CURVE")
     keys = Keys()
@@ -319,6 +324,8 @@ def test_refused_at_start():
         h.start_fails(ep + ["--curve-secret", keys.server_pub, "--controllers", ctl_dir],
                     "no valid secret-key")
         h.start_fails(ep + ["--curve-secret", keys.server_sec], "--controllers")
+        h.start_fails(ep + ["--observers", ctl_dir],
+                      "tissued serve: --observers goes with --curve-secret and --controllers\n")
         bad = os.path.join(ctl_dir, "broken.key")
         with open(bad, "w") as f:
             f.write('curve\n    public-key = "not a z85 key"\n')
