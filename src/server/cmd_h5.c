@@ -278,8 +278,10 @@ static int record_start(td_server *srv, const cJSON *params, cJSON **result, srv
 int srv_cmd_record(td_server *srv, const cJSON *params, const srv_call *call, cJSON **result,
                   srv_rpc_error *err)
 {
+    /* The dispatcher has checked "action" against the spec's choices (protocol/commands/
+       record.json: required, start|stop|status): anything else is this file's bug. */
     const cJSON *action = cJSON_GetObjectItemCaseSensitive(params, "action");
-    const char *a = cJSON_IsString(action) ? action->valuestring : "status";
+    const char *a = cJSON_IsString(action) ? action->valuestring : "(none)";
     srv_h5 *h = srv->h5;
     if (strcmp(a, "start") == 0)
         return record_start(srv, params, result, err);
@@ -315,8 +317,9 @@ int srv_cmd_record(td_server *srv, const cJSON *params, const srv_call *call, cJ
     }
     char clean[64];
     jr_sanitize(a, clean, sizeof clean, 48);
-    srv_rpc_error_set(err, JR_INVALID_PARAMS, "action must be start, stop or status (got \"%s\")",
-                     clean);
+    srv_log(&srv->log, TD_LOG_ERROR, "record: action \"%s\" passed the spec's check but has no "
+            "handler", clean);
+    srv_rpc_error_set(err, JR_INTERNAL_ERROR, "record: action \"%s\" has no handler", clean);
     return -1;
 }
 

@@ -50,7 +50,6 @@ typedef struct {
 struct srv_call {
     const srv_peer *peer;
     const cJSON *id;    /* NULL for notifications */
-    bool in_batch;      /* deferred replies are refused inside a batch */
 };
 
 const srv_command *srv_command_table(int *n);

@@ -412,7 +412,7 @@ static cJSON *dispatch_one(td_server *srv, const srv_peer *peer, const cJSON *ob
     /* Handlers always see an object: absent params are an empty one. */
     cJSON *no_params = req.params ? NULL : cJSON_CreateObject();
     const cJSON *params = req.params ? req.params : no_params;
-    srv_call call = {.peer = peer, .id = req.id, .in_batch = in_batch};
+    srv_call call = {.peer = peer, .id = req.id};
     cJSON *result = NULL;
     log_command(srv, peer, cmd);
     int rc = params ? cmd->handler(srv, params, &call, &result, &err)

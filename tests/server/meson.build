@@ -31,6 +31,11 @@ test_jsonrpc = executable('test_jsonrpc', 'test_jsonrpc.c',
   include_directories : test_inc, dependencies : [server_dep])
 test('server_jsonrpc', test_jsonrpc, suite : 'server', timeout : 30)
 
+# A param's choices (protocol/commands/) and its handler's branches agree (record's action).
+test_command_choices = executable('test_command_choices', 'test_command_choices.c',
+  include_directories : test_inc, dependencies : [server_dep])
+test('server_command_choices', test_command_choices, suite : 'server', timeout : 30)
+
 # The request fuzz target as a replay driver (every prefix of each corpus file),
 # and the short libFuzzer run (clang; skips with a message when it is missing).
 fuzz_server_replay = executable('fuzz_server_replay', 'fuzz_server.c',
