@@ -2,26 +2,176 @@
 #include "tissued/scene.h"
 
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 /*
  * A number printed with the fewest digits that read back as exactly the
  * same double. cJSON's own printing stops at 15 digits when that is merely
  * close (0.0016681021210511197 became 0.00166810212105112), which loses the
  * last bits of every sample.
+ *
+ * The rule (the output format of every sample ever written): "%.15g" if it reads back
+ * exactly, else "%.16g" if it does, else "%.17g". print_slow is that rule with snprintf
+ * and strtod (up to three of each: most of a stress message's cost to the server);
+ * print_fast gets the same bytes with integer arithmetic where it can.
  */
+static int print_slow(double v, char *buf, size_t size)
+{
+    int n = 0;
+    for (int digits = 15; digits <= 17; digits++) {
+        n = snprintf(buf, size, "%.*g", digits, v);
+        if (strtod(buf, NULL) == v)
+            break;
+    }
+    return n;
+}
+
+#ifdef __SIZEOF_INT128__
+__extension__ typedef unsigned __int128 u128;
+
+static u128 pow10_u128(int k) /* 10^k, 0 <= k <= 38 */
+{
+    static const uint64_t p[20] = {1, 10, 100, 1000, 10000, 100000, 1000000, 10000000, 100000000,
+                                   1000000000, 10000000000, 100000000000, 1000000000000,
+                                   10000000000000, 100000000000000, 1000000000000000,
+                                   10000000000000000, 100000000000000000, 1000000000000000000,
+                                   10000000000000000000u};
+    return k < 20 ? p[k] : (u128)p[19] * p[k - 19];
+}
+
+/* "%.<n>g" of the n-digit decimal d (d < 10^n, or d == 10^n after a carry) times
+   10^(x10 - n + 1): the leading digit's decimal exponent is x10. Trailing zeros dropped. */
+static int format_g(char *out, bool neg, uint64_t d, int n, int x10)
+{
+    char dig[24];
+    for (int i = n - 1; i >= 0; i--, d /= 10)
+        dig[i] = (char)('0' + d % 10);
+    if (d) { /* rounding carried into a new digit: 10^n, one exponent up */
+        dig[0] = '1';
+        for (int i = 1; i < n; i++)
+            dig[i] = '0';
+        x10++;
+    }
+    int nd = n;
+    while (nd > 1 && dig[nd - 1] == '0')
+        nd--;
+    char *o = out;
+    if (neg)
+        *o++ = '-';
+    if (x10 < -4 || x10 >= n) {
+        *o++ = dig[0];
+        if (nd > 1) {
+            *o++ = '.';
+            for (int i = 1; i < nd; i++)
+                *o++ = dig[i];
+        }
+        o += sprintf(o, "e%c%02d", x10 < 0 ? '-' : '+', x10 < 0 ? -x10 : x10);
+    } else if (x10 >= 0) {
+        for (int i = 0; i <= x10; i++)
+            *o++ = i < nd ? dig[i] : '0';
+        if (nd > x10 + 1) {
+            *o++ = '.';
+            for (int i = x10 + 1; i < nd; i++)
+                *o++ = dig[i];
+        }
+    } else {
+        *o++ = '0';
+        *o++ = '.';
+        for (int i = 0; i < -x10 - 1; i++)
+            *o++ = '0';
+        for (int i = 0; i < nd; i++)
+            *o++ = dig[i];
+    }
+    *o = '\0';
+    return (int)(o - out);
+}
+
+/*
+ * The same bytes as print_slow for normal doubles from about 1e-5 to 1e20 (all a sample
+ * holds in practice), with no snprintf/strtod: |v| = m 2^e is scaled exactly to
+ * A / 2^s = |v| 10^k (A < 2^125) so that q = floor(|v| 10^k) has at least 17 digits.
+ * Rounding q (and the remainder) to n digits is what printf does (to nearest, ties to
+ * even); the rounded value reads back as v exactly when it lies inside v's rounding
+ * interval, half an ulp each side (a quarter below a power of two), its ends included
+ * when m is even (strtod's ties to even). Returns 0 where it does not apply.
+ */
+static int print_fast(double v, char *out)
+{
+    uint64_t bits;
+    memcpy(&bits, &v, sizeof bits);
+    bool neg = bits >> 63;
+    int be = (int)((bits >> 52) & 0x7ff);
+    uint64_t frac = bits & ((UINT64_C(1) << 52) - 1);
+    if (be == 0 && frac == 0) {
+        strcpy(out, neg ? "-0" : "0");
+        return neg ? 2 : 1;
+    }
+    if (be == 0 || be == 0x7ff) /* subnormal, inf, nan */
+        return 0;
+    uint64_t m = frac | (UINT64_C(1) << 52);
+    int e = be - 1075;
+    int epos = e > 0 ? e : 0, s = e < 0 ? -e : 0;
+    if (epos > 70 || s > 124)
+        return 0;
+    /* floor(log10 |v|) >= floor((e + 52) log10 2) =: d, so k = 16 - d gives q >= 10^16 */
+    int k = 16 - (int)floor((e + 52) * 0.30102999566398114);
+    if (k < 0)
+        k = 0;
+    if (k > 38)
+        return 0;
+    u128 scale = pow10_u128(k);
+    u128 mv = (u128)m << epos, A;
+    if (__builtin_mul_overflow(mv, scale, &A) || (A >> 125) != 0)
+        return 0;
+    u128 q = A >> s, rem = A - (q << s);
+    int L = 17;
+    while (L < 38 && q >= pow10_u128(L))
+        L++;
+    if (q < pow10_u128(16))
+        return 0;
+    u128 U = scale << epos; /* one ulp of v, in the units of A */
+    bool m_even = (m & 1) == 0, low_gap_half = frac == 0 && be > 1;
+    for (int n = 15; n <= 17; n++) {
+        int t = L - n;
+        u128 unit = pow10_u128(t), hi = q / unit, lo = q - hi * unit;
+        bool up;
+        if (t == 0) { /* the tail is rem / 2^s against 1/2 */
+            u128 twice = rem << 1, one = s ? (u128)1 << s : 1;
+            up = s && (twice > one || (twice == one && (hi & 1)));
+        } else {
+            u128 half = unit / 2;
+            up = lo > half || (lo == half && (rem > 0 || (hi & 1)));
+        }
+        u128 d = hi + (up ? 1 : 0);
+        /* candidate minus v, in the units of A */
+        u128 cand = (d * unit) << s;
+        bool below = cand < A;
+        u128 diff = below ? A - cand : cand - A;
+        u128 lim = U, gap = below && low_gap_half ? diff << 2 : diff << 1;
+        if (gap < lim || (gap == lim && m_even))
+            return format_g(out, neg, (uint64_t)d, n, L - 1 - k);
+    }
+    return 0; /* 17 digits always read back: not reached */
+}
+#else
+static int print_fast(double v, char *out)
+{
+    return 0;
+}
+#endif
+
 cJSON *td_sample_number(double v)
 {
     if (!isfinite(v)) /* JSON has no NaN/inf; the engine never hands them out */
         return cJSON_CreateNull();
     char buf[40];
-    for (int digits = 15; digits <= 17; digits++) {
-        snprintf(buf, sizeof buf, "%.*g", digits, v);
-        if (strtod(buf, NULL) == v)
-            break;
-    }
+    if (!print_fast(v, buf))
+        print_slow(v, buf, sizeof buf);
     return cJSON_CreateRaw(buf);
 }
 

@@ -7,6 +7,10 @@ test_schedule = executable('test_schedule', 'test_schedule.c',
   include_directories : test_inc, dependencies : [scene_dep])
 test('schedule_stages', test_schedule, suite : 'scene', timeout : 60)
 
+test_sample_number = executable('test_sample_number', 'test_sample_number.c',
+  include_directories : test_inc, dependencies : [scene_dep])
+test('sample_number', test_sample_number, suite : 'scene', timeout : 60)
+
 # `tissued run` end to end.
 test('run_cli', python3_debian,
   args : [files('test_run.py'), tissued_exe, meson.project_source_root()],
