@@ -172,22 +172,34 @@ static int cell_pass(const td_sim *s, double *area, double *perim, bool motile, 
     int bad = -1;
     for (int c = c0; c < c1; c++) {
         const int *ce = s->cell_e + (size_t)c * (size_t)s->stride;
-        int m = s->cell_nv[c];
-        td_v2 XY = {0, 0};
-        double twiceA = 0, P = 0;
-        for (int i = 0; i < m; i++) {
-            int k = ce[i];
+        int m = s->cell_nv[c]; /* >= 3: checked on import, kept by the T1s */
+        /* Shoelace over the fan from vertex 0: X_i = e_0 + ... + e_{i-1} and
+           2A = sum X_i x e_i for i = 1 .. m-2 (the terms i = 0 and m-1 vanish
+           on a closed cell: X_0 = 0, X_{m-1} = -e_{m-1}). The cross products
+           accumulate as one (X dy, Y dx) pair, subtracted once at the end. */
+        int k = ce[0];
+        td_v2 XY = es[k], acc = {0, 0};
+        double P = len[k >> 1];
+        for (int i = 1; i < m - 1; i++) {
+            k = ce[i];
             td_v2 d = es[k];
-            /* (X dy, Y dx): twiceA += X dy - Y dx, as the scalar chain */
-            td_v2 q = XY * td_v2_swap(d);
-            twiceA += q[0] - q[1];
+            acc += XY * td_v2_swap(d);
             XY += d;
             P += len[k >> 1];
         }
-        double A = 0.5 * twiceA;
+        k = ce[m - 1];
+        P += len[k >> 1];
+        XY += es[k];
+        double A = 0.5 * (acc[0] - acc[1]);
         area[c] = A;
         perim[c] = P;
-        if (!(A > 0.0) || !isfinite(A) || !isfinite(P)) {
+        /* The chain must close: it does not where the cell spans more than half
+           the box and a minimum image picks another image (the fan's area is
+           then meaningless; step.c's fail_area names that cause). A non-finite
+           edge fails this test too (c2 is then NaN or infinite). */
+        td_v2 q = XY * XY;
+        double c2 = q[0] + q[1];
+        if (!(A > 0.0 && A <= 1.7976931348623157e308 && c2 <= 1e-12)) {
             if (bad < 0)
                 bad = c;
             A = s->A0[c]; /* keep the forces finite; the evaluation is rejected anyway */
@@ -198,21 +210,22 @@ static int cell_pass(const td_sim *s, double *area, double *perim, bool motile, 
     }
     if (motile) {
         const double *th = s->theta;
-        double *restrict nx = sc->nx, *restrict ny = sc->ny;
+        /* the pairs as doubles: GCC does not vectorise loads or stores of
+           vector-extension types in a loop */
+        double *restrict n = (double *)sc->n;
         double big = 0;
         for (int c = c0; c < c1; c++)
             big = fabs(th[c]) > big ? fabs(th[c]) : big;
         if (big < 1e6) /* always, unless an imported angle is huge: the loop vectorises */
-            for (int c = c0; c < c1; c++)
-                td_sincos_small(th[c], &ny[c], &nx[c]);
+            for (int c = c0; c < c1; c++) {
+                double sn, cs;
+                td_sincos_small(th[c], &sn, &cs);
+                n[2 * c] = cs;
+                n[2 * c + 1] = sn;
+            }
         else
             for (int c = c0; c < c1; c++)
-                td_sincos(th[c], &ny[c], &nx[c]);
-        td_v2 *restrict n = sc->n;
-        for (int c = c0; c < c1; c++) {
-            td_v2 v = {nx[c], ny[c]};
-            n[c] = v;
-        }
+                td_sincos(th[c], &n[2 * c + 1], &n[2 * c]);
     }
     return bad;
 }
@@ -267,7 +280,8 @@ static void vertex_pass(const td_sim *s, td_forces *f, bool motile, int v0, int 
     }
     const td_v2 *ml = c->ml;
     const double *len = c->len;
-    double *restrict mx = f->mx, *restrict my = f->my, *restrict ls = f->lsum;
+    const double vw = s->p.v * s->p.motility_weight_sum;
+    double *restrict wx = f->wx, *restrict wy = f->wy;
     for (int v = v0; v < v1; v++) {
         int k0 = ve[3 * v], k1 = ve[3 * v + 1], k2 = ve[3 * v + 2];
         td_v2 F = fe[k0] + fe[k1] + fe[k2];
@@ -277,9 +291,11 @@ static void vertex_pass(const td_sim *s, td_forces *f, bool motile, int v0, int 
         k1 >>= 1;
         k2 >>= 1;
         td_v2 M = ml[k0] + ml[k1] + ml[k2];
-        mx[v] = M[0];
-        my[v] = M[1];
-        ls[v] = 2.0 * (len[k0] + len[k1] + len[k2]); /* each edge counts in both its cells */
+        /* each edge counts in both its cells */
+        double scale = vw / (2.0 * (len[k0] + len[k1] + len[k2]));
+        td_v2 W = F + scale * M;
+        wx[v] = W[0];
+        wy[v] = W[1];
     }
 }
 

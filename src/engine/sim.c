@@ -9,9 +9,8 @@ static void forces_free(td_forces *f)
 {
     free(f->fx);
     free(f->fy);
-    free(f->mx);
-    free(f->my);
-    free(f->lsum);
+    free(f->wx);
+    free(f->wy);
     free(f->near);
 }
 
@@ -20,19 +19,18 @@ static bool forces_alloc(td_forces *f, int nv)
     size_t n = (size_t)nv;
     f->fx = calloc(n, sizeof(double));
     f->fy = calloc(n, sizeof(double));
-    f->mx = calloc(n, sizeof(double));
-    f->my = calloc(n, sizeof(double));
-    f->lsum = calloc(n, sizeof(double));
+    f->wx = calloc(n, sizeof(double));
+    f->wy = calloc(n, sizeof(double));
     f->near_cap = 64;
     f->n_near = 0;
     f->near_complete = false;
     f->near = malloc(2 * (size_t)f->near_cap * sizeof(int));
-    return f->fx && f->fy && f->mx && f->my && f->lsum && f->near;
+    return f->fx && f->fy && f->wx && f->wy && f->near;
 }
 
 static void scratch_free(td_scratch *c)
 {
-    double **all[] = {&c->len, &c->inv, &c->nx, &c->ny};
+    double **all[] = {&c->len, &c->inv};
     for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
         free(*all[i]);
     td_v2 **pairs[] = {&c->es, &c->fe, &c->ml, &c->pt, &c->n};
@@ -44,12 +42,9 @@ static void scratch_free(td_scratch *c)
 static bool scratch_alloc(td_scratch *c, size_t N, size_t E)
 {
     double **edge[] = {&c->len, &c->inv};
-    double **cell[] = {&c->nx, &c->ny};
     bool ok = true;
     for (size_t i = 0; i < sizeof edge / sizeof edge[0]; i++)
         ok = (*edge[i] = calloc(E, sizeof(double))) && ok;
-    for (size_t i = 0; i < sizeof cell / sizeof cell[0]; i++)
-        ok = (*cell[i] = calloc(N, sizeof(double))) && ok;
     /* malloc's 16-byte alignment is what td_v2 needs */
     ok = (c->es = calloc(2 * E, sizeof(td_v2))) && ok;
     ok = (c->fe = calloc(2 * E, sizeof(td_v2))) && ok;

@@ -33,8 +33,11 @@
 /* Per-vertex accumulators of one force evaluation (struct of arrays). */
 typedef struct {
     double *fx, *fy;   /* elastic force */
-    double *mx, *my;   /* sum over the vertex's cells of l_i * n_i */
-    double *lsum;      /* sum over the vertex's cells of l_i (= 2 L_T) */
+    /* With motility (v != 0): the elastic force plus v w sum_i l_i n_i / sum_i l_i
+       over the vertex's cells (l_i the cell's two edges at the vertex, n_i its
+       polarity, w the motility weight sum): zeta times the velocity. Written by
+       the force evaluation so that the move reads two arrays, not five. */
+    double *wx, *wy;
     /* Edges (a < b pairs) shorter than the near-T1 threshold when these
        forces were evaluated: the only edges that can fall below l_T1 during
        the next move (see td_near_threshold). */
@@ -84,7 +87,6 @@ typedef struct {
     td_v2 *ml;                       /* |e| (n_left + n_right) */
     td_v2 *pt;                       /* per cell: (kA (A - A0), kP (P - P0)) */
     td_v2 *n;                        /* per cell: the polarity (cos, sin) */
-    double *nx, *ny;                 /* the same, as the vectorised sin/cos loop writes it */
     int *near_e;                     /* threaded near scan: part k's edges from its range start */
 } td_scratch;
 

@@ -124,12 +124,7 @@ static td_status fail_move(td_sim *s, td_error *err, int64_t stepno, const move_
 /* Non-affine velocity of vertex i from forces f: (F + v sum w n) / zeta. */
 static inline void velocity(const td_sim *s, const td_forces *f, int i, double *ux, double *uy)
 {
-    double fx = f->fx[i], fy = f->fy[i];
-    if (s->p.v != 0.0) {
-        double scale = s->p.v * s->p.motility_weight_sum / f->lsum[i];
-        fx += scale * f->mx[i];
-        fy += scale * f->my[i];
-    }
+    double fx = s->p.v != 0.0 ? f->wx[i] : f->fx[i], fy = s->p.v != 0.0 ? f->wy[i] : f->fy[i];
     if (s->p.zeta != 1.0) {
         fx /= s->p.zeta;
         fy /= s->p.zeta;
@@ -226,19 +221,14 @@ static double move_euler_range(const td_sim *s, double h, const td_box *box_new,
                                double *restrict yo, double *restrict d2, double lim2, int v0, int v1)
 {
     const td_forces *f = &s->fbuf[s->fcur];
-    const double *fx = f->fx, *fy = f->fy, *mx = f->mx, *my = f->my, *ls = f->lsum;
+    const bool motile = s->p.v != 0.0;
+    const double *wx = motile ? f->wx : f->fx, *wy = motile ? f->wy : f->fy;
     const move_ctx c = {s->x, s->y, xo, yo, d2, h * s->p.shear_rate, 0.5 * s->Ly,
                         box_new->Lx, box_new->Ly, box_new->delta, lim2};
-    const double hz = h / s->p.zeta, vw = s->p.v * s->p.motility_weight_sum;
+    const double hz = h / s->p.zeta;
     double over = 0.0;
-    if (s->p.v != 0.0)
-        for (int i = v0; i < v1; i++) {
-            double scale = vw / ls[i];
-            over += move_one(&c, i, hz * (fx[i] + scale * mx[i]), hz * (fy[i] + scale * my[i]));
-        }
-    else
-        for (int i = v0; i < v1; i++)
-            over += move_one(&c, i, hz * fx[i], hz * fy[i]);
+    for (int i = v0; i < v1; i++)
+        over += move_one(&c, i, hz * wx[i], hz * wy[i]);
     return over;
 }
 
