@@ -36,6 +36,13 @@ void td_pool_run(td_pool *pool, td_pool_fn fn, void *arg, int nparts);
    is the caller), so that runs which split the same data alike keep each
    range in one core's cache. For equal parts; a slow part is not shared out. */
 void td_pool_run_static(td_pool *pool, td_pool_fn fn, void *arg, int nparts);
+/* The same cut into n contiguous ranges of parts, range t begun by thread t
+   from its front (the caller is thread 0); a thread done with its own range
+   takes the parts left in the others' ranges from their back ends. Each core
+   keeps its range in its cache from run to run (as static), and a core that
+   runs slower, or starts late, does not hold up the run: for many small
+   parts (say 16 per thread). */
+void td_pool_run_ranges(td_pool *pool, td_pool_fn fn, void *arg, int nparts);
 
 /* Processors available to this process (sched affinity), at least 1. */
 int td_pool_cpu_count(void);

@@ -315,8 +315,8 @@ typedef struct {
     bool motile;
     double near_threshold;
     int pass, nparts;
-    int bad[TD_POOL_MAX_THREADS];
-    int n_near[TD_POOL_MAX_THREADS];
+    int bad[TD_MAX_PARTS];
+    int n_near[TD_MAX_PARTS];
 } force_job;
 
 static void force_part(void *arg, int k)
@@ -358,7 +358,7 @@ int td_compute_forces(const td_sim *s, const double *x, const double *y, const t
            arithmetic is the same whichever part holds it: results do not
            depend on the number of parts. */
         force_job j = {s, x, y, box, f, area, perim, motile, near_threshold, 0, nparts, {0}, {0}};
-        td_pool_run_static(s->pool, force_part, &j, nparts);
+        td_pool_run_ranges(s->pool, force_part, &j, nparts);
         /* the parts' near edges in part order: the list one scan makes */
         for (int k = 0; k < nparts && near_threshold >= 0.0; k++) {
             const int *found = s->sc.near_e + part_start(E, k, nparts);
@@ -367,11 +367,11 @@ int td_compute_forces(const td_sim *s, const double *x, const double *y, const t
                     f->near_complete = false;
         }
         j.pass = 1;
-        td_pool_run_static(s->pool, force_part, &j, nparts);
+        td_pool_run_ranges(s->pool, force_part, &j, nparts);
         j.pass = 2;
-        td_pool_run_static(s->pool, force_part, &j, nparts);
+        td_pool_run_ranges(s->pool, force_part, &j, nparts);
         j.pass = 3;
-        td_pool_run_static(s->pool, force_part, &j, nparts);
+        td_pool_run_ranges(s->pool, force_part, &j, nparts);
         for (int k = 0; k < nparts; k++)
             if (j.bad[k] >= 0)
                 return j.bad[k]; /* the lowest bad cell, as in one part */

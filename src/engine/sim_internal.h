@@ -157,12 +157,24 @@ struct td_sim {
     int n_journal, journal_cap;
 };
 
-/* Parts a pass is split into: the pool's threads for a large tissue, else 1. */
+/* Parts a threaded pass is split into, per thread: small enough that the
+   faster core can take over the tail of a slower one's range (td_pool_run_ranges),
+   large enough that claiming a part costs little against its work. */
+#define TD_PARTS_PER_THREAD 16
+/* Most parts of one pass (the per-part results live on the stack). */
+#define TD_MAX_PARTS 1024
+
+/* Parts a pass is split into: 1 unless the tissue is threaded. Results never
+   depend on it (fixed arithmetic per element, reductions in element order). */
 static inline int td_sim_parts(const td_sim *s)
 {
     if (!s->pool || s->n_cells < s->threads_min_cells)
         return 1;
-    return td_pool_threads(s->pool);
+    int n = td_pool_threads(s->pool);
+    if (n <= 1)
+        return 1;
+    n *= TD_PARTS_PER_THREAD;
+    return n < TD_MAX_PARTS ? n : TD_MAX_PARTS;
 }
 
 static inline td_box td_sim_box(const td_sim *s)

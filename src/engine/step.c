@@ -243,7 +243,7 @@ typedef struct {
     const td_box *box;
     double *xo, *yo;
     int nparts;
-    double over[TD_POOL_MAX_THREADS];
+    double over[TD_MAX_PARTS];
 } move_job;
 
 static void move_part(void *arg, int k)
@@ -261,7 +261,7 @@ static move_report move_euler(td_sim *s, double h, const td_box *box_new, double
     int nparts = td_sim_parts(s);
     if (nparts > 1) {
         move_job j = {s, h, limit * limit, box_new, xo, yo, nparts, {0}};
-        td_pool_run_static(s->pool, move_part, &j, nparts);
+        td_pool_run_ranges(s->pool, move_part, &j, nparts);
         for (int k = 0; k < nparts; k++)
             over += j.over[k];
     } else {
@@ -443,7 +443,7 @@ static void polarity_noise(td_sim *s, double h)
     } else {
         noise_job j = {s, amp, th_new, td_rng_next(&s->rng)};
         if (td_sim_parts(s) > 1)
-            td_pool_run(s->pool, noise_part, &j, nblocks);
+            td_pool_run_ranges(s->pool, noise_part, &j, nblocks);
         else
             for (int k = 0; k < nblocks; k++)
                 noise_part(&j, k);

@@ -9,6 +9,13 @@
  * thread 0): a caller whose runs split the same data the same way keeps
  * each range in one core's cache from run to run.
  *
+ * td_pool_run_ranges cuts the parts into n contiguous ranges, range t begun
+ * by thread t from its front; a thread done with its own range takes the
+ * other ranges' parts from their back ends. Each thread keeps its range in
+ * its cache from run to run, and a core that runs slower (this project's
+ * 2-core VM has one vCPU at 0.55 to 1.0 of the other's speed, changing over
+ * seconds) is relieved of its range's tail instead of holding up the run.
+ *
  * Waiting spins briefly (a step of a large tissue is a few fork-joins
  * hundreds of microseconds apart, and waking a sleeping thread costs tens
  * of microseconds), then sleeps on a condition variable, so an idle pool
@@ -22,12 +29,19 @@
 #include <sched.h>
 #include <stdatomic.h>
 #include <stdbool.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 /* Spins before sleeping (each a load and a pause: some tens of microseconds). */
 #define POOL_SPINS 2000
+
+/* One thread's range of a ranges run: (front << 32) | back, back exclusive;
+   the owner takes the front, others the back. A cache line of its own. */
+typedef struct {
+    _Alignas(64) atomic_ullong fb;
+} pool_range;
 
 typedef struct {
     struct td_pool *pool;
@@ -48,7 +62,8 @@ struct td_pool {
     td_pool_fn fn;
     void *arg;
     int nparts;
-    bool fixed;             /* this run: part k on thread k mod n */
+    int mode;               /* this run: POOL_DYNAMIC, POOL_STATIC or POOL_RANGES */
+    pool_range *ranges;     /* n, for POOL_RANGES */
     atomic_bool stop;
 };
 
@@ -57,6 +72,50 @@ static inline void cpu_relax(void)
 #if defined(__x86_64__) || defined(__i386__)
     __builtin_ia32_pause();
 #endif
+}
+
+enum { POOL_DYNAMIC, POOL_STATIC, POOL_RANGES };
+
+static void claim_parts(td_pool *p);
+
+/* Take the front (own) or back (other's) part of range r; -1 when it is empty. */
+static int range_take(pool_range *r, bool front)
+{
+    unsigned long long old = atomic_load(&r->fb);
+    for (;;) {
+        unsigned f = (unsigned)(old >> 32), b = (unsigned)(old & 0xffffffffu);
+        if (f >= b)
+            return -1;
+        unsigned long long nw = front ? ((unsigned long long)(f + 1) << 32) | b
+                                      : ((unsigned long long)f << 32) | (b - 1);
+        if (atomic_compare_exchange_weak(&r->fb, &old, nw))
+            return (int)(front ? f : b - 1);
+    }
+}
+
+/* Thread t of a ranges run: its own range, then the others' from their ends. */
+static void run_ranges(td_pool *p, int t)
+{
+    int k;
+    while ((k = range_take(&p->ranges[t], true)) >= 0)
+        p->fn(p->arg, k);
+    for (int i = 1; i < p->n; i++) {
+        pool_range *r = &p->ranges[(t + i) % p->n];
+        while ((k = range_take(r, false)) >= 0)
+            p->fn(p->arg, k);
+    }
+}
+
+/* Thread t's share of the current run. */
+static void run_share(td_pool *p, int t)
+{
+    if (p->mode == POOL_STATIC)
+        for (int k = t; k < p->nparts; k += p->n)
+            p->fn(p->arg, k);
+    else if (p->mode == POOL_RANGES)
+        run_ranges(p, t);
+    else
+        claim_parts(p);
 }
 
 static void claim_parts(td_pool *p)
@@ -95,11 +154,7 @@ static void *worker(void *arg)
         if (atomic_load(&p->stop))
             return NULL;
         seen = atomic_load(&p->gen);
-        if (p->fixed)
-            for (int k = wa->index; k < p->nparts; k += p->n)
-                p->fn(p->arg, k);
-        else
-            claim_parts(p);
+        run_share(p, wa->index);
         if (atomic_fetch_sub(&p->active, 1) == 1) {
             pthread_mutex_lock(&p->mu);
             pthread_cond_signal(&p->done);
@@ -117,9 +172,12 @@ td_pool *td_pool_create(int nthreads, char *msg, int msg_size)
     }
     td_pool *p = calloc(1, sizeof *p);
     if (!p || (nthreads > 1 && (!(p->threads = calloc((size_t)nthreads - 1, sizeof(pthread_t))) ||
-                                !(p->args = calloc((size_t)nthreads - 1, sizeof(worker_arg)))))) {
-        if (p)
+                                !(p->args = calloc((size_t)nthreads - 1, sizeof(worker_arg))))) ||
+        !(p->ranges = aligned_alloc(sizeof(pool_range), (size_t)nthreads * sizeof(pool_range)))) {
+        if (p) {
             free(p->threads);
+            free(p->args);
+        }
         free(p);
         snprintf(msg, (size_t)msg_size, "threads: out of memory for a pool of %d", nthreads);
         return NULL;
@@ -163,6 +221,7 @@ void td_pool_free(td_pool *p)
     pthread_cond_destroy(&p->done);
     free(p->threads);
     free(p->args);
+    free(p->ranges);
     free(p);
 }
 
@@ -171,7 +230,7 @@ int td_pool_threads(const td_pool *p)
     return p ? p->n : 1;
 }
 
-static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, bool fixed)
+static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, int mode)
 {
     if (!p || p->n == 1 || nparts <= 1) {
         for (int k = 0; k < nparts; k++)
@@ -181,7 +240,13 @@ static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, bool fixed)
     p->fn = fn;
     p->arg = arg;
     p->nparts = nparts;
-    p->fixed = fixed;
+    p->mode = mode;
+    if (mode == POOL_RANGES)
+        for (int t = 0; t < p->n; t++) {
+            unsigned long long f = (unsigned long long)((int64_t)nparts * t / p->n);
+            unsigned long long b = (unsigned long long)((int64_t)nparts * (t + 1) / p->n);
+            atomic_store(&p->ranges[t].fb, (f << 32) | b);
+        }
     atomic_store(&p->next, 0);
     atomic_store(&p->active, p->n - 1);
     atomic_fetch_add(&p->gen, 1);
@@ -190,11 +255,7 @@ static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, bool fixed)
         pthread_cond_broadcast(&p->wake);
         pthread_mutex_unlock(&p->mu);
     }
-    if (fixed)
-        for (int k = 0; k < nparts; k += p->n)
-            fn(arg, k);
-    else
-        claim_parts(p);
+    run_share(p, 0);
     int spins = 0;
     while (atomic_load(&p->active) != 0 && spins < POOL_SPINS) {
         cpu_relax();
@@ -208,12 +269,17 @@ static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, bool fixed)
 
 void td_pool_run(td_pool *p, td_pool_fn fn, void *arg, int nparts)
 {
-    run(p, fn, arg, nparts, false);
+    run(p, fn, arg, nparts, POOL_DYNAMIC);
 }
 
 void td_pool_run_static(td_pool *p, td_pool_fn fn, void *arg, int nparts)
 {
-    run(p, fn, arg, nparts, true);
+    run(p, fn, arg, nparts, POOL_STATIC);
+}
+
+void td_pool_run_ranges(td_pool *p, td_pool_fn fn, void *arg, int nparts)
+{
+    run(p, fn, arg, nparts, POOL_RANGES);
 }
 
 int td_pool_cpu_count(void)

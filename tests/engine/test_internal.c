@@ -257,7 +257,7 @@ static void test_threads(void)
             CHECK(td_sim_step(s[t], 100, &err) == TD_OK, "%d threads: %s", t + 1, err.msg);
     td_view v;
     td_sim_view(s[0], &v);
-    CHECK(td_sim_parts(s[2]) == 3, "the threaded passes are not taken");
+    CHECK(td_sim_parts(s[2]) == 3 * TD_PARTS_PER_THREAD, "the threaded passes are not taken");
     CHECK(v.t1_count > 10, "needs T1s to compare (got %lld)", (long long)v.t1_count);
     printf("%lld T1s\n", (long long)v.t1_count);
     same_state(s[0], s[1], "1 vs 2 threads");

@@ -1,5 +1,7 @@
 /* The worker pool: every part runs exactly once per run, for any thread and
-   part counts, runs do not overlap, and bad sizes are refused. */
+   part counts and each way of running (dynamic, static, ranges), runs do not
+   overlap, and bad sizes are refused. A ranges run whose caller is held up
+   in its first part has its range's other parts taken by the other threads. */
 #include "check.h"
 #include "tissued/pool.h"
 
@@ -8,6 +10,7 @@
 #include <stdbool.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 typedef struct {
     atomic_int *hits;
@@ -25,6 +28,80 @@ static void part(void *arg, int k)
     j->who[k] = pthread_self();
     atomic_store(&j->last_run[k], j->run);
     atomic_fetch_sub(&j->running, 1);
+}
+
+/* A ranges run whose caller stalls in its first part until every other part
+   has run: only the other threads can run the rest of the caller's range.
+   The other threads' own parts wait until the caller is in its first part, so
+   that none of them can take the caller's range before it starts. */
+typedef struct {
+    pthread_t caller;
+    atomic_int done;     /* parts finished */
+    atomic_int by_caller;
+    atomic_int timed_out;
+    pthread_t who[64];
+    int nparts, own0;    /* parts; the caller's range is [0, own0) */
+} stall_job;
+
+static double seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* Wait (bounded only so that a broken pool fails instead of hanging) until *v >= want. */
+static void wait_at_least(stall_job *j, atomic_int *v, int want)
+{
+    double t0 = seconds();
+    while (atomic_load(v) < want)
+        if (seconds() - t0 > 60.0) {
+            atomic_store(&j->timed_out, 1);
+            return;
+        }
+}
+
+static void stall_part(void *arg, int k)
+{
+    stall_job *j = arg;
+    j->who[k] = pthread_self();
+    if (pthread_equal(pthread_self(), j->caller)) {
+        atomic_fetch_add(&j->by_caller, 1);
+        wait_at_least(j, &j->done, j->nparts - 1);
+    } else if (k >= j->own0) {
+        wait_at_least(j, &j->by_caller, 1);
+    }
+    atomic_fetch_add(&j->done, 1);
+}
+
+static void test_steal(void)
+{
+    char msg[200];
+    int threads[] = {2, 3, 5};
+    for (size_t a = 0; a < sizeof threads / sizeof threads[0]; a++) {
+        td_pool *p = td_pool_create(threads[a], msg, (int)sizeof msg);
+        CHECK(p != NULL, "%s", msg);
+        if (!p)
+            continue;
+        for (int rep = 0; rep < 20; rep++) {
+            int n = 4 * threads[a] + rep % 3;
+            stall_job j = {.caller = pthread_self(), .nparts = n, .own0 = n / threads[a]};
+            atomic_init(&j.done, 0);
+            atomic_init(&j.by_caller, 0);
+            atomic_init(&j.timed_out, 0);
+            td_pool_run_ranges(p, stall_part, &j, j.nparts);
+            CHECK(!atomic_load(&j.timed_out), "%d threads: the caller's range was not taken over",
+                  threads[a]);
+            CHECK(atomic_load(&j.done) == j.nparts, "%d of %d parts ran", atomic_load(&j.done),
+                  j.nparts);
+            CHECK(atomic_load(&j.by_caller) == 1, "the stalled caller ran %d parts",
+                  atomic_load(&j.by_caller));
+            CHECK(pthread_equal(j.who[0], j.caller), "the caller did not begin its range");
+            for (int k = 1; k < j.own0; k++)
+                CHECK(!pthread_equal(j.who[k], j.caller), "part %d of the stalled caller's range", k);
+        }
+        td_pool_free(p);
+    }
 }
 
 int main(void)
@@ -58,9 +135,11 @@ int main(void)
                 pthread_t who[64];
                 job j = {hits, who, 0, rep, last};
                 atomic_init(&j.running, 0);
-                bool fixed = rep % 2 == 1;
+                bool fixed = rep % 3 == 1;
                 if (fixed)
                     td_pool_run_static(p, part, &j, n);
+                else if (rep % 3 == 2)
+                    td_pool_run_ranges(p, part, &j, n);
                 else
                     td_pool_run(p, part, &j, n);
                 /* on return every part has run once and none is still running */
@@ -92,6 +171,7 @@ int main(void)
         }
         td_pool_free(p);
     }
+    test_steal();
     printf("%s pool\n", check_failures ? "FAIL" : "ok");
     return check_failures ? 1 : 0;
 }
