@@ -116,6 +116,10 @@ td_status td_rec_snapshot_ens(td_rec *rec, td_sim *const *sims, int replicas, td
 td_status td_rec_log_params_ens(td_rec *rec, td_sim *const *sims, int replicas,
                                 const char *source, td_error *err);
 
+/* The HDF5 name of the sample table's quantity q (scene.h: td_sample_quantity_name), recorded
+   as /observables/<name>/value: "stress_xy" for "sxy", ...; NULL when q is out of range. */
+const char *td_rec_quantity_h5_name(int q);
+
 /* Counters for tests and status replies. */
 int td_rec_replicas(const td_rec *rec);
 int64_t td_rec_n_samples(const td_rec *rec);

@@ -21,19 +21,69 @@
 #include "tissued/h5.h"
 #include "tissued_build.h"
 
-/* Time-series datasets of the observables (all share one step and one time dataset). The
-   first OBS_N_REPLICA differ between replicas (with R > 1: value = the ensemble mean, plus se
-   and the per-replica values); strain and shear_rate are common to every replica. */
-enum {
-    OBS_SXX, OBS_SXY, OBS_SYY, OBS_SXX_AW, OBS_SXY_AW, OBS_SYY_AW, OBS_ENERGY, OBS_SHAPE,
-    OBS_MIN_AREA, OBS_AREA_SUM, OBS_STRAIN, OBS_SHEAR_RATE, OBS_N_DOUBLE
+/*
+ * The sample table's quantities (scene.h: td_sample_quantity_name, td_sample_quantity) under
+ * their HDF5 names, in the file's dataset-creation order (the table's differs: area_sum before
+ * min_area there). Every row of the table has exactly one row here: the count is checked when
+ * this compiles, the names when a recording is created (rec_match_quantities), and tests/h5's
+ * h5-quantities checks that each quantity's recorded value is the table's. t1_count, the
+ * table's last, is last here too: a separate dataset (int64 in a single run).
+ */
+static const struct {
+    const char *h5, *sample;
+} rec_quantities[] = {
+    {"stress_xx", "sxx"},       {"stress_xy", "sxy"},       {"stress_yy", "syy"},
+    {"stress_xx_aw", "sxx_aw"}, {"stress_xy_aw", "sxy_aw"}, {"stress_yy_aw", "syy_aw"},
+    {"energy", "energy"},       {"shape_index", "shape_index"}, {"min_area", "min_area"},
+    {"area_sum", "area_sum"},   {"t1_count", "t1_count"},
 };
-#define OBS_N_REPLICA OBS_STRAIN
+_Static_assert(sizeof rec_quantities / sizeof rec_quantities[0] == TD_SAMPLE_N_QUANTITIES,
+               "every quantity of the sample table (src/scene/sample.c) needs an HDF5 name here");
+
+/* Time-series datasets of the observables (all share one step and one time dataset). The
+   first OBS_N_REPLICA (rec_quantities but t1_count) differ between replicas (with R > 1:
+   value = the ensemble mean, plus se and the per-replica values); strain and shear_rate are
+   common to every replica. */
+enum {
+    OBS_N_REPLICA = TD_SAMPLE_N_QUANTITIES - 1,
+    OBS_STRAIN = OBS_N_REPLICA,
+    OBS_SHEAR_RATE,
+    OBS_N_DOUBLE
+};
 /* t1_count's index among the per-replica series (mean, se, replicas): after the doubles */
 #define OBS_T1 OBS_N_REPLICA
-static const char *const obs_names[OBS_N_DOUBLE] = {
-    "stress_xx", "stress_xy", "stress_yy", "stress_xx_aw", "stress_xy_aw", "stress_yy_aw",
-    "energy", "shape_index", "min_area", "area_sum", "strain", "shear_rate"};
+
+static const char *obs_name(int i)
+{
+    return i < OBS_N_REPLICA ? rec_quantities[i].h5 : i == OBS_STRAIN ? "strain" : "shear_rate";
+}
+
+const char *td_rec_quantity_h5_name(int q)
+{
+    const char *name = td_sample_quantity_name(q);
+    for (int i = 0; name && i < TD_SAMPLE_N_QUANTITIES; i++)
+        if (strcmp(rec_quantities[i].sample, name) == 0)
+            return rec_quantities[i].h5;
+    return NULL;
+}
+
+/* rec_quantities' rows as sample-table indices (out[i] = q), or -1 when a row names no
+   quantity of the table, two rows name the same one, or t1_count is not last in both. */
+static int rec_match_quantities(int out[TD_SAMPLE_N_QUANTITIES])
+{
+    for (int i = 0; i < TD_SAMPLE_N_QUANTITIES; i++) {
+        out[i] = -1;
+        for (int q = 0; q < TD_SAMPLE_N_QUANTITIES; q++)
+            if (strcmp(rec_quantities[i].sample, td_sample_quantity_name(q)) == 0)
+                out[i] = q;
+        for (int j = 0; j < i; j++)
+            if (out[j] == out[i])
+                return -1;
+        if (out[i] < 0)
+            return -1;
+    }
+    return out[OBS_T1] == TD_SAMPLE_N_QUANTITIES - 1 ? 0 : -1;
+}
 
 /* Per-cell snapshot fields under /particles/cells/<name>/value, shape [frame, N]. */
 enum { CF_A0, CF_P0, CF_AREA, CF_PERIM, CF_TENSION, CF_PRESSURE, CF_POLARITY, CF_N_DOUBLE };
@@ -70,6 +120,7 @@ struct td_rec {
     char *path;
     int replicas;
     int n_cells, n_vertices;
+    int quantity[TD_SAMPLE_N_QUANTITIES]; /* rec_quantities' rows as sample-table indices */
     int flush_every;
     double flush_seconds;
     int64_t n_samples, n_snapshots;
@@ -341,7 +392,7 @@ static int create_observables(td_rec *r)
         return -1;
     char name[128];
     for (int i = 0; i < OBS_N_DOUBLE; i++) {
-        snprintf(name, sizeof name, "observables/%s/value", obs_names[i]);
+        snprintf(name, sizeof name, "observables/%s/value", obs_name(i));
         if (td_h5_ext_create(&r->obs[i], f, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 1, NULL,
                              1024, -1) < 0)
             return -1;
@@ -356,7 +407,7 @@ static int create_observables(td_rec *r)
     /* chunks of about 1024 values, whatever R */
     hsize_t rows = R >= 1024 ? 1 : 1024 / R;
     for (int i = 0; ens && i <= OBS_N_REPLICA; i++) {
-        const char *n = i < OBS_N_REPLICA ? obs_names[i] : "t1_count";
+        const char *n = i < OBS_N_REPLICA ? obs_name(i) : "t1_count";
         bool t1 = i == OBS_T1;
         snprintf(name, sizeof name, "observables/%s/se", n);
         if (td_h5_ext_create(&r->obs_se[i], f, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, 1, NULL,
@@ -369,7 +420,7 @@ static int create_observables(td_rec *r)
     }
     const char *extra[] = {"t1_count", "stage"};
     for (int i = 0; i < OBS_N_DOUBLE + 2; i++) {
-        const char *n = i < OBS_N_DOUBLE ? obs_names[i] : extra[i - OBS_N_DOUBLE];
+        const char *n = i < OBS_N_DOUBLE ? obs_name(i) : extra[i - OBS_N_DOUBLE];
         if (strcmp(n, "stress_xy") == 0)
             continue;
         char s[128], t[128];
@@ -620,6 +671,11 @@ td_rec *td_rec_create_ens(const char *path, td_sim *const *sims, int replicas,
     r->replicas = replicas;
     /* every id starts invalid so rec_free can close what exists */
     rec_init_ids(r);
+    if (rec_match_quantities(r->quantity) < 0) {
+        td_h5_fail(err, TD_ERR_INVALID, "record: the observables' HDF5 names (recorder.c) do "
+                   "not match the sample table (sample.c)");
+        goto fail;
+    }
     r->path = strdup(path);
     r->n_cells = st.n_cells;
     r->n_vertices = st.n_vertices;
@@ -806,10 +862,8 @@ td_status td_rec_sample_ens(td_rec *r, td_sim *const *sims, int replicas,
         }
         td_view v;
         td_sim_view(sims[rr], &v);
-        double vals[OBS_N_REPLICA] = {o.sxx,    o.sxy,    o.syy,    o.sxx_aw,      o.sxy_aw,
-                                      o.syy_aw, o.energy, o.shape_index, o.min_area, o.area_sum};
         for (int i = 0; i < OBS_N_REPLICA; i++)
-            r->pend_vals[i][(size_t)k * R + rr] = vals[i];
+            r->pend_vals[i][(size_t)k * R + rr] = td_sample_quantity(&o, &v, r->quantity[i]);
         r->pend_t1[(size_t)k * R + rr] = v.t1_count;
     }
     td_view v;

@@ -13,6 +13,12 @@ endforeach
 test('h5-ckpt-flips', test_ckpt, args : ['flips'], suite : 'h5', timeout : 120,
   env : ['LSAN_OPTIONS=suppressions=' + meson.current_source_dir() / 'lsan-hdf5.supp'])
 
+# The recorder's observables are the sample table's (a quantity of the table not recorded
+# fails here).
+test_quantities = executable('test_h5_quantities', 'test_quantities.c', dependencies : [h5_dep],
+  include_directories : test_inc)
+test('h5-quantities', test_quantities, suite : 'h5', timeout : 30)
+
 # End to end through `tissued run`.
 test('h5-restart-cli', python3_debian,
   args : [files('test_restart_cli.py'), tissued_exe],
