@@ -388,17 +388,55 @@ static td_status add_vertex_noise(td_sim *s, double h, const td_box *box, double
     return TD_OK;
 }
 
-/* Rotational diffusion of the polarities of cells [c0, c1), from generator r. */
+/* Rotational diffusion of the polarities of cells [c0, c1), from generator r.
+   The same numbers as td_rng_normal_zig_inline on r, with the generator's four
+   words in locals: through r, GCC kept them in memory (the rare slow path takes
+   its address) and each draw waited on the last one's store, about half of
+   this loop's time with -march=native. */
 static void noise_range(const td_sim *s, td_rng *r, double amp, double *th_new, int c0, int c1)
 {
     const double *th = s->theta;
+    const td_ziggurat *z = &s->zig;
+    uint64_t s0 = r->s[0], s1 = r->s[1], s2 = r->s[2], s3 = r->s[3];
     for (int c = c0; c < c1; c++) {
+        /* xoshiro256** (td_rng_next_inline) */
+        const uint64_t x5 = s1 * 5;
+        const uint64_t u = ((x5 << 7) | (x5 >> 57)) * 9;
+        const uint64_t t17 = s1 << 17;
+        s2 ^= s0;
+        s3 ^= s1;
+        s1 ^= s2;
+        s0 ^= s3;
+        s2 ^= t17;
+        s3 = (s3 << 45) | (s3 >> 19);
+        /* the ziggurat's common case (td_rng_normal_zig_inline) */
+        int iz = (int)(u & 255);
+        int32_t hz = (int32_t)(uint32_t)(u >> 32);
+        uint32_t ahz = hz < 0 ? (uint32_t)(-(int64_t)hz) : (uint32_t)hz;
+        double xi;
+        if (ahz < z->k[iz]) {
+            xi = hz * z->w[iz];
+        } else {
+            r->s[0] = s0;
+            r->s[1] = s1;
+            r->s[2] = s2;
+            r->s[3] = s3;
+            xi = td_rng_normal_zig_slow(r, z, u);
+            s0 = r->s[0];
+            s1 = r->s[1];
+            s2 = r->s[2];
+            s3 = r->s[3];
+        }
         /* keep the angle in [-pi, pi): cheap argument reduction for sin/cos */
-        double t = th[c] + amp * td_rng_normal_zig_inline(r, &s->zig);
+        double t = th[c] + amp * xi;
         if (t >= TD_PI || t < -TD_PI)
             t -= TD_TWO_PI * floor((t + TD_PI) / TD_TWO_PI);
         th_new[c] = t;
     }
+    r->s[0] = s0;
+    r->s[1] = s1;
+    r->s[2] = s2;
+    r->s[3] = s3;
 }
 
 typedef struct {
