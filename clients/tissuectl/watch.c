@@ -177,9 +177,13 @@ static void draw_stress(const view *w, bool tty, double wall, const char *ep)
             printf("  sxy of each replica: %s\n", reps);
         if (cJSON_IsObject(steady)) {
             const cJSON *flag = cJSON_GetObjectItemCaseSensitive(steady, "steady");
-            printf("  steady: %s since strain %.4g, sxy %+.5g \u00b1 %.2g (%.0f blocks)\n",
-                   cJSON_IsTrue(flag) ? "yes" : "not yet", get(steady, "since_strain"), get(steady, "sxy_mean"),
-                   get(steady, "sxy_err"), get(steady, "blocks"));
+            const cJSON *at = cJSON_GetObjectItemCaseSensitive(steady, "reached_strain");
+            char reached[48] = "";
+            if (cJSON_IsTrue(flag) && cJSON_IsNumber(at))
+                snprintf(reached, sizeof reached, " (reached at strain %.4g)", at->valuedouble);
+            printf("  steady: %s%s, estimate since strain %.4g, sxy %+.5g \u00b1 %.2g (%.0f blocks)\n",
+                   cJSON_IsTrue(flag) ? "yes" : "not yet", reached, get(steady, "since_strain"),
+                   get(steady, "sxy_mean"), get(steady, "sxy_err"), get(steady, "blocks"));
         }
         printf("  shear_rate %-10.4g v %-8.4g p0 %-8.4g shape index %.4f  energy %.5g\n",
                get(m, "shear_rate"), get(m, "v"), get(m, "p0"), get(m, "shape_index"), get(m, "energy"));

@@ -40,9 +40,13 @@
  *                                                    from the line fit by its residual)
  *    The floor keeps the rule usable at a mean near zero (no shear), where Python's
  *    relative conditions never pass.
- * 4. Steady = the window passes, and since the change the strain has moved by at least
- *    min_strain and the time by at least min_time. The window test runs when a block
- *    completes, so a change in the series shows in the estimate within one block.
+ * 4. Steady now (steady_now) = the window passes, and since the change the strain has moved
+ *    by at least min_strain and the time by at least min_time. The window test runs when a
+ *    block completes, so a change in the series shows in the estimate within one block.
+ * 5. Steady (steady) is sticky: true from the first sample that was steady now (reached_step,
+ *    _strain, _time) until the estimate is reset (a parameter change) or re-armed
+ *    (td_steady_rearm: a stage change), while the mean, its error and steady_now go on
+ *    following the series. A user watching the flag sees it set once, not flicker.
  *
  * Differences from the Python rule, on purpose: the window's blocks are the estimate's
  * (10 to 40 of them, a power-of-two number of samples each) rather than exactly 10; the
@@ -79,7 +83,10 @@ typedef struct {
     double sxy_mean;      /* window mean; with no window yet the mean of all samples (NAN: none) */
     double sxy_err;       /* its standard error (NAN until a window exists) */
     double drift, drift_err; /* NAN until a window exists */
-    bool steady;
+    bool steady;          /* reached since the last reset or re-arm (sticky, rule 5) */
+    bool steady_now;      /* the rule at the latest sample (rule 4) */
+    int64_t reached_step; /* the sample where steady was reached; -1 while not */
+    double reached_strain, reached_time; /* there; NAN while not */
     /* why it is or is not steady, one sentence */
     char reason[280];
 } td_steady_estimate;
@@ -101,6 +108,9 @@ td_status td_steady_set_config(td_steady *s, const td_steady_config *c, td_error
 
 /* Forget every sample: a parameter change at this state. */
 void td_steady_reset(td_steady *s, int64_t step, double strain, double time);
+/* Keep the samples but clear the sticky flag (a stage entered with the same parameters): it
+   is set again at the next sample that is steady now. */
+void td_steady_rearm(td_steady *s);
 
 /* One sample: sxy[r] for each of the R replicas. A non-finite value is refused
    (TD_ERR_INVALID) and the estimate is left as it was. */

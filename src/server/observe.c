@@ -118,6 +118,18 @@ void srv_steady_params_changed(td_server *srv)
         steady_restart(srv);
 }
 
+void srv_steady_stage_entered(td_server *srv)
+{
+    if (!srv->steady)
+        return;
+    td_params p;
+    srv_params(srv, &p);
+    if (!params_equal(&p, &srv->steady_params))
+        steady_restart(srv);
+    else
+        td_steady_rearm(srv->steady); /* same parameters: keep the samples, earn the flag again */
+}
+
 int64_t srv_steady_steps_to_due(td_server *srv)
 {
     if (!srv->steady)
@@ -190,5 +202,12 @@ cJSON *srv_steady_json(const td_server *srv)
     cJSON_AddNumberToObject(o, "min_time", c->min_time);
     cJSON_AddBoolToObject(o, "steady", e.steady);
     cJSON_AddStringToObject(o, "reason", e.reason);
+    cJSON_AddBoolToObject(o, "steady_now", e.steady_now);
+    if (e.reached_step >= 0)
+        cJSON_AddNumberToObject(o, "reached_step", (double)e.reached_step);
+    else
+        cJSON_AddNullToObject(o, "reached_step");
+    add_num(o, "reached_strain", e.reached_strain);
+    add_num(o, "reached_time", e.reached_time);
     return o;
 }

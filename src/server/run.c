@@ -248,7 +248,10 @@ static void stage_event(td_server *srv)
     cJSON_AddNumberToObject(d, "n_stages", srv->n_stages);
     td_params p;
     srv_params(srv, &p);
-    srv_steady_params_changed(srv); /* a stage's set is a parameter change */
+    if (td_schedule_done(srv->n_stages, &srv->cursor))
+        srv_steady_params_changed(srv); /* the end of the protocol changes nothing else */
+    else
+        srv_steady_stage_entered(srv); /* a new stage re-arms the flag, new parameters restart */
     if (td_schedule_done(srv->n_stages, &srv->cursor)) {
         srv_log(&srv->log, TD_LOG_INFO, "protocol finished");
         srv_stream_event(srv, "protocol_finished", NULL, d);

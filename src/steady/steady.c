@@ -28,6 +28,9 @@ struct td_steady {
     double all_sum;      /* sum of the ensemble mean over all samples since the change */
     td_steady_estimate win; /* the window test at the last completed block */
     bool passes;         /* its drift test passed */
+    bool reached;        /* steady now at some sample since the reset or re-arm (sticky) */
+    int64_t reached_step;
+    double reached_strain, reached_time;
 };
 
 void td_steady_config_default(td_steady_config *c)
@@ -69,6 +72,14 @@ static void clear(td_steady *s)
     s->all_sum = 0;
     s->passes = false;
     memset(&s->win, 0, sizeof s->win);
+    td_steady_rearm(s);
+}
+
+void td_steady_rearm(td_steady *s)
+{
+    s->reached = false;
+    s->reached_step = -1;
+    s->reached_strain = s->reached_time = NAN;
 }
 
 static bool alloc_blocks(td_steady *s, int cap)
@@ -317,6 +328,29 @@ static void merge(td_steady *s)
     s->bs *= 2;
 }
 
+/* Rule 4 at the latest sample: the window passes and the span since the change is long
+   enough; span (when given) says what is missing, "" when nothing is. */
+static bool steady_now(const td_steady *s, char *span, size_t n)
+{
+    const td_steady_config *c = &s->cfg;
+    if (span)
+        span[0] = '\0';
+    if (s->nb < c->min_blocks || s->win.blocks == 0)
+        return false;
+    double dg = fabs(s->last_strain - s->since_strain), dt = s->last_time - s->since_time;
+    if (dg < c->min_strain) {
+        if (span)
+            snprintf(span, n, "not yet strain %g since the change (%.3g); ", c->min_strain, dg);
+        return false;
+    }
+    if (dt < c->min_time) {
+        if (span)
+            snprintf(span, n, "not yet time %g since the change (%.3g); ", c->min_time, dt);
+        return false;
+    }
+    return s->passes;
+}
+
 td_status td_steady_add(td_steady *s, int64_t step, double strain, double time, const double *sxy,
                         td_error *err)
 {
@@ -351,6 +385,12 @@ td_status td_steady_add(td_steady *s, int64_t step, double strain, double time, 
             merge(s);
         evaluate(s);
     }
+    if (!s->reached && steady_now(s, NULL, 0)) {
+        s->reached = true;
+        s->reached_step = step;
+        s->reached_strain = strain;
+        s->reached_time = time;
+    }
     return TD_OK;
 }
 
@@ -363,24 +403,27 @@ void td_steady_get(const td_steady *s, td_steady_estimate *out)
     out->since_time = s->since_time;
     out->samples = s->samples;
     out->block_samples = s->bs;
+    out->steady = s->reached;
+    out->reached_step = s->reached_step;
+    out->reached_strain = s->reached_strain;
+    out->reached_time = s->reached_time;
+    char span[96];
+    out->steady_now = steady_now(s, span, sizeof span);
+    /* since the reset or re-arm: where it was reached (the window's reason is at most 160
+       characters, window_test) */
+    char since[96] = "";
+    if (s->reached && !out->steady_now)
+        snprintf(since, sizeof since, "steady since step %lld (strain %.4g); the latest window is not: ",
+                 (long long)s->reached_step, s->reached_strain);
     if (s->nb < c->min_blocks || s->win.blocks == 0) {
         out->blocks = 0;
         out->window_step = s->since_step;
         out->sxy_mean = s->samples ? s->all_sum / (double)s->samples : NAN;
         out->sxy_err = out->drift = out->drift_err = NAN;
-        out->steady = false;
-        snprintf(out->reason, sizeof out->reason, "too few samples: %d of %d blocks since the change",
+        snprintf(out->reason, sizeof out->reason, "%stoo few samples: %d of %d blocks since the change", since,
                  s->nb, c->min_blocks);
         return;
     }
-    double dg = fabs(s->last_strain - s->since_strain), dt = s->last_time - s->since_time;
-    char span[96] = "";
-    if (dg < c->min_strain)
-        snprintf(span, sizeof span, "not yet strain %g since the change (%.3g); ", c->min_strain, dg);
-    else if (dt < c->min_time)
-        snprintf(span, sizeof span, "not yet time %g since the change (%.3g); ", c->min_time, dt);
-    out->steady = s->passes && span[0] == '\0';
-    /* the window's reason is at most 160 characters (window_test) */
-    snprintf(out->reason, sizeof out->reason, "%s%s%.160s", out->steady ? "steady: " : "not steady: ", span,
-             s->win.reason);
+    snprintf(out->reason, sizeof out->reason, "%s%s%s%.160s", since[0] ? since : "",
+             since[0] ? "" : (out->steady_now ? "steady: " : "not steady: "), span, s->win.reason);
 }

@@ -233,20 +233,40 @@ def test_run_until_steady():
         assert r["strain"] < 60 and r["strain"] >= 1.0, r
         est = r["steady"]
         assert est["since_step"] == 0 and est["blocks"] >= 10, est
+        # where it was reached: this sample (the goal stops at the first steady one)
+        assert est["steady_now"] and est["reached_step"] == r["step"], (r["step"], est)
+        assert est["reached_strain"] == r["strain"] and est["reached_strain"] >= 1.0, est
         assert est["sxy_err"] > 0 and abs(est["drift"]) <= 2 * est["drift_err"] + 0.02 * abs(est["sxy_mean"]) + 1e-12
         # steady means it stays: strain 8 later the estimate (same parameters, a later window)
         # agrees with the mean it stopped at
         c.ok("run_until", {"strain": r["strain"] + 8, "wait": True}, timeout=300)
         later = c.ok("status")["steady"]
         assert later["since_step"] == 0 and later["samples"] > est["samples"], later
+        # sticky: still steady since the same sample, whatever the latest window says
+        assert later["steady"] and later["reached_step"] == est["reached_step"], (est, later)
         tol = 3 * np.hypot(est["sxy_err"], later["sxy_err"]) + 0.02 * abs(est["sxy_mean"])
         assert abs(later["sxy_mean"] - est["sxy_mean"]) <= tol, (est, later)
         st = c.ok("status")
         assert st["state"] == "paused" and st["pause_reason"] == "goal" and st["steady"]["steady"], st
+        # a stage entered with the same parameters re-arms the flag and keeps the samples
+        n = later["samples"]
+        c.ok("protocol", {"action": "replace", "stages": [{"for": {"strain": 0.5}}, {"for": {"time": 1e9}}]})
+        st = c.ok("status")["steady"]
+        assert not st["steady"] and st["reached_step"] is None and st["reached_strain"] is None, st
+        assert st["since_step"] == 0 and st["samples"] == n, st
+        # ... and it is earned again at a sample after the stage began (stage 1 here)
+        start = c.ok("status")
+        r = c.ok("run_until", {"strain": start["strain"] + 0.7, "wait": True}, timeout=300)
+        st = c.ok("status")
+        assert st["protocol"]["stage"] == 1 and st["steady"]["since_step"] == 0, st
+        entered = st["protocol"]["stage_start_step"]
+        assert entered > start["step"], (start, st)
+        assert st["steady"]["reached_step"] is None or st["steady"]["reached_step"] > entered, (entered, st)
         # a parameter change starts the estimate over: the next steady goal runs again
         r = c.ok("set", {"shear_rate": 0.02})
         st = c.ok("status")["steady"]
         assert st["since_step"] == r["applied_at_step"] and st["samples"] == 0 and not st["steady"], st
+        assert not st["steady_now"] and st["reached_step"] is None, st
         g = c.ok("run_until", {"steady": True, "steps": r["applied_at_step"] + 100})
         assert g["goal"]["until_steady"] and not g["reached"], g
         e = c.error("run_until", {"steady": True}, code=-32602)

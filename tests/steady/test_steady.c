@@ -101,7 +101,7 @@ static void test_constant(void)
             CHECK(e.samples == n, "samples %lld", (long long)e.samples);
             CHECK(e.blocks >= 10 && e.blocks < 40, "blocks %d", e.blocks);
             CHECK(isfinite(e.sxy_err) && e.sxy_err > 0, "err %g", e.sxy_err);
-            steady += e.steady;
+            steady += e.steady_now;
             cover1 += fabs(e.sxy_mean - c) <= e.sxy_err;
             cover2 += fabs(e.sxy_mean - c) <= 2 * e.sxy_err;
             free(nz.e);
@@ -168,12 +168,12 @@ static void test_relaxation(void)
         feed(s, i, i < T0 ? c * (2.0 - (double)i / T0) : c, &nz, x);
         td_steady_estimate e;
         td_steady_get(s, &e);
-        if (e.steady && first < 0)
+        if (e.steady_now && first < 0)
             first = i;
         if (i < T0)
-            CHECK(!e.steady, "steady at sample %lld, still relaxing until %d: %s", (long long)i, T0, e.reason);
+            CHECK(!e.steady_now, "steady at sample %lld, still relaxing until %d: %s", (long long)i, T0, e.reason);
         /* steady: any transient left in the window is within the rule's 2 % of the mean */
-        if (e.steady)
+        if (e.steady_now)
             CHECK(fabs(e.sxy_mean - c) <= 0.02 * c + 4 * e.sxy_err, "steady at %lld with mean %g +- %g, relaxed %g",
                   (long long)i, e.sxy_mean, e.sxy_err, c);
     }
@@ -184,7 +184,7 @@ static void test_relaxation(void)
     CHECK(first >= T0 && first <= 2 * T0 + 2 * e.block_samples,
           "first steady at sample %lld, expected after the relaxation (%d) and by the time the last half has "
           "relaxed (%d)", (long long)first, T0, 2 * T0);
-    CHECK(e.steady, "not steady at the end: %s", e.reason);
+    CHECK(e.steady_now, "not steady at the end: %s", e.reason);
     CHECK(fabs(e.sxy_mean - c) <= 4 * e.sxy_err, "end mean %g +- %g, expected %g", e.sxy_mean, e.sxy_err, c);
     free(nz.e);
     td_steady_free(s);
@@ -207,17 +207,17 @@ static void test_exponential(void)
         feed(s, i, c + c * exp(-(double)i / tau), &nz, x);
         td_steady_estimate e;
         td_steady_get(s, &e);
-        if (e.steady && first < 0)
+        if (e.steady_now && first < 0)
             first = i;
         double left = c * exp(-(double)i / (2 * tau));
-        CHECK(!(e.steady && left > 0.05 * c), "steady at sample %lld with a transient of %.3g c left: %s",
+        CHECK(!(e.steady_now && left > 0.05 * c), "steady at sample %lld with a transient of %.3g c left: %s",
               (long long)i, left / c, e.reason);
     }
     td_steady_estimate e;
     td_steady_get(s, &e);
     printf("exponential: first steady at sample %lld (t/tau %.1f); end mean %.5f +- %.5f\n", (long long)first,
            first / tau, e.sxy_mean, e.sxy_err);
-    CHECK(e.steady, "not steady at the end: %s", e.reason);
+    CHECK(e.steady_now, "not steady at the end: %s", e.reason);
     CHECK(fabs(e.sxy_mean - c) <= 4 * e.sxy_err + 1e-4, "end mean %g +- %g, expected %g", e.sxy_mean, e.sxy_err, c);
     free(nz.e);
     td_steady_free(s);
@@ -239,7 +239,7 @@ static void test_ramp(void)
         feed(s, i, 0.01 + 1e-5 * (double)i, &nz, x);
         td_steady_estimate e;
         td_steady_get(s, &e);
-        steady += e.steady;
+        steady += e.steady_now;
     }
     td_steady_estimate e;
     td_steady_get(s, &e);
@@ -268,11 +268,11 @@ static void test_step_change(void)
             if (i == n0 && with_reset) {
                 td_steady_estimate b;
                 td_steady_get(s, &b);
-                CHECK(b.steady, "not steady before the step: %s", b.reason);
+                CHECK(b.steady_now, "not steady before the step: %s", b.reason);
                 td_steady_reset(s, 10 * i, 1e-3 * (double)i, 0.1 * (double)i);
                 td_steady_get(s, &b);
-                CHECK(!b.steady && b.samples == 0 && b.blocks == 0 && isnan(b.sxy_mean) && isnan(b.sxy_err),
-                      "after a reset: steady %d samples %lld blocks %d mean %g", b.steady, (long long)b.samples,
+                CHECK(!b.steady_now && b.samples == 0 && b.blocks == 0 && isnan(b.sxy_mean) && isnan(b.sxy_err),
+                      "after a reset: steady %d samples %lld blocks %d mean %g", b.steady_now, (long long)b.samples,
                       b.blocks, b.sxy_mean);
                 CHECK(b.since_step == 10 * i, "since_step %lld", (long long)b.since_step);
             }
@@ -282,10 +282,10 @@ static void test_step_change(void)
             /* the estimate covers complete blocks: without a reset the step shows within one */
             if (!with_reset && i < n0 + e.block_samples)
                 continue;
-            if (i > n0 && e.steady && again < 0)
+            if (i > n0 && e.steady_now && again < 0)
                 again = i;
             /* steady: the window holds at most a sliver of c1, within the rule's 2 % */
-            if (i > n0 && e.steady)
+            if (i > n0 && e.steady_now)
                 CHECK(fabs(e.sxy_mean - c2) < 0.02 * c2 + 5 * e.sxy_err, "steady at %lld with mean %g +- %g, not c2 %g",
                       (long long)i, e.sxy_mean, e.sxy_err, c2);
         }
@@ -312,10 +312,10 @@ static void test_minimum_span(void)
             feed(s, i, 0.04, &nz, x);
             td_steady_estimate e;
             td_steady_get(s, &e);
-            if (e.steady && first < 0)
+            if (e.steady_now && first < 0)
                 first = i;
             if (i < 3000)
-                CHECK(!e.steady, "steady at sample %lld before the minimum %s", (long long)i,
+                CHECK(!e.steady_now, "steady at sample %lld before the minimum %s", (long long)i,
                       which ? "time" : "strain");
         }
         CHECK(first >= 3000 && first < 3200, "first steady at %lld, the minimum is reached at 3000", (long long)first);
@@ -337,7 +337,7 @@ static void test_zero_mean(void)
     td_steady_estimate e;
     td_steady_get(s, &e);
     printf("zero mean: %g +- %g, %s\n", e.sxy_mean, e.sxy_err, e.reason);
-    CHECK(e.steady, "a stationary zero-mean series is not steady: %s", e.reason);
+    CHECK(e.steady_now, "a stationary zero-mean series is not steady: %s", e.reason);
     CHECK(fabs(e.sxy_mean) < 4 * e.sxy_err, "mean %g +- %g", e.sxy_mean, e.sxy_err);
     free(nz.e);
     td_steady_free(s);
@@ -376,6 +376,71 @@ static void test_window_mean_exact(void)
               e.sxy_mean, sum / (double)count);
     }
     free(ens);
+    td_steady_free(s);
+}
+
+/* The flag is sticky: once steady now at some sample, steady stays true (with that sample's
+   step, strain and time) while the series jumps and steady_now goes false and back; the mean
+   follows the series all the same. td_steady_rearm clears the flag, keeping the samples, and
+   it is set again at the next sample that is steady now; td_steady_reset clears everything. */
+static void test_sticky(void)
+{
+    const double c1 = 0.02, c2 = 0.05;
+    const int R = 4, n0 = 4000, n = 12000;
+    double x[4];
+    rng_state = 97;
+    td_steady *s = make(R, 0, 0);
+    noise nz;
+    noise_init(&nz, R, 0.8, 0.01);
+    int64_t first = -1, lost = 0, rearmed_at = -1, relatched = -1;
+    for (int64_t i = 0; i < n; i++) {
+        feed(s, i, i < n0 ? c1 : c2, &nz, x);
+        td_steady_estimate e;
+        td_steady_get(s, &e);
+        if (e.steady_now && first < 0) {
+            first = i;
+            CHECK(e.steady && e.reached_step == 10 * i && e.reached_strain == 1e-3 * (double)i &&
+                      e.reached_time == 0.1 * (double)i,
+                  "reached at sample %lld: steady %d step %lld strain %g time %g", (long long)i, e.steady,
+                  (long long)e.reached_step, e.reached_strain, e.reached_time);
+        }
+        if (first < 0)
+            CHECK(!e.steady && e.reached_step == -1 && isnan(e.reached_strain),
+                  "steady before it was ever steady now (sample %lld)", (long long)i);
+        else if (rearmed_at < 0)
+            CHECK(e.steady && e.reached_step == 10 * first, "sample %lld: steady %d reached_step %lld, "
+                  "reached at %lld", (long long)i, e.steady, (long long)e.reached_step, (long long)(10 * first));
+        if (first >= 0 && rearmed_at < 0 && !e.steady_now) {
+            lost++;
+            CHECK(strstr(e.reason, "steady since step") != NULL, "reason while lost: %s", e.reason);
+        }
+        /* the estimate keeps following the series: well after the jump its mean is c2's */
+        if (i == n - 1)
+            CHECK(fabs(e.sxy_mean - c2) < 0.1 * c2, "mean %g at the end, series at %g", e.sxy_mean, c2);
+        if (i == 9000) {
+            td_steady_rearm(s);
+            rearmed_at = i;
+            td_steady_get(s, &e);
+            CHECK(!e.steady && e.reached_step == -1 && e.samples == i + 1 && e.blocks > 0,
+                  "after rearm: steady %d reached %lld samples %lld blocks %d", e.steady,
+                  (long long)e.reached_step, (long long)e.samples, e.blocks);
+        } else if (rearmed_at >= 0 && relatched < 0 && e.steady) {
+            relatched = i;
+            CHECK(e.steady_now && e.reached_step == 10 * i, "relatched at %lld: now %d step %lld", (long long)i,
+                  e.steady_now, (long long)e.reached_step);
+        }
+    }
+    printf("sticky: steady at sample %lld, not steady now at %lld samples after, re-armed at %lld, steady again "
+           "at %lld\n", (long long)first, (long long)lost, (long long)rearmed_at, (long long)relatched);
+    CHECK(first >= 0 && first < n0, "never steady before the jump");
+    CHECK(lost > 0, "steady_now never went false after the jump: the test shows nothing");
+    CHECK(relatched > rearmed_at, "not steady again after the re-arm");
+    td_steady_reset(s, 10 * n, 1e-3 * n, 0.1 * n);
+    td_steady_estimate e;
+    td_steady_get(s, &e);
+    CHECK(!e.steady && !e.steady_now && e.reached_step == -1 && e.samples == 0, "after reset: steady %d",
+          e.steady);
+    free(nz.e);
     td_steady_free(s);
 }
 
@@ -422,7 +487,7 @@ int main(int argc, char **argv)
         {"relaxation", test_relaxation},   {"exponential", test_exponential}, {"ramp", test_ramp},
         {"step_change", test_step_change}, {"minimum_span", test_minimum_span},
         {"zero_mean", test_zero_mean},     {"window_mean", test_window_mean_exact},
-        {"bad_input", test_bad_input},
+        {"bad_input", test_bad_input},     {"sticky", test_sticky},
     };
     int ran = 0;
     for (size_t i = 0; i < sizeof tests / sizeof tests[0]; i++)
