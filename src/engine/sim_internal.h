@@ -160,9 +160,13 @@ struct td_sim {
 /* Parts a threaded pass is split into, per thread: small enough that the
    faster core can take over the tail of a slower one's range (td_pool_run_ranges),
    large enough that claiming a part costs little against its work. */
+#ifndef TD_PARTS_PER_THREAD /* a -D overrides it, to measure */
 #define TD_PARTS_PER_THREAD 16
+#endif
 /* Most parts of one pass (the per-part results live on the stack). */
+#ifndef TD_MAX_PARTS
 #define TD_MAX_PARTS 1024
+#endif
 
 /* Parts a pass is split into: 1 unless the tissue is threaded. Results never
    depend on it (fixed arithmetic per element, reductions in element order). */

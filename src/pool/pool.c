@@ -15,6 +15,8 @@
  * its cache from run to run, and a core that runs slower (this project's
  * 2-core VM has one vCPU at 0.55 to 1.0 of the other's speed, changing over
  * seconds) is relieved of its range's tail instead of holding up the run.
+ * The ranges' sizes follow the parts each thread ran in the last runs, so
+ * that in a steady state few parts change core.
  *
  * Waiting spins briefly (a step of a large tissue is a few fork-joins
  * hundreds of microseconds apart, and waking a sleeping thread costs tens
@@ -38,10 +40,17 @@
 #define POOL_SPINS 2000
 
 /* One thread's range of a ranges run: (front << 32) | back, back exclusive;
-   the owner takes the front, others the back. A cache line of its own. */
+   the owner takes the front, others the back; and how many parts the thread
+   ran in the last run (its own or taken). A cache line of its own. */
 typedef struct {
     _Alignas(64) atomic_ullong fb;
+    int ran;
+    double share;  /* the caller's running estimate of the thread's share of the work */
 } pool_range;
+
+/* Weight of the last run in the running share (a few runs to follow a change
+   of a core's speed, enough to smooth one run's noise). */
+#define POOL_SHARE_GAIN 0.25
 
 typedef struct {
     struct td_pool *pool;
@@ -96,14 +105,52 @@ static int range_take(pool_range *r, bool front)
 /* Thread t of a ranges run: its own range, then the others' from their ends. */
 static void run_ranges(td_pool *p, int t)
 {
-    int k;
-    while ((k = range_take(&p->ranges[t], true)) >= 0)
+    int k, ran = 0;
+    while ((k = range_take(&p->ranges[t], true)) >= 0) {
         p->fn(p->arg, k);
+        ran++;
+    }
     for (int i = 1; i < p->n; i++) {
         pool_range *r = &p->ranges[(t + i) % p->n];
-        while ((k = range_take(r, false)) >= 0)
+        while ((k = range_take(r, false)) >= 0) {
             p->fn(p->arg, k);
+            ran++;
+        }
     }
+    p->ranges[t].ran = ran; /* read by the caller after this thread checks out */
+}
+
+/* Cut nparts into ranges sized by the threads' shares: a core that ran more
+   parts of the last runs (it is faster, or the other started late) begins
+   with more, so that few parts change core, and those at the ranges' ends. */
+static void ranges_begin(td_pool *p, int nparts)
+{
+    double acc = 0.0;
+    unsigned long long f = 0;
+    for (int t = 0; t < p->n; t++) {
+        acc += p->ranges[t].share;
+        unsigned long long b = t == p->n - 1 ? (unsigned long long)nparts
+                                              : (unsigned long long)(acc * nparts + 0.5);
+        if (b < f)
+            b = f;
+        if (b > (unsigned long long)nparts)
+            b = (unsigned long long)nparts;
+        atomic_store(&p->ranges[t].fb, (f << 32) | b);
+        f = b;
+    }
+}
+
+/* After a ranges run: each thread's share moves toward the part of the run it did. */
+static void ranges_end(td_pool *p, int nparts)
+{
+    double sum = 0.0;
+    for (int t = 0; t < p->n; t++) {
+        pool_range *r = &p->ranges[t];
+        r->share += POOL_SHARE_GAIN * ((double)r->ran / nparts - r->share);
+        sum += r->share;
+    }
+    for (int t = 0; t < p->n; t++)
+        p->ranges[t].share /= sum;
 }
 
 /* Thread t's share of the current run. */
@@ -183,6 +230,10 @@ td_pool *td_pool_create(int nthreads, char *msg, int msg_size)
         return NULL;
     }
     p->n = nthreads;
+    for (int t = 0; t < nthreads; t++) {
+        p->ranges[t].share = 1.0 / nthreads;
+        p->ranges[t].ran = 0;
+    }
     pthread_mutex_init(&p->mu, NULL);
     pthread_cond_init(&p->wake, NULL);
     pthread_cond_init(&p->done, NULL);
@@ -242,11 +293,7 @@ static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, int mode)
     p->nparts = nparts;
     p->mode = mode;
     if (mode == POOL_RANGES)
-        for (int t = 0; t < p->n; t++) {
-            unsigned long long f = (unsigned long long)((int64_t)nparts * t / p->n);
-            unsigned long long b = (unsigned long long)((int64_t)nparts * (t + 1) / p->n);
-            atomic_store(&p->ranges[t].fb, (f << 32) | b);
-        }
+        ranges_begin(p, nparts);
     atomic_store(&p->next, 0);
     atomic_store(&p->active, p->n - 1);
     atomic_fetch_add(&p->gen, 1);
@@ -265,6 +312,8 @@ static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, int mode)
     while (atomic_load(&p->active) != 0)
         pthread_cond_wait(&p->done, &p->mu);
     pthread_mutex_unlock(&p->mu);
+    if (mode == POOL_RANGES)
+        ranges_end(p, nparts);
 }
 
 void td_pool_run(td_pool *p, td_pool_fn fn, void *arg, int nparts)

@@ -100,6 +100,22 @@ static void test_steal(void)
             for (int k = 1; k < j.own0; k++)
                 CHECK(!pthread_equal(j.who[k], j.caller), "part %d of the stalled caller's range", k);
         }
+        /* the stalls skewed the ranges' sizes (the caller ran 1 part each time):
+           every part still runs once, for any count */
+        for (int n = 0; n <= 64; n += 7) {
+            atomic_int hits[64], last[64];
+            for (int k = 0; k < 64; k++) {
+                atomic_init(&hits[k], 0);
+                atomic_init(&last[k], -1);
+            }
+            pthread_t who[64];
+            job jb = {hits, who, 0, 0, last};
+            atomic_init(&jb.running, 0);
+            td_pool_run_ranges(p, part, &jb, n);
+            for (int k = 0; k < 64; k++)
+                CHECK(atomic_load(&hits[k]) == (k < n ? 1 : 0), "after stalls: %d parts, part %d ran %d times",
+                      n, k, atomic_load(&hits[k]));
+        }
         td_pool_free(p);
     }
 }
