@@ -117,22 +117,19 @@ static void edge_pass(const td_sim *s, const double *x, const double *y, const t
         int n = e1 - b0 < EDGE_BLOCK ? e1 - b0 : EDGE_BLOCK;
         gather_edges(ev + 2 * b0, x, y, ex, ey, n);
         double *restrict lb = len + b0, *restrict ib = inv + b0;
+        /* the signed pairs as doubles: GCC vectorises these interleaved
+           stores (it does not vectorise stores of vector-extension types) */
+        double *restrict esb = (double *)(es + 2 * b0);
         for (int i = 0; i < n; i++) {
             double dx = ex[i], dy = ey[i];
             td_min_image(&bx, &dx, &dy);
             double l = sqrt(dx * dx + dy * dy);
-            ex[i] = dx;
-            ey[i] = dy;
             lb[i] = l;
             ib[i] = 1.0 / l;
-        }
-        /* the pairs in a loop of their own: with these interleaved stores in
-           the loop above, GCC vectorises neither */
-        td_v2 *restrict esb = es + 2 * b0;
-        for (int i = 0; i < n; i++) {
-            td_v2 d = {ex[i], ey[i]};
-            esb[2 * i] = d; /* as the edge's left cell walks it, then its right */
-            esb[2 * i + 1] = -d;
+            esb[4 * i] = dx; /* as the edge's left cell walks it, then its right */
+            esb[4 * i + 1] = dy;
+            esb[4 * i + 2] = -dx;
+            esb[4 * i + 3] = -dy;
         }
     }
 }
