@@ -174,17 +174,18 @@ static int cell_pass(const td_sim *s, double *area, double *perim, bool motile, 
            2A = sum X_i x e_i for i = 1 .. m-2 (the terms i = 0 and m-1 vanish
            on a closed cell: X_0 = 0, X_{m-1} = -e_{m-1}). The cross products
            accumulate as one (X dy, Y dx) pair, subtracted once at the end. */
-        int k = ce[0];
+        /* unsigned: the index widens to 64 bits for free (no sign extension) */
+        unsigned k = (unsigned)ce[0];
         td_v2 XY = es[k], acc = {0, 0};
         double P = len[k >> 1];
         for (int i = 1; i < m - 1; i++) {
-            k = ce[i];
+            k = (unsigned)ce[i];
             td_v2 d = es[k];
             acc += XY * td_v2_swap(d);
             XY += d;
             P += len[k >> 1];
         }
-        k = ce[m - 1];
+        k = (unsigned)ce[m - 1];
         P += len[k >> 1];
         XY += es[k];
         double A = 0.5 * (acc[0] - acc[1]);
@@ -244,7 +245,7 @@ static void edge_force_pass(const td_sim *s, bool motile, int e0, int e1)
     td_v2 *restrict fe = c->fe, *restrict ml = c->ml;
     const td_v2 flip = {1.0, -1.0};
     for (int e = e0; e < e1; e++) {
-        int L = ec[2 * e], R = ec[2 * e + 1];
+        unsigned L = (unsigned)ec[2 * e], R = (unsigned)ec[2 * e + 1];
         /* (pa_R - pa_L, tp_R + tp_L): tp_R - (-tp_L) is the same sum exactly */
         td_v2 v = pt[R] - pt[L] * flip;
         double hp = 0.5 * v[0];
@@ -269,7 +270,8 @@ static void vertex_pass(const td_sim *s, td_forces *f, bool motile, int v0, int 
     double *restrict fx = f->fx, *restrict fy = f->fy;
     if (!motile) {
         for (int v = v0; v < v1; v++) {
-            td_v2 F = fe[ve[3 * v]] + fe[ve[3 * v + 1]] + fe[ve[3 * v + 2]];
+            td_v2 F = fe[(unsigned)ve[3 * v]] + fe[(unsigned)ve[3 * v + 1]] +
+                      fe[(unsigned)ve[3 * v + 2]];
             fx[v] = F[0];
             fy[v] = F[1];
         }
@@ -280,7 +282,8 @@ static void vertex_pass(const td_sim *s, td_forces *f, bool motile, int v0, int 
     const double vw = s->p.v * s->p.motility_weight_sum;
     double *restrict wx = f->wx, *restrict wy = f->wy;
     for (int v = v0; v < v1; v++) {
-        int k0 = ve[3 * v], k1 = ve[3 * v + 1], k2 = ve[3 * v + 2];
+        /* unsigned: the indices widen to 64 bits for free (no sign extension) */
+        unsigned k0 = (unsigned)ve[3 * v], k1 = (unsigned)ve[3 * v + 1], k2 = (unsigned)ve[3 * v + 2];
         td_v2 F = fe[k0] + fe[k1] + fe[k2];
         fx[v] = F[0];
         fy[v] = F[1];
