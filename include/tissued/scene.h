@@ -159,6 +159,12 @@ typedef struct {
     int snapshot_every; /* full snapshot (vertex positions) every k steps, 0 = never (h5, server) */
     bool stage_ends;    /* also sample when a stage ends (default true) */
     bool per_replica;   /* ensembles: each replica's values too (default false) */
+    /* "steady": the minimums of the server's steady-state estimate (steady.h, PROTOCOL.md
+       "Steady state"): span since a parameter change before it may say steady, strain under
+       shear and time at zero shear rate, and blocks in a tested window */
+    double steady_min_strain; /* default 1, [0, 1e6] */
+    double steady_min_time;   /* default 100, [0, 1e9] */
+    int steady_min_blocks;    /* default 10, [4, 1000] */
 } td_observe;
 
 typedef struct {

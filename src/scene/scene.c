@@ -28,7 +28,15 @@ static const char *const lattice_keys[] = {"cols", "rows", NULL};
 static const char *const prepare_keys[] = {"v", "Dr", "time", "relax_time",
                                            "motility_weight_sum", NULL};
 static const char *const observe_keys[] = {"every", "snapshot_every", "stage_ends", "per_replica",
-                                           NULL};
+                                           "steady", NULL};
+static const char *const steady_keys[] = {"min_strain", "min_time", "min_blocks", NULL};
+/* The steady estimate's minimum span since a change: strain 1 under shear (the tissue's
+   stress at the DST point reaches its plateau by strain 1 to 2.5, clients/README.md "Steady
+   state"), time 100 at rest (50 times the polarity's persistence time 1/Dr at the paper's
+   Dr = 0.5); 10 blocks in a window (Python's STEADY_BLOCKS). */
+#define STEADY_MIN_STRAIN 1.0
+#define STEADY_MIN_TIME 100.0
+#define STEADY_MIN_BLOCKS 10
 static const char *const ensemble_keys[] = {"replicas", NULL};
 
 static td_status nomem(td_error *err, const char *what)
@@ -217,6 +225,24 @@ static td_status parse_observe(const cJSON *o, td_observe *obs, td_error *err)
     it = cJSON_GetObjectItemCaseSensitive(o, "per_replica");
     if (it && (s = sj_bool(it, "observe.per_replica", &obs->per_replica, err)) != TD_OK)
         return s;
+    const cJSON *st = cJSON_GetObjectItemCaseSensitive(o, "steady");
+    if (!st)
+        return TD_OK;
+    if ((s = sj_check_object(st, "observe.steady", steady_keys, NULL, err)) != TD_OK)
+        return s;
+    if ((it = cJSON_GetObjectItemCaseSensitive(st, "min_strain")) &&
+        (s = sj_number_range(it, "observe.steady.min_strain", 0, false, 1e6, false,
+                             &obs->steady_min_strain, err)) != TD_OK)
+        return s;
+    if ((it = cJSON_GetObjectItemCaseSensitive(st, "min_time")) &&
+        (s = sj_number_range(it, "observe.steady.min_time", 0, false, 1e9, false,
+                             &obs->steady_min_time, err)) != TD_OK)
+        return s;
+    if ((it = cJSON_GetObjectItemCaseSensitive(st, "min_blocks"))) {
+        if ((s = sj_integer(it, "observe.steady.min_blocks", 4, 1000, &v, err)) != TD_OK)
+            return s;
+        obs->steady_min_blocks = (int)v;
+    }
     return TD_OK;
 }
 
@@ -251,6 +277,9 @@ static void set_defaults(td_scene *sc)
     sc->observe.snapshot_every = 0;
     sc->observe.stage_ends = true;
     sc->observe.per_replica = false;
+    sc->observe.steady_min_strain = STEADY_MIN_STRAIN;
+    sc->observe.steady_min_time = STEADY_MIN_TIME;
+    sc->observe.steady_min_blocks = STEADY_MIN_BLOCKS;
     sc->replicas = 1;
 }
 
@@ -299,6 +328,12 @@ static char *canonical_json(const td_scene *sc, const char *description)
         cJSON_AddNumberToObject(o, "snapshot_every", sc->observe.snapshot_every);
         cJSON_AddBoolToObject(o, "stage_ends", sc->observe.stage_ends);
         cJSON_AddBoolToObject(o, "per_replica", sc->observe.per_replica);
+        cJSON *st = cJSON_AddObjectToObject(o, "steady");
+        if (st) {
+            cJSON_AddNumberToObject(st, "min_strain", sc->observe.steady_min_strain);
+            cJSON_AddNumberToObject(st, "min_time", sc->observe.steady_min_time);
+            cJSON_AddNumberToObject(st, "min_blocks", sc->observe.steady_min_blocks);
+        }
     }
     cJSON *en = cJSON_AddObjectToObject(root, "ensemble");
     if (en)

@@ -11,12 +11,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* Minimum span since a change before the estimate may call the stress steady: strain 1
-   under shear (the tissue's stress at the DST point reaches its plateau by strain 1 to 2.5,
-   clients/README.md "Steady state"), time 100 at rest (50 times the polarity's persistence
-   time 1/Dr at the paper's Dr = 0.5). */
-#define SRV_STEADY_MIN_STRAIN 1.0
-#define SRV_STEADY_MIN_TIME 100.0
 /* The window must resolve a drift of a fifth of the mean (Python's flow_curve rule asks for
    half, after a fixed transient of strain 3; here the window starts at the change, so the
    rule itself must see the transient: at 0.5 a 16-cell tissue still rising by a quarter of
@@ -44,8 +38,9 @@ static void steady_restart(td_server *srv)
     srv_params(srv, &srv->steady_params);
     td_steady_config c = *td_steady_get_config(srv->steady);
     bool sheared = srv->steady_params.shear_rate != 0;
-    c.min_strain = sheared ? SRV_STEADY_MIN_STRAIN : 0;
-    c.min_time = sheared ? 0 : SRV_STEADY_MIN_TIME;
+    /* the scene's "observe": {"steady": ...} minimums (scene.c has the defaults' reasons) */
+    c.min_strain = sheared ? srv->scene.observe.steady_min_strain : 0;
+    c.min_time = sheared ? 0 : srv->scene.observe.steady_min_time;
     td_error e = {0};
     td_steady_set_config(srv->steady, &c, &e); /* same min_blocks: cannot fail */
     td_steady_reset(srv->steady, v.step, v.gamma, v.time);
@@ -59,6 +54,7 @@ bool srv_observe_start(td_server *srv, td_error *err)
     td_steady_config c;
     td_steady_config_default(&c);
     c.resolve = SRV_STEADY_RESOLVE;
+    c.min_blocks = srv->scene.observe.steady_min_blocks;
     td_steady *s = td_steady_create(&c, R, err);
     double *x = s ? malloc(sizeof *x * (size_t)R) : NULL;
     if (!s || !x) {

@@ -37,7 +37,7 @@ def doc_tables():
     tables, section = {}, None
     with open(f"{ROOT}/docs/SCENE.md") as f:
         for line in f:
-            m = re.match(r"^## `(\w+)`", line)
+            m = re.match(r"^## `([\w.]+)`", line)
             if m:
                 section = m.group(1)
                 tables.setdefault(section, {})
@@ -97,6 +97,24 @@ check(tables["observe"]["per_replica"][0] == "false" and canon["observe"]["per_r
       "observe.per_replica default")
 check(number(tables["ensemble"]["replicas"][0]) == canon["ensemble"]["replicas"] == 1,
       "ensemble.replicas default")
+# observe.steady: every key documented with the canonical default, and its range's ends are
+# what the parser takes (the ends accepted, just past them refused)
+st = tables.get("observe.steady", {})
+check(set(st) == set(canon["observe"].get("steady", {})),
+      f"observe.steady keys: docs {sorted(st)}, scene {sorted(canon['observe'].get('steady', {}))}")
+for key, (doc_default, doc_range) in st.items():
+    check(number(doc_default) == canon["observe"]["steady"].get(key), f"observe.steady.{key} default")
+    rng = parse_range(doc_range)
+    check(rng is not None and rng[0] == "[" and rng[3] == "]", f"observe.steady.{key} range {doc_range}")
+    if not rng:
+        continue
+    step = 1 if "integer" in doc_range else 1e-9 * max(1.0, abs(rng[2]))
+    for value, ok in ((rng[1], True), (rng[2], True), (rng[1] - step, False), (rng[2] + 10 * step, False)):
+        v = int(value) if "integer" in doc_range else value
+        p = subprocess.run([EXE, "run", "--check", "-"], capture_output=True, text=True,
+                           input=json.dumps({"observe": {"steady": {key: v}}}))
+        check((p.returncode == 0) == ok and (ok or f"observe.steady.{key}" in p.stderr),
+              f"observe.steady.{key} = {v!r}: exit {p.returncode} {p.stderr.strip()}")
 # prepare: its table is the one whose keys are v, Dr, time, relax_time with the prepare
 # defaults; read it from the lines after the prepare paragraph.
 with open(f"{ROOT}/docs/SCENE.md") as f:

@@ -35,7 +35,16 @@ static void test_defaults(void)
     CHECK_TRUE(s.n_stages == 1 && s.stages[0].kind == TD_FOR_STRAIN && s.stages[0].amount == 1.0);
     CHECK_TRUE(s.stages[0].set_mask == 0);
     CHECK_TRUE(s.observe.every == 100 && s.observe.snapshot_every == 0 && s.observe.stage_ends);
+    CHECK_TRUE(s.observe.steady_min_strain == 1.0 && s.observe.steady_min_time == 100.0 &&
+               s.observe.steady_min_blocks == 10);
     CHECK_TRUE(s.json && strstr(s.json, "\"p0\":3.9"));
+    CHECK_TRUE(strstr(s.json, "\"steady\":{\"min_strain\":1,\"min_time\":100,\"min_blocks\":10}"));
+    td_scene sd;
+    CHECK_TRUE(td_scene_parse("{\"observe\": {\"steady\": {\"min_strain\": 2.5, \"min_blocks\": 4}}}", &sd,
+                              &err) == TD_OK);
+    CHECK_TRUE(sd.observe.steady_min_strain == 2.5 && sd.observe.steady_min_time == 100.0 &&
+               sd.observe.steady_min_blocks == 4);
+    td_scene_free(&sd);
     /* one replica, no per-replica output: written out in the canonical form */
     CHECK_TRUE(s.replicas == 1 && !s.observe.per_replica);
     CHECK_TRUE(strstr(s.json, "\"ensemble\":{\"replicas\":1}") &&
@@ -214,6 +223,15 @@ static const struct {
     {"{\"observe\": {\"every\": 1.5}}", "observe.every: must be an integer"},
     {"{\"observe\": {\"stage_ends\": 1}}", "observe.stage_ends: must be true or false"},
     {"{\"observe\": {\"stress\": true}}", "observe.stress: unknown key"},
+    {"{\"observe\": {\"steady\": {\"min_blocks\": 3}}}",
+     "observe.steady.min_blocks: must be in [4, 1000] (got 3)"},
+    {"{\"observe\": {\"steady\": {\"min_blocks\": 10.5}}}",
+     "observe.steady.min_blocks: must be an integer"},
+    {"{\"observe\": {\"steady\": {\"min_strain\": -0.5}}}", "observe.steady.min_strain: must be >= 0"},
+    {"{\"observe\": {\"steady\": {\"min_time\": 1e10}}}", "observe.steady.min_time: must be <= 1000000000 (got 10000000000)"},
+    {"{\"observe\": {\"steady\": {\"min_time\": null}}}", "observe.steady.min_time: must be a number"},
+    {"{\"observe\": {\"steady\": {\"strain\": 1}}}", "observe.steady.strain: unknown key"},
+    {"{\"observe\": {\"steady\": true}}", "observe.steady: must be an object"},
     {"{\"name\": 3}", "name: must be a string"},
     {"{\"ensemble\": {\"replicas\": 0}}", "ensemble.replicas: must be in [1, 1000000] (got 0)"},
     {"{\"ensemble\": {\"replicas\": -4}}", "ensemble.replicas: must be in [1, 1000000] (got -4)"},

@@ -273,6 +273,32 @@ def test_run_until_steady():
         assert "needs a cap" in e["message"], e
 
 
+def test_steady_minimums_from_the_scene():
+    """observe.steady's minimums (docs/SCENE.md) are the estimate's: min_strain under shear,
+    min_time at rest, min_blocks in the reason; a reset's scene brings its own; the run ends
+    steady only past the scene's min_strain."""
+    sc = copy.deepcopy(STEADY)
+    sc["observe"] = {"every": 20, "steady": {"min_strain": 0.25, "min_time": 7, "min_blocks": 6}}
+    with h.Server(scene=sc, args=["--paused"]) as s:
+        c = s.client()
+        st = c.ok("status")["steady"]
+        assert st["min_strain"] == 0.25 and st["min_time"] == 0, st
+        assert "of 6 blocks" in st["reason"], st
+        r = c.ok("run_until", {"steady": True, "strain": 60, "wait": True}, timeout=300)
+        assert r["steady_reached"] and r["strain"] >= 0.25, r
+        c.ok("set", {"shear_rate": 0})
+        st = c.ok("status")["steady"]
+        assert st["min_strain"] == 0 and st["min_time"] == 7, st
+        sc2 = ens_scene(2)
+        sc2["observe"]["steady"] = {"min_strain": 4}
+        c.ok("reset", {"scene": sc2}, timeout=60)
+        st = c.ok("status")["steady"]
+        assert st["min_strain"] == 4 and "of 10 blocks" in st["reason"], st
+        e = c.error("reset", {"scene": dict(sc2, observe={"steady": {"min_blocks": 2}})}, code=-32004)
+        assert "observe.steady.min_blocks: must be in [4, 1000]" in e["message"], e
+        assert c.ok("status")["steady"]["min_strain"] == 4
+
+
 def test_reset_changes_replicas_and_bad_input():
     with h.Server(scene=ens_scene(3), args=["--paused"]) as s:
         c = s.client()
@@ -356,5 +382,6 @@ def test_default_scene_64_replicas():
 if __name__ == "__main__":
     h.run_tests([test_status_replicas_threads, test_commands_on_every_replica, test_stress_means_and_se,
                  test_instability_in_one_replica, test_snapshot_replica, test_run_until_steady,
+                 test_steady_minimums_from_the_scene,
                  test_reset_changes_replicas_and_bad_input, test_record_checkpoint_restore,
                  test_default_scene_64_replicas])
