@@ -83,7 +83,15 @@ typedef struct {
     int n_waiters;
 } srv_goal;
 
-typedef enum { SRV_TOPIC_STRESS = 0, SRV_TOPIC_SNAPSHOT = 1, SRV_TOPIC_EVENT = 2, SRV_N_TOPICS = 3 } srv_topic_id;
+/* frame: a snapshot on request, one for each subscribe message (an on-demand viewer's
+   next frame), not on a cadence: see streams.c. */
+typedef enum {
+    SRV_TOPIC_STRESS = 0,
+    SRV_TOPIC_SNAPSHOT = 1,
+    SRV_TOPIC_EVENT = 2,
+    SRV_TOPIC_FRAME = 3,
+    SRV_N_TOPICS = 4
+} srv_topic_id;
 
 typedef struct {
     const char *name;
@@ -94,6 +102,7 @@ typedef struct {
     int64_t next_step;    /* next due step (every_steps) */
     double next_time;     /* next due time (every_time) */
     int subscribers;      /* XPUB subscriptions covering this topic */
+    bool requested;       /* frame: a subscribe message came since the last one was published */
     uint64_t seq;         /* sequence number of the last message published, 0: none yet */
 } srv_topic;
 

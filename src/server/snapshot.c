@@ -154,7 +154,7 @@ static void add_frame_desc(cJSON *frames, const char *name, const char *dtype, i
     cJSON_AddItemToArray(frames, f);
 }
 
-void srv_snapshot_publish(td_server *srv)
+void srv_snapshot_publish(td_server *srv, srv_topic *t)
 {
     td_error err = {0};
     int r = srv_snapshot_replica(srv);
@@ -216,7 +216,7 @@ void srv_snapshot_publish(td_server *srv)
         for (int k = 0; k < 7; k++)
             add_frame_desc(frames, names[k], "<f8", c.n_cells, 1);
         add_frame_desc(frames, "cell_type", "|u1", c.n_cells, 1);
-        srv_stream_send(srv, &srv->topics[SRV_TOPIC_SNAPSHOT], h, F_COUNT, buf, size);
+        srv_stream_send(srv, t, h, F_COUNT, buf, size);
     } else {
         srv_warn(srv, "snapshot not published: out of memory");
     }

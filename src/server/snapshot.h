@@ -7,7 +7,8 @@
 /* Replica r's state as one JSON object; with_arrays adds the per-vertex and per-cell arrays.
    NULL with err filled (TD_ERR_INVALID for a replica out of range). */
 cJSON *srv_snapshot_json(struct td_server *srv, int replica, bool with_arrays, td_error *err);
-/* Publish a snapshot stream message (header + binary frames) of srv->snapshot_replica. */
-void srv_snapshot_publish(struct td_server *srv);
+/* Publish a snapshot stream message (header + binary frames) of srv->snapshot_replica on
+   topic t (snapshot or frame). */
+void srv_snapshot_publish(struct td_server *srv, srv_topic *t);
 
 #endif

@@ -6,6 +6,13 @@
  * each topic has and builds nothing for a topic nobody wants. Sends never
  * block: a subscriber past its high-water mark loses messages and sees a gap
  * in the sequence numbers.
+ *
+ * frame is the snapshot for a viewer that draws at its own pace (the browser dashboard):
+ * each subscribe message asks for one, published at the next step boundary of a running
+ * tissue, and no other until the next subscribe message (the viewer unsubscribes and
+ * subscribes again for its next frame). So the server builds one snapshot per frame asked
+ * for, however late the viewer's unsubscription arrives; the snapshot topic, for
+ * recorders and plots, keeps its cadence.
  */
 #include "observe.h"
 #include "run.h"
@@ -23,13 +30,13 @@
 
 void srv_streams_init(td_server *srv)
 {
-    static const char *names[SRV_N_TOPICS] = {"stress", "snapshot", "event"};
+    static const char *names[SRV_N_TOPICS] = {"stress", "snapshot", "event", "frame"};
     for (int i = 0; i < SRV_N_TOPICS; i++) {
         srv_topic *t = &srv->topics[i];
         memset(t, 0, sizeof *t);
         t->name = names[i];
         t->enabled = true;
-        t->has_cadence = (i != SRV_TOPIC_EVENT);
+        t->has_cadence = (i == SRV_TOPIC_STRESS || i == SRV_TOPIC_SNAPSHOT);
     }
     srv->topics[SRV_TOPIC_STRESS].every_steps = 100;
     srv->topics[SRV_TOPIC_SNAPSHOT].every_steps = 1000;
@@ -233,8 +240,14 @@ void srv_streams_publish_due(td_server *srv)
     }
     srv_topic *sn = &srv->topics[SRV_TOPIC_SNAPSHOT];
     if (wanted(srv, sn) && due(srv, sn)) {
-        srv_snapshot_publish(srv);
+        srv_snapshot_publish(srv, sn);
         schedule(srv, sn);
+    }
+    srv_topic *fr = &srv->topics[SRV_TOPIC_FRAME];
+    if (fr->requested) {
+        fr->requested = false;
+        if (wanted(srv, fr))
+            srv_snapshot_publish(srv, fr);
     }
 }
 
@@ -281,10 +294,10 @@ static void recount(td_server *srv)
                 t->subscribers += srv->subs[k].count;
         if (before == 0 && t->subscribers > 0 && t->has_cadence)
             schedule(srv, t);
-        /* An on-demand viewer (the dashboard) subscribes to snapshots for each frame it
-           draws: those come and go tens of times a second, so at debug level. */
+        /* An on-demand viewer (the dashboard) subscribes to frame for each frame it draws:
+           those come and go tens of times a second, so at debug level. */
         if (before != t->subscribers)
-            srv_log(&srv->log, i == SRV_TOPIC_SNAPSHOT ? TD_LOG_DEBUG : TD_LOG_INFO, "topic %s: %d subscriber(s)",
+            srv_log(&srv->log, i == SRV_TOPIC_FRAME ? TD_LOG_DEBUG : TD_LOG_INFO, "topic %s: %d subscriber(s)",
                     t->name, t->subscribers);
     }
 }
@@ -322,6 +335,10 @@ void srv_streams_subscription(td_server *srv, const unsigned char *msg, size_t l
         s[k].count = 0;
         srv->n_subs++;
     }
+    /* each subscribe message covering frame asks for one (an unsubscribe cancels nothing:
+       the frame goes only to whoever is still subscribed) */
+    if (subscribe && plen <= strlen("frame") && memcmp(prefix, "frame", plen) == 0)
+        srv->topics[SRV_TOPIC_FRAME].requested = true;
     srv->subs[k].count += subscribe ? 1 : -1;
     if (srv->subs[k].count <= 0) {
         free(srv->subs[k].prefix);

@@ -120,8 +120,12 @@ def test_tissue_drawn_from_snapshots(env):
     n_cells = c.status()["fixed"]["n_cells"]
     st = until(d, lambda s: s["framesDrawn"] >= 3, "three snapshot frames drawn")
     assert st["cellsDrawn"] == st["frameCells"] == n_cells == 36
-    # a snapshot of the running server: its step is on the snapshot cadence and not ahead
-    assert st["frameStep"] % 200 == 0 and st["frameStep"] <= c.status()["step"]
+    # a frame of the running server (the frame topic: at the step it was asked for, off the
+    # snapshot cadence), not ahead of it, and newer than the first
+    first = st["frameStep"]
+    assert 0 < first <= c.status()["step"]
+    st = until(d, lambda s: s["frameStep"] > first, "a newer frame")
+    assert st["frameStep"] <= c.status()["step"]
     # unwrapped across the periodic box: no cell spans half the box (a torn one would)
     assert 0 < st["maxExtent"] < 0.5
     px = d.execute_script("""
@@ -165,24 +169,36 @@ def test_stress_plot_grows_with_the_servers_samples(env):
 
 def test_a_slow_page_gets_fewer_frames_and_the_server_builds_only_those(env):
     """A page that takes 0.4 s to acknowledge a frame gets its rate lowered by the gateway;
-    and the gateway subscribes to snapshots only while a page waits for one, so the server
-    (a snapshot every 200 steps: well over a thousand a second here) builds about one per
-    frame sent."""
+    and the gateway asks the server's frame topic for each frame it sends (one snapshot per
+    subscribe message), so the server (a snapshot every 200 steps: well over a thousand a
+    second here) builds no more snapshots than the page receives, plus the one in flight
+    and the one asked for while the counts were read."""
     d, c = env["d"], env["c"]
+
+    def built():
+        q = c.status()["sequences"]
+        return q["snapshot"] + q["frame"]
+
     d.execute_script("dashboard.ackDelayMs = 400")
     try:
         # to about 1 / (0.4 s plus the drawing)
         st = until(d, lambda s: s["fpsWhy"] is not None and "the page draws" in s["fpsWhy"] and s["fps"] < 3.0,
                    "the gateway lowers this page's frame rate below 3 a second")
         WebDriverWait(d, WAIT).until(lambda drv: "frames: at most" in drv.find_element(By.ID, "events").text)
-        f0, q0, s0 = st["framesReceived"], c.status()["sequences"]["snapshot"], c.status()["step"]
-        until(d, lambda s: s["framesReceived"] >= f0 + 4, "four more frames")
-        q1, s1 = c.status()["sequences"]["snapshot"], c.status()["step"]
+        f0, q0, s0 = st["framesReceived"], built(), c.status()["step"]
+        st = until(d, lambda s: s["framesReceived"] >= f0 + 6, "six more frames")
+        f1, q1, s1 = st["framesReceived"], built(), c.status()["step"]
     finally:
         d.execute_script("dashboard.ackDelayMs = 0")
     cadence = (s1 - s0) // 200
-    # the old way (always subscribed) builds all of them; on demand, a few per frame
-    assert q1 - q0 < cadence / 3, (q1 - q0, cadence)
+    assert cadence > 3 * (f1 - f0), (cadence, f1 - f0)  # the cadence would have built many more
+    # the old way (the snapshot topic, subscribed while a page waited) built several per frame
+    assert q1 - q0 <= (f1 - f0) + 2, (q1 - q0, f1 - f0)
+    # at full speed too: one snapshot built per frame the page gets
+    f0, q0 = stats(d)["framesReceived"], built()
+    st = until(d, lambda s: s["framesReceived"] >= f0 + 20, "twenty more frames")
+    f1, q1 = st["framesReceived"], built()
+    assert q1 - q0 <= (f1 - f0) + 2, (q1 - q0, f1 - f0)
 
 
 def test_typed_value_and_slider_reach_the_server(env):

@@ -17,7 +17,7 @@ def test_hello_help():
         r = c.ok("hello")
         assert r["server"] == "tissued" and r["protocol_version"] == "1.0"
         assert r["endpoints"]["control"] == s.control and r["endpoints"]["stream"] == s.stream
-        assert set(r["topics"]) == {"stress", "snapshot", "event"}
+        assert set(r["topics"]) == {"stress", "snapshot", "event", "frame"}
         for t in r["topics"]:  # topic names are not prefixes of one another
             assert not any(o != t and o.startswith(t) for o in r["topics"])
         expected = {"hello", "help", "status", "get", "set", "pause", "resume", "step", "run_until",
@@ -191,7 +191,7 @@ def test_snapshot_command():
         kP = snap["params"]["kP"]
         for P, P0, T in zip(snap["perimeter"], snap["P0"], snap["tension"]):
             assert abs(T - kP * (P - P0)) < 1e-9
-        assert set(snap["sequences"]) == {"stress", "snapshot", "event"}
+        assert set(snap["sequences"]) == {"stress", "snapshot", "event", "frame"}
         head = c.ok("snapshot", {"arrays": False})
         assert "x" not in head and head["step"] == snap["step"]
 

@@ -41,7 +41,7 @@ def test_examples_validate():
         topic, header = b.split("\n", 1)
         h.SCHEMAS.validate("streams/%s.json" % topic, json.loads(header))
         topics.add(topic)
-    assert topics == {"stress", "snapshot", "event"}
+    assert topics == {"stress", "snapshot", "event", "frame"}
 
 
 def test_event_types():

@@ -7,6 +7,7 @@ import threading
 import time
 
 import numpy as np
+import zmq
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import tdharness as h  # noqa: E402
@@ -63,7 +64,7 @@ def test_nothing_published_without_subscribers():
             st = c.ok("status")
             if st["step"] > 1000:
                 break
-        assert st["step"] > 1000 and st["sequences"] == {"stress": 0, "snapshot": 0, "event": 0}
+        assert st["step"] > 1000 and st["sequences"] == {"stress": 0, "snapshot": 0, "event": 0, "frame": 0}
         sub = s.subscriber("stress")
         h.wait_subscribed(c, "stress")
         sub.recv()
@@ -298,7 +299,58 @@ def test_idle_snapshot_subscriber_memory():
         assert nxt["seq"] > seqs[-1] + 1, (seqs[-1], nxt["seq"])
 
 
+def test_frame_on_request():
+    """frame: each subscribe message asks for one snapshot; a subscriber that stays
+    subscribed (its unsubscription late, as an on-demand viewer's may be) gets no
+    other, so the server builds one snapshot per frame asked for."""
+    with h.Server() as s:
+        c = s.client()
+        c.ok("pause")
+        c.ok("stream", {"topic": "snapshot", "every_steps": 1})  # the cadence topic is not involved
+        assert c.error("stream", {"topic": "frame", "every_steps": 10}, code=-32602)
+        sub = s.subscriber("frame")
+        h.wait_subscribed(c, "frame")
+        assert c.ok("status")["sequences"]["frame"] == 0  # paused: the request waits
+        start = c.ok("status")["step"]
+        c.ok("step", {"n": 300, "wait": True})
+        seq = c.ok("status")["sequences"]
+        assert seq["frame"] == 1 and seq["snapshot"] == 0, seq  # 300 steps subscribed: one frame
+        topic, hdr, frames = sub.recv()
+        assert topic == "frame" and hdr["seq"] == 1 and start <= hdr["step"] <= start + 300
+        assert len(frames) == len(hdr["frames"]) == 11
+        ref = c.ok("snapshot")
+        assert hdr["n_cells"] == ref["n_cells"] and hdr["n_vertices"] == ref["n_vertices"]
+
+        def ask(*subs):
+            """Unsubscribe (seen by the server), then subscribe again: a new request each."""
+            for x in subs:
+                x.sock.setsockopt(zmq.UNSUBSCRIBE, b"frame")
+            h.wait_for(lambda: c.ok("status")["subscribers"]["frame"] == 0)
+            for x in subs:
+                x.sock.setsockopt(zmq.SUBSCRIBE, b"frame")
+            h.wait_subscribed(c, "frame", n=len(subs))
+
+        ask(sub)
+        c.ok("step", {"n": 300, "wait": True})
+        assert c.ok("status")["sequences"]["frame"] == 2
+        assert sub.recv()[1]["seq"] == 2
+        # two viewers asking at once share one frame
+        sub2 = s.subscriber("frame")
+        ask(sub, sub2)
+        c.ok("step", {"n": 300, "wait": True})
+        assert c.ok("status")["sequences"]["frame"] == 3
+        assert sub.recv()[1]["seq"] == 3 and sub2.recv()[1]["seq"] == 3
+        # switched off: a request is answered by nothing
+        c.ok("stream", {"topic": "frame", "enabled": False})
+        ask(sub, sub2)
+        c.ok("step", {"n": 300, "wait": True})
+        assert c.ok("status")["sequences"]["frame"] == 3
+        sub.close()
+        sub2.close()
+
+
+
 if __name__ == "__main__":
     h.run_tests([test_stress_cadence, test_nothing_published_without_subscribers, test_snapshot_stream_binary,
                  test_events, test_two_clients, test_slow_subscriber,
-                 test_idle_snapshot_subscriber_memory])
+                 test_idle_snapshot_subscriber_memory, test_frame_on_request])

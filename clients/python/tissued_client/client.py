@@ -407,7 +407,8 @@ class Client:
         return self._stream_endpoint
 
     def subscribe(self, *topics, timeout=None, on_gap="record", rcvhwm=None):
-        """Subscribe to one or more topics ("stress", "snapshot", "event").
+        """Subscribe to one or more topics ("stress", "snapshot", "event", "frame": one
+        snapshot per subscription, for a viewer that asks for each frame; see PROTOCOL.md).
 
         Returns a Subscription: iterate it for decoded messages (stress and event:
         dicts; snapshot: Snapshot objects). timeout: iteration stops after that many

@@ -16,14 +16,14 @@ from .errors import ProtocolError, SequenceGap, Timeout
 from .keys import apply_curve
 from .snapshot import Snapshot
 
-TOPICS = ("stress", "snapshot", "event")
+TOPICS = ("stress", "snapshot", "event", "frame")
 
 
 def decode(parts):
     """Decode one multipart stream message into (topic, message).
 
     stress and event messages become dicts (the JSON header, with "topic" and
-    "seq"); snapshot messages become Snapshot objects.
+    "seq"); snapshot and frame messages become Snapshot objects.
     """
     if len(parts) < 2:
         raise ProtocolError("a stream message of %d part(s)" % len(parts))
@@ -32,7 +32,7 @@ def decode(parts):
         header = json.loads(parts[1])
     except ValueError as e:
         raise ProtocolError("%s message header is not JSON: %s" % (topic, e))
-    if topic == "snapshot":
+    if topic in ("snapshot", "frame"):
         return topic, Snapshot.from_frames(header, parts[2:])
     return topic, header
 
