@@ -315,9 +315,38 @@ typedef struct {
     bool motile;
     double near_threshold;
     int pass, nparts;
+    bool near_copy;              /* pass 1 also copies the near edges into f->near */
     int bad[TD_MAX_PARTS];
-    int n_near[TD_MAX_PARTS];
+    int n_near[TD_MAX_PARTS];    /* pass 0: part k's near edges; then where they go in f->near */
 } force_job;
+
+/* Room for n near pairs in f (the list a serial scan would grow to). */
+static bool near_reserve(td_forces *f, int n)
+{
+    if (n <= f->near_cap)
+        return true;
+    int cap = f->near_cap > 0 ? f->near_cap : 1;
+    while (cap < n)
+        cap = cap > INT32_MAX / 2 ? n : 2 * cap;
+    int *grown = realloc(f->near, 2 * (size_t)cap * sizeof(int));
+    if (!grown)
+        return false;
+    f->near = grown;
+    f->near_cap = cap;
+    return true;
+}
+
+/* Part k's near edges (found from near_e[e0] on) as (a < b) pairs into f->near from `at`. */
+static void near_copy_part(const td_sim *s, td_forces *f, int e0, int count, int at)
+{
+    const int *found = s->sc.near_e + e0, *ev = s->edge_v;
+    int *out = f->near + 2 * (size_t)at;
+    for (int i = 0; i < count; i++) {
+        int a = ev[2 * found[i]], b = ev[2 * found[i] + 1];
+        out[2 * i] = a < b ? a : b;
+        out[2 * i + 1] = a < b ? b : a;
+    }
+}
 
 static void force_part(void *arg, int k)
 {
@@ -333,6 +362,11 @@ static void force_part(void *arg, int k)
         break;
     }
     case 1:
+        if (j->near_copy) {
+            int e0 = part_start(E, k, j->nparts);
+            int count = (k + 1 < j->nparts ? j->n_near[k + 1] : j->f->n_near) - j->n_near[k];
+            near_copy_part(s, j->f, e0, count, j->n_near[k]);
+        }
         j->bad[k] = cell_pass(s, j->area, j->perim, j->motile, part_start(N, k, j->nparts),
                               part_start(N, k + 1, j->nparts));
         break;
@@ -357,14 +391,35 @@ int td_compute_forces(const td_sim *s, const double *x, const double *y, const t
         /* Every pass writes only its own elements' data, and every element's
            arithmetic is the same whichever part holds it: results do not
            depend on the number of parts. */
-        force_job j = {s, x, y, box, f, area, perim, motile, near_threshold, 0, nparts, {0}, {0}};
+        force_job j; /* bad[] and n_near[] are written by the parts: no zero fill */
+        j.s = s;
+        j.x = x;
+        j.y = y;
+        j.box = box;
+        j.f = f;
+        j.area = area;
+        j.perim = perim;
+        j.motile = motile;
+        j.near_threshold = near_threshold;
+        j.pass = 0;
+        j.nparts = nparts;
+        j.near_copy = false;
         td_pool_run_ranges(s->pool, force_part, &j, nparts);
-        /* the parts' near edges in part order: the list one scan makes */
-        for (int k = 0; k < nparts && near_threshold >= 0.0; k++) {
-            const int *found = s->sc.near_e + part_start(E, k, nparts);
-            for (int i = 0; i < j.n_near[k]; i++)
-                if (!near_push(f, s->edge_v[2 * found[i]], s->edge_v[2 * found[i] + 1]))
-                    f->near_complete = false;
+        if (near_threshold >= 0.0) {
+            /* the parts' near edges in part order (the list one scan makes),
+               copied by the parts of the next pass: here only where each goes */
+            int total = 0;
+            for (int k = 0; k < nparts; k++) {
+                int c = j.n_near[k];
+                j.n_near[k] = total;
+                total += c;
+            }
+            if (near_reserve(f, total)) {
+                f->n_near = total;
+                j.near_copy = true;
+            } else {
+                f->near_complete = false; /* the T1 pass scans every edge */
+            }
         }
         j.pass = 1;
         td_pool_run_ranges(s->pool, force_part, &j, nparts);

@@ -7,6 +7,7 @@
 #include "sim_internal.h"
 
 #include <math.h>
+#include <stdlib.h>
 
 typedef struct {
     double A, P, sxx, sxy, syy;
@@ -40,14 +41,48 @@ static void cell_stress_at(const td_sim *s, int c, const td_box *box, cell_stres
     out->syy = -pressure + tension / A * tyy;
 }
 
+/* A threaded measure: each part computes its cells' stresses into the buffer. */
+typedef struct {
+    const td_sim *s;
+    const td_box *box;
+    cell_stress *out;
+    int nparts;
+} measure_job;
+
+static void measure_part(void *arg, int k)
+{
+    measure_job *j = arg;
+    int N = j->s->n_cells;
+    int c0 = (int)((int64_t)N * k / j->nparts), c1 = (int)((int64_t)N * (k + 1) / j->nparts);
+    for (int c = c0; c < c1; c++)
+        cell_stress_at(j->s, c, j->box, &j->out[c]);
+}
+
 td_status td_sim_measure(td_sim *s, td_observables *o, td_error *err)
 {
     td_box box = td_sim_box(s);
     double sxx = 0, sxy = 0, syy = 0, wxx = 0, wxy = 0, wyy = 0, E = 0, q = 0, Asum = 0;
     double Amin = INFINITY;
+    /* Threaded: the cells' stresses in parallel (most of the work: a sqrt and
+       three divisions per edge), then the same sums in the same cell order as
+       one thread's loop, so the observables do not depend on the thread count. */
+    const cell_stress *pre = NULL;
+    int nparts = td_sim_parts(s);
+    if (nparts > 1) {
+        if (!s->measure_buf)
+            s->measure_buf = malloc((size_t)s->n_cells * sizeof(cell_stress));
+        if (s->measure_buf) { /* else one thread does it all, as below */
+            measure_job j = {s, &box, (cell_stress *)s->measure_buf, nparts};
+            td_pool_run_ranges(s->pool, measure_part, &j, nparts);
+            pre = j.out;
+        }
+    }
     for (int c = 0; c < s->n_cells; c++) {
         cell_stress cs;
-        cell_stress_at(s, c, &box, &cs);
+        if (pre)
+            cs = pre[c];
+        else
+            cell_stress_at(s, c, &box, &cs);
         if (!(cs.A > 0) || !isfinite(cs.sxx + cs.sxy + cs.syy))
             return td_fail(err, TD_ERR_UNSTABLE, "measure: cell %d has area %g", c, cs.A);
         sxx += cs.sxx;

@@ -84,6 +84,7 @@ void td_sim_free(td_sim *s)
     free(s->xp);
     free(s->yp);
     free(s->move2);
+    free(s->measure_buf);
     forces_free(&s->fpred);
     free(s->t1_pairs);
     free(s->vstamp);

@@ -249,6 +249,8 @@ static void test_threads(void)
             return;
         s[t]->threads_min_cells = 0;
         s[t]->noise_block = 64; /* the polarity noise in 7 blocks, in parallel */
+        for (int b = 0; b < 2; b++)
+            s[t]->fbuf[b].near_cap = 1; /* the near lists grow (the buffers are larger) */
         CHECK(td_sim_set_threads(s[t], t + 1, &err) == TD_OK, "%s", err.msg);
         CHECK(td_sim_threads(s[t]) == t + 1, "threads %d", td_sim_threads(s[t]));
     }
@@ -262,6 +264,26 @@ static void test_threads(void)
     printf("%lld T1s\n", (long long)v.t1_count);
     same_state(s[0], s[1], "1 vs 2 threads");
     same_state(s[0], s[2], "1 vs 3 threads");
+    /* the observables: threaded, the cells' stresses are computed in parallel
+       and summed in cell order */
+    td_observables o[3];
+    for (int t = 0; t < 3; t++)
+        CHECK(td_sim_measure(s[t], &o[t], &err) == TD_OK, "%s", err.msg);
+    CHECK(!memcmp(&o[0], &o[1], sizeof o[0]) && !memcmp(&o[0], &o[2], sizeof o[0]),
+          "observables differ with the thread count (sxy %.17g, %.17g, %.17g)", o[0].sxy, o[1].sxy,
+          o[2].sxy);
+    /* the near-T1 list that the next step's T1 pass reads: the threaded parts
+       copy it in parallel; the same pairs in the same order as one scan */
+    const td_forces *f0 = &s[0]->fbuf[s[0]->fcur];
+    CHECK(f0->near_complete && f0->n_near > 8, "near list: %d pairs (complete %d): too few to check "
+          "its growth", f0->n_near, f0->near_complete);
+    for (int t = 1; t < 3; t++) {
+        const td_forces *ft = &s[t]->fbuf[s[t]->fcur];
+        CHECK(ft->n_near == f0->n_near && ft->near_complete == f0->near_complete &&
+                  !memcmp(ft->near, f0->near, 2 * (size_t)f0->n_near * sizeof(int)),
+              "%d threads: near list differs (%d pairs, one thread %d)", t + 1, ft->n_near,
+              f0->n_near);
+    }
     /* changing the count mid-run changes nothing either */
     CHECK(td_sim_set_threads(s[1], 1, &err) == TD_OK, "%s", err.msg);
     CHECK(td_sim_set_threads(s[2], 2, &err) == TD_OK, "%s", err.msg);
