@@ -23,8 +23,14 @@
  *    p_i = (i + 1/2) / k. mean = average of y_i. A straight line is fitted to y_i against
  *    p_i: drift = its slope (the change of the mean across the window). Each error is
  *    estimated twice and the two pooled by their degrees of freedom:
- *      from time (block averaging): e_b = sd(y) / sqrt(k) with k - 1 dof, and the slope's
- *      standard error from the residuals, d_b, with k - 2 dof;
+ *      from time (block averaging): e_b = sd(y) / sqrt(k) x sqrt((1 + rho) / (1 - rho))
+ *      with k - 1 dof, where rho is the lag-1 correlation of the block means (of each
+ *      replica's, about its own window mean, pooled; + 1/k for its bias; clamped to
+ *      [0, 0.6]): blocks not yet long against the correlation time leave neighbours
+ *      correlated and the plain sd(y) / sqrt(k) short (its 2-error interval covered a
+ *      known mean ~91 % of the time under AR(1) noise with blocks of 3 correlation times,
+ *      ~94-95 % with the factor); and the slope's standard error from the residuals, d_b,
+ *      with k - 2 dof;
  *      from the replicas (R >= 2, exact for independent replicas whatever the correlation
  *      time): each replica's own window mean and slope; e_r = sd(means) / sqrt(R),
  *      d_r = sd(slopes) / sqrt(R), each with R - 1 dof;

@@ -10,6 +10,11 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* The most the block means' lag-1 correlation may widen the error: sqrt((1 + 0.6) / 0.4) = 2.
+   Beyond it the blocks are far too short for any correction; the window grows and they
+   lengthen. */
+#define STEADY_RHO_MAX 0.6
+
 struct td_steady {
     td_steady_config cfg;
     int R;
@@ -212,6 +217,21 @@ static bool window_test(const td_steady *s, int d, td_steady_estimate *e)
         resid = 0;
     double eb2 = syy / (k - 1) / k;
     double db2 = resid / (k - 2) / sxx;
+    /* Blocks not yet long against the correlation time leave neighbouring block means
+       correlated, and sd(y) / sqrt(k) then falls short (the block-averaging plateau is not
+       reached): with AR(1) noise of correlation time ~10 samples and 30 blocks of 128, the
+       2-error interval covered the true mean 90 % of the time. The lag-1 correlation of the
+       block means (pooled over the replicas about their own window means, +1/k for its
+       bias, clamped to [0, rho_max]) corrects it as for an AR(1) series of blocks. */
+    double lag_num = 0, lag_den = 0;
+    if (R == 1) {
+        for (int i = 0; i < k; i++) {
+            double y = s->msum[d + i] / bs - mean;
+            lag_den += y * y;
+            if (i + 1 < k)
+                lag_num += y * (s->msum[d + i + 1] / bs - mean);
+        }
+    }
     double er2 = 0, dr2 = 0;
     if (R >= 2) {
         /* each replica's window mean and slope, their spread (two-pass for accuracy) */
@@ -236,11 +256,22 @@ static bool window_test(const td_steady *s, int d, td_steady_estimate *e)
         for (int r = 0; r < R; r++) {
             vm += (mr[r] - mbar) * (mr[r] - mbar);
             vb += (br[r] - bbar) * (br[r] - bbar);
+            double prev = 0;
+            for (int i = 0; i < k; i++) {
+                double y = s->rsum[(size_t)(d + i) * (size_t)R + (size_t)r] / bs - mr[r];
+                lag_den += y * y;
+                if (i > 0)
+                    lag_num += prev * y;
+                prev = y;
+            }
         }
         free(mr);
         er2 = vm / (R - 1) / R;
         dr2 = vb / (R - 1) / R;
     }
+    double rho = (lag_den > 0 ? lag_num / lag_den : 0) + 1.0 / k;
+    rho = rho < 0 ? 0 : (rho > STEADY_RHO_MAX ? STEADY_RHO_MAX : rho);
+    eb2 *= (1 + rho) / (1 - rho);
     double err = sqrt(pooled(eb2, k - 1, er2, R - 1));
     double drift_err = sqrt(pooled(db2, k - 2, dr2, R - 1));
     double n = (double)k * bs * R;

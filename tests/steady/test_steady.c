@@ -118,6 +118,45 @@ static void test_constant(void)
     }
 }
 
+/* Coverage under strongly correlated noise, the case the plain block error got wrong: AR(1)
+   noise of coefficient 0.95 (correlation time ~ 39 samples) about a known mean, 4000 samples,
+   so the window's blocks (128 samples) are only ~3 correlation times long. The 2-error
+   interval must cover the mean in about 95 % of the trials: 93.5 % (R = 1) and 95.1 %
+   (R = 8) here, 90.9 % and 93.1 % before the block means' lag-1 correction; and the
+   correction must not widen the error of white noise much beyond 95 % (96.6 %). Fixed
+   seeds: the same numbers every run; the bounds are ~2-3 binomial sd. */
+static void test_coverage(void)
+{
+    const double c = 0.03, sigma = 0.02;
+    struct { double phi; int R, trials; double lo, hi; } cases[] = {
+        {0.95, 1, 2000, 0.925, 0.97}, {0.95, 8, 1000, 0.94, 0.97}, {0.0, 1, 1000, 0.93, 0.975}};
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        int R = cases[k].R, trials = cases[k].trials;
+        rng_state = 777 + k;
+        int cover = 0, cover1 = 0;
+        double x[8];
+        for (int t = 0; t < trials; t++) {
+            td_steady *s = make(R, 0, 0);
+            noise nz;
+            noise_init(&nz, R, cases[k].phi, sigma);
+            for (int64_t i = 0; i < 4000; i++)
+                feed(s, i, c, &nz, x);
+            td_steady_estimate e;
+            td_steady_get(s, &e);
+            cover += fabs(e.sxy_mean - c) <= 2 * e.sxy_err;
+            cover1 += fabs(e.sxy_mean - c) <= e.sxy_err;
+            free(nz.e);
+            td_steady_free(s);
+        }
+        double f = (double)cover / trials, f1 = (double)cover1 / trials;
+        printf("coverage phi %.2f R=%d: %.3f at 2 err, %.3f at 1 err (%d trials)\n", cases[k].phi, R, f, f1,
+               trials);
+        CHECK(f >= cases[k].lo && f <= cases[k].hi, "phi %.2f R=%d: the 2-error interval covers the mean in "
+              "%.3f of the trials, expected 0.95 (bounds [%.3f, %.3f])", cases[k].phi, R, f, cases[k].lo,
+              cases[k].hi);
+    }
+}
+
 /* With replicas the error is the replicas' spread too: the estimate with R = 16 is about 4 times
    smaller than with R = 1 on the same kind of noise. */
 static void test_replicas_shrink(void)
@@ -488,6 +527,7 @@ int main(int argc, char **argv)
         {"step_change", test_step_change}, {"minimum_span", test_minimum_span},
         {"zero_mean", test_zero_mean},     {"window_mean", test_window_mean_exact},
         {"bad_input", test_bad_input},     {"sticky", test_sticky},
+        {"coverage", test_coverage},
     };
     int ran = 0;
     for (size_t i = 0; i < sizeof tests / sizeof tests[0]; i++)
