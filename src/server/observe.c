@@ -104,13 +104,17 @@ static bool params_equal(const td_params *a, const td_params *b)
     return true;
 }
 
-void srv_steady_params_changed(td_server *srv)
+/* The parameters now differ from those the estimate started with. */
+static bool params_moved(const td_server *srv)
 {
-    if (!srv->steady)
-        return;
     td_params p;
     srv_params(srv, &p);
-    if (!params_equal(&p, &srv->steady_params))
+    return !params_equal(&p, &srv->steady_params);
+}
+
+void srv_steady_params_changed(td_server *srv)
+{
+    if (srv->steady && params_moved(srv))
         steady_restart(srv);
 }
 
@@ -118,9 +122,7 @@ void srv_steady_stage_entered(td_server *srv)
 {
     if (!srv->steady)
         return;
-    td_params p;
-    srv_params(srv, &p);
-    if (!params_equal(&p, &srv->steady_params))
+    if (params_moved(srv))
         steady_restart(srv);
     else
         td_steady_rearm(srv->steady); /* same parameters: keep the samples, earn the flag again */
