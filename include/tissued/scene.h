@@ -242,6 +242,11 @@ void td_sample_quantity_put(td_observables *obs, int q, double x);
 /* A number as td_sample_json writes it: the fewest digits that read back as exactly the
    same double (null if not finite, which a checked sample never has); add it to o. */
 cJSON *td_sample_number(double v);
+/* printf's "%.<digits>g" of v (digits 1 to 17 without snprintf for normal doubles from about
+   1e-5 to 1e20; snprintf otherwise) into out (TD_FORMAT_G_BYTES); returns its length.
+   reads_back (may be NULL): whether strtod of it gives v exactly. */
+#define TD_FORMAT_G_BYTES 40
+int td_format_g(double v, int digits, char *out, bool *reads_back);
 void td_sample_add_number(cJSON *o, const char *name, double v);
 
 #endif

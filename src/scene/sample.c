@@ -16,21 +16,10 @@
  * last bits of every sample.
  *
  * The rule (the output format of every sample ever written): "%.15g" if it reads back
- * exactly, else "%.16g" if it does, else "%.17g". print_slow is that rule with snprintf
- * and strtod (up to three of each: most of a stress message's cost to the server);
- * print_fast gets the same bytes with integer arithmetic where it can.
+ * exactly, else "%.16g" if it does, else "%.17g". With snprintf and strtod (up to three
+ * of each) that was most of a stress message's cost to the server; td_format_g gets the
+ * same bytes with integer arithmetic where it can (the server's JSON printer uses it too).
  */
-static int print_slow(double v, char *buf, size_t size)
-{
-    int n = 0;
-    for (int digits = 15; digits <= 17; digits++) {
-        n = snprintf(buf, size, "%.*g", digits, v);
-        if (strtod(buf, NULL) == v)
-            break;
-    }
-    return n;
-}
-
 #ifdef __SIZEOF_INT128__
 __extension__ typedef unsigned __int128 u128;
 
@@ -92,86 +81,124 @@ static int format_g(char *out, bool neg, uint64_t d, int n, int x10)
 }
 
 /*
- * The same bytes as print_slow for normal doubles from about 1e-5 to 1e20 (all a sample
- * holds in practice), with no snprintf/strtod: |v| = m 2^e is scaled exactly to
- * A / 2^s = |v| 10^k (A < 2^125) so that q = floor(|v| 10^k) has at least 17 digits.
- * Rounding q (and the remainder) to n digits is what printf does (to nearest, ties to
- * even); the rounded value reads back as v exactly when it lies inside v's rounding
- * interval, half an ulp each side (a quarter below a power of two), its ends included
- * when m is even (strtod's ties to even). Returns 0 where it does not apply.
+ * |v| = m 2^e scaled exactly to A / 2^s = |v| 10^k (A < 2^125), so that q = floor(|v| 10^k)
+ * has L >= 17 digits; U is one ulp of v in the units of A. For normal doubles from about
+ * 1e-5 to 1e20 (all a sample holds in practice); false elsewhere.
  */
-static int print_fast(double v, char *out)
+typedef struct {
+    bool neg, m_even, low_gap_half;
+    int L, k, s;
+    u128 A, q, rem, U;
+} exact_double;
+
+static bool exact_scale(double v, exact_double *x)
 {
     uint64_t bits;
     memcpy(&bits, &v, sizeof bits);
-    bool neg = bits >> 63;
+    x->neg = bits >> 63;
     int be = (int)((bits >> 52) & 0x7ff);
     uint64_t frac = bits & ((UINT64_C(1) << 52) - 1);
-    if (be == 0 && frac == 0) {
-        strcpy(out, neg ? "-0" : "0");
-        return neg ? 2 : 1;
-    }
-    if (be == 0 || be == 0x7ff) /* subnormal, inf, nan */
-        return 0;
+    if (be == 0 || be == 0x7ff) /* zero, subnormal, inf, nan */
+        return false;
     uint64_t m = frac | (UINT64_C(1) << 52);
     int e = be - 1075;
-    int epos = e > 0 ? e : 0, s = e < 0 ? -e : 0;
-    if (epos > 70 || s > 124)
-        return 0;
+    int epos = e > 0 ? e : 0;
+    x->s = e < 0 ? -e : 0;
+    if (epos > 70 || x->s > 124)
+        return false;
     /* floor(log10 |v|) >= floor((e + 52) log10 2) =: d, so k = 16 - d gives q >= 10^16 */
     int k = 16 - (int)floor((e + 52) * 0.30102999566398114);
     if (k < 0)
         k = 0;
     if (k > 38)
-        return 0;
+        return false;
     u128 scale = pow10_u128(k);
-    u128 mv = (u128)m << epos, A;
-    if (__builtin_mul_overflow(mv, scale, &A) || (A >> 125) != 0)
-        return 0;
-    u128 q = A >> s, rem = A - (q << s);
-    int L = 17;
-    while (L < 38 && q >= pow10_u128(L))
-        L++;
-    if (q < pow10_u128(16))
-        return 0;
-    u128 U = scale << epos; /* one ulp of v, in the units of A */
-    bool m_even = (m & 1) == 0, low_gap_half = frac == 0 && be > 1;
-    for (int n = 15; n <= 17; n++) {
-        int t = L - n;
-        u128 unit = pow10_u128(t), hi = q / unit, lo = q - hi * unit;
-        bool up;
-        if (t == 0) { /* the tail is rem / 2^s against 1/2 */
-            u128 twice = rem << 1, one = s ? (u128)1 << s : 1;
-            up = s && (twice > one || (twice == one && (hi & 1)));
-        } else {
-            u128 half = unit / 2;
-            up = lo > half || (lo == half && (rem > 0 || (hi & 1)));
-        }
-        u128 d = hi + (up ? 1 : 0);
-        /* candidate minus v, in the units of A */
-        u128 cand = (d * unit) << s;
-        bool below = cand < A;
-        u128 diff = below ? A - cand : cand - A;
-        u128 lim = U, gap = below && low_gap_half ? diff << 2 : diff << 1;
-        if (gap < lim || (gap == lim && m_even))
-            return format_g(out, neg, (uint64_t)d, n, L - 1 - k);
-    }
-    return 0; /* 17 digits always read back: not reached */
+    if (__builtin_mul_overflow((u128)m << epos, scale, &x->A) || (x->A >> 125) != 0)
+        return false;
+    x->q = x->A >> x->s;
+    x->rem = x->A - (x->q << x->s);
+    if (x->q < pow10_u128(16))
+        return false;
+    x->L = 17;
+    while (x->L < 38 && x->q >= pow10_u128(x->L))
+        x->L++;
+    x->k = k;
+    x->U = scale << epos;
+    x->m_even = (m & 1) == 0;
+    x->low_gap_half = frac == 0 && be > 1;
+    return true;
 }
-#else
-static int print_fast(double v, char *out)
+
+/* "%.<n>g" of x (n <= 17), rounded as printf does (to nearest, ties to even); *reads_back:
+   whether that reads back as x, i.e. lies inside x's rounding interval (half an ulp each
+   side, a quarter below a power of two; its ends included when m is even: strtod's ties
+   to even). */
+static int exact_format(const exact_double *x, int n, char *out, bool *reads_back)
 {
-    return 0;
+    int t = x->L - n;
+    u128 unit = pow10_u128(t), hi, lo;
+    if ((x->q >> 64) == 0) { /* the usual case (L <= 19): a 64-bit division */
+        hi = (uint64_t)x->q / (uint64_t)unit;
+        lo = (uint64_t)x->q - (uint64_t)hi * (uint64_t)unit;
+    } else {
+        hi = x->q / unit;
+        lo = x->q - hi * unit;
+    }
+    bool up;
+    if (t == 0) { /* the tail is rem / 2^s against 1/2 */
+        u128 twice = x->rem << 1, one = (u128)1 << x->s;
+        up = x->s && (twice > one || (twice == one && (hi & 1)));
+    } else {
+        u128 half = unit / 2;
+        up = lo > half || (lo == half && (x->rem > 0 || (hi & 1)));
+    }
+    u128 d = hi + (up ? 1 : 0);
+    if (reads_back) {
+        u128 cand = (d * unit) << x->s;
+        bool below = cand < x->A;
+        u128 diff = below ? x->A - cand : cand - x->A;
+        u128 gap = below && x->low_gap_half ? diff << 2 : diff << 1;
+        *reads_back = gap < x->U || (gap == x->U && x->m_even);
+    }
+    return format_g(out, x->neg, (uint64_t)d, n, x->L - 1 - x->k);
 }
 #endif
+
+int td_format_g(double v, int digits, char *out, bool *reads_back)
+{
+    if (v == 0 && digits >= 1 && digits <= 17) {
+        if (reads_back)
+            *reads_back = true;
+        strcpy(out, signbit(v) ? "-0" : "0");
+        return signbit(v) ? 2 : 1;
+    }
+#ifdef __SIZEOF_INT128__
+    exact_double x;
+    if (digits >= 1 && digits <= 17 && exact_scale(v, &x))
+        return exact_format(&x, digits, out, reads_back);
+#endif
+    int n = snprintf(out, TD_FORMAT_G_BYTES, "%.*g", digits, v);
+    if (reads_back)
+        *reads_back = strtod(out, NULL) == v;
+    return n;
+}
 
 cJSON *td_sample_number(double v)
 {
     if (!isfinite(v)) /* JSON has no NaN/inf; the engine never hands them out */
         return cJSON_CreateNull();
-    char buf[40];
-    if (!print_fast(v, buf))
-        print_slow(v, buf, sizeof buf);
+    char buf[TD_FORMAT_G_BYTES];
+    bool ok = false;
+#ifdef __SIZEOF_INT128__
+    exact_double x; /* scaled once for the three tries */
+    if (v != 0 && exact_scale(v, &x)) {
+        for (int digits = 15; digits <= 17 && !ok; digits++)
+            exact_format(&x, digits, buf, &ok);
+        return cJSON_CreateRaw(buf);
+    }
+#endif
+    for (int digits = 15; digits <= 17 && !ok; digits++)
+        td_format_g(v, digits, buf, &ok);
     return cJSON_CreateRaw(buf);
 }
 

@@ -1,5 +1,7 @@
 #include "jsonprint.h"
 
+#include "tissued/scene.h"
+
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -38,22 +40,41 @@ static void put(out_buf *o, const char *s, size_t n)
     o->len += n;
 }
 
+/* An integer |v| < 2^53 in decimal, as "%lld" prints it. */
+static int format_integer(char *out, long long v)
+{
+    char rev[24];
+    int n = 0, len = 0;
+    unsigned long long u = v < 0 ? 0ULL - (unsigned long long)v : (unsigned long long)v;
+    do {
+        rev[n++] = (char)('0' + u % 10);
+        u /= 10;
+    } while (u);
+    if (v < 0)
+        out[len++] = '-';
+    while (n)
+        out[len++] = rev[--n];
+    out[len] = '\0';
+    return len;
+}
+
 static void put_number(out_buf *o, double v, bool shortest)
 {
-    char tmp[40];
+    char tmp[TD_FORMAT_G_BYTES];
     int n;
     if (!isfinite(v)) {
         put(o, "null", 4);
         return;
     }
     if (v == floor(v) && fabs(v) < 9007199254740992.0) {
-        n = snprintf(tmp, sizeof tmp, "%lld", (long long)v);
+        n = format_integer(tmp, (long long)v);
     } else if (shortest) {
-        n = snprintf(tmp, sizeof tmp, "%.15g", v);
-        if (strtod(tmp, NULL) != v)
-            n = snprintf(tmp, sizeof tmp, "%.17g", v);
+        bool exact;
+        n = td_format_g(v, 15, tmp, &exact);
+        if (!exact)
+            n = td_format_g(v, 17, tmp, NULL);
     } else {
-        n = snprintf(tmp, sizeof tmp, "%.17g", v);
+        n = td_format_g(v, 17, tmp, NULL);
     }
     put(o, tmp, (size_t)n);
 }

@@ -3,7 +3,8 @@
  * the same double, else "%.16g" if it does, else "%.17g" (the rule every sample line and
  * stress message was written with). The reference below is that rule written with
  * snprintf and strtod, as the server had it; the printer under test finds the same bytes
- * faster. Compared over deterministic pseudo-random doubles of every kind and the edge
+ * faster, with td_format_g (printf's "%.<n>g" for any n, also the server's JSON printer's).
+ * Compared over deterministic pseudo-random doubles of every kind and the edge
  * cases: zeros, subnormals, powers of ten and two and their neighbours, exact decimal
  * ties at the 15th to 17th digit, values that need all 17 digits, huge and tiny.
  */
@@ -62,6 +63,23 @@ static void check(double v)
             n_by_digits[d]++;
     }
     cJSON_Delete(got);
+}
+
+/* td_format_g, which the server's JSON printer also uses, is printf's "%.<n>g" for every n,
+   and says whether that reads back */
+static void check_format_g(double v)
+{
+    for (int n = 1; n <= 17; n++) {
+        char want[40], got[TD_FORMAT_G_BYTES];
+        snprintf(want, sizeof want, "%.*g", n, v);
+        bool back = false;
+        int len = td_format_g(v, n, got, &back);
+        if (strcmp(want, got) != 0 || len != (int)strlen(want) || back != (strtod(want, NULL) == v)) {
+            if (n_failed++ < 20)
+                fprintf(stderr, "FAIL td_format_g(%a, %d): got %s (reads back %d), want %s\n", v, n, got, back,
+                        want);
+        }
+    }
 }
 
 static void check_both_signs(double v)
@@ -135,6 +153,18 @@ int main(void)
         int e = (int)(next_u64() % 108) - 27;
         check_both_signs(ldexp(mant, e));
     }
+    /* every precision, for a sample of the kinds above */
+    for (int i = 0; i < 30000; i++) {
+        double mant = 1.0 + (double)(next_u64() >> 11) * 0x1p-53;
+        check_format_g(ldexp(mant, (int)(next_u64() % 108) - 27));
+        check_format_g(-(double)(next_u64() % 100000) / pow(10, (int)(next_u64() % 8)));
+        check_format_g(ldexp(1, (int)(next_u64() % 200) - 100));
+        check_format_g((double)(next_u64() % 1000000) + 0.5);
+    }
+    check_format_g(0.0);
+    check_format_g(-0.0);
+    check_format_g(DBL_MIN / 3);
+    check_format_g(1e300);
     /* any bit pattern at all */
     for (int i = 0; i < 200000; i++) {
         uint64_t b = next_u64();

@@ -90,6 +90,63 @@ static bool number_round_trips(double v, bool shortest)
     return ok;
 }
 
+/* The printer's number rules as they were written with snprintf/strtod (the printer now
+   formats without them): the same bytes, in both modes. */
+static void reference_number(double v, bool shortest, char *buf, size_t size)
+{
+    if (!isfinite(v))
+        snprintf(buf, size, "null");
+    else if (v == floor(v) && fabs(v) < 9007199254740992.0)
+        snprintf(buf, size, "%lld", (long long)v);
+    else if (shortest) {
+        snprintf(buf, size, "%.15g", v);
+        if (strtod(buf, NULL) != v)
+            snprintf(buf, size, "%.17g", v);
+    } else
+        snprintf(buf, size, "%.17g", v);
+}
+
+static bool number_as_before(double v, bool shortest)
+{
+    cJSON *a = cJSON_CreateArray();
+    cJSON_AddItemToArray(a, cJSON_CreateNumber(v));
+    char *text = srv_json_print(a, shortest);
+    cJSON_Delete(a);
+    char want[48], wrapped[52];
+    reference_number(v, shortest, want, sizeof want);
+    snprintf(wrapped, sizeof wrapped, "[%s]", want);
+    bool ok = text && strcmp(text, wrapped) == 0;
+    if (!ok)
+        fprintf(stderr, "  %a printed as %s, before %s\n", v, text ? text : "(null)", wrapped);
+    free(text);
+    return ok;
+}
+
+static void test_numbers_as_before(void)
+{
+    uint64_t x = 0x2545f4914f6cdd1dull;
+    int bad = 0;
+    for (int i = 0; i < 200000; i++) {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        double v;
+        if (i % 4 == 0) { /* any bit pattern */
+            memcpy(&v, &x, sizeof v);
+        } else if (i % 4 == 1) { /* integers, both signs, up to and past 2^53 */
+            v = (double)(int64_t)(x >> (x % 64)) * ((x & 1) ? -1 : 1);
+        } else { /* what replies and headers hold: magnitudes 1e-9 to 1e22 */
+            v = ldexp(1.0 + (double)(x >> 11) * 0x1p-53, (int)(x % 103) - 30) * ((x & 2) ? -1 : 1);
+        }
+        bad += !number_as_before(v, true) + !number_as_before(v, false);
+    }
+    const double edge[] = {0.0, -0.0, 0.1, 0.5, 1e15 + 0.5, 123456789012345.5, 9007199254740991.0,
+                           9007199254740992.0, -9007199254740993.0, 1e300, 5e-324, 1e-5, 1e21, INFINITY};
+    for (size_t i = 0; i < sizeof edge / sizeof edge[0]; i++)
+        bad += !number_as_before(edge[i], true) + !number_as_before(edge[i], false);
+    CHECK(bad == 0, "%d numbers printed differently from before", bad);
+}
+
 static void test_numbers(void)
 {
     const double fixed[] = {0.0, 1.0, -1.0, 0.1, 1.0 / 3.0, 1e-300, 5e-324, 1.7976931348623157e308,
@@ -146,6 +203,7 @@ int main(void)
     test_utf8();
     test_requests();
     test_numbers();
+    test_numbers_as_before();
     test_strings();
     if (check_failures) {
         fprintf(stderr, "test_jsonrpc: %d failure(s)\n", check_failures);
