@@ -40,6 +40,27 @@ from tissued_client.local import LocalServer  # noqa: E402
 from headless import Gateway, chromium, stats  # noqa: E402
 
 
+def autogroup():
+    try:
+        with open("/proc/sys/kernel/sched_autogroup_enabled") as f:
+            return "on" if f.read().strip() == "1" else "off"
+    except OSError:
+        return "unknown"
+
+
+def autogroups(pids):
+    """The scheduler autogroups of these processes and their descendants (niceness counts
+    only between threads of one autogroup)."""
+    out = set()
+    for p in tree(pids):
+        try:
+            with open("/proc/%d/autogroup" % p) as f:
+                out.add(f.read().split()[0])
+        except OSError:
+            pass
+    return ",".join(sorted(out)) or "-"
+
+
 def wait_for(cond, timeout, what):
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
@@ -94,9 +115,46 @@ def pin(pids, cpus):
             pass
 
 
+def built(st):
+    """Snapshots the server has built: its snapshot topic's and its frame topic's (one per
+    frame asked for) sequence numbers."""
+    q = st["sequences"]
+    return q["snapshot"] + q.get("frame", 0)
+
+
+def drop_raise_priority():
+    """Chromium sets its threads' priorities itself (nice 0 for most, -8 for its compositor,
+    display and IO threads), which it can only do here because the bench runs as root: an
+    unprivileged browser keeps the niceness it was started with. Drop CAP_SYS_NICE from the
+    bounding set, so that the programs started from here on (the gateway, chromedriver and
+    Chromium) keep --nice-pages as a user's browser would; this process keeps its own
+    capabilities (it still sets the server's niceness)."""
+    import ctypes
+    PR_CAPBSET_DROP, CAP_SYS_NICE = 24, 23
+    if os.geteuid() != 0:
+        return "not root: the pages cannot raise their priority anyway"
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(PR_CAPBSET_DROP, CAP_SYS_NICE, 0, 0, 0) != 0:
+        return "prctl(PR_CAPBSET_DROP): %s" % os.strerror(ctypes.get_errno())
+    return "CAP_SYS_NICE dropped for the pages"
+
+
+def niceness(pids):
+    """{niceness: number of threads} over these processes and their descendants."""
+    out = {}
+    for p in tree(pids):
+        try:
+            for t in os.listdir("/proc/%d/task" % p):
+                n = os.getpriority(os.PRIO_PROCESS, int(t))
+                out[n] = out.get(n, 0) + 1
+        except OSError:
+            pass
+    return dict(sorted(out.items()))
+
+
 def window(c, seconds, groups):
     """steps/s of the server over a window, the CPU share (cores) of each group of pids,
-    and the snapshots the server built."""
+    and the snapshots the server built per second."""
     c0 = [cpu_seconds(g()) for g in groups]
     st0, t0 = c.status(), time.perf_counter()
     time.sleep(seconds)
@@ -104,7 +162,7 @@ def window(c, seconds, groups):
     c1 = [cpu_seconds(g()) for g in groups]
     dt = t1 - t0
     return ((st1["step"] - st0["step"]) / dt, [(b - a) / dt for a, b in zip(c0, c1)],
-            (st1["sequences"]["snapshot"] - st0["sequences"]["snapshot"]) / dt)
+            (built(st1) - built(st0)) / dt)
 
 
 def main():
@@ -126,7 +184,14 @@ def main():
                         "(the pages at it + --nice-pages, the gateway + its --nice): on a machine "
                         "others load, -10 shields the whole experiment from them without changing "
                         "its priorities relative to the server (needs root; default 0)")
-    p.add_argument("--gateway-args", default="", help="more arguments for the gateway, e.g. '--cpu-headroom 0'")
+    p.add_argument("--gateway-args", default="--cpu-headroom 0",
+                   help="more arguments for the gateway (default %(default)s: the pages at the rate they "
+                        "draw, up to --fps, as the target states; the gateway's own default lowers every "
+                        "page to 1 frame/s while less than 10%% of the host's CPU is idle, which a busy "
+                        "server alone causes on 2 cores)")
+    p.add_argument("--pages-may-raise-priority", action="store_true",
+                   help="let Chromium (run as root) set its threads to nice 0 and -8 as it likes, "
+                        "instead of keeping --nice-pages")
     args = p.parse_args()
     if args.tissued:
         args.tissued = os.path.abspath(args.tissued)
@@ -144,8 +209,9 @@ def main():
     browsers, gw = [], None
     results = {}
     print("machine: %d CPUs, load average %.2f %.2f %.2f at the start; server niceness %d, pages %d, "
-          "gateway %d + its --nice" % ((ncpu,) + os.getloadavg() + (args.server_nice, args.server_nice + args.nice_pages,
-                                                                   args.server_nice + args.nice_pages)))
+          "gateway %d + its --nice; gateway args: %s; autogroup scheduling %s"
+          % ((ncpu,) + os.getloadavg() + (args.server_nice, args.server_nice + args.nice_pages,
+                                          args.server_nice + args.nice_pages, " ".join(gw_args), autogroup())))
     t_start = time.monotonic()
     try:
         with LocalServer(scene=scene, tissued=args.tissued) as srv, Client(srv.control) as c:
@@ -155,6 +221,8 @@ def main():
                 for t in os.listdir("/proc/%d/task" % srv.proc.pid):
                     os.setpriority(os.PRIO_PROCESS, int(t), args.server_nice)
             os.setpriority(os.PRIO_PROCESS, 0, args.server_nice + args.nice_pages)
+            if not args.pages_may_raise_priority:
+                print("pages' priority: %s" % drop_raise_priority())
             gw = Gateway(srv.control, extra_args=gw_args).start()
             port = gw.port
             for _ in range(args.browsers):
@@ -170,7 +238,7 @@ def main():
                 pin(page_pids(), page_cpus)
                 load0 = os.getloadavg()
                 r = results[layout] = {"off": [], "on": [], "cpu_off": [], "cpu_on": [], "fps": [], "cap": [],
-                                       "ms": [], "snaps": [], "load0": load0}
+                                       "ms": [], "snaps": [], "recv": [], "load0": load0}
                 print("\n%s: server%s on CPU %s, pages on CPU %s; load average %.2f" % (
                     layout, " + gateway" if layout == "pinned" else "", ",".join(map(str, sorted(server_cpus))),
                     ",".join(map(str, sorted(page_cpus))), load0[0]), flush=True)
@@ -194,7 +262,9 @@ def main():
                         wait_for(lambda: all(stats(d)["framesDrawn"] >= f + 3 for d, f in zip(browsers, f0)),
                                  60, "pages to draw")
                         time.sleep(args.warmup)
-                        f0 = [stats(d)["framesDrawn"] for d in browsers]
+                        s0 = [stats(d) for d in browsers]
+                        f0 = [s["framesDrawn"] for s in s0]
+                        g0 = [s["framesReceived"] for s in s0]
                         t0 = time.perf_counter()
                         rate, cpu, snaps = window(c, args.seconds, groups)
                         dt = time.perf_counter() - t0
@@ -203,12 +273,20 @@ def main():
                         r["snaps"].append(snaps)
                         ss = [stats(d) for d in browsers]
                         r["fps"].append([(s["framesDrawn"] - f) / dt for s, f in zip(ss, f0)])
+                        r["recv"].append(sum(s["framesReceived"] - g for s, g in zip(ss, g0)) / dt)
                         r["cap"].append([s["fps"] for s in ss])
                         r["ms"].append([(s["tissueMs"], s["plotMs"]) for s in ss])
                         print("  on   %9.0f steps/s   CPU (cores) server %.2f, gateway %.2f, pages %.2f; "
-                              "frames/s per page %s (gateway's cap now %s); server built %.1f snapshots/s"
+                              "frames/s per page %s (gateway's cap now %s); server built %.1f snapshots/s, "
+                              "pages received %.1f frames/s in all"
                               % (rate, cpu[0], cpu[1], cpu[2], " ".join("%.1f" % x for x in r["fps"][-1]),
-                                 " ".join("%g" % x for x in r["cap"][-1]), snaps), flush=True)
+                                 " ".join("%g" % x for x in r["cap"][-1]), snaps, r["recv"][-1]), flush=True)
+                        if k == 1:
+                            print("       threads by niceness: server %s, gateway %s, pages %s; autogroups: "
+                                  "server %s, gateway %s, pages %s"
+                                  % (niceness([srv.proc.pid]), niceness([gw.proc.pid]), niceness(page_pids()),
+                                     autogroups([srv.proc.pid]), autogroups([gw.proc.pid]),
+                                     autogroups(page_pids())))
                 r["load1"] = os.getloadavg()
             status = c.status()
     finally:
@@ -239,7 +317,9 @@ def main():
                  med(x[2] for x in r["cpu_off"]), med(x[2] for x in r["cpu_on"])))
         print("  frames drawn per page per second: median %.1f (min %.1f, max %.1f); gateway's cap at the end: %s"
               % (med(allf), min(allf), max(allf), " ".join("%g" % x for x in r["cap"][-1])))
-        print("  snapshots the server built per second while on: median %.1f" % med(r["snaps"]))
+        print("  snapshots the server built per second while on: median %.1f; frames the pages received "
+              "per second, all pages together: median %.1f (one snapshot can go to several pages)"
+              % (med(r["snaps"]), med(r["recv"])))
         print("  JavaScript per draw in a page (running mean): tissue %.1f ms, plots %.1f ms"
               % (med(x[0] for row in r["ms"] for x in row), med(x[1] for row in r["ms"] for x in row)))
         print("  target (on/off >= 0.95): %s" % ("MET" if med(ratios) >= 0.95 else "not met"))
