@@ -1,9 +1,11 @@
 /*
- * Fork-join worker pool (pthreads). A run publishes (fn, arg, nparts) and
- * bumps a generation counter; every worker takes part in every generation:
- * it claims parts from a shared counter until none are left, then checks
- * out. The caller claims parts too and returns once every worker has
- * checked out, so the next run cannot overlap this one.
+ * Fork-join worker pool (pthreads). A run writes (fn, arg, nparts, how) and
+ * the run's number into each worker's slot, one cache line per thread that
+ * its worker spins on, so that starting a run moves one line to each worker.
+ * Every worker takes part in every run: dynamic runs claim parts from a
+ * shared counter until none are left. A worker checks out by writing the
+ * run's number into its slot's `done`; the caller runs parts too and
+ * returns once every worker has checked out, so runs cannot overlap.
  *
  * td_pool_run_static instead gives part k to thread k mod n (the caller is
  * thread 0): a caller whose runs split the same data the same way keeps
@@ -21,8 +23,10 @@
  * Waiting spins briefly (a step of a large tissue is a few fork-joins
  * hundreds of microseconds apart, and waking a sleeping thread costs tens
  * of microseconds), then sleeps on a condition variable, so an idle pool
- * uses no CPU. A worker that saw the run while spinning takes no lock, and
- * the caller takes one to wake workers only when one sleeps.
+ * uses no CPU. Locks are taken only by a thread about to sleep and by one
+ * that wakes a sleeper: a run whose threads all saw each other spinning
+ * takes none (measured: an empty 2-thread run cost 0.53 us static and 1.0
+ * to 1.8 us ranged with a lock on each side of every run).
  */
 #define _GNU_SOURCE
 #include "tissued/pool.h"
@@ -39,18 +43,28 @@
 /* Spins before sleeping (each a load and a pause: some tens of microseconds). */
 #define POOL_SPINS 2000
 
-/* One thread's range of a ranges run: (front << 32) | back, back exclusive;
-   the owner takes the front, others the back; and how many parts the thread
-   ran in the last run (its own or taken). A cache line of its own. */
-typedef struct {
-    _Alignas(64) atomic_ullong fb;
-    int ran;
-    double share;  /* the caller's running estimate of the thread's share of the work */
-} pool_range;
-
-/* Weight of the last run in the running share (a few runs to follow a change
-   of a core's speed, enough to smooth one run's noise). */
+/* Weight of the last run in a thread's running share of the ranged runs (a
+   few runs to follow a change of a core's speed, enough to smooth one run). */
 #define POOL_SHARE_GAIN 0.25
+
+enum { POOL_DYNAMIC, POOL_STATIC, POOL_RANGES };
+
+/*
+ * Thread t's slot: what the caller tells it about the current run (written
+ * before `go`), its range of a ranged run as (front << 32) | back, back
+ * exclusive (the owner takes the front, the others the back), and what it
+ * reports (`ran`, written before `done`). One cache line.
+ */
+typedef struct {
+    _Alignas(64) atomic_uint go; /* the run this thread is to join */
+    atomic_uint done;            /* the last run it finished */
+    atomic_ullong fb;
+    td_pool_fn fn;
+    void *arg;
+    int nparts, mode;
+    int ran;                     /* parts it ran in its last ranged run */
+    double share;                /* caller's: its running share of the ranged runs */
+} pool_slot;
 
 typedef struct {
     struct td_pool *pool;
@@ -62,17 +76,13 @@ struct td_pool {
     pthread_t *threads;     /* n - 1 workers */
     worker_arg *args;
     int started;
+    unsigned gen;           /* the caller's: number of the last run */
+    pool_slot *slots;       /* n */
     pthread_mutex_t mu;
     pthread_cond_t wake, done;
-    atomic_uint gen;        /* bumped by each run */
-    atomic_int next;        /* next unclaimed part */
-    atomic_int active;      /* workers not yet checked out of this generation */
-    atomic_int sleepers;    /* workers waiting on `wake` (or about to) */
-    td_pool_fn fn;
-    void *arg;
-    int nparts;
-    int mode;               /* this run: POOL_DYNAMIC, POOL_STATIC or POOL_RANGES */
-    pool_range *ranges;     /* n, for POOL_RANGES */
+    _Alignas(64) atomic_int next; /* dynamic runs: next unclaimed part */
+    _Alignas(64) atomic_int sleepers; /* workers waiting on `wake` (or about to) */
+    atomic_int caller_waits;      /* the caller waits on `done` (or is about to) */
     atomic_bool stop;
 };
 
@@ -83,12 +93,8 @@ static inline void cpu_relax(void)
 #endif
 }
 
-enum { POOL_DYNAMIC, POOL_STATIC, POOL_RANGES };
-
-static void claim_parts(td_pool *p);
-
-/* Take the front (own) or back (other's) part of range r; -1 when it is empty. */
-static int range_take(pool_range *r, bool front)
+/* Take the front (own) or back (other's) part of a range; -1 when it is empty. */
+static int range_take(pool_slot *r, bool front)
 {
     unsigned long long old = atomic_load(&r->fb);
     for (;;) {
@@ -102,76 +108,37 @@ static int range_take(pool_range *r, bool front)
     }
 }
 
-/* Thread t of a ranges run: its own range, then the others' from their ends. */
-static void run_ranges(td_pool *p, int t)
-{
-    int k, ran = 0;
-    while ((k = range_take(&p->ranges[t], true)) >= 0) {
-        p->fn(p->arg, k);
-        ran++;
-    }
-    for (int i = 1; i < p->n; i++) {
-        pool_range *r = &p->ranges[(t + i) % p->n];
-        while ((k = range_take(r, false)) >= 0) {
-            p->fn(p->arg, k);
-            ran++;
-        }
-    }
-    p->ranges[t].ran = ran; /* read by the caller after this thread checks out */
-}
-
-/* Cut nparts into ranges sized by the threads' shares: a core that ran more
-   parts of the last runs (it is faster, or the other started late) begins
-   with more, so that few parts change core, and those at the ranges' ends. */
-static void ranges_begin(td_pool *p, int nparts)
-{
-    double acc = 0.0;
-    unsigned long long f = 0;
-    for (int t = 0; t < p->n; t++) {
-        acc += p->ranges[t].share;
-        unsigned long long b = t == p->n - 1 ? (unsigned long long)nparts
-                                              : (unsigned long long)(acc * nparts + 0.5);
-        if (b < f)
-            b = f;
-        if (b > (unsigned long long)nparts)
-            b = (unsigned long long)nparts;
-        atomic_store(&p->ranges[t].fb, (f << 32) | b);
-        f = b;
-    }
-}
-
-/* After a ranges run: each thread's share moves toward the part of the run it did. */
-static void ranges_end(td_pool *p, int nparts)
-{
-    double sum = 0.0;
-    for (int t = 0; t < p->n; t++) {
-        pool_range *r = &p->ranges[t];
-        r->share += POOL_SHARE_GAIN * ((double)r->ran / nparts - r->share);
-        sum += r->share;
-    }
-    for (int t = 0; t < p->n; t++)
-        p->ranges[t].share /= sum;
-}
-
-/* Thread t's share of the current run. */
+/* Thread t's share of the current run, as its slot describes it. */
 static void run_share(td_pool *p, int t)
 {
-    if (p->mode == POOL_STATIC)
-        for (int k = t; k < p->nparts; k += p->n)
-            p->fn(p->arg, k);
-    else if (p->mode == POOL_RANGES)
-        run_ranges(p, t);
-    else
-        claim_parts(p);
-}
-
-static void claim_parts(td_pool *p)
-{
-    for (;;) {
-        int k = atomic_fetch_add(&p->next, 1);
-        if (k >= p->nparts)
-            return;
-        p->fn(p->arg, k);
+    pool_slot *s = &p->slots[t];
+    td_pool_fn fn = s->fn;
+    void *arg = s->arg;
+    int nparts = s->nparts;
+    if (s->mode == POOL_STATIC) {
+        for (int k = t; k < nparts; k += p->n)
+            fn(arg, k);
+    } else if (s->mode == POOL_RANGES) {
+        int k, ran = 0;
+        while ((k = range_take(s, true)) >= 0) {
+            fn(arg, k);
+            ran++;
+        }
+        for (int i = 1; i < p->n; i++) {
+            pool_slot *r = &p->slots[(t + i) % p->n];
+            while ((k = range_take(r, false)) >= 0) {
+                fn(arg, k);
+                ran++;
+            }
+        }
+        s->ran = ran;
+    } else {
+        for (;;) {
+            int k = atomic_fetch_add(&p->next, 1);
+            if (k >= nparts)
+                break;
+            fn(arg, k);
+        }
     }
 }
 
@@ -179,30 +146,34 @@ static void *worker(void *arg)
 {
     const worker_arg *wa = arg;
     td_pool *p = wa->pool;
+    pool_slot *slot = &p->slots[wa->index];
     unsigned seen = 0;
     for (;;) {
         int spins = 0;
-        while (atomic_load(&p->gen) == seen && spins < POOL_SPINS) {
+        while (atomic_load(&slot->go) == seen && spins < POOL_SPINS) {
             cpu_relax();
             spins++;
         }
-        if (atomic_load(&p->gen) == seen) {
-            /* sleepers is raised before gen is checked again under the lock, and
-               the caller reads it after raising gen (both seq_cst): either this
-               thread sees the new gen or the caller sees it sleeping and
+        if (atomic_load(&slot->go) == seen) {
+            /* sleepers is raised before go is checked again under the lock, and
+               the caller reads it after writing go (both seq_cst): either this
+               thread sees the new run or the caller sees it sleeping and
                broadcasts under the same lock; no wake-up is lost */
             pthread_mutex_lock(&p->mu);
             atomic_fetch_add(&p->sleepers, 1);
-            while (atomic_load(&p->gen) == seen && !atomic_load(&p->stop))
+            while (atomic_load(&slot->go) == seen && !atomic_load(&p->stop))
                 pthread_cond_wait(&p->wake, &p->mu);
             atomic_fetch_sub(&p->sleepers, 1);
             pthread_mutex_unlock(&p->mu);
         }
         if (atomic_load(&p->stop))
             return NULL;
-        seen = atomic_load(&p->gen);
+        seen = atomic_load(&slot->go);
         run_share(p, wa->index);
-        if (atomic_fetch_sub(&p->active, 1) == 1) {
+        atomic_store(&slot->done, seen);
+        /* the same handshake the other way: the caller raises caller_waits
+           before it looks at done under the lock */
+        if (atomic_load(&p->caller_waits)) {
             pthread_mutex_lock(&p->mu);
             pthread_cond_signal(&p->done);
             pthread_mutex_unlock(&p->mu);
@@ -220,7 +191,7 @@ td_pool *td_pool_create(int nthreads, char *msg, int msg_size)
     td_pool *p = calloc(1, sizeof *p);
     if (!p || (nthreads > 1 && (!(p->threads = calloc((size_t)nthreads - 1, sizeof(pthread_t))) ||
                                 !(p->args = calloc((size_t)nthreads - 1, sizeof(worker_arg))))) ||
-        !(p->ranges = aligned_alloc(sizeof(pool_range), (size_t)nthreads * sizeof(pool_range)))) {
+        !(p->slots = aligned_alloc(sizeof(pool_slot), (size_t)nthreads * sizeof(pool_slot)))) {
         if (p) {
             free(p->threads);
             free(p->args);
@@ -230,17 +201,20 @@ td_pool *td_pool_create(int nthreads, char *msg, int msg_size)
         return NULL;
     }
     p->n = nthreads;
+    memset(p->slots, 0, (size_t)nthreads * sizeof(pool_slot));
     for (int t = 0; t < nthreads; t++) {
-        p->ranges[t].share = 1.0 / nthreads;
-        p->ranges[t].ran = 0;
+        atomic_init(&p->slots[t].go, 0);
+        atomic_init(&p->slots[t].done, 0);
+        atomic_init(&p->slots[t].fb, 0);
+        p->slots[t].share = 1.0 / nthreads;
     }
     pthread_mutex_init(&p->mu, NULL);
     pthread_cond_init(&p->wake, NULL);
     pthread_cond_init(&p->done, NULL);
-    atomic_init(&p->gen, 0);
     atomic_init(&p->next, 0);
-    atomic_init(&p->active, 0);
     atomic_init(&p->sleepers, 0);
+    atomic_init(&p->caller_waits, 0);
+    atomic_init(&p->stop, false);
     for (int i = 0; i < nthreads - 1; i++) {
         p->args[i].pool = p;
         p->args[i].index = i + 1;
@@ -262,7 +236,8 @@ void td_pool_free(td_pool *p)
         return;
     pthread_mutex_lock(&p->mu);
     atomic_store(&p->stop, true);
-    atomic_fetch_add(&p->gen, 1); /* spinning workers see it too */
+    for (int t = 1; t < p->n; t++)
+        atomic_fetch_add(&p->slots[t].go, 1); /* spinning workers see it too */
     pthread_cond_broadcast(&p->wake);
     pthread_mutex_unlock(&p->mu);
     for (int i = 0; i < p->started; i++)
@@ -272,13 +247,54 @@ void td_pool_free(td_pool *p)
     pthread_cond_destroy(&p->done);
     free(p->threads);
     free(p->args);
-    free(p->ranges);
+    free(p->slots);
     free(p);
 }
 
 int td_pool_threads(const td_pool *p)
 {
     return p ? p->n : 1;
+}
+
+/* Cut nparts into ranges sized by the threads' shares: a core that ran more
+   parts of the last runs (it is faster, or the other started late) begins
+   with more, so that few parts change core, and those at the ranges' ends. */
+static void ranges_begin(td_pool *p, int nparts)
+{
+    double acc = 0.0;
+    unsigned long long f = 0;
+    for (int t = 0; t < p->n; t++) {
+        acc += p->slots[t].share;
+        unsigned long long b = t == p->n - 1 ? (unsigned long long)nparts
+                                              : (unsigned long long)(acc * nparts + 0.5);
+        if (b < f)
+            b = f;
+        if (b > (unsigned long long)nparts)
+            b = (unsigned long long)nparts;
+        atomic_store(&p->slots[t].fb, (f << 32) | b);
+        f = b;
+    }
+}
+
+/* After a ranged run: each thread's share moves toward the part of the run it did. */
+static void ranges_end(td_pool *p, int nparts)
+{
+    double sum = 0.0;
+    for (int t = 0; t < p->n; t++) {
+        pool_slot *s = &p->slots[t];
+        s->share += POOL_SHARE_GAIN * ((double)s->ran / nparts - s->share);
+        sum += s->share;
+    }
+    for (int t = 0; t < p->n; t++)
+        p->slots[t].share /= sum;
+}
+
+static bool all_done(td_pool *p, unsigned gen)
+{
+    for (int t = 1; t < p->n; t++)
+        if (atomic_load(&p->slots[t].done) != gen)
+            return false;
+    return true;
 }
 
 static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, int mode)
@@ -288,15 +304,21 @@ static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, int mode)
             fn(arg, k);
         return;
     }
-    p->fn = fn;
-    p->arg = arg;
-    p->nparts = nparts;
-    p->mode = mode;
+    unsigned gen = ++p->gen;
     if (mode == POOL_RANGES)
         ranges_begin(p, nparts);
-    atomic_store(&p->next, 0);
-    atomic_store(&p->active, p->n - 1);
-    atomic_fetch_add(&p->gen, 1);
+    else if (mode == POOL_DYNAMIC)
+        atomic_store(&p->next, 0);
+    for (int t = 0; t < p->n; t++) {
+        pool_slot *s = &p->slots[t];
+        s->fn = fn;
+        s->arg = arg;
+        s->nparts = nparts;
+        s->mode = mode;
+    }
+    /* every slot is written before any worker starts: thieves read the others' ranges */
+    for (int t = 1; t < p->n; t++)
+        atomic_store(&p->slots[t].go, gen);
     if (atomic_load(&p->sleepers) > 0) {
         pthread_mutex_lock(&p->mu);
         pthread_cond_broadcast(&p->wake);
@@ -304,14 +326,18 @@ static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, int mode)
     }
     run_share(p, 0);
     int spins = 0;
-    while (atomic_load(&p->active) != 0 && spins < POOL_SPINS) {
+    while (!all_done(p, gen) && spins < POOL_SPINS) {
         cpu_relax();
         spins++;
     }
-    pthread_mutex_lock(&p->mu);
-    while (atomic_load(&p->active) != 0)
-        pthread_cond_wait(&p->done, &p->mu);
-    pthread_mutex_unlock(&p->mu);
+    if (!all_done(p, gen)) {
+        atomic_store(&p->caller_waits, 1);
+        pthread_mutex_lock(&p->mu);
+        while (!all_done(p, gen))
+            pthread_cond_wait(&p->done, &p->mu);
+        pthread_mutex_unlock(&p->mu);
+        atomic_store(&p->caller_waits, 0);
+    }
     if (mode == POOL_RANGES)
         ranges_end(p, nparts);
 }

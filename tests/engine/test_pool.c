@@ -120,6 +120,47 @@ static void test_steal(void)
     }
 }
 
+/* Busy for ms milliseconds (a slow part, not a wait for anything). */
+static void busy(double ms)
+{
+    double t0 = seconds();
+    while (seconds() - t0 < 1e-3 * ms)
+        ;
+}
+
+static void slow_unless_caller(void *arg, int k)
+{
+    stall_job *j = arg;
+    if (!pthread_equal(pthread_self(), j->caller))
+        busy(20.0); /* far past the caller's spinning: it sleeps until woken */
+    j->who[k] = pthread_self();
+    atomic_fetch_add(&j->done, 1);
+}
+
+/* The sleeping paths: a caller that waits longer than it spins is woken by the
+   last worker; workers idle longer than they spin are woken by the next run. */
+static void test_sleep(void)
+{
+    char msg[200];
+    for (int T = 2; T <= 3; T++) {
+        td_pool *p = td_pool_create(T, msg, (int)sizeof msg);
+        CHECK(p != NULL, "%s", msg);
+        if (!p)
+            continue;
+        for (int rep = 0; rep < 4; rep++) {
+            stall_job j = {.caller = pthread_self(), .nparts = T};
+            atomic_init(&j.done, 0);
+            if (rep % 2)
+                td_pool_run_ranges(p, slow_unless_caller, &j, T);
+            else
+                td_pool_run_static(p, slow_unless_caller, &j, T);
+            CHECK(atomic_load(&j.done) == T, "slow workers: %d of %d parts", atomic_load(&j.done), T);
+            busy(20.0); /* the workers fall asleep */
+        }
+        td_pool_free(p);
+    }
+}
+
 int main(void)
 {
     char msg[200];
@@ -188,6 +229,7 @@ int main(void)
         td_pool_free(p);
     }
     test_steal();
+    test_sleep();
     printf("%s pool\n", check_failures ? "FAIL" : "ok");
     return check_failures ? 1 : 0;
 }
