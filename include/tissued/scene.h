@@ -248,5 +248,10 @@ cJSON *td_sample_number(double v);
 #define TD_FORMAT_G_BYTES 40
 int td_format_g(double v, int digits, char *out, bool *reads_back);
 void td_sample_add_number(cJSON *o, const char *name, double v);
+/* cJSON_PrintUnformatted with every number printed as td_sample_number prints it, so that it
+   reads back as the same double (cJSON's own printer keeps 15 digits whenever they read back
+   within a relative epsilon: a seed 5103132997656651 became 5103132997656650). For scene
+   JSON. Returns a malloc'd string, NULL when out of memory. */
+char *td_json_print_exact(const cJSON *item);
 
 #endif

@@ -177,10 +177,8 @@ static char *scene_json_with_checkpoint(const run_h5_options *o, const char *can
         cJSON_AddStringToObject(c, "file", o->ckpt_file);
     cJSON_AddNumberToObject(c, "every", (double)o->ckpt_every);
     cJSON_AddNumberToObject(c, "minutes", o->ckpt_minutes);
-    char *s = cJSON_PrintUnformatted(root);
+    char *out = td_json_print_exact(root); /* the canonical scene's numbers stay exact */
     cJSON_Delete(root);
-    char *out = s ? strdup(s) : NULL;
-    cJSON_free(s);
     return out;
 }
 

@@ -283,7 +283,40 @@ static void set_defaults(td_scene *sc)
     sc->replicas = 1;
 }
 
-/* The canonical JSON: every key, defaults filled, in a fixed order. */
+/* Every number below item becomes its exact text (td_sample_number's raw item). */
+static bool exact_numbers(cJSON *item)
+{
+    for (cJSON *c = item ? item->child : NULL; c; c = c->next) {
+        if (cJSON_IsNumber(c)) {
+            cJSON *n = td_sample_number(c->valuedouble);
+            if (!n)
+                return false;
+            /* the key moves to the new item (ReplaceItemViaPointer keeps none) */
+            n->string = c->string;
+            n->type |= c->type & cJSON_StringIsConst;
+            c->string = NULL;
+            cJSON_ReplaceItemViaPointer(item, c, n); /* cannot fail: c is item's child */
+            c = n;
+        } else if (!exact_numbers(c)) {
+            return false;
+        }
+    }
+    return true;
+}
+
+char *td_json_print_exact(const cJSON *item)
+{
+    cJSON *copy = cJSON_Duplicate(item, true);
+    char *text = copy && exact_numbers(copy) ? cJSON_PrintUnformatted(copy) : NULL;
+    cJSON_Delete(copy);
+    if (!text)
+        return NULL;
+    char *out = strdup(text); /* cJSON's allocator may not be malloc */
+    cJSON_free(text);
+    return out;
+}
+
+/* The canonical JSON: every key, defaults filled, in a fixed order; malloc'd. */
 static char *canonical_json(const td_scene *sc, const char *description)
 {
     cJSON *root = cJSON_CreateObject();
@@ -341,7 +374,7 @@ static char *canonical_json(const td_scene *sc, const char *description)
     /* only when given: its default is the machine's, and it changes no result */
     if (sc->threads > 0)
         cJSON_AddNumberToObject(root, "threads", sc->threads);
-    char *text = cJSON_PrintUnformatted(root);
+    char *text = td_json_print_exact(root); /* the seed and every value read back exactly */
     cJSON_Delete(root);
     return text;
 }
@@ -426,9 +459,7 @@ td_status td_scene_from_cjson(const cJSON *root, td_scene *out, td_error *err)
         return s;
     }
     sc.name = dup_string(name);
-    char *json = sc.name ? canonical_json(&sc, description) : NULL;
-    sc.json = json ? dup_string(json) : NULL;
-    cJSON_free(json);
+    sc.json = sc.name ? canonical_json(&sc, description) : NULL; /* malloc'd */
     if (!sc.json) {
         free(sc.stages);
         free(sc.name);

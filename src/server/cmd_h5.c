@@ -417,7 +417,7 @@ static char *scene_for_checkpoint(td_server *srv, td_schedule_cursor *cur)
         cur->stage_start_time = v.time;
         cur->stage_start_gamma = v.gamma;
     }
-    char *s = cJSON_PrintUnformatted(root);
+    char *s = td_json_print_exact(root); /* malloc'd; the seed and every value exact */
     cJSON_Delete(root);
     return s;
 }
@@ -436,7 +436,7 @@ int srv_cmd_checkpoint(td_server *srv, const cJSON *params, const srv_call *call
     }
     td_error e = {0};
     td_status s = td_ckpt_write_ens(path, td_ens_sims(srv->ens), td_ens_replicas(srv->ens), scene, &cur, &e);
-    cJSON_free(scene);
+    free(scene);
     if (s != TD_OK) {
         set_h5_error(srv, err, JR_INTERNAL_ERROR, e.msg);
         return -1;

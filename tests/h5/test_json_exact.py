@@ -38,3 +38,22 @@ with tempfile.TemporaryDirectory() as d:
     if bad:
         sys.exit("%d JSON values differ from the recorded doubles" % bad)
 print("ok: %d samples x %d fields exact" % (len(samples), len(pairs)))
+
+# The scene stored in the recording and in the checkpoint keeps every number exact: a 53-bit
+# seed (as --print-seeds gives for an ensemble's replicas) and a dt that 15 digits cannot hold
+# (cJSON's printer once stored 5103132997656650 and 0.01).
+seed, dt = 5103132997656651, 0.1 * 0.1
+with tempfile.TemporaryDirectory() as d:
+    rec, ck = os.path.join(d, "s.h5"), os.path.join(d, "c.h5")
+    subprocess.run([tissued, "run", "-", "--out", rec, "--checkpoint", ck, "--quiet",
+                    "--set", "tissue.seed=%d" % seed, "--set", "dynamics.dt=%r" % dt],
+                   input=json.dumps(dict(scene, protocol=[{"for": {"steps": 20}}])),
+                   check=True, capture_output=True, text=True)
+    with h5py.File(rec, "r") as f:
+        sj = json.loads(f["provenance/scene_json"][()].decode())
+        assert int(f["provenance"].attrs["seed"]) == seed, f["provenance"].attrs["seed"]
+    assert sj["tissue"]["seed"] == seed and sj["dynamics"]["dt"] == dt, (sj["tissue"], sj["dynamics"])
+    with h5py.File(ck, "r") as f:
+        cj = json.loads(f["checkpoint/protocol/scene_json"][()].decode())
+    assert cj["tissue"]["seed"] == seed and cj["dynamics"]["dt"] == dt, (cj["tissue"], cj["dynamics"])
+print("ok: the stored scenes keep seed %d and dt %r" % (seed, dt))

@@ -39,6 +39,18 @@ static void test_defaults(void)
                s.observe.steady_min_blocks == 10);
     CHECK_TRUE(s.json && strstr(s.json, "\"p0\":3.9"));
     CHECK_TRUE(strstr(s.json, "\"steady\":{\"min_strain\":1,\"min_time\":100,\"min_blocks\":10}"));
+    /* the canonical form keeps every number exact: a 53-bit seed, a dt 15 digits cannot hold */
+    td_scene ex;
+    CHECK_TRUE(td_scene_parse("{\"tissue\": {\"seed\": 5103132997656651}, \"dynamics\": "
+                              "{\"dt\": 0.010000000000000002}}", &ex, &err) == TD_OK);
+    CHECK(strstr(ex.json, "\"seed\":5103132997656651,") && strstr(ex.json, "\"dt\":0.010000000000000002,"),
+          "canonical: %s", ex.json);
+    td_scene ex2;
+    CHECK_TRUE(td_scene_parse(ex.json, &ex2, &err) == TD_OK);
+    CHECK_TRUE(ex2.lattice.seed == 5103132997656651ull && ex2.params.dt == 0.1 * 0.1 &&
+               strcmp(ex.json, ex2.json) == 0);
+    td_scene_free(&ex);
+    td_scene_free(&ex2);
     td_scene sd;
     CHECK_TRUE(td_scene_parse("{\"observe\": {\"steady\": {\"min_strain\": 2.5, \"min_blocks\": 4}}}", &sd,
                               &err) == TD_OK);
