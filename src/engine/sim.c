@@ -83,7 +83,6 @@ void td_sim_free(td_sim *s)
     free(s->perim_new);
     free(s->xp);
     free(s->yp);
-    free(s->move2);
     free(s->measure_buf);
     forces_free(&s->fpred);
     free(s->t1_pairs);
@@ -158,12 +157,11 @@ td_sim *td_sim_alloc(int n_cells, int stride, td_error *err)
     s->perim_new = calloc(N, sizeof(double));
     s->xp = calloc(V, sizeof(double));
     s->yp = calloc(V, sizeof(double));
-    s->move2 = calloc(V, sizeof(double));
     s->t1_cap = 64;
     s->t1_pairs = malloc(2 * (size_t)s->t1_cap * sizeof(int));
     s->vstamp = malloc(V * sizeof(int64_t));
     ok = ok && s->A0 && s->P0 && s->type && s->area && s->perim && s->area_new &&
-         s->perim_new && s->xp && s->yp && s->move2 && forces_alloc(&s->fpred, (int)V) && s->t1_pairs &&
+         s->perim_new && s->xp && s->yp && forces_alloc(&s->fpred, (int)V) && s->t1_pairs &&
          s->vstamp;
     if (!ok) {
         td_sim_free(s);

@@ -126,7 +126,6 @@ struct td_sim {
     double *area, *perim;       /* geometry from the last force evaluation */
     double *area_new, *perim_new;
 
-    double *move2;  /* squared non-affine move of each vertex in the last move */
     /* A threaded measure's per-cell results (5 per cell: A, P, sxx, sxy, syy),
        summed in cell order afterwards; allocated on its first use. */
     void *measure_buf;

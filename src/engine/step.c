@@ -155,22 +155,29 @@ static inline bool place(const td_box *box, int i, double x, double y, double d2
 }
 
 /*
- * The largest non-affine move of the moves d2 = |dr|^2 of [v0, v1) and the
+ * The largest non-affine move |dr| of [v0, v1) (recomputed from the forces) and the
  * vertex it belongs to (the first with a non-finite move if any): the slow
  * path, only for the report of a move that fails the guard.
  */
-static move_report worst_move(const double *d2, int v0, int v1)
+static move_report worst_move(const td_sim *s, double h, int v0, int v1)
 {
+    const td_forces *f = &s->fbuf[s->fcur];
+    const bool motile = s->p.v != 0.0;
+    const double *wx = motile ? f->wx : f->fx, *wy = motile ? f->wy : f->fy;
+    const double hz = h / s->p.zeta;
     move_report r = {v0, 0.0};
     double max2 = -1.0;
     for (int i = v0; i < v1; i++) {
-        if (!isfinite(d2[i])) {
+        /* the move's own arithmetic (move_one), so the same d2 */
+        double dx = hz * wx[i], dy = hz * wy[i];
+        double d2 = dx * dx + dy * dy;
+        if (!isfinite(d2)) {
             r.vertex = i;
             r.move = NAN;
             return r;
         }
-        if (d2[i] > max2) {
-            max2 = d2[i];
+        if (d2 > max2) {
+            max2 = d2;
             r.vertex = i;
         }
     }
@@ -195,21 +202,21 @@ static inline void fold(double Lx, double Ly, double delta, double *x, double *y
 
 /*
  * Euler move of vertices [v0, v1) into (xo, yo), wrapped into the new box,
- * and each vertex's squared non-affine move into d2. Branch-free, so that it
- * vectorises. Returns the number (as a double: one vector type) of vertices whose move is not below the
- * limit lim2 (a NaN counts).
+ * branch-free, so that it vectorises. Returns the number (as a double: one
+ * vector type) of vertices whose squared non-affine move is not below the
+ * limit lim2 (a NaN counts); only then does worst_move find which (the moves
+ * are not stored: a store stream per vertex per step for a rare report).
  */
 /* What the move loops share: vertex i moves by (dx, dy) plus the affine flow. */
 typedef struct {
     const double *x, *y;
-    double *xo, *yo, *d2;
+    double *xo, *yo;
     double rate, half, Lx, Ly, delta, lim2;
 } move_ctx;
 
 static inline double move_one(const move_ctx *c, int i, double dx, double dy)
 {
     double m = dx * dx + dy * dy;
-    c->d2[i] = m;
     double xn = c->x[i] + dx + c->rate * (c->y[i] - c->half), yn = c->y[i] + dy;
     fold(c->Lx, c->Ly, c->delta, &xn, &yn);
     c->xo[i] = xn;
@@ -218,12 +225,12 @@ static inline double move_one(const move_ctx *c, int i, double dx, double dy)
 }
 
 static double move_euler_range(const td_sim *s, double h, const td_box *box_new, double *restrict xo,
-                               double *restrict yo, double *restrict d2, double lim2, int v0, int v1)
+                               double *restrict yo, double lim2, int v0, int v1)
 {
     const td_forces *f = &s->fbuf[s->fcur];
     const bool motile = s->p.v != 0.0;
     const double *wx = motile ? f->wx : f->fx, *wy = motile ? f->wy : f->fy;
-    const move_ctx c = {s->x, s->y, xo, yo, d2, h * s->p.shear_rate, 0.5 * s->Ly,
+    const move_ctx c = {s->x, s->y, xo, yo, h * s->p.shear_rate, 0.5 * s->Ly,
                         box_new->Lx, box_new->Ly, box_new->delta, lim2};
     const double hz = h / s->p.zeta;
     double over = 0.0;
@@ -251,7 +258,7 @@ static void move_part(void *arg, int k)
     move_job *j = arg;
     int V = j->s->n_vertices;
     int v0 = (int)((int64_t)V * k / j->nparts), v1 = (int)((int64_t)V * (k + 1) / j->nparts);
-    j->over[k] = move_euler_range(j->s, j->h, j->box, j->xo, j->yo, j->s->move2, j->lim2, v0, v1);
+    j->over[k] = move_euler_range(j->s, j->h, j->box, j->xo, j->yo, j->lim2, v0, v1);
 }
 
 static move_report move_euler(td_sim *s, double h, const td_box *box_new, double *xo, double *yo)
@@ -265,13 +272,13 @@ static move_report move_euler(td_sim *s, double h, const td_box *box_new, double
         for (int k = 0; k < nparts; k++)
             over += j.over[k];
     } else {
-        over = move_euler_range(s, h, box_new, xo, yo, s->move2, limit * limit, 0, s->n_vertices);
+        over = move_euler_range(s, h, box_new, xo, yo, limit * limit, 0, s->n_vertices);
     }
     if (over == 0.0) {
         move_report r = {0, 0.0};
         return r;
     }
-    return worst_move(s->move2, 0, s->n_vertices);
+    return worst_move(s, h, 0, s->n_vertices);
 }
 
 /* Heun: predict with Euler, evaluate forces there, move with the average. */
