@@ -94,6 +94,9 @@ TD_NO_TREE_VECTORIZE
 static void gather_edges(const int *ev, const double *x, const double *y, double *restrict ex,
                          double *restrict ey, int n)
 {
+    /* the scalar loops of the passes are unrolled: their counter, compare and
+       branch were a fifth to a quarter of their instructions (callgrind) */
+#pragma GCC unroll 4
     for (int i = 0; i < n; i++) {
         int a = ev[2 * i], b = ev[2 * i + 1];
         ex[i] = x[b] - x[a];
@@ -138,6 +141,7 @@ static void edge_pass(const td_sim *s, const double *x, const double *y, const t
 static void near_scan(const td_sim *s, td_forces *f, double threshold, int e0, int e1)
 {
     const double *len = s->sc.len;
+#pragma GCC unroll 4
     for (int e = e0; e < e1; e++)
         if (len[e] < threshold && !near_push(f, s->edge_v[2 * e], s->edge_v[2 * e + 1]))
             f->near_complete = false;
@@ -178,6 +182,7 @@ static int cell_pass(const td_sim *s, double *area, double *perim, bool motile, 
         unsigned k = (unsigned)ce[0];
         td_v2 XY = es[k], acc = {0, 0};
         double P = len[k >> 1];
+#pragma GCC unroll 2
         for (int i = 1; i < m - 1; i++) {
             k = (unsigned)ce[i];
             td_v2 d = es[k];
@@ -244,6 +249,7 @@ static void edge_force_pass(const td_sim *s, bool motile, int e0, int e1)
     const double *inv = c->inv, *len = c->len;
     td_v2 *restrict fe = c->fe, *restrict ml = c->ml;
     const td_v2 flip = {1.0, -1.0};
+#pragma GCC unroll 2
     for (int e = e0; e < e1; e++) {
         unsigned L = (unsigned)ec[2 * e], R = (unsigned)ec[2 * e + 1];
         /* (pa_R - pa_L, tp_R + tp_L): tp_R - (-tp_L) is the same sum exactly */
@@ -281,6 +287,7 @@ static void vertex_pass(const td_sim *s, td_forces *f, bool motile, int v0, int 
     const double *len = c->len;
     const double vw = s->p.v * s->p.motility_weight_sum;
     double *restrict wx = f->wx, *restrict wy = f->wy;
+#pragma GCC unroll 2
     for (int v = v0; v < v1; v++) {
         /* unsigned: the indices widen to 64 bits for free (no sign extension) */
         unsigned k0 = (unsigned)ve[3 * v], k1 = (unsigned)ve[3 * v + 1], k2 = (unsigned)ve[3 * v + 2];

@@ -405,6 +405,7 @@ static void noise_range(const td_sim *s, td_rng *r, double amp, double *th_new, 
     const double *th = s->theta;
     const td_ziggurat *z = &s->zig;
     uint64_t s0 = r->s[0], s1 = r->s[1], s2 = r->s[2], s3 = r->s[3];
+#pragma GCC unroll 2
     for (int c = c0; c < c1; c++) {
         /* xoshiro256** (td_rng_next_inline) */
         const uint64_t x5 = s1 * 5;
