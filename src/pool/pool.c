@@ -48,6 +48,7 @@
 #define POOL_SHARE_GAIN 0.25
 
 enum { POOL_DYNAMIC, POOL_STATIC, POOL_RANGES };
+enum { POOL_POSTED = 0, POOL_JOINED = 1, POOL_SKIPPED = 2 };
 
 /*
  * Thread t's slot: what the caller tells it about the current run (written
@@ -56,8 +57,13 @@ enum { POOL_DYNAMIC, POOL_STATIC, POOL_RANGES };
  * reports (`ran`, written before `done`). One cache line.
  */
 typedef struct {
-    _Alignas(64) atomic_uint go; /* the run this thread is to join */
-    atomic_uint done;            /* the last run it finished */
+    /* The run this thread is to join, as run << 2 | state: POOL_POSTED by the
+       caller, POOL_JOINED by the thread as it starts, or POOL_SKIPPED by the
+       caller when it has run every part before the thread started (a core the
+       host took away for a while): one of the two wins the exchange. */
+    _Alignas(64) atomic_uint go;
+    atomic_uint done;            /* the last run it finished (run << 2) */
+    bool skipped;                /* caller's: the thread sat out the current run */
     atomic_ullong fb;
     td_pool_fn fn;
     void *arg;
@@ -168,9 +174,15 @@ static void *worker(void *arg)
         }
         if (atomic_load(&p->stop))
             return NULL;
-        seen = atomic_load(&slot->go);
+        unsigned posted = atomic_load(&slot->go);
+        seen = posted;
+        if ((posted & 3u) != POOL_POSTED)
+            continue; /* the caller ran this one without us */
+        if (!atomic_compare_exchange_strong(&slot->go, &seen, posted | POOL_JOINED))
+            continue; /* skipped just now: seen holds the skipped value */
+        seen = posted | POOL_JOINED;
         run_share(p, wa->index);
-        atomic_store(&slot->done, seen);
+        atomic_store(&slot->done, posted);
         /* the same handshake the other way: the caller raises caller_waits
            before it looks at done under the lock */
         if (atomic_load(&p->caller_waits)) {
@@ -237,7 +249,7 @@ void td_pool_free(td_pool *p)
     pthread_mutex_lock(&p->mu);
     atomic_store(&p->stop, true);
     for (int t = 1; t < p->n; t++)
-        atomic_fetch_add(&p->slots[t].go, 1); /* spinning workers see it too */
+        atomic_fetch_add(&p->slots[t].go, 4); /* spinning workers see it too */
     pthread_cond_broadcast(&p->wake);
     pthread_mutex_unlock(&p->mu);
     for (int i = 0; i < p->started; i++)
@@ -289,10 +301,10 @@ static void ranges_end(td_pool *p, int nparts)
         p->slots[t].share /= sum;
 }
 
-static bool all_done(td_pool *p, unsigned gen)
+static bool all_done(td_pool *p, unsigned posted)
 {
     for (int t = 1; t < p->n; t++)
-        if (atomic_load(&p->slots[t].done) != gen)
+        if (!p->slots[t].skipped && atomic_load(&p->slots[t].done) != posted)
             return false;
     return true;
 }
@@ -304,7 +316,7 @@ static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, int mode)
             fn(arg, k);
         return;
     }
-    unsigned gen = ++p->gen;
+    unsigned posted = ++p->gen << 2 | POOL_POSTED;
     if (mode == POOL_RANGES)
         ranges_begin(p, nparts);
     else if (mode == POOL_DYNAMIC)
@@ -315,10 +327,11 @@ static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, int mode)
         s->arg = arg;
         s->nparts = nparts;
         s->mode = mode;
+        s->skipped = false;
     }
     /* every slot is written before any worker starts: thieves read the others' ranges */
     for (int t = 1; t < p->n; t++)
-        atomic_store(&p->slots[t].go, gen);
+        atomic_store(&p->slots[t].go, posted);
     if (atomic_load(&p->sleepers) > 0) {
         pthread_mutex_lock(&p->mu);
         pthread_cond_broadcast(&p->wake);
@@ -326,14 +339,26 @@ static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, int mode)
     }
     run_share(p, 0);
     int spins = 0;
-    while (!all_done(p, gen) && spins < POOL_SPINS) {
+    while (!all_done(p, posted) && spins < POOL_SPINS) {
         cpu_relax();
         spins++;
     }
-    if (!all_done(p, gen)) {
+    /* every part of a dynamic or ranged run is taken once the caller's share
+       returns: a thread that has not started yet (its core taken away by the
+       host, or asleep) has nothing left to do, and waiting for it to be
+       scheduled would stall the run. Looked at only after the spin: in the
+       common case the check would move each slot's line once more. */
+    for (int t = 1; t < p->n && mode != POOL_STATIC && !all_done(p, posted); t++) {
+        unsigned expect = posted;
+        if (atomic_compare_exchange_strong(&p->slots[t].go, &expect, posted | POOL_SKIPPED)) {
+            p->slots[t].skipped = true;
+            p->slots[t].ran = 0;
+        }
+    }
+    if (!all_done(p, posted)) {
         atomic_store(&p->caller_waits, 1);
         pthread_mutex_lock(&p->mu);
-        while (!all_done(p, gen))
+        while (!all_done(p, posted))
             pthread_cond_wait(&p->done, &p->mu);
         pthread_mutex_unlock(&p->mu);
         atomic_store(&p->caller_waits, 0);
