@@ -175,11 +175,13 @@ class Server:
         """SIGTERM (a clean exit, so leak checkers can report), then SIGKILL if it lingers."""
         if self.proc is not None and self.proc.poll() is None:
             self.proc.terminate()
+            # scaled: under a sanitizer on a loaded machine a big tissue's exit (and even its
+            # teardown after SIGKILL) took more than 3 + 5 s (server_stream_reset, ASan)
             try:
-                self.proc.wait(3)
+                self.proc.wait(scaled(3))
             except subprocess.TimeoutExpired:
                 self.proc.kill()
-                self.proc.wait(5)
+                self.proc.wait(scaled(5))
         if self in _live:
             _live.remove(self)
         self.ctx.destroy(linger=0)
