@@ -122,14 +122,20 @@ static bool number_as_before(double v, bool shortest)
     return ok;
 }
 
+static uint64_t xorshift(uint64_t *x)
+{
+    *x ^= *x << 13;
+    *x ^= *x >> 7;
+    *x ^= *x << 17;
+    return *x;
+}
+
 static void test_numbers_as_before(void)
 {
     uint64_t x = 0x2545f4914f6cdd1dull;
     int bad = 0;
     for (int i = 0; i < 200000; i++) {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
+        xorshift(&x);
         double v;
         if (i % 4 == 0) { /* any bit pattern */
             memcpy(&v, &x, sizeof v);
@@ -159,9 +165,7 @@ static void test_numbers(void)
     uint64_t x = 88172645463325252ull; /* xorshift: random bit patterns, all finite doubles */
     int bad = 0;
     for (int i = 0; i < 100000; i++) {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
+        xorshift(&x);
         double v;
         memcpy(&v, &x, sizeof v);
         if (!isfinite(v))
