@@ -17,23 +17,24 @@
 
 #define N_SAMPLES 3
 
+/* A small sheared active tissue from a scene (the way `tissued run` builds one). */
 static td_sim *make_sim(uint64_t seed)
 {
-    td_lattice lat = {.cols = 4, .rows = 4, .bidispersity = 1.4, .seed = seed};
-    td_params p;
-    td_params_default(&p);
-    p.v = 1.0;
-    p.shear_rate = 0.05;
+    char text[256];
+    snprintf(text, sizeof text,
+             "{\"tissue\": {\"cells\": 16, \"seed\": %llu, \"prepare\": {\"time\": 0.5, "
+             "\"relax_time\": 0.2}}, \"dynamics\": {\"v\": 1.0, \"shear_rate\": 0.05}}",
+             (unsigned long long)seed);
+    td_scene sc;
     td_error err;
-    td_sim *sim = td_sim_create(&lat, &p, &err);
-    CHECK(sim != NULL, "create: %s", err.msg);
+    td_sim *sim = NULL;
+    if (td_scene_parse(text, &sc, &err) == TD_OK) {
+        sim = td_scene_build(&sc, NULL, &err);
+        td_scene_free(&sc);
+    }
+    CHECK(sim != NULL, "scene: %s", err.msg);
     if (!sim)
         exit(1);
-    td_prepare prep;
-    td_prepare_default(&prep);
-    prep.time = 0.5;
-    prep.relax_time = 0.2;
-    CHECK(td_sim_prepare(sim, &prep, NULL, &err) == TD_OK, "prepare: %s", err.msg);
     return sim;
 }
 
