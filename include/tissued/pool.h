@@ -41,7 +41,7 @@ void td_pool_run_static(td_pool *pool, td_pool_fn fn, void *arg, int nparts);
    takes the parts left in the others' ranges from their back ends. Each core
    keeps its range in its cache from run to run (as static), and a core that
    runs slower, or starts late, does not hold up the run: for many small
-   parts (say 16 per thread). */
+   parts (the engine uses 32 per thread). */
 void td_pool_run_ranges(td_pool *pool, td_pool_fn fn, void *arg, int nparts);
 
 /* Processors available to this process (sched affinity), at least 1. */

@@ -163,7 +163,7 @@ struct td_sim {
    faster core can take over the tail of a slower one's range (td_pool_run_ranges),
    large enough that claiming a part costs little against its work. */
 #ifndef TD_PARTS_PER_THREAD /* a -D overrides it, to measure */
-#define TD_PARTS_PER_THREAD 16
+#define TD_PARTS_PER_THREAD 32
 #endif
 /* Most parts of one pass (the per-part results live on the stack). */
 #ifndef TD_MAX_PARTS
