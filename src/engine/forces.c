@@ -202,13 +202,12 @@ static int cell_pass(const td_sim *s, double *area, double *perim, bool motile, 
            edge fails this test too (c2 is then NaN or infinite). */
         td_v2 q = XY * XY;
         double c2 = q[0] + q[1];
-        if (!(A > 0.0 && A <= 1.7976931348623157e308 && c2 <= 1e-12)) {
+        td_v2 ap = {A - s->A0[c], P - s->P0[c]};
+        if (__builtin_expect(!(A > 0.0 && A <= 1.7976931348623157e308 && c2 <= 1e-12), 0)) {
             if (bad < 0)
                 bad = c;
-            A = s->A0[c]; /* keep the forces finite; the evaluation is rejected anyway */
-            P = s->P0[c];
+            ap = (td_v2){0.0, 0.0}; /* keep the forces finite; the evaluation is rejected anyway */
         }
-        td_v2 ap = {A - s->A0[c], P - s->P0[c]};
         sc->pt[c] = k2 * ap;
     }
     if (motile) {
