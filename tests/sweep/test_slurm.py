@@ -20,29 +20,47 @@ import pytest
 
 from sweeplib import identical, results, sweep, tiny_spec
 
-DAEMONS = ("munged", "slurmctld", "slurmd", "sbatch", "squeue", "scancel", "sinfo", "runuser")
+DAEMONS = ("munged", "slurmctld", "slurmd", "sbatch", "squeue", "scancel", "scontrol", "sinfo",
+           "runuser")
 
 
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+# A loaded machine (tools/test's sanitizer runs, other suites at once) widens the waits'
+# bounds, never what they wait for.
+TIMEOUT_SCALE = float(os.environ.get("TD_TIMEOUT_SCALE", "1"))
 
 
-def wait_for(cond, what, timeout=60.0, logs=()):
+def free_ports(n):
+    """n distinct free TCP ports on 127.0.0.1 (all held open until all are chosen)."""
+    socks = [socket.socket() for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def tail(path, n=3000):
+    try:
+        with open(path, errors="replace") as f:
+            return "--- %s:\n%s" % (path, f.read()[-n:])
+    except OSError as e:
+        return "--- %s: %s" % (path, e)
+
+
+def wait_for(cond, what, timeout=60.0, logs=(), show=None):
+    """Poll cond() until it is true; on timeout fail with show() (what was seen last)
+    and the tails of the log files."""
+    timeout *= TIMEOUT_SCALE
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         if cond():
             return
         time.sleep(0.1)
-    tails = []
-    for path in logs:
-        try:
-            with open(path) as f:
-                tails.append("--- %s:\n%s" % (path, f.read()[-3000:]))
-        except OSError:
-            pass
-    pytest.fail("slurm: %s within %.0f s\n%s" % (what, timeout, "\n".join(tails)))
+    seen = [show()] if show else []
+    pytest.fail("slurm: %s within %.0f s\n%s" % (what, timeout, "\n".join(
+        seen + [tail(p) for p in logs])))
 
 
 class Cluster:
@@ -95,6 +113,7 @@ class Cluster:
         host = socket.gethostname()
         for d in ("state", "spool", "log"):
             os.mkdir(self.path(d))
+        cport, dport = free_ports(2)
         conf = """ClusterName=tdtest
 SlurmctldHost={host}(127.0.0.1)
 SlurmctldPort={cport}
@@ -124,10 +143,10 @@ KillWait=2
 MinJobAge=2
 NodeName={host} NodeAddr=127.0.0.1 CPUs=2 State=UNKNOWN
 PartitionName=debug Nodes=ALL Default=YES MaxTime=INFINITE State=UP
-""".format(host=host, cport=free_port(), dport=free_port(), sock=self.sock, d=self.dir)
+""".format(host=host, cport=cport, dport=dport, sock=self.sock, d=self.dir)
         with open(self.env["SLURM_CONF"], "w") as f:
             f.write(conf)
-        logs = [self.path("log", "slurmctld.log"), self.path("log", "slurmd.log")]
+        logs = self.logs = [self.path("log", "slurmctld.log"), self.path("log", "slurmd.log")]
         for daemon, pid in (("slurmctld", "slurmctld.pid"), ("slurmd", "slurmd.pid")):
             p = subprocess.run([daemon, "-f", self.env["SLURM_CONF"]], capture_output=True,
                                text=True, env=self.env)
@@ -171,10 +190,36 @@ def cluster():
         c.stop()
 
 
-def squeue_has(cluster, job):
-    p = subprocess.run(["squeue", "-h", "-j", job, "-o", "%i"], capture_output=True, text=True,
-                       env=cluster.env)
-    return p.returncode == 0 and p.stdout.strip() != ""
+def squeue(cluster, job):
+    """squeue's states of the job's tasks: a list ([] once slurmctld no longer knows the
+    job), or None when squeue did not answer (a busy slurmctld times out: not 'gone')."""
+    p = subprocess.run(["squeue", "-h", "-r", "-j", job, "-o", "%T"], capture_output=True,
+                       text=True, env=cluster.env)
+    if p.returncode == 0:
+        return p.stdout.split()
+    return [] if "Invalid job id" in p.stderr else None
+
+
+def children(pid):
+    """The pids whose parent is pid."""
+    out = []
+    for n in os.listdir("/proc"):
+        try:
+            with open("/proc/%s/stat" % n) as f:
+                if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
+                    out.append(int(n))
+        except (OSError, ValueError, IndexError):
+            pass
+    return out
+
+
+def proc_state(pid):
+    """The one-letter state of a process (R, S, T, ...), or None when it is gone."""
+    try:
+        with open("/proc/%d/stat" % pid) as f:
+            return f.read().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return None
 
 
 def last_job(d):
@@ -201,20 +246,51 @@ def test_slurm_array_matches_local_bit_for_bit(tmp_path, cluster):
 
 
 def test_killed_job_is_resubmitted_and_completed(tmp_path, cluster):
-    spec = tiny_spec(tmp_path / "k.json", rates=(1e-3,), seeds=(1,), measure=8.0)
+    spec = tiny_spec(tmp_path / "k.json", rates=(1e-3,), seeds=(1,), measure=12.0)
     d = tmp_path / "d"
     sweep("run", spec, "--dir", d, "--executor", "slurm", check=True, env=cluster.env)
     job = last_job(d)
     pdir = d / "points" / os.listdir(d / "points")[0]
-    wait_for(lambda: any(n.startswith("part-") for n in os.listdir(pdir)),
-             "the array task started writing", timeout=120)
+
+    def parts():
+        return [n for n in os.listdir(pdir) if n.startswith("part-")]
+    wait_for(lambda: parts(), "the array task started writing", timeout=120, logs=cluster.logs)
+    # Freeze the job mid-run, so that it cannot finish between the checks below and the
+    # kill (the point takes a few seconds; a `sweep status` alone takes seconds on a
+    # loaded machine, and a point that completed before scancel stays "done").
+    subprocess.run(["scontrol", "suspend", job], check=True, env=cluster.env)
+    assert parts(), "the point's run ended before the job was suspended (too short a run?)"
+    worker = int(parts()[0].rsplit("-", 1)[1].split(".")[0])  # part-HOST-PID.h5
+
+    def frozen():  # the worker and its tissued run, both stopped (or gone: checked below)
+        procs = [worker] + children(worker)
+        return all(proc_state(p) in ("T", None) for p in procs)
+    wait_for(frozen, "the suspended job's processes stopped", logs=cluster.logs,
+             show=lambda: "worker %d: %s, children %s" % (worker, proc_state(worker), [
+                 (c, proc_state(c)) for c in children(worker)]))
+    run = children(worker)
+    assert proc_state(worker) == "T" and run and proc_state(run[0]) == "T", \
+        "the point's run ended before the job was suspended (too short a run?)"
     assert not (pdir / "run.h5").exists()
     st = sweep("status", spec, "--dir", d, env=cluster.env).stdout
     assert "1 running" in st, st
     subprocess.run(["scancel", job], check=True, env=cluster.env)
-    wait_for(lambda: not squeue_has(cluster, job), "the cancelled job left the queue")
-    wait_for(lambda: "1 interrupted" in sweep("status", spec, "--dir", d, env=cluster.env).stdout,
-             "the killed point shows as interrupted (its claim released)")
+    wait_for(lambda: squeue(cluster, job) == [], "the cancelled job left the queue",
+             logs=cluster.logs, show=lambda: "squeue: %s" % squeue(cluster, job))
+    last = {}
+
+    def interrupted():
+        p = sweep("status", spec, "--dir", d, env=cluster.env)
+        last["status"] = p.stdout + p.stderr
+        return "1 interrupted" in p.stdout
+
+    def seen():
+        ps = subprocess.run(["ps", "-eo", "pid,ppid,stat,args"], capture_output=True, text=True)
+        mine = [ln for ln in ps.stdout.splitlines() if str(pdir) in ln or str(d) in ln]
+        return "last status:\n%s\npoint files: %s\nprocesses of this sweep: %s" % (
+            last.get("status"), sorted(os.listdir(pdir)), mine or "none")
+    wait_for(interrupted, "the killed point shows as interrupted (its claim released)",
+             show=seen, logs=cluster.logs + sorted(str(p) for p in (d / "slurm").glob("*.out")))
     p = sweep("run", spec, "--dir", d, "--executor", "slurm", "--wait", "300", check=True,
               env=cluster.env)
     assert "1 points in 1 array tasks" in p.stdout, p.stdout
