@@ -219,3 +219,26 @@ def test_collect_pools_seeds_and_reads_the_flow_curve(tmp_path):
         assert np.allclose(f["table/mean"][()], means, rtol=1e-12)
     assert np.allclose(G, np.diff(np.log(means)) / np.diff(np.log([1e-2, 3e-2, 1e-1])))
     assert os.path.getsize(tmp_path / "c.png") > 1000
+
+
+def test_a_status_probe_is_not_a_claim(tmp_path, monkeypatch):
+    """`status` probes a point's lock with a shared flock: a worker that meets only a
+    probe waits for it instead of skipping the point; a real claim still excludes."""
+    from tissued_client import sweep as sw
+    probe = sw.Claim(tmp_path, probe=True)
+    other = sw.Claim(tmp_path, probe=True)
+    assert probe.held and other.held  # probes share the lock
+    other.close()
+    waits = []
+
+    def sleep(s):  # the claim retries while the probe is held: the probe ends now
+        waits.append(s)
+        probe.close()
+    monkeypatch.setattr(sw.time, "sleep", sleep)
+    claim = sw.Claim(tmp_path)
+    assert claim.held and len(waits) == 1
+    assert not sw.Claim(tmp_path).held and len(waits) == 1  # claimed: no retry
+    assert not sw.Claim(tmp_path, probe=True).held
+    assert sw.point_state(str(tmp_path)) == "running"
+    claim.close()
+    assert sw.point_state(str(tmp_path)) == "pending"

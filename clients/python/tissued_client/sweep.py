@@ -541,15 +541,35 @@ def verify(d, name=RESULT):
 
 class Claim:
     """An exclusive, non-blocking flock() on d/lock; released by close() or by the
-    holder's death."""
+    holder's death. probe=True only looks (`status`): a shared lock, which fails while
+    a claim is held. A claim that meets only probes' shared locks (held for
+    microseconds) retries for up to retry_s instead of taking the point for claimed:
+    a `status` run at that instant made a worker skip its point, left pending."""
 
-    def __init__(self, d):
+    def __init__(self, d, probe=False, retry_s=1.0):
         self.fd = os.open(os.path.join(d, "lock"), os.O_RDWR | os.O_CREAT, 0o644)
+        mode = (fcntl.LOCK_SH if probe else fcntl.LOCK_EX) | fcntl.LOCK_NB
+        deadline = time.monotonic() + retry_s
+        while True:
+            try:
+                fcntl.flock(self.fd, mode)
+                return
+            except BlockingIOError:
+                pass
+            if probe or not self._probes_only() or time.monotonic() > deadline:
+                os.close(self.fd)
+                self.fd = None
+                return
+            time.sleep(0.001)
+
+    def _probes_only(self):
+        """Whether the lock is free of claims (a shared lock can be had)."""
         try:
-            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(self.fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
         except BlockingIOError:
-            os.close(self.fd)
-            self.fd = None
+            return False
+        fcntl.flock(self.fd, fcntl.LOCK_UN)
+        return True
 
     @property
     def held(self):
@@ -567,7 +587,7 @@ def point_state(d):
         return "done"
     if not os.path.isdir(d):
         return "pending"
-    c = Claim(d)
+    c = Claim(d, probe=True)
     if not c.held:
         return "running"
     c.close()
