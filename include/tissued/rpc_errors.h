@@ -44,8 +44,9 @@
       "an observer (CURVE key in `--observers`) called a command only controllers may call "     \
       "(see [Authentication and roles](#authentication-and-roles))")                             \
     X(TD_RPC_RATE_LIMITED, -32008, "rate_limited",                                               \
-      "this connection sent requests faster than its share (500 a second, bursts of 1000; a "    \
-      "batch entry counts as one); not run; `data.retry_after_ms`")
+      "this connection sent requests faster than its share (by default 500 a second, bursts "    \
+      "of 1000, see [Limits](#limits); a batch entry counts as one); not run; "                  \
+      "`data.retry_after_ms`, `data.limit_per_s`, `data.burst`")
 
 #define TD_RPC_ERROR_ENUM(sym, code, name, doc) sym = (code),
 enum { TD_RPC_ERROR_ROWS(TD_RPC_ERROR_ENUM) };

@@ -1,5 +1,6 @@
 /*
  * tissued serve [--scene F] [--control EP] [--stream EP] [--paused] [--log-level L] [--slice-ms MS]
+ *               [--peer-rate R] [--peer-burst B] ...
  *
  * Starts the steering daemon (src/server). SIGINT and SIGTERM only set a
  * flag; the loop stops at a step boundary, closes its sockets and exits 0.
@@ -26,7 +27,7 @@ static void usage(FILE *out)
     fprintf(out,
             "usage: tissued serve [--scene FILE] [--control ENDPOINT] [--stream ENDPOINT]\n"
             "                     [--paused] [--log-level debug|info|warn|error] [--slice-ms MS]\n"
-            "                     [--threads N]\n"
+            "                     [--threads N] [--peer-rate R] [--peer-burst B]\n"
             "  --scene FILE       scene to build (default: the built-in default scene)\n"
             "  --control ENDPOINT JSON-RPC 2.0 commands, ROUTER (default %s)\n"
             "  --stream ENDPOINT  stress/snapshot/event streams, XPUB (default %s)\n"
@@ -36,6 +37,11 @@ static void usage(FILE *out)
             "  --slice-ms MS      stepping between polls (default 1)\n"
             "  --threads N        threads stepping a large tissue (default: the scene's\n"
             "                     \"threads\", else the machine's cores); wins over every scene\n"
+            "  --peer-rate R      requests a second each connection may send sustained\n"
+            "                     (default %g; a batch entry counts as one); beyond its\n"
+            "                     bucket a request gets -32008 rate_limited, not run\n"
+            "  --peer-burst B     requests a connection may send at once (its bucket;\n"
+            "                     default %g, at least %d: one whole batch)\n"
             "  --data-dir DIR     where record/checkpoint/restore files live (default: .)\n"
             "  --curve-secret F   CURVE: encrypt and authenticate both sockets with this server\n"
             "                     key (F.key_secret from tissued keygen, mode 0600)\n"
@@ -44,7 +50,8 @@ static void usage(FILE *out)
             "  --insecure         allow a non-loopback endpoint without CURVE (logged as a warning)\n"
             "Without CURVE only loopback and ipc:// endpoints are allowed.\n"
             "Protocol: protocol/PROTOCOL.md. SIGINT/SIGTERM stop cleanly (exit 0).\n",
-            TD_SERVER_DEFAULT_CONTROL, TD_SERVER_DEFAULT_STREAM);
+            TD_SERVER_DEFAULT_CONTROL, TD_SERVER_DEFAULT_STREAM, TD_SERVER_PEER_RATE,
+            TD_SERVER_PEER_BURST, TD_MAX_BATCH);
 }
 
 /* The transports a client of this daemon can reach: tcp (any machine, loopback unless CURVE or
@@ -102,6 +109,23 @@ int tissued_serve_main(int argc, char **argv)
             cfg.slice_ms = strtod(argv[++i], &end);
             if (*end || !(cfg.slice_ms > 0 && cfg.slice_ms <= 1000)) {
                 fprintf(stderr, "tissued serve: --slice-ms needs a number in (0, 1000]\n");
+                return 2;
+            }
+        } else if (has_value && strcmp(a, "--peer-rate") == 0) {
+            char *end;
+            cfg.peer_rate = strtod(argv[++i], &end);
+            if (end == argv[i] || *end || !(cfg.peer_rate > 0 && cfg.peer_rate <= 1e9)) {
+                fprintf(stderr, "tissued serve: --peer-rate %s: needs requests a second in "
+                        "(0, 1e9]\n", argv[i]);
+                return 2;
+            }
+        } else if (has_value && strcmp(a, "--peer-burst") == 0) {
+            char *end;
+            cfg.peer_burst = strtod(argv[++i], &end);
+            if (end == argv[i] || *end || !(cfg.peer_burst >= TD_MAX_BATCH && cfg.peer_burst <= 1e9)) {
+                fprintf(stderr, "tissued serve: --peer-burst %s: needs a number of requests in "
+                        "[%d, 1e9] (a whole batch of %d must fit)\n", argv[i], TD_MAX_BATCH,
+                        TD_MAX_BATCH);
                 return 2;
             }
         } else if (has_value && strcmp(a, "--threads") == 0) {

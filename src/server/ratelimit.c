@@ -36,7 +36,7 @@ static srv_bucket *find(td_server *srv, const srv_peer *peer, double now)
     oldest->used = true;
     memcpy(oldest->id, peer->id, peer->id_len);
     oldest->id_len = peer->id_len;
-    oldest->tokens = SRV_PEER_BURST;
+    oldest->tokens = srv->peer_burst;
     oldest->last = now;
     return oldest;
 }
@@ -49,15 +49,15 @@ bool srv_limits_take(td_server *srv, const srv_peer *peer, int n, double *retry_
     srv_bucket *b = find(srv, peer, now);
     if (!b)
         return true;
-    b->tokens += (now - b->last) * SRV_PEER_RATE;
-    if (b->tokens > SRV_PEER_BURST)
-        b->tokens = SRV_PEER_BURST;
+    b->tokens += (now - b->last) * srv->peer_rate;
+    if (b->tokens > srv->peer_burst)
+        b->tokens = srv->peer_burst;
     b->last = now;
     if (b->tokens >= n) {
         b->tokens -= n;
         return true;
     }
     if (retry_ms)
-        *retry_ms = 1e3 * ((double)n - b->tokens) / SRV_PEER_RATE;
+        *retry_ms = 1e3 * ((double)n - b->tokens) / srv->peer_rate;
     return false;
 }

@@ -1,6 +1,7 @@
 /*
  * Per-connection fairness (ratelimit.c): each client connection (ROUTER routing id) has a
- * token bucket of requests, SRV_PEER_RATE a second sustained and SRV_PEER_BURST at once;
+ * token bucket of requests, srv->peer_rate a second sustained and srv->peer_burst at once
+ * (tissued serve --peer-rate/--peer-burst; defaults TD_SERVER_PEER_RATE/_BURST in server.h);
  * a request (each entry of a batch counts) beyond it gets -32008 rate_limited with
  * data.retry_after_ms, without being run. ZeroMQ's ROUTER already queues fairly per
  * connection and the loop answers at most 64 messages per round, so one client cannot
@@ -13,8 +14,6 @@
 
 #include "server_internal.h"
 
-#define SRV_PEER_RATE 500.0
-#define SRV_PEER_BURST 1000.0
 #define SRV_PEER_TABLE 512 /* connections tracked; the longest idle one is forgotten first */
 
 typedef struct srv_bucket {

@@ -19,7 +19,6 @@
 
 #include <zmq.h>
 
-#define TD_MAX_BATCH 256
 
 double srv_now(void)
 {
@@ -121,6 +120,8 @@ td_server *td_server_create(const td_server_config *cfg, td_error *err)
     srv->slice_s = (cfg->slice_ms > 0 ? cfg->slice_ms : 1.0) * 1e-3;
     srv->max_reset_cells = cfg->max_reset_cells > 0 ? cfg->max_reset_cells : TD_SCENE_MAX_CELLS;
     srv->threads_flag = cfg->threads > 0 ? cfg->threads : 0;
+    srv->peer_rate = cfg->peer_rate > 0 ? cfg->peer_rate : TD_SERVER_PEER_RATE;
+    srv->peer_burst = cfg->peer_burst > 0 ? cfg->peer_burst : TD_SERVER_PEER_BURST;
     srv->ns_per_step = 1e4;
     srv->started_at = srv_now();
     srv->rate_window_start = srv->started_at;
@@ -585,7 +586,7 @@ char *srv_process(td_server *srv, const srv_peer *peer, const char *buf, size_t 
         if (now - srv->ratelog_window >= 1.0) {
             srv_log(&srv->log, TD_LOG_WARN, "rate limit: %s sends faster than %g requests a second "
                     "(%d refusals in the last second)", peer->who[0] ? peer->who : "a client",
-                    SRV_PEER_RATE, srv->ratelog_count + 1);
+                    srv->peer_rate, srv->ratelog_count + 1);
             srv->ratelog_window = now;
             srv->ratelog_count = 0;
         } else {
@@ -593,8 +594,8 @@ char *srv_process(td_server *srv, const srv_peer *peer, const char *buf, size_t 
         }
         cJSON *data = cJSON_CreateObject();
         cJSON_AddNumberToObject(data, "retry_after_ms", ceil(retry_ms));
-        cJSON_AddNumberToObject(data, "limit_per_s", SRV_PEER_RATE);
-        cJSON_AddNumberToObject(data, "burst", SRV_PEER_BURST);
+        cJSON_AddNumberToObject(data, "limit_per_s", srv->peer_rate);
+        cJSON_AddNumberToObject(data, "burst", srv->peer_burst);
         return print_and_free(jr_error(NULL, TD_RPC_RATE_LIMITED, "rate limited: this connection "
                                        "sends requests faster than its share", data));
     }

@@ -20,6 +20,10 @@
 #define TD_SERVER_DEFAULT_CONTROL "tcp://127.0.0.1:5555"
 #define TD_SERVER_DEFAULT_STREAM "tcp://127.0.0.1:5556"
 #define TD_PROTOCOL_VERSION "1.0"
+#define TD_MAX_BATCH 256 /* entries of one JSON-RPC batch */
+/* Per-connection fairness (ratelimit.h): requests a second sustained and at once, by default. */
+#define TD_SERVER_PEER_RATE 500.0
+#define TD_SERVER_PEER_BURST 1000.0
 
 typedef struct {
     const char *scene_path;  /* NULL: the built-in default scene */
@@ -32,6 +36,8 @@ typedef struct {
     int max_reset_cells;     /* largest tissue `reset` may build; <= 0: TD_SCENE_MAX_CELLS */
     int threads;             /* --threads: wins over every scene's "threads" key; 0: the scene's */
     const char *data_dir;    /* record/checkpoint/restore files live here (NULL: working dir) */
+    double peer_rate;        /* --peer-rate: each connection's requests a second; <= 0: default */
+    double peer_burst;       /* --peer-burst: its bucket (>= TD_MAX_BATCH); <= 0: default */
     /* CURVE (zap.h): the server's secret certificate and the directories of the clients'
        public ones. Without them only loopback (and ipc://) endpoints are allowed, unless
        insecure is set (then a warning is logged at every start). */

@@ -176,6 +176,7 @@ struct td_server {
     struct srv_reset_job *reset_job; /* a tissue being built off the loop (reset.c) */
     struct srv_reset_job *reset_gone; /* abandoned builds still stopping (reset.c) */
     struct srv_bucket *buckets;      /* per-connection request rate (ratelimit.c) */
+    double peer_rate, peer_burst;    /* its refill a second and size (--peer-rate/--peer-burst) */
     double ratelog_window;           /* rate-limit refusals: one WARN line a second */
     int ratelog_count;
     /* rate limit of the per-command log lines (server.c) */

@@ -143,6 +143,11 @@ def test_exit_2_at_start():
     h.start_fails(loop + ["--log-level"], "unexpected argument --log-level (or its value is missing)")
     h.start_fails(loop + ["--log-level", "loud"], "unknown log level loud")
     h.start_fails(loop + ["--slice-ms", "0"], "--slice-ms needs a number in (0, 1000]")
+    h.start_fails(loop + ["--peer-rate", "0"], "--peer-rate 0: needs requests a second in (0, 1e9]")
+    h.start_fails(loop + ["--peer-rate", "fast"], "--peer-rate fast: needs requests a second")
+    h.start_fails(loop + ["--peer-burst", "255"], "--peer-burst 255: needs a number of requests "
+                  "in [256, 1e9] (a whole batch of 256 must fit)")
+    h.start_fails(loop + ["--peer-burst", "1e10"], "--peer-burst 1e10: needs a number of requests")
     h.start_fails(loop + ["--data-dir", "/nonexistent/tissued-data"], "does not exist")
     h.start_fails(loop + ["--scene", "/nonexistent/scene.json"], "/nonexistent/scene.json: cannot open")
     h.start_fails(loop, "tissue.cells: must be k*k with k even", scene={"tissue": {"cells": 7}})

@@ -153,16 +153,23 @@ def test_batch_reply_bounded():
 
 def test_rate_limit_per_connection():
     """A connection sending far more than its share (20 batches of 256 at once) gets
-    -32008 for what exceeds its bucket; another connection is served as usual."""
-    with h.Server() as s:
+    -32008 for what exceeds its bucket; another connection is served as usual.
+
+    The bucket refills with wall-clock time, so at the default 500 a second a loaded
+    server that takes > 8 s to read the 5120 requests refuses none. With --peer-rate 1
+    the refill during the test is at most RATE x the elapsed time measured here, so the
+    counts follow from the burst: 1000 // 256 = 3 batches served, the rest refused."""
+    RATE, BURST, N, SIZE = 1, 1000, 20, 256
+    with h.Server(args=["--peer-rate", str(RATE), "--peer-burst", str(BURST)]) as s:
         flood, other = s.client(), s.client()
         batch = [{"jsonrpc": "2.0", "id": i, "method": "get", "params": {"names": ["v"]}}
-                 for i in range(256)]
-        for _ in range(20):
+                 for i in range(SIZE)]
+        t0 = time.monotonic()  # the bucket is made (full) at the first batch, after this
+        for _ in range(N):
             flood.send_raw(json.dumps(batch))
         assert "fixed" in other.ok("status")
         served = limited = 0
-        for _ in range(20):
+        for _ in range(N):
             rep = flood.recv_json(30)
             if isinstance(rep, list):
                 served += 1
@@ -171,12 +178,17 @@ def test_rate_limit_per_connection():
                 limited += 1
                 assert rep["error"]["code"] == -32008, rep
                 assert rep["error"]["data"]["retry_after_ms"] > 0
+                assert rep["error"]["data"]["limit_per_s"] == RATE
+                assert rep["error"]["data"]["burst"] == BURST
                 h.SCHEMAS.validate("error.json", rep)
-        assert served >= 3 and limited >= 1, (served, limited)
+        elapsed = time.monotonic() - t0
+        # tokens ever available: the full bucket plus at most RATE x elapsed of refill
+        most = int((BURST + RATE * elapsed) // SIZE)
+        assert BURST // SIZE <= served <= most and served + limited == N, (served, limited, elapsed)
         assert "fixed" in other.ok("status")
-        assert re.search(r"WARN\s+rate limit: fd \d+ sends faster than 500 requests a second", s.log())
-        print("flood: %d batches served, %d refused" % (served, limited))
-
+        assert re.search(r"WARN\s+rate limit: fd \d+ sends faster than %g requests a second" % RATE,
+                         s.log())
+        print("flood: %d batches served, %d refused in %.1f s" % (served, limited, elapsed))
 
 if __name__ == "__main__":
     h.run_tests([test_status_and_cancel_during_reset, test_cancelled_build_stops,
