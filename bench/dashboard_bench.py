@@ -1,15 +1,22 @@
 #!/usr/bin/python3
-"""Does the browser dashboard slow the simulation? (a benchmark, not a test; about 2 min)
+"""Does the browser dashboard slow the simulation? (a benchmark, not a test; about 5 min)
 
     /usr/bin/python3 bench/dashboard_bench.py [--tissued build/src/cli/tissued] [--browsers 3]
-        [--fps 30] [--seconds 6] [--pairs 2] [--warmup 4] [--cells 100] [--layouts pinned,shared]
+        [--fps 30] [--seconds 6] [--pairs 2] [--warmup 4] [--cells 100] [--layouts split,split-io,pinned,shared]
 
 One `tissued serve` runs the whole time (default scene, 100 cells, a snapshot every 1000
 steps and stress every 100: far more than 30 snapshots/s to choose from). Headless Chromium
-pages (--browsers) stay open throughout. Two layouts of the processes on the CPUs, one after
+pages (--browsers) stay open throughout. Four layouts of the processes on the CPUs, one after
 the other, each against its own gateway-less baseline:
+  split:  the server alone on CPU 0; the gateway and Chromium on the other CPUs (a server host
+          with a core to spare for the gateway, the browsers standing in for laptops: what the
+          server pays is its own cost of feeding the gateway);
+  split-io: as split, but only the server's simulation thread on CPU 0, its ZeroMQ I/O
+          threads with the gateway (on a many-core host they run on another core anyway:
+          this separates the simulation's loss from the cost of the network I/O);
   pinned: the server and the gateway on CPU 0, Chromium on CPU 1 (the pages stand in for
-          browsers on the user's laptop: they cost the server's host nothing but the gateway);
+          browsers on the user's laptop: they cost the server's host nothing but the gateway,
+          which must then share the server's one core);
   shared: everything on every CPU (the pages on the server's own machine, competing).
 Within a layout, timing windows alternate:
   off: no gateway process (the pages sit in their reconnect loop, doing nothing);
@@ -20,6 +27,9 @@ calls. Each on window is compared with the mean of the off windows on both sides
 drifts of the machine cancel); a layout's figure is the median of its ratios. The frames
 each page drew in its window are counted from the page itself, the snapshots the server built
 from its `snapshot` sequence number. The load average is printed: the machine may be shared.
+A layout meets the target only if its ratio is >= 0.95 AND the pages drew at least 0.8 x --fps
+frames a second each (the target is stated at 30 snapshots/s: a layout whose pages get a few
+frames a second says nothing about it).
 """
 import argparse
 import json
@@ -115,6 +125,16 @@ def pin(pids, cpus):
             pass
 
 
+def pin_sim_thread(pid, cpus, others):
+    """The server's simulation thread (its main thread) onto cpus, its other threads
+    (ZeroMQ's I/O thread and reaper) onto others."""
+    for t in os.listdir("/proc/%d/task" % pid):
+        try:
+            os.sched_setaffinity(int(t), cpus if int(t) == pid else others)
+        except OSError:
+            pass
+
+
 def built(st):
     """Snapshots the server has built: its snapshot topic's and its frame topic's (one per
     frame asked for) sequence numbers."""
@@ -175,7 +195,7 @@ def main():
     p.add_argument("--warmup", type=float, default=4, help="seconds of an on window before it is timed")
     p.add_argument("--cells", type=int, default=100)
     p.add_argument("--snapshot-every", type=int, default=1000)
-    p.add_argument("--layouts", default="pinned,shared")
+    p.add_argument("--layouts", default="split,split-io,pinned,shared")
     p.add_argument("--nice-pages", type=int, default=10,
                    help="niceness of the pages (Chromium), as the gateway's own --nice (0: compete "
                         "with the simulation at its priority)")
@@ -198,8 +218,11 @@ def main():
     layouts = args.layouts.split(",")
     ncpu = os.cpu_count()
     all_cpus = set(range(ncpu))
-    if "pinned" in layouts and ncpu < 2:
-        sys.exit("dashboard_bench: the pinned layout needs 2 CPUs")
+    if set(layouts) & {"pinned", "split", "split-io"} and ncpu < 2:
+        sys.exit("dashboard_bench: the pinned and split layouts need 2 CPUs")
+    unknown = set(layouts) - {"split", "split-io", "pinned", "shared"}
+    if unknown:
+        sys.exit("dashboard_bench: unknown layout(s) %s (use split, split-io, pinned, shared)" % ",".join(sorted(unknown)))
 
     scene = {"name": "dashboard-bench", "tissue": {"cells": args.cells, "seed": 1},
              "protocol": [{"for": {"time": 1e12}}],
@@ -233,14 +256,20 @@ def main():
             page_pids = lambda: [d.service.process.pid for d in browsers]  # noqa: E731
             groups = [lambda: [srv.proc.pid], lambda: [gw.proc.pid] if gw is not None else [], page_pids]
             for layout in layouts:
-                server_cpus, page_cpus = ({0}, all_cpus - {0}) if layout == "pinned" else (all_cpus, all_cpus)
+                server_cpus, gw_cpus, page_cpus = {
+                    "split": ({0}, all_cpus - {0}, all_cpus - {0}),
+                    "split-io": ({0}, all_cpus - {0}, all_cpus - {0}),
+                    "pinned": ({0}, {0}, all_cpus - {0}),
+                    "shared": (all_cpus, all_cpus, all_cpus)}[layout]
                 pin([srv.proc.pid], server_cpus)
+                if layout == "split-io":
+                    pin_sim_thread(srv.proc.pid, server_cpus, all_cpus - {0})
                 pin(page_pids(), page_cpus)
                 load0 = os.getloadavg()
                 r = results[layout] = {"off": [], "on": [], "cpu_off": [], "cpu_on": [], "fps": [], "cap": [],
                                        "ms": [], "snaps": [], "recv": [], "load0": load0}
-                print("\n%s: server%s on CPU %s, pages on CPU %s; load average %.2f" % (
-                    layout, " + gateway" if layout == "pinned" else "", ",".join(map(str, sorted(server_cpus))),
+                print("\n%s: server on CPU %s, gateway on CPU %s, pages on CPU %s; load average %.2f" % (
+                    layout, ",".join(map(str, sorted(server_cpus))), ",".join(map(str, sorted(gw_cpus))),
                     ",".join(map(str, sorted(page_cpus))), load0[0]), flush=True)
                 for k in range(2 * args.pairs + 1):
                     if k % 2 == 0:  # off: no gateway
@@ -256,7 +285,7 @@ def main():
                     else:  # on: gateway + every page connected and drawing
                         gw = Gateway(srv.control, port, gw_args)
                         gw.start()
-                        pin([gw.proc.pid], server_cpus)
+                        pin([gw.proc.pid], gw_cpus)
                         wait_for(lambda: all(stats(d)["ws"] == "open" for d in browsers), 60, "pages to connect")
                         f0 = [stats(d)["framesDrawn"] for d in browsers]
                         wait_for(lambda: all(stats(d)["framesDrawn"] >= f + 3 for d, f in zip(browsers, f0)),
@@ -322,7 +351,11 @@ def main():
               % (med(r["snaps"]), med(r["recv"])))
         print("  JavaScript per draw in a page (running mean): tissue %.1f ms, plots %.1f ms"
               % (med(x[0] for row in r["ms"] for x in row), med(x[1] for row in r["ms"] for x in row)))
-        print("  target (on/off >= 0.95): %s" % ("MET" if med(ratios) >= 0.95 else "not met"))
+        fast = med(allf) >= 0.8 * args.fps
+        verdict = ("MET" if med(ratios) >= 0.95 and fast else
+                   "not met" if med(ratios) < 0.95 else
+                   "not shown: ratio >= 0.95 but the pages drew %.1f frames/s, not >= %.0f" % (med(allf), 0.8 * args.fps))
+        print("  target (on/off >= 0.95 with each page drawing >= 0.8 x --fps): %s" % verdict)
     print("\nserver subscribers at the end: %s" % json.dumps(status["subscribers"]))
 
 
