@@ -6,6 +6,7 @@
 #include "tissued/pool.h"
 
 #include <pthread.h>
+#include <sched.h>
 #include <stdatomic.h>
 #include <stdbool.h>
 #include <stdlib.h>
@@ -50,15 +51,20 @@ static double seconds(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-/* Wait (bounded only so that a broken pool fails instead of hanging) until *v >= want. */
+/* Wait (bounded only so that a broken pool fails instead of hanging) until *v >= want.
+   Each turn yields: the threads it waits for may share its core (a loaded machine) or,
+   under valgrind, run only when it stops (valgrind runs one thread at a time); spinning
+   alone made 5 threads under valgrind take more than the bound. */
 static void wait_at_least(stall_job *j, atomic_int *v, int want)
 {
     double t0 = seconds();
-    while (atomic_load(v) < want)
+    while (atomic_load(v) < want) {
+        sched_yield();
         if (seconds() - t0 > 60.0) {
             atomic_store(&j->timed_out, 1);
             return;
         }
+    }
 }
 
 static void stall_part(void *arg, int k)
