@@ -153,6 +153,8 @@ static bool has_more(void *sock)
 }
 
 /* One control message: [routing id] [optional empty delimiter] payload. Returns false when none. */
+static bool fd_closed(const td_server *srv, int fd);
+
 static bool handle_control(td_server *srv)
 {
     zmq_msg_t idm;
@@ -207,6 +209,12 @@ static bool handle_control(td_server *srv)
         snprintf(peer.who, sizeof peer.who, "fd %d", peer.fd);
     char *reply = srv_process(srv, &peer, zmq_msg_data(&body), zmq_msg_size(&body));
     zmq_msg_close(&body);
+    /* A request can still be queued when its connection's close has been handled (a
+       client interrupted just after sending: Ctrl-C in run_until wait). It has run; a
+       wait it asked for is dropped now, as the close would have dropped it. */
+    if (fd_closed(srv, peer.fd) && srv_goal_drop_connection(srv, peer.fd) > 0)
+        srv_log(&srv->log, TD_LOG_INFO, "a request arrived from a closed connection (fd %d): its wait "
+                "is dropped (the goal stays)", peer.fd);
     if (reply) {
         /* Send the text as is (srv_send_reply takes a cJSON; this path avoids re-parsing). */
         int rc = zmq_send(srv->control, peer.id, peer.id_len, ZMQ_SNDMORE | ZMQ_DONTWAIT);
@@ -219,6 +227,35 @@ static bool handle_control(td_server *srv)
         free(reply);
     }
     return true;
+}
+
+/* Whether fd is a control connection closed since it was last accepted. */
+static bool fd_closed(const td_server *srv, int fd)
+{
+    for (int i = 0; fd >= 0 && i < srv->n_closed_fd; i++)
+        if (srv->closed_fd[i] == fd)
+            return true;
+    return false;
+}
+
+static void fd_forget(td_server *srv, int fd)
+{
+    for (int i = 0; i < srv->n_closed_fd; i++)
+        if (srv->closed_fd[i] == fd) {
+            srv->closed_fd[i] = srv->closed_fd[--srv->n_closed_fd];
+            return;
+        }
+}
+
+static void fd_remember_closed(td_server *srv, int fd)
+{
+    if (fd < 0 || fd_closed(srv, fd))
+        return;
+    if (srv->n_closed_fd == SRV_CLOSED_FDS) { /* the oldest goes */
+        memmove(srv->closed_fd, srv->closed_fd + 1, (SRV_CLOSED_FDS - 1) * sizeof srv->closed_fd[0]);
+        srv->n_closed_fd--;
+    }
+    srv->closed_fd[srv->n_closed_fd++] = fd;
 }
 
 /* One monitor event: frame 1 = uint16 event + uint32 value, frame 2 = the endpoint. */
@@ -241,6 +278,7 @@ static bool handle_monitor(td_server *srv)
            wait is dropped so status shows no stale waiter. A message over
            ZMQ_MAXMSGSIZE also closes a connection; that limit is in PROTOCOL.md. */
         int fd = (int)value;
+        fd_remember_closed(srv, fd);
         int dropped = srv_goal_drop_connection(srv, fd);
         if (dropped > 0)
             srv_log(&srv->log, TD_LOG_INFO,
@@ -248,8 +286,10 @@ static bool handle_monitor(td_server *srv)
                     "(the goal stays)", srv->goal.origin ? srv->goal.origin : "a goal");
         else
             srv_log(&srv->log, TD_LOG_DEBUG, "a control connection closed (fd %d)", fd);
-    } else
+    } else {
+        fd_forget(srv, (int)value); /* ZMQ_EVENT_ACCEPTED: the fd is a live connection again */
         srv_log(&srv->log, TD_LOG_DEBUG, "control connection accepted on %s", addr);
+    }
     return true;
 }
 
