@@ -104,7 +104,7 @@ static void gather_edges(const int *ev, const double *x, const double *y, double
     }
 }
 
-static void edge_pass(const td_sim *s, const double *x, const double *y, const td_box *box,
+TD_PASS void edge_pass(const td_sim *s, const double *x, const double *y, const td_box *box,
                       int e0, int e1)
 {
     const td_scratch *c = &s->sc;
@@ -138,7 +138,7 @@ static void edge_pass(const td_sim *s, const double *x, const double *y, const t
 }
 
 /* Edges of [e0, e1) shorter than the threshold, into f's near list. */
-static void near_scan(const td_sim *s, td_forces *f, double threshold, int e0, int e1)
+TD_PASS void near_scan(const td_sim *s, td_forces *f, double threshold, int e0, int e1)
 {
     const double *len = s->sc.len;
 #pragma GCC unroll 4
@@ -149,7 +149,7 @@ static void near_scan(const td_sim *s, td_forces *f, double threshold, int e0, i
 
 /* The same for a part of a threaded evaluation: the edges, in order, into
    near_e from e0 on; returns how many. */
-static int near_scan_part(const td_sim *s, double threshold, int e0, int e1)
+TD_PASS int near_scan_part(const td_sim *s, double threshold, int e0, int e1)
 {
     const double *len = s->sc.len;
     int *out = s->sc.near_e + e0, n = 0;
@@ -164,7 +164,7 @@ static int near_scan_part(const td_sim *s, double threshold, int e0, int e1)
  * first vertex), perimeter, -Pi, T and the polarity vector. Returns the
  * first cell of the range without a positive finite area, or -1.
  */
-static int cell_pass(const td_sim *s, double *area, double *perim, bool motile, int c0, int c1)
+TD_PASS int cell_pass(const td_sim *s, double *area, double *perim, bool motile, int c0, int c1)
 {
     const td_scratch *sc = &s->sc;
     const td_v2 k2 = {s->p.kA, s->p.kP};
@@ -240,7 +240,7 @@ static int cell_pass(const td_sim *s, double *area, double *perim, bool motile, 
  *   F_a = g + t, F_b = g - t,  g = (pa_R - pa_L)/2 (ey, -ex),  t = (T_L + T_R) u.
  * Motility: the edge adds |e| to l_i of both its ends in both its cells.
  */
-static void edge_force_pass(const td_sim *s, bool motile, int e0, int e1)
+TD_PASS void edge_force_pass(const td_sim *s, bool motile, int e0, int e1)
 {
     const td_scratch *c = &s->sc;
     const int *ec = s->edge_c;
@@ -267,7 +267,7 @@ static void edge_force_pass(const td_sim *s, bool motile, int e0, int e1)
 }
 
 /* Pass 4, vertices [v0, v1): sum of the three edges' terms, in slot order. */
-static void vertex_pass(const td_sim *s, td_forces *f, bool motile, int v0, int v1)
+TD_PASS void vertex_pass(const td_sim *s, td_forces *f, bool motile, int v0, int v1)
 {
     const td_scratch *c = &s->sc;
     const int *ve = s->vedge;
@@ -343,7 +343,7 @@ static bool near_reserve(td_forces *f, int n)
 }
 
 /* Part k's near edges (found from near_e[e0] on) as (a < b) pairs into f->near from `at`. */
-static void near_copy_part(const td_sim *s, td_forces *f, int e0, int count, int at)
+TD_PASS void near_copy_part(const td_sim *s, td_forces *f, int e0, int count, int at)
 {
     const int *found = s->sc.near_e + e0, *ev = s->edge_v;
     int *out = f->near + 2 * (size_t)at;
@@ -354,7 +354,7 @@ static void near_copy_part(const td_sim *s, td_forces *f, int e0, int count, int
     }
 }
 
-static void force_part(void *arg, int k)
+TD_PASS void force_part_body(void *arg, int k)
 {
     force_job *j = arg;
     const td_sim *s = j->s;
@@ -385,11 +385,64 @@ static void force_part(void *arg, int k)
     }
 }
 
+/* Part k of a threaded evaluation, in each instruction set's build. */
+static void force_part(void *arg, int k)
+{
+    force_part_body(arg, k);
+}
+
+#if TD_HAVE_AVX2_PATH
+TD_TARGET_AVX2 static void force_part_avx2(void *arg, int k)
+{
+    force_part_body(arg, k);
+}
+#endif
+
+/* The passes of an evaluation on the calling thread alone. */
+TD_PASS int forces_serial_body(const td_sim *s, const double *x, const double *y,
+                               const td_box *box, td_forces *f, double *area, double *perim,
+                               double near_threshold)
+{
+    bool motile = s->p.v != 0.0;
+    int E = s->n_edges, V = s->n_vertices;
+    edge_pass(s, x, y, box, 0, E);
+    if (near_threshold >= 0.0)
+        near_scan(s, f, near_threshold, 0, E);
+    int bad = cell_pass(s, area, perim, motile, 0, s->n_cells);
+    edge_force_pass(s, motile, 0, E);
+    vertex_pass(s, f, motile, 0, V);
+    return bad;
+}
+
+static int forces_serial(const td_sim *s, const double *x, const double *y, const td_box *box,
+                         td_forces *f, double *area, double *perim, double near_threshold)
+{
+    return forces_serial_body(s, x, y, box, f, area, perim, near_threshold);
+}
+
+#if TD_HAVE_AVX2_PATH
+TD_TARGET_AVX2 static int forces_serial_avx2(const td_sim *s, const double *x, const double *y,
+                                             const td_box *box, td_forces *f, double *area,
+                                             double *perim, double near_threshold)
+{
+    return forces_serial_body(s, x, y, box, f, area, perim, near_threshold);
+}
+
+bool td_cpu_has_avx2(void)
+{
+    return __builtin_cpu_supports("avx2");
+}
+#else
+bool td_cpu_has_avx2(void)
+{
+    return false;
+}
+#endif
+
 int td_compute_forces(const td_sim *s, const double *x, const double *y, const td_box *box,
                       td_forces *f, double *area, double *perim, double near_threshold)
 {
     bool motile = s->p.v != 0.0;
-    int E = s->n_edges, V = s->n_vertices;
     f->n_near = 0;
     f->near_complete = near_threshold >= 0.0;
     int nparts = td_sim_parts(s);
@@ -410,7 +463,12 @@ int td_compute_forces(const td_sim *s, const double *x, const double *y, const t
         j.pass = 0;
         j.nparts = nparts;
         j.near_copy = false;
-        td_pool_run_ranges(s->pool, force_part, &j, nparts);
+        void (*part)(void *, int) = force_part;
+#if TD_HAVE_AVX2_PATH
+        if (s->avx2)
+            part = force_part_avx2;
+#endif
+        td_pool_run_ranges(s->pool, part, &j, nparts);
         if (near_threshold >= 0.0) {
             /* the parts' near edges in part order (the list one scan makes),
                copied by the parts of the next pass: here only where each goes */
@@ -428,23 +486,21 @@ int td_compute_forces(const td_sim *s, const double *x, const double *y, const t
             }
         }
         j.pass = 1;
-        td_pool_run_ranges(s->pool, force_part, &j, nparts);
+        td_pool_run_ranges(s->pool, part, &j, nparts);
         j.pass = 2;
-        td_pool_run_ranges(s->pool, force_part, &j, nparts);
+        td_pool_run_ranges(s->pool, part, &j, nparts);
         j.pass = 3;
-        td_pool_run_ranges(s->pool, force_part, &j, nparts);
+        td_pool_run_ranges(s->pool, part, &j, nparts);
         for (int k = 0; k < nparts; k++)
             if (j.bad[k] >= 0)
                 return j.bad[k]; /* the lowest bad cell, as in one part */
         return -1;
     }
-    edge_pass(s, x, y, box, 0, E);
-    if (near_threshold >= 0.0)
-        near_scan(s, f, near_threshold, 0, E);
-    int bad = cell_pass(s, area, perim, motile, 0, s->n_cells);
-    edge_force_pass(s, motile, 0, E);
-    vertex_pass(s, f, motile, 0, V);
-    return bad;
+#if TD_HAVE_AVX2_PATH
+    if (s->avx2)
+        return forces_serial_avx2(s, x, y, box, f, area, perim, near_threshold);
+#endif
+    return forces_serial(s, x, y, box, f, area, perim, near_threshold);
 }
 
 double td_sim_energy(td_sim *s)

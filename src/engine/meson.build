@@ -16,9 +16,13 @@ engine_src = files(
 # The per-edge, per-cell and per-vertex loops are written to vectorise; GCC 12's -O2 only
 # tries the "very cheap" cases, so the engine asks for the vectoriser with its normal cost
 # model. -Dcpu=native adds -march=native (AVX2/AVX-512 where the machine has them; the
-# binary then runs only on such machines). bench/engine_compare reads engine_c_args.
+# binary then runs only on such machines). The portable build carries an AVX2 build of the
+# hot passes besides the baseline one and takes it where the CPU has AVX2 (sim_internal.h,
+# TD_PASS); -ffp-contract=off keeps a*b+c two roundings in every build and C mode (GNU C and
+# clang would fuse it where FMA is enabled), so both give the same numbers bit for bit.
+# bench/engine_compare reads engine_c_args.
 engine_c_args = ['-fno-math-errno', '-fno-trapping-math', '-ftree-vectorize',
-                 '-fvect-cost-model=dynamic']
+                 '-fvect-cost-model=dynamic', '-ffp-contract=off']
 if get_option('cpu') == 'native'
   engine_c_args += cc.get_supported_arguments(['-march=native'])
 endif

@@ -178,6 +178,7 @@ td_sim *td_sim_alloc(int n_cells, int stride, td_error *err)
     s->forces_valid = false;
     s->threads_min_cells = TD_THREADS_MIN_CELLS;
     s->noise_block = TD_NOISE_BLOCK;
+    s->avx2 = td_cpu_has_avx2();
     td_ziggurat_init(&s->zig);
     return s;
 }

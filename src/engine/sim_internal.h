@@ -80,6 +80,25 @@ static inline td_v2 td_v2_swap(td_v2 d)
 #define TD_NO_TREE_VECTORIZE
 #endif
 
+/*
+ * The hot passes are compiled twice from the same source: for the baseline
+ * instruction set and, on x86, for AVX2 (wider vectors, three-operand VEX
+ * code), which a sim takes when its CPU has it (td_sim.avx2, chosen at its
+ * creation). A pass is written once as a TD_PASS function, inlined into one
+ * entry point per instruction set (TD_TARGET_AVX2 on the second). No FMA is
+ * enabled: the two builds do the same IEEE operations, so the same numbers bit
+ * for bit (tested: engine-avx2_path).
+ */
+#define TD_PASS static inline __attribute__((always_inline))
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define TD_HAVE_AVX2_PATH 1
+#define TD_TARGET_AVX2 __attribute__((target("avx2")))
+#else
+#define TD_HAVE_AVX2_PATH 0
+#endif
+/* Whether this CPU runs the AVX2 build (false where there is none). */
+bool td_cpu_has_avx2(void);
+
 typedef struct {
     double *len, *inv;               /* edge a -> b: length, 1 / length */
     td_v2 *es;                       /* [2e + r]: the edge as walked by its cell edge_c[2e + r] */
@@ -146,6 +165,7 @@ struct td_sim {
        own_pool is the one td_sim_set_threads made, freed with the sim. */
     td_pool *pool, *own_pool;
     int threads_min_cells; /* TD_THREADS_MIN_CELLS; tests lower it */
+    bool avx2;             /* run the passes' AVX2 build: td_cpu_has_avx2(); tests set it */
     int noise_block;       /* TD_NOISE_BLOCK; tests lower it (it changes the numbers) */
 
     /* T1 scratch */

@@ -224,7 +224,7 @@ static inline double move_one(const move_ctx *c, int i, double dx, double dy)
     return m <= c->lim2 ? 0.0 : 1.0;
 }
 
-static double move_euler_range(const td_sim *s, double h, const td_box *box_new, double *restrict xo,
+TD_PASS double move_euler_body(const td_sim *s, double h, const td_box *box_new, double *restrict xo,
                                double *restrict yo, double lim2, int v0, int v1)
 {
     const td_forces *f = &s->fbuf[s->fcur];
@@ -237,6 +237,31 @@ static double move_euler_range(const td_sim *s, double h, const td_box *box_new,
     for (int i = v0; i < v1; i++)
         over += move_one(&c, i, hz * wx[i], hz * wy[i]);
     return over;
+}
+
+/* The move in each instruction set's build (sim_internal.h, TD_PASS). */
+static double move_euler_base(const td_sim *s, double h, const td_box *box_new, double *xo,
+                              double *yo, double lim2, int v0, int v1)
+{
+    return move_euler_body(s, h, box_new, xo, yo, lim2, v0, v1);
+}
+
+#if TD_HAVE_AVX2_PATH
+TD_TARGET_AVX2 static double move_euler_avx2(const td_sim *s, double h, const td_box *box_new,
+                                             double *xo, double *yo, double lim2, int v0, int v1)
+{
+    return move_euler_body(s, h, box_new, xo, yo, lim2, v0, v1);
+}
+#endif
+
+static double move_euler_range(const td_sim *s, double h, const td_box *box_new, double *xo,
+                               double *yo, double lim2, int v0, int v1)
+{
+#if TD_HAVE_AVX2_PATH
+    if (s->avx2)
+        return move_euler_avx2(s, h, box_new, xo, yo, lim2, v0, v1);
+#endif
+    return move_euler_base(s, h, box_new, xo, yo, lim2, v0, v1);
 }
 
 /*

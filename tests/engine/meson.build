@@ -11,7 +11,8 @@ test_internal = executable('test_engine_internal', 'test_internal.c',
   include_directories : test_inc,
   dependencies : [engine_dep],
   c_args : ['-Wno-pedantic'])
-foreach t : ['t1_near_list', 't1_journal', 'noise_blocks', 'sincos', 'ziggurat', 'threads']
+foreach t : ['t1_near_list', 't1_journal', 'noise_blocks', 'sincos', 'ziggurat', 'threads',
+             'avx2_path']
   test('engine-' + t, test_internal, args : [t], suite : 'engine', timeout : 120)
 endforeach
 

@@ -303,6 +303,58 @@ static void test_threads(void)
         td_sim_free(s[t]);
 }
 
+/*
+ * The passes' AVX2 build (sim_internal.h, TD_PASS) does the same IEEE
+ * operations as the baseline one: a sheared active tissue with T1s stepped on
+ * each (one thread and the threaded passes; Euler and Heun) must give the same
+ * state bytes and observables.
+ */
+static void test_avx2_path(void)
+{
+#if TD_HAVE_AVX2_PATH
+    CHECK(td_cpu_has_avx2(), "this CPU has no AVX2: the AVX2 build of the passes cannot be "
+                             "compared with the baseline one here");
+    td_params p;
+    td_params_default(&p);
+    p.p0 = 3.85;
+    p.v = 1.0;
+    p.shear_rate = 0.2;
+    for (int heun = 0; heun < 2; heun++) {
+        td_sim *s[4];
+        td_error err;
+        p.integrator = heun ? TD_INTEGRATOR_HEUN : TD_INTEGRATOR_EULER;
+        for (int k = 0; k < 4; k++) {
+            td_lattice lat = {20, 20, 1.4, 11};
+            s[k] = td_sim_create(&lat, &p, &err);
+            CHECK(s[k] != NULL, "%s", err.msg);
+            if (!s[k])
+                return;
+            CHECK(s[k]->avx2, "a sim on an AVX2 CPU must take the AVX2 build");
+            s[k]->avx2 = k % 2 == 1; /* 0, 2: baseline; 1, 3: AVX2 */
+            if (k >= 2) {
+                s[k]->threads_min_cells = 0;
+                CHECK(td_sim_set_threads(s[k], 2, &err) == TD_OK, "%s", err.msg);
+            }
+        }
+        for (int k = 0; k < 4; k++)
+            CHECK(td_sim_step(s[k], 400, &err) == TD_OK, "%s", err.msg);
+        td_view v;
+        td_sim_view(s[0], &v);
+        CHECK(v.t1_count > 10, "needs T1s to compare (got %lld)", (long long)v.t1_count);
+        printf("%s: %lld T1s\n", heun ? "heun" : "euler", (long long)v.t1_count);
+        same_state(s[0], s[1], heun ? "Heun, baseline vs AVX2" : "baseline vs AVX2");
+        same_state(s[0], s[3], heun ? "Heun, baseline vs AVX2, 2 threads"
+                                    : "baseline vs AVX2, 2 threads");
+        same_state(s[0], s[2], "baseline, 1 vs 2 threads");
+        for (int k = 0; k < 4; k++)
+            td_sim_free(s[k]);
+    }
+#else
+    CHECK(!td_cpu_has_avx2(), "no AVX2 build here, yet the CPU check says it runs");
+    printf("no AVX2 build of the passes on this architecture: one build, nothing to compare\n");
+#endif
+}
+
 int main(int argc, char **argv)
 {
     const char *only = argc > 1 ? argv[1] : NULL;
@@ -318,6 +370,8 @@ int main(int argc, char **argv)
         test_ziggurat();
     if (!only || !strcmp(only, "threads"))
         test_threads();
+    if (!only || !strcmp(only, "avx2_path"))
+        test_avx2_path();
     printf("%s\n", check_failures ? "FAIL" : "ok");
     return check_failures ? 1 : 0;
 }
