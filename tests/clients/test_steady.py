@@ -70,3 +70,33 @@ def test_too_noisy_to_tell_is_not_steady():
 def test_too_short_is_not_called_steady():
     d = drift_test([1.0, 1.0, 1.0])
     assert not d["steady"] and "too few samples" in d["reason"]
+
+
+def _ar1_trials(rng, trials, n, phi, sigma):
+    """trials independent stationary AR(1) series of n samples (sd sigma), as rows."""
+    e = np.empty((trials, n))
+    e[:, 0] = sigma * rng.normal(size=trials)
+    w = sigma * np.sqrt(1 - phi * phi) * rng.normal(size=(trials, n))
+    for i in range(1, n):
+        e[:, i] = phi * e[:, i - 1] + w[:, i]
+    return e
+
+
+@pytest.mark.parametrize("phi, lo, hi", [(0.95, 0.925, 0.97), (0.0, 0.93, 0.975)])
+def test_error_covers_the_mean(phi, lo, hi):
+    """drift_test's err is a standard error: mean +- 2 err covers the known mean in ~95 % of
+    fixed-seed trials. AR(1) noise of coefficient 0.95 (correlation time ~39 samples), 4000
+    samples in 10 blocks (~10 correlation times each): 93.4 % with the lag-1 widening
+    (block_error), 91.75 % with the plain sd / sqrt(k) it replaced (below the bound: the
+    test fails on it); white noise: 93.55 %, plain 91.55 % (the t distribution's tails at
+    9 dof), and not over-covered. 2000 trials: the binomial sd is 0.005."""
+    rng = np.random.default_rng(4242)
+    c, trials = 0.03, 2000
+    x = c + _ar1_trials(rng, trials, 4000, phi, 0.02)
+    cover = 0
+    for row in x:
+        d = drift_test(row)
+        assert d["n_blocks"] == 10 and d["err"] > 0
+        cover += abs(d["mean"] - c) <= 2 * d["err"]
+    f = cover / trials
+    assert lo <= f <= hi, "phi %g: 2-error coverage %.4f outside [%g, %g]" % (phi, f, lo, hi)

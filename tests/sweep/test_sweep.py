@@ -199,8 +199,12 @@ def test_collect_pools_seeds_and_reads_the_flow_curve(tmp_path):
             x = f["observables/stress_xy/value"][()][st == 1]
         size = len(x) // 10
         blocks = x[:size * 10].reshape(10, size).mean(axis=1)
+        # the block error widened by the block means' lag-1 correlation (+ 1/10, clamped to
+        # [0, 0.6]): clients/README.md "Steady state"
+        b = blocks - blocks.mean()
+        rho = min(max(float(np.sum(b[:-1] * b[1:]) / np.sum(b * b)) + 0.1, 0.0), 0.6)
         per_rate.setdefault(pj["axes"]["dynamics.shear_rate"], []).append(
-            (x.mean(), blocks.std(ddof=1) / math.sqrt(10)))
+            (x.mean(), blocks.std(ddof=1) / math.sqrt(10) * math.sqrt((1 + rho) / (1 - rho))))
     rows = list(csv.DictReader(open(tmp_path / "c.csv")))
     assert [float(r["dynamics.shear_rate"]) for r in rows] == [1e-2, 3e-2, 1e-1]
     means = []

@@ -1,6 +1,7 @@
 """Small analysis helpers shared by the experiment scripts.
 
-block_average: mean and standard error from block means (correlated samples).
+block_average, block_error: mean and standard error from block means (correlated
+samples; the error widened by the block means' lag-1 correlation, as the server's).
 log_slopes: G = dlog sigma / dlog rate between neighbouring rates.
 onsets: the paper's thickening / thinning onsets (epsilon = 0.2, delta = 0.1);
 onset_steepest, newtonian_viscosity, flow_curve_summary: the rest of what a flow curve
@@ -14,13 +15,44 @@ import math
 import numpy as np
 
 
+#: The most the block means' lag-1 correlation may widen an error: sqrt((1 + 0.6) / 0.4) = 2
+#: (src/steady/steady.c's STEADY_RHO_MAX; beyond it the blocks are far too short for any
+#: correction, and a longer series is what helps).
+BLOCK_RHO_MAX = 0.6
+
+
+def block_error(blocks):
+    """Standard error of the mean of k block means, widened for their correlation.
+
+    The plain sd(blocks) / sqrt(k) assumes independent block means; blocks not yet long
+    against the correlation time leave neighbours correlated and that error short (under
+    AR(1) noise with 10 blocks of ~10 correlation times its 2-error interval covered a known
+    mean 91 % of the time, not 95 %). As for an AR(1) series of blocks it is widened by
+    sqrt((1 + rho) / (1 - rho)), rho = the block means' lag-1 correlation about their mean,
+    + 1/k for its bias, clamped to [0, BLOCK_RHO_MAX]. The server's steady-state estimate
+    computes the same (src/steady/steady.c window_test; tests/steady/test_python_rule.py
+    checks the two agree on the same series). Returns (err, rho); err is nan with fewer
+    than 2 blocks."""
+    y = np.asarray(blocks, dtype=np.float64)
+    k = len(y)
+    if k < 2:
+        return math.nan, math.nan
+    d = y - y.mean()
+    den = float(np.sum(d * d))
+    rho = (float(np.sum(d[:-1] * d[1:])) / den if den > 0 else 0.0) + 1.0 / k
+    rho = min(max(rho, 0.0), BLOCK_RHO_MAX)
+    return math.sqrt(den / (k - 1) / k * (1 + rho) / (1 - rho)), rho
+
+
 def block_average(x, n_blocks=10):
     """Mean of x and its standard error estimated from n_blocks block means.
 
     Consecutive samples of a time series are correlated, so the naive
     std/sqrt(n) underestimates the error; the means of long blocks are nearly
-    independent. Returns (mean, error, n_blocks_used); error is nan with
-    fewer than 2 blocks.
+    independent, and what correlation is left between neighbours widens the error
+    (block_error). Returns (mean, error, n_blocks_used); error is nan with fewer
+    than 2 blocks. The mean is over every finite sample; the error over the first
+    n_blocks x (len // n_blocks) of them.
     """
     x = np.asarray(x, dtype=np.float64)
     x = x[np.isfinite(x)]
@@ -30,9 +62,7 @@ def block_average(x, n_blocks=10):
     size = len(x) // nb
     blocks = x[:size * nb].reshape(nb, size).mean(axis=1)
     mean = float(x.mean())
-    if nb < 2:
-        return mean, math.nan, nb
-    return mean, float(blocks.std(ddof=1) / math.sqrt(nb)), nb
+    return mean, block_error(blocks)[0], nb
 
 
 def log_slopes(rates, sigma):
@@ -208,8 +238,10 @@ def drift_test(x, n_blocks=STEADY_BLOCKS, z=STEADY_Z, rel_tol=STEADY_REL_TOL, re
     rel_tol of the mean, and the window is long enough to have seen a drift of
     resolve (half) of the mean: a window too noisy to tell is not called steady. Block means, not samples, carry the errors because samples of
     a time series are correlated (blocks much longer than the correlation time are
-    nearly independent). Returns a dict: steady, mean, err (block-average standard
-    error), drift, drift_err, rel_drift (drift / |mean|), n_blocks, n, reason.
+    nearly independent; block_error widens the mean's error for what correlation is
+    left between neighbours, the drift's is not widened, as in the server's estimate).
+    Returns a dict: steady, mean, err (block-average standard error), drift,
+    drift_err, rel_drift (drift / |mean|), n_blocks, n, reason.
     """
     x = np.asarray(x, dtype=np.float64)
     x = x[np.isfinite(x)]
