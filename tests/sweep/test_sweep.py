@@ -246,3 +246,69 @@ def test_a_status_probe_is_not_a_claim(tmp_path, monkeypatch):
     assert sw.point_state(str(tmp_path)) == "running"
     claim.close()
     assert sw.point_state(str(tmp_path)) == "pending"
+
+
+def test_parse_squeue_states():
+    """squeue -h -r -o '%F %K %T': one line per array task; a COMPLETING task has run its
+    points (finishing, not waiting), like the finished states; PENDING, RUNNING and the
+    other states still to run or running are active."""
+    from tissued_client import sweep as sw
+    text = ("101 0 COMPLETING\n101 1 RUNNING\n101 2 PENDING\n7 N/A RUNNING\n999 0 RUNNING\n"
+            "\nsqueue: a warning line\n101 3 SUSPENDED\n")
+    assert sw.parse_squeue(text, ["101", "7", "55"]) == {
+        "101": [(0, "COMPLETING"), (1, "RUNNING"), (2, "PENDING"), (3, "SUSPENDED")],
+        "7": [(None, "RUNNING")], "55": []}
+    for st in ("COMPLETING", "COMPLETED", "CANCELLED", "FAILED", "TIMEOUT", "STAGE_OUT"):
+        assert not sw.squeue_active(st), st
+    for st in ("PENDING", "CONFIGURING", "RUNNING", "SUSPENDED", "REQUEUED", "RESIZING"):
+        assert sw.squeue_active(st), st
+
+
+def fake_slurm(tmp_path):
+    """sbatch and squeue stand-ins on PATH: sbatch numbers the jobs 101, 102, ...; squeue
+    prints the tasks the test wrote to squeue.out ("job task state" lines) in the format
+    asked. Returns (env, squeue.out path)."""
+    b = tmp_path / "bin"
+    b.mkdir()
+    n, out = tmp_path / "jobs.n", tmp_path / "squeue.out"
+    (b / "sbatch").write_text('#!/bin/sh\nn=$(cat "%s" 2>/dev/null || echo 100)\nn=$((n + 1))\n'
+                              'echo $n > "%s"\necho "$n;cluster"\n' % (n, n))
+    # squeue prints the fields its -o asks for (%F job, %K task, %T state) of each line
+    (b / "squeue").write_text(
+        "#!/usr/bin/python3\nimport sys\nfmt = sys.argv[sys.argv.index('-o') + 1]\n"
+        "for line in open(%r):\n    f, k, t = line.split()\n"
+        "    print(fmt.replace('%%F', f).replace('%%K', k).replace('%%T', t))\n" % str(out))
+    for f in ("sbatch", "squeue"):
+        os.chmod(b / f, 0o755)
+    out.write_text("")
+    return dict(os.environ, PATH="%s:%s" % (b, os.environ["PATH"])), out
+
+
+def test_a_completing_task_is_not_queued(tmp_path):
+    """A point of an array task that squeue shows COMPLETING is not queued: `status` says
+    pending, `run` submits it again, `--wait` does not wait for the task (all three counted
+    the task as queued before: 6 queued, nothing to submit, and a wait to the deadline)."""
+    env, out = fake_slurm(tmp_path)
+    spec = tiny_spec(tmp_path / "s.json")  # 6 points
+    d = tmp_path / "d"
+    p = sweep("run", spec, "--dir", d, "--executor", "slurm", "--per-task", "2", check=True, env=env)
+    assert "6 points in 3 array tasks" in p.stdout and "submitted job 101" in p.stdout, p.stdout
+    def tasks(i):  # the points of each array task of the i-th job submitted
+        return json.load(open(json.load(open(d / "slurm" / "jobs.json"))[i]["tasks"]))["points"]
+    n0 = len(tasks(0)[0])  # the tasks are balanced by predicted cost: 1 to 4 points
+    out.write_text("101 0 COMPLETING\n101 1 RUNNING\n101 2 PENDING\n")
+    st = sweep("status", spec, "--dir", d, env=env).stdout
+    assert "6 points: %d queued, %d pending" % (6 - n0, n0) in st, st
+    assert "slurm job 101: 1 COMPLETING, 1 RUNNING, 1 PENDING" in st, st
+    p = sweep("run", spec, "--dir", d, "--executor", "slurm", check=True, env=env)
+    assert "%d points in 1 array tasks" % n0 in p.stdout and "submitted job 102" in p.stdout, p.stdout
+    assert tasks(1) == [tasks(0)[0]]  # the COMPLETING task's points, again
+    # every task finishing: nothing is queued, and --wait returns at once (not at 60 s)
+    out.write_text("101 1 COMPLETING\n101 2 COMPLETING\n102 0 COMPLETING\n")
+    assert "6 points: 6 pending" in sweep("status", spec, "--dir", d, env=env).stdout
+    p = sweep("run", spec, "--dir", d, "--executor", "slurm", "--wait", "60", check=True, env=env)
+    assert "6 points in " in p.stdout and "submitted job 103" in p.stdout, p.stdout
+    # a task still running is waited for, up to --wait
+    out.write_text("103 0 RUNNING\n")
+    p = sweep("run", spec, "--dir", d, "--executor", "slurm", "--wait", "2", env=env)
+    assert p.returncode == 1 and "still in the queue" in p.stderr, (p.stdout, p.stderr)

@@ -722,23 +722,50 @@ def slurm_script(root, tasks_file, n_tasks, throttle, time_limit, tissued, name,
     return "\n".join(lines) + "\n"
 
 
+#: squeue's states (%T) of a task that has stopped running its points for good: it is
+#: finishing (COMPLETING, STAGE_OUT: the batch script has ended, the epilog or the file
+#: staging has not) or finished and not yet forgotten. A point of such a task that is not
+#: done will not be: it is not "queued", `run` must submit it again and `--wait` need not
+#: wait for the task. Any other state (PENDING, RUNNING, SUSPENDED, REQUEUED, ...: Slurm's
+#: squeue(1) "JOB STATE CODES") is a task that is still to run or running.
+SLURM_FINISHED = frozenset(["COMPLETING", "STAGE_OUT", "COMPLETED", "CANCELLED", "FAILED", "TIMEOUT",
+                            "NODE_FAIL", "PREEMPTED", "BOOT_FAIL", "DEADLINE", "OUT_OF_MEMORY",
+                            "REVOKED"])
+
+#: squeue's output format: array job id, array task index (N/A for a job that is not an
+#: array), state.
+SQUEUE_FORMAT = "%F %K %T"
+
+
+def squeue_active(state):
+    """Is a task in squeue's state still to run or running (its points may yet be done)?"""
+    return state not in SLURM_FINISHED
+
+
+def parse_squeue(text, job_ids):
+    """{job_id: [(array task index or None, state), ...]} from `squeue -h -r -o SQUEUE_FORMAT`
+    output, for the jobs asked (each present, [] when squeue lists none of its tasks)."""
+    out = {j: [] for j in job_ids}
+    for line in text.splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[0] in out:
+            out[parts[0]].append((int(parts[1]) if parts[1].isdigit() else None, parts[2]))
+    return out
+
+
 def squeue_states(job_ids):
-    """{job_id: [state of each of its pending or running array tasks]} from squeue."""
+    """{job_id: [(array task index or None, state) of each task squeue lists]} (parse_squeue),
+    or None when squeue cannot be asked."""
     if not job_ids:
         return {}
     try:
-        p = subprocess.run(["squeue", "-h", "-r", "-o", "%F %T", "-j", ",".join(job_ids)],
+        p = subprocess.run(["squeue", "-h", "-r", "-o", SQUEUE_FORMAT, "-j", ",".join(job_ids)],
                            capture_output=True, text=True, timeout=60)
     except (OSError, subprocess.TimeoutExpired):
         return None
     if p.returncode != 0 and "Invalid job id" not in p.stderr:
         return None
-    out = {j: [] for j in job_ids}
-    for line in p.stdout.splitlines():
-        parts = line.split()
-        if len(parts) == 2 and parts[0] in out:
-            out[parts[0]].append(parts[1])
-    return out
+    return parse_squeue(p.stdout, job_ids)
 
 
 # ---------------------------------------------------------------- collect
