@@ -120,6 +120,7 @@ def test_tissue_drawn_from_snapshots(env):
     n_cells = c.status()["fixed"]["n_cells"]
     st = until(d, lambda s: s["framesDrawn"] >= 3, "three snapshot frames drawn")
     assert st["cellsDrawn"] == st["frameCells"] == n_cells == 36
+    assert st["framesMode"] == "frame"  # this server's frame topic (test_gateway_old_server: without)
     # a frame of the running server (the frame topic: at the step it was asked for, off the
     # snapshot cadence), not ahead of it, and newer than the first
     first = st["frameStep"]

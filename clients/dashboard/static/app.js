@@ -197,6 +197,13 @@ function command(cmd, params, what) {
   waiting.set(id, what || cmd);
 }
 
+function onFrames(mode, why) {
+  // the frame topic is the normal case; an older server's snapshot topic is worth a line
+  if (mode !== D.framesMode) logLine("frames: " + why, mode === "frame" ? "gateway" : "bad");
+  D.framesMode = mode;
+  $("server-line").textContent = "server " + D.gateway.endpoint + (mode === "frame" ? "" : " (frames: snapshot topic)");
+}
+
 function onMessage(m) {
   switch (m.type) {
     case "hello":
@@ -214,7 +221,12 @@ function onMessage(m) {
       D.conn.serverOk = m.server_ok;
       if (m.status) onStatus(m.status);
       $("server-line").textContent = "server " + m.gateway.endpoint;
+      D.framesMode = null;  // the log was cleared: say it again
+      if (m.gateway.frames) onFrames(m.gateway.frames, m.gateway.frames_why);
       showConn();
+      break;
+    case "frames":  // which of the server's topics the gateway takes frames from
+      onFrames(m.mode, m.why);
       break;
     case "status":
       if (m.back) note(m.restarted ? "server restarted \u2014 trace cleared" : "server answers again");
@@ -426,6 +438,7 @@ D.stats = () => ({
   frameCells: D.view.stats.nCells, maxExtent: D.view.stats.maxExtent, frameStep: D.view.stats.step,
   samples: D.cols.step ? D.cols.step.length : 0, received: D.seen, stride: D.stride,
   gatewayStride: D.gatewayStride || 1, fps: D.fps || null, fpsWhy: D.fpsWhy || null,
+  framesMode: D.framesMode || null,
   plotDrawn: D.stressPlot.drawnPoints || 0,
   plotXmax: D.stressPlot.xmax === undefined ? null : D.stressPlot.xmax,
   lastStep: D.cols.step && D.cols.step.length ? D.cols.step[D.cols.step.length - 1] : null, plotPoints: D.stressPlot.points || 0,
