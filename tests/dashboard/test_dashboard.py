@@ -26,6 +26,7 @@ from tissued_client.local import LocalServer  # noqa: E402
 from headless import Gateway, chromium, stats  # noqa: E402
 from selenium.webdriver.common.by import By  # noqa: E402
 from selenium.webdriver.common.keys import Keys  # noqa: E402
+from selenium.common.exceptions import TimeoutException  # noqa: E402
 from selenium.webdriver.support.ui import WebDriverWait  # noqa: E402
 
 ARTIFACTS = os.environ.get("DASHBOARD_ARTIFACTS") or tempfile.gettempdir()
@@ -41,11 +42,17 @@ TYPE_COLOURS = ((0x9e, 0xca, 0xe1), (0xfd, 0xae, 0x6b))  # tissue.js / tissued_c
 
 
 def until(d, cond, what):
-    """Wait (bounded) until cond(stats) holds; the message names what did not happen."""
+    """Wait (bounded) until cond(stats) holds; the message names what did not happen, and
+    what the page last said (its stats), so that a failure says where it stopped."""
+    last = {}
+
     def check(drv):
-        s = stats(drv)
+        s = last["stats"] = stats(drv)
         return s if cond(s) else None
-    return WebDriverWait(d, WAIT, poll_frequency=0.05).until(check, message=what)
+    try:
+        return WebDriverWait(d, WAIT, poll_frequency=0.05).until(check, message=what)
+    except TimeoutException:
+        raise TimeoutException("%s; the page's last stats: %s" % (what, json.dumps(last.get("stats"))))
 
 
 def server_until(cond, what):
@@ -85,21 +92,25 @@ def env():
     e = {"srv": srv, "gw": gw, "tmp": tmp, "browsers": browsers}
     second = {}
 
-    def start_second():  # Chromium takes seconds to start: let it while the first tests run
+    def start_second():
         try:
             second["d"] = chromium(tmp)
         except Exception as ex:  # reported by the test that needs it
             second["error"] = ex
 
+    # Both browsers start here, side by side, before any test waits on a page: a Chromium
+    # starting during the first tests took the CPU their pages needed to draw (on a loaded
+    # machine 'three snapshot frames drawn' ran out of its bound).
     t = threading.Thread(target=start_second)
     try:
+        t.start()
         gw.start()
         browsers.append(chromium(tmp))
+        t.join()
         browsers[0].get(gw.url)
-        t.start()
         e["d"] = browsers[0]
         e["c"] = Client(srv.control, timeout=10)
-        e["second"] = lambda: (t.join(), second.get("d") or second["error"])[1]
+        e["second"] = lambda: second.get("d") or second["error"]
         yield e
     finally:
         if t.ident is not None:

@@ -171,6 +171,7 @@ function connect() {
     D.conn.ws = "closed";
     if (was === "open") logLine("lost the gateway; reconnecting", "bad");
     waiting.clear();
+    settle();
     showConn();
     setTimeout(connect, Math.min(2000, 200 * Math.pow(2, D.conn.attempt)));  // the gateway is near: retry often
   };
@@ -193,8 +194,16 @@ function send(msg) {
 
 function command(cmd, params, what) {
   const id = nextId++;
-  if (!send({id, cmd, params})) { showMessage(false, what, "not connected to the gateway"); return; }
+  if (!send({id, cmd, params})) { showMessage(false, what, "not connected to the gateway"); return null; }
   waiting.set(id, what || cmd);
+  return id;
+}
+
+// A value sent to the server stays in its field until the server has answered: a status
+// from before the set would otherwise put the old value back meanwhile.
+function settle(id) {
+  for (const input of document.querySelectorAll(".param .value"))
+    if (id === undefined || input.dataset.pending === String(id)) delete input.dataset.pending;
 }
 
 function onFrames(mode, why) {
@@ -306,7 +315,7 @@ function onStatus(s) {
   }
   for (const el of document.querySelectorAll(".param")) {
     const name = el.dataset.param, input = el.querySelector(".value");
-    if (document.activeElement !== input && !input.classList.contains("edited")) {
+    if (document.activeElement !== input && !input.classList.contains("edited") && !input.dataset.pending) {
       input.value = String(s.params[name]);
       setSlider(el, s.params[name]);
     }
@@ -327,11 +336,12 @@ function sliderValue(el) {
   return el.dataset.scale === "log" ? +Math.pow(10, v).toPrecision(3) : +v.toPrecision(4);
 }
 
-function setParam(name, text) {
+function setParam(name, text, input) {
   const t = String(text).trim();
   // A number goes as a number; anything else goes as typed, for the server to judge.
   const value = t !== "" && Number.isFinite(Number(t)) ? Number(t) : t;
-  command("set", {[name]: value}, "set " + name);
+  const id = command("set", {[name]: value}, "set " + name);
+  if (id !== null) input.dataset.pending = String(id);
 }
 
 for (const el of document.querySelectorAll(".param")) {
@@ -339,11 +349,11 @@ for (const el of document.querySelectorAll(".param")) {
     slider = el.querySelector("input[type=range]");
   input.addEventListener("input", () => input.classList.add("edited"));
   input.addEventListener("keydown", ev => {
-    if (ev.key === "Enter") { setParam(name, input.value); input.classList.remove("edited"); }
+    if (ev.key === "Enter") { setParam(name, input.value, input); input.classList.remove("edited"); }
     if (ev.key === "Escape") { input.classList.remove("edited"); if (D.status) input.value = D.status.params[name]; }
   });
   slider.addEventListener("input", () => { input.value = sliderValue(el); input.classList.add("edited"); });
-  slider.addEventListener("change", () => { setParam(name, sliderValue(el)); input.classList.remove("edited"); });
+  slider.addEventListener("change", () => { setParam(name, sliderValue(el), input); input.classList.remove("edited"); });
 }
 
 // ---- replies and the message line ----
@@ -371,6 +381,7 @@ function summary(cmd, r) {
 function onReply(m) {
   const what = waiting.get(m.id) || m.cmd;
   waiting.delete(m.id);
+  settle(m.id);
   D.lastReply = m;
   if (m.ok) showMessage(true, what, summary(m.cmd, m.result));
   else showMessage(false, what, m.error.message);
