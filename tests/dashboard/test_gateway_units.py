@@ -12,11 +12,11 @@ gw = importlib.util.module_from_spec(spec)
 loader.exec_module(gw)
 
 
-def run(steps, fps=30.0, headroom=0.1, idle=None, draw_s=None):
+def run(steps, fps=30.0, headroom=0.1, idle=None, draw_s=None, **kw):
     why = None
     out = []
     for _ in range(steps):
-        fps, why = gw.adapted_fps(fps, 30.0, idle, headroom, draw_s, why)
+        fps, why = gw.adapted_fps(fps, 30.0, idle, headroom, draw_s, why, **kw)
         out.append((fps, why))
     return out
 
@@ -24,8 +24,20 @@ def run(steps, fps=30.0, headroom=0.1, idle=None, draw_s=None):
 def test_short_host_cpu_lowers_the_rate_to_the_floor():
     out = run(20, idle=0.05)
     assert out[0] == (30.0 * 0.7, "host CPU short")
-    assert all(b[0] < a[0] for a, b in zip(out, out[1:]) if a[0] > gw.MIN_FPS)
-    assert out[-1] == (gw.MIN_FPS, "host CPU short")
+    assert all(b[0] < a[0] for a, b in zip(out, out[1:]) if a[0] > gw.HOST_MIN_FPS)
+    # by default to a rate at which the tissue still moves, not a crawl
+    assert gw.HOST_MIN_FPS == 5.0 and out[-1] == (5.0, "host CPU short")
+    assert run(20, idle=0.05, min_fps=1.0)[-1] == (1.0, "host CPU short")  # --min-fps 1
+
+
+def test_the_host_floor_does_not_raise_a_page_that_draws_slower():
+    # a page drawing 2 frames/s on a short host: held at what it draws, not raised to the floor
+    fps, why = gw.adapted_fps(30.0, 30.0, 0.9, 0.1, 0.5, None)
+    assert (fps, why) == (2.0, "the page draws 2.0 frames/s")
+    fps, why = gw.adapted_fps(fps, 30.0, 0.05, 0.1, 0.5, why)
+    assert fps == 2.0
+    # and a --fps below the floor is the floor
+    assert gw.adapted_fps(3.0, 3.0, 0.0, 0.1, None, None) == (3.0, None)
 
 
 def test_the_rate_holds_between_one_and_two_headrooms_and_recovers_above():
@@ -47,3 +59,4 @@ def test_a_slow_page_gets_the_rate_it_draws():
 def test_host_cpu_reads_proc_stat():
     a = gw.host_cpu()
     assert a is not None and 0 <= a[0] <= a[1]
+
