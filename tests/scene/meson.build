@@ -9,7 +9,9 @@ test('schedule_stages', test_schedule, suite : 'scene', timeout : 60)
 
 test_sample_number = executable('test_sample_number', 'test_sample_number.c',
   include_directories : test_inc, dependencies : [scene_dep])
-test('sample_number', test_sample_number, suite : 'scene', timeout : 60)
+# a bound for a hang, not a speed check: it proves the printer on 1.95 M doubles (23 s in a
+# clean-clone CI at load ~30; at load 36 it ran past the old bound of 60 s)
+test('sample_number', test_sample_number, suite : 'scene', timeout : 240)
 
 # `tissued run` end to end.
 test('run_cli', python3_debian,
