@@ -44,6 +44,24 @@ void td_pool_run_static(td_pool *pool, td_pool_fn fn, void *arg, int nparts);
    parts (the engine uses 32 per thread). */
 void td_pool_run_ranges(td_pool *pool, td_pool_fn fn, void *arg, int nparts);
 
+/*
+ * What the pool's threads are doing, for tests and diagnostics. Read under
+ * the pool's lock, which a thread holds from the moment it counts itself
+ * asleep until it is in its condition wait: a worker counted in
+ * workers_asleep is waiting there for the next run (not spinning), and
+ * caller_sleeps has grown once the caller is waiting there for a worker to
+ * finish. runs counts the runs handed to the workers (a run of one part, or
+ * on a pool of one thread, is the caller's alone and not counted). Call it
+ * from the pool's caller between runs, or from a part of a run.
+ */
+typedef struct {
+    int workers_asleep;          /* workers waiting for a run now */
+    unsigned long worker_sleeps; /* times a worker went to sleep waiting for a run */
+    unsigned long caller_sleeps; /* times the caller went to sleep waiting for workers */
+    unsigned long runs;          /* runs handed to the workers */
+} td_pool_stats;
+void td_pool_get_stats(td_pool *pool, td_pool_stats *stats);
+
 /* Processors available to this process (sched affinity), at least 1. */
 int td_pool_cpu_count(void);
 

@@ -90,6 +90,8 @@ struct td_pool {
     _Alignas(64) atomic_int sleepers; /* workers waiting on `wake` (or about to) */
     atomic_int caller_waits;      /* the caller waits on `done` (or is about to) */
     atomic_bool stop;
+    /* td_pool_get_stats: counted under mu, just before the condition waits */
+    unsigned long worker_sleeps, caller_sleeps;
 };
 
 static inline void cpu_relax(void)
@@ -167,6 +169,8 @@ static void *worker(void *arg)
                broadcasts under the same lock; no wake-up is lost */
             pthread_mutex_lock(&p->mu);
             atomic_fetch_add(&p->sleepers, 1);
+            if (atomic_load(&slot->go) == seen && !atomic_load(&p->stop))
+                p->worker_sleeps++;
             while (atomic_load(&slot->go) == seen && !atomic_load(&p->stop))
                 pthread_cond_wait(&p->wake, &p->mu);
             atomic_fetch_sub(&p->sleepers, 1);
@@ -358,6 +362,8 @@ static void run(td_pool *p, td_pool_fn fn, void *arg, int nparts, int mode)
     if (!all_done(p, posted)) {
         atomic_store(&p->caller_waits, 1);
         pthread_mutex_lock(&p->mu);
+        if (!all_done(p, posted))
+            p->caller_sleeps++;
         while (!all_done(p, posted))
             pthread_cond_wait(&p->done, &p->mu);
         pthread_mutex_unlock(&p->mu);
@@ -380,6 +386,19 @@ void td_pool_run_static(td_pool *p, td_pool_fn fn, void *arg, int nparts)
 void td_pool_run_ranges(td_pool *p, td_pool_fn fn, void *arg, int nparts)
 {
     run(p, fn, arg, nparts, POOL_RANGES);
+}
+
+void td_pool_get_stats(td_pool *p, td_pool_stats *st)
+{
+    memset(st, 0, sizeof *st);
+    if (!p)
+        return;
+    pthread_mutex_lock(&p->mu);
+    st->workers_asleep = atomic_load(&p->sleepers);
+    st->worker_sleeps = p->worker_sleeps;
+    st->caller_sleeps = p->caller_sleeps;
+    st->runs = p->gen; /* the caller's; a part reads it after the run's go */
+    pthread_mutex_unlock(&p->mu);
 }
 
 int td_pool_cpu_count(void)

@@ -91,20 +91,35 @@ static void test_steal(void)
             continue;
         for (int rep = 0; rep < 20; rep++) {
             int n = 4 * threads[a] + rep % 3;
-            stall_job j = {.caller = pthread_self(), .nparts = n, .own0 = n / threads[a]};
-            atomic_init(&j.done, 0);
-            atomic_init(&j.by_caller, 0);
-            atomic_init(&j.timed_out, 0);
-            td_pool_run_ranges(p, stall_part, &j, j.nparts);
-            CHECK(!atomic_load(&j.timed_out), "%d threads: the caller's range was not taken over",
-                  threads[a]);
-            CHECK(atomic_load(&j.done) == j.nparts, "%d of %d parts ran", atomic_load(&j.done),
-                  j.nparts);
-            CHECK(atomic_load(&j.by_caller) == 1, "the stalled caller ran %d parts",
-                  atomic_load(&j.by_caller));
-            CHECK(pthread_equal(j.who[0], j.caller), "the caller did not begin its range");
-            for (int k = 1; k < j.own0; k++)
-                CHECK(!pthread_equal(j.who[k], j.caller), "part %d of the stalled caller's range", k);
+            /* once on a fresh pool, whose ranges are equal: every other thread's own
+               range lies past own0, so its parts wait for the caller, and nothing
+               can be taken from the caller's range before it begins it; then on the
+               long-lived pool, whose ranges the stalls skew (the caller runs one part
+               each time): there the caller's range may shrink to one part, which an
+               idle thread may rightly take before a late caller starts (seen under
+               load: 11 in 200 runs), so only the counts are checked */
+            td_pool *fresh = td_pool_create(threads[a], msg, (int)sizeof msg);
+            CHECK(fresh != NULL, "%s", msg);
+            for (int pass = fresh ? 0 : 1; pass < 2; pass++) {
+                stall_job j = {.caller = pthread_self(), .nparts = n, .own0 = n / threads[a]};
+                atomic_init(&j.done, 0);
+                atomic_init(&j.by_caller, 0);
+                atomic_init(&j.timed_out, 0);
+                td_pool_run_ranges(pass == 0 ? fresh : p, stall_part, &j, j.nparts);
+                CHECK(!atomic_load(&j.timed_out), "%d threads: the caller's range was not taken over",
+                      threads[a]);
+                CHECK(atomic_load(&j.done) == j.nparts, "%d of %d parts ran", atomic_load(&j.done),
+                      j.nparts);
+                CHECK(atomic_load(&j.by_caller) == 1, "the stalled caller ran %d parts",
+                      atomic_load(&j.by_caller));
+                if (pass == 1)
+                    continue;
+                CHECK(pthread_equal(j.who[0], j.caller), "the caller did not begin its range");
+                for (int k = 1; k < j.own0; k++)
+                    CHECK(!pthread_equal(j.who[k], j.caller), "part %d of the stalled caller's range",
+                          k);
+            }
+            td_pool_free(fresh);
         }
         /* the stalls skewed the ranges' sizes (the caller ran 1 part each time):
            every part still runs once, for any count */
@@ -126,25 +141,71 @@ static void test_steal(void)
     }
 }
 
-/* Busy for ms milliseconds (a slow part, not a wait for anything). */
-static void busy(double ms)
+/* The sleeping paths, each reached by waiting on the pool's own counters
+   (td_pool_get_stats), not on time: before each run every worker is asleep
+   (it has spun out and waits on its condition variable), so the run must
+   wake them; and the workers' parts do not return until the caller, having
+   spun out waiting for them, is asleep too, so the last worker must wake it.
+   The caller's own part waits until the other parts have started, so that
+   it cannot run them itself (a ranges run would let it). */
+typedef struct {
+    td_pool *pool;
+    pthread_t caller;
+    unsigned long caller_sleeps;  /* the count before the run */
+    atomic_int started;           /* parts begun by workers */
+    atomic_int done, by_caller, timed_out;
+    pthread_t who[8];
+    int nparts;
+} sleep_job;
+
+/* Bounded (60 s, only so that a broken pool fails instead of hanging), yielding each
+   turn: under valgrind the thread waited for runs only when this one stops. */
+static bool wait_for(bool (*cond)(sleep_job *), sleep_job *j)
 {
     double t0 = seconds();
-    while (seconds() - t0 < 1e-3 * ms)
-        ;
+    while (!cond(j)) {
+        sched_yield();
+        if (seconds() - t0 > 60.0) {
+            atomic_store(&j->timed_out, 1);
+            return false;
+        }
+    }
+    return true;
 }
 
-static void slow_unless_caller(void *arg, int k)
+static bool workers_asleep(sleep_job *j)
 {
-    stall_job *j = arg;
-    if (!pthread_equal(pthread_self(), j->caller))
-        busy(20.0); /* far past the caller's spinning: it sleeps until woken */
+    td_pool_stats st;
+    td_pool_get_stats(j->pool, &st);
+    return st.workers_asleep == td_pool_threads(j->pool) - 1;
+}
+
+static bool caller_asleep(sleep_job *j)
+{
+    td_pool_stats st;
+    td_pool_get_stats(j->pool, &st);
+    return st.caller_sleeps > j->caller_sleeps;
+}
+
+static bool others_started(sleep_job *j)
+{
+    return atomic_load(&j->started) >= j->nparts - 1;
+}
+
+static void sleep_part(void *arg, int k)
+{
+    sleep_job *j = arg;
     j->who[k] = pthread_self();
+    if (pthread_equal(pthread_self(), j->caller)) {
+        atomic_fetch_add(&j->by_caller, 1);
+        wait_for(others_started, j);
+    } else {
+        atomic_fetch_add(&j->started, 1);
+        wait_for(caller_asleep, j);
+    }
     atomic_fetch_add(&j->done, 1);
 }
 
-/* The sleeping paths: a caller that waits longer than it spins is woken by the
-   last worker; workers idle longer than they spin are woken by the next run. */
 static void test_sleep(void)
 {
     char msg[200];
@@ -154,16 +215,58 @@ static void test_sleep(void)
         if (!p)
             continue;
         for (int rep = 0; rep < 4; rep++) {
-            stall_job j = {.caller = pthread_self(), .nparts = T};
+            sleep_job j = {.pool = p, .caller = pthread_self(), .nparts = T};
+            atomic_init(&j.started, 0);
             atomic_init(&j.done, 0);
+            atomic_init(&j.by_caller, 0);
+            atomic_init(&j.timed_out, 0);
+            td_pool_stats asleep, after;
+            /* every worker ran a part of the last run: those counted now slept since */
+            CHECK(wait_for(workers_asleep, &j), "%d threads, run %d: the workers did not fall asleep",
+                  T, rep);
+            td_pool_get_stats(p, &asleep);
+            j.caller_sleeps = asleep.caller_sleeps;
             if (rep % 2)
-                td_pool_run_ranges(p, slow_unless_caller, &j, T);
+                td_pool_run_ranges(p, sleep_part, &j, T);
             else
-                td_pool_run_static(p, slow_unless_caller, &j, T);
-            CHECK(atomic_load(&j.done) == T, "slow workers: %d of %d parts", atomic_load(&j.done), T);
-            busy(20.0); /* the workers fall asleep */
+                td_pool_run_static(p, sleep_part, &j, T);
+            td_pool_get_stats(p, &after);
+            CHECK(!atomic_load(&j.timed_out), "%d threads, run %d: a wait in a part timed out", T,
+                  rep);
+            CHECK(atomic_load(&j.done) == T, "%d threads: %d of %d parts", T,
+                  atomic_load(&j.done), T);
+            CHECK(atomic_load(&j.by_caller) == 1, "%d threads: the caller ran %d parts", T,
+                  atomic_load(&j.by_caller));
+            CHECK(after.caller_sleeps > asleep.caller_sleeps,
+                  "%d threads: the caller never slept waiting for the workers", T);
+            CHECK(after.runs == asleep.runs + 1, "%d threads: runs %lu -> %lu", T, asleep.runs,
+                  after.runs);
+            for (int k = 0; rep % 2 == 0 && k < T; k++)
+                CHECK(pthread_equal(j.who[k], j.caller) == (k == 0), "static part %d", k);
         }
+        td_pool_stats st;
+        td_pool_get_stats(p, &st);
+        CHECK(st.worker_sleeps >= 4 * (unsigned long)(T - 1), "%d threads: %lu worker sleeps in 4 runs",
+              T, st.worker_sleeps);
         td_pool_free(p);
+    }
+    /* no pool, or one thread: nothing asleep, nothing counted */
+    td_pool_stats st;
+    td_pool_get_stats(NULL, &st);
+    CHECK(st.workers_asleep == 0 && st.runs == 0, "stats of no pool");
+    td_pool *one = td_pool_create(1, msg, (int)sizeof msg);
+    CHECK(one != NULL, "%s", msg);
+    if (one) {
+        sleep_job j = {.pool = one, .caller = pthread_self(), .nparts = 1};
+        atomic_init(&j.started, 0);
+        atomic_init(&j.done, 0);
+        atomic_init(&j.by_caller, 0);
+        atomic_init(&j.timed_out, 0);
+        td_pool_run(one, sleep_part, &j, 1);
+        td_pool_get_stats(one, &st);
+        CHECK(st.workers_asleep == 0 && st.runs == 0 && st.caller_sleeps == 0,
+              "one thread: %d asleep, %lu runs", st.workers_asleep, st.runs);
+        td_pool_free(one);
     }
 }
 
