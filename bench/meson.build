@@ -17,3 +17,8 @@ engine_compare_drv = executable('engine_compare_drv', 'engine_compare.c',
 ensemble_bench = executable('ensemble_bench', 'ensemble_bench.c',
   dependencies : [ensemble_dep])
 benchmark('ensemble', ensemble_bench, timeout : 300)
+
+# Cost per cell of a large tissue (issue 12): a tissue prepared once and saved, loaded by
+# each timing run (seconds at N = 1e6 instead of a minute's preparation); see its header.
+engine_large = executable('engine_large', 'engine_large.c',
+  dependencies : [engine_dep])
