@@ -1,26 +1,71 @@
 /* Allocation, creation, preparation and the read-only view. */
+#define _DEFAULT_SOURCE /* madvise's MADV_HUGEPAGE */
 #include "sim_internal.h"
 
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
+
+/*
+ * The tissue's arrays: zeroed, each aligned to a cache line, and those of at
+ * least a huge page (2 MiB) aligned to one and marked for transparent huge
+ * pages. A step of a large tissue streams every array through memory; with
+ * 4 KiB pages the core's TLB covers a few MiB of them, so the passes' gathers
+ * miss it (measured in docs/BENCHMARKS.md, "fourth pass"). The mark is a hint
+ * (the kernel's "madvise" mode honours it, "never" ignores it). The block's
+ * own address sits just before the array, for array_free; the slack past a
+ * huge array is never touched, so it costs address space, not memory.
+ */
+#define ARRAY_ALIGN ((size_t)64)
+#define HUGE_PAGE ((size_t)2 << 20)
+
+static void *array_alloc(size_t n, size_t size)
+{
+    if (size && n > (SIZE_MAX / 2 - 2 * HUGE_PAGE) / size)
+        return NULL;
+    size_t bytes = n * size;
+    bool huge = bytes >= HUGE_PAGE;
+    size_t align = huge ? HUGE_PAGE : ARRAY_ALIGN;
+    size_t span = huge ? (bytes + HUGE_PAGE - 1) & ~(HUGE_PAGE - 1) : bytes;
+    char *raw = calloc(1, span + align + sizeof(void *));
+    if (!raw)
+        return NULL;
+    uintptr_t a = ((uintptr_t)raw + sizeof(void *) + align - 1) & ~(uintptr_t)(align - 1);
+    memcpy((char *)a - sizeof(void *), &raw, sizeof raw);
+#ifdef MADV_HUGEPAGE
+    if (huge)
+        (void)madvise((void *)a, span, MADV_HUGEPAGE); /* a hint: without it, small pages */
+#endif
+    return (void *)a;
+}
+
+static void array_free(void *p)
+{
+    if (!p)
+        return;
+    void *raw;
+    memcpy(&raw, (char *)p - sizeof(void *), sizeof raw);
+    free(raw);
+}
 
 static void forces_free(td_forces *f)
 {
-    free(f->fx);
-    free(f->fy);
-    free(f->wx);
-    free(f->wy);
+    array_free(f->fx);
+    array_free(f->fy);
+    array_free(f->wx);
+    array_free(f->wy);
     free(f->near);
 }
 
 static bool forces_alloc(td_forces *f, int nv)
 {
     size_t n = (size_t)nv;
-    f->fx = calloc(n, sizeof(double));
-    f->fy = calloc(n, sizeof(double));
-    f->wx = calloc(n, sizeof(double));
-    f->wy = calloc(n, sizeof(double));
+    f->fx = array_alloc(n, sizeof(double));
+    f->fy = array_alloc(n, sizeof(double));
+    f->wx = array_alloc(n, sizeof(double));
+    f->wy = array_alloc(n, sizeof(double));
     f->near_cap = 64;
     f->n_near = 0;
     f->near_complete = false;
@@ -32,11 +77,11 @@ static void scratch_free(td_scratch *c)
 {
     double **all[] = {&c->len, &c->inv};
     for (size_t i = 0; i < sizeof all / sizeof all[0]; i++)
-        free(*all[i]);
+        array_free(*all[i]);
     td_v2 **pairs[] = {&c->es, &c->fe, &c->ml, &c->pt, &c->n};
     for (size_t i = 0; i < sizeof pairs / sizeof pairs[0]; i++)
-        free(*pairs[i]);
-    free(c->near_e);
+        array_free(*pairs[i]);
+    array_free(c->near_e);
 }
 
 static bool scratch_alloc(td_scratch *c, size_t N, size_t E)
@@ -44,14 +89,13 @@ static bool scratch_alloc(td_scratch *c, size_t N, size_t E)
     double **edge[] = {&c->len, &c->inv};
     bool ok = true;
     for (size_t i = 0; i < sizeof edge / sizeof edge[0]; i++)
-        ok = (*edge[i] = calloc(E, sizeof(double))) && ok;
-    /* malloc's 16-byte alignment is what td_v2 needs */
-    ok = (c->es = calloc(2 * E, sizeof(td_v2))) && ok;
-    ok = (c->fe = calloc(2 * E, sizeof(td_v2))) && ok;
-    ok = (c->ml = calloc(E, sizeof(td_v2))) && ok;
-    ok = (c->pt = calloc(N, sizeof(td_v2))) && ok;
-    ok = (c->n = calloc(N, sizeof(td_v2))) && ok;
-    ok = (c->near_e = calloc(E, sizeof(int))) && ok;
+        ok = (*edge[i] = array_alloc(E, sizeof(double))) && ok;
+    ok = (c->es = array_alloc(2 * E, sizeof(td_v2))) && ok;
+    ok = (c->fe = array_alloc(2 * E, sizeof(td_v2))) && ok;
+    ok = (c->ml = array_alloc(E, sizeof(td_v2))) && ok;
+    ok = (c->pt = array_alloc(N, sizeof(td_v2))) && ok;
+    ok = (c->n = array_alloc(N, sizeof(td_v2))) && ok;
+    ok = (c->near_e = array_alloc(E, sizeof(int))) && ok;
     return ok;
 }
 
@@ -59,34 +103,34 @@ void td_sim_free(td_sim *s)
 {
     if (!s)
         return;
-    free(s->cell_nv);
-    free(s->cell_v);
-    free(s->vnbr);
-    free(s->vcell);
-    free(s->edge_v);
-    free(s->edge_c);
-    free(s->vedge);
-    free(s->cell_e);
+    array_free(s->cell_nv);
+    array_free(s->cell_v);
+    array_free(s->vnbr);
+    array_free(s->vcell);
+    array_free(s->edge_v);
+    array_free(s->edge_c);
+    array_free(s->vedge);
+    array_free(s->cell_e);
     scratch_free(&s->sc);
     for (int i = 0; i < 2; i++) {
-        free(s->xbuf[i]);
-        free(s->ybuf[i]);
-        free(s->thbuf[i]);
+        array_free(s->xbuf[i]);
+        array_free(s->ybuf[i]);
+        array_free(s->thbuf[i]);
         forces_free(&s->fbuf[i]);
     }
-    free(s->A0);
-    free(s->P0);
-    free(s->type);
-    free(s->area);
-    free(s->perim);
-    free(s->area_new);
-    free(s->perim_new);
-    free(s->xp);
-    free(s->yp);
+    array_free(s->A0);
+    array_free(s->P0);
+    array_free(s->type);
+    array_free(s->area);
+    array_free(s->perim);
+    array_free(s->area_new);
+    array_free(s->perim_new);
+    array_free(s->xp);
+    array_free(s->yp);
     free(s->measure_buf);
     forces_free(&s->fpred);
     free(s->t1_pairs);
-    free(s->vstamp);
+    array_free(s->vstamp);
     td_t1_journal_free(s);
     td_pool_free(s->own_pool);
     free(s);
@@ -130,36 +174,36 @@ td_sim *td_sim_alloc(int n_cells, int stride, td_error *err)
     s->n_cells = n_cells;
     s->n_vertices = (int)V;
     s->stride = stride;
-    s->cell_nv = calloc(N, sizeof(int));
-    s->cell_v = calloc(N * (size_t)stride, sizeof(int));
-    s->vnbr = calloc(3 * V, sizeof(int));
-    s->vcell = calloc(3 * V, sizeof(int));
+    s->cell_nv = array_alloc(N, sizeof(int));
+    s->cell_v = array_alloc(N * (size_t)stride, sizeof(int));
+    s->vnbr = array_alloc(3 * V, sizeof(int));
+    s->vcell = array_alloc(3 * V, sizeof(int));
     s->n_edges = 3 * n_cells;
     size_t E = (size_t)s->n_edges;
-    s->edge_v = calloc(2 * E, sizeof(int));
-    s->edge_c = calloc(2 * E, sizeof(int));
-    s->vedge = calloc(3 * V, sizeof(int));
-    s->cell_e = calloc(N * (size_t)stride, sizeof(int));
+    s->edge_v = array_alloc(2 * E, sizeof(int));
+    s->edge_c = array_alloc(2 * E, sizeof(int));
+    s->vedge = array_alloc(3 * V, sizeof(int));
+    s->cell_e = array_alloc(N * (size_t)stride, sizeof(int));
     bool ok = s->cell_nv && s->cell_v && s->vnbr && s->vcell && s->edge_v && s->edge_c &&
               s->vedge && s->cell_e && scratch_alloc(&s->sc, N, E);
     for (int i = 0; i < 2; i++) {
-        s->xbuf[i] = calloc(V, sizeof(double));
-        s->ybuf[i] = calloc(V, sizeof(double));
-        s->thbuf[i] = calloc(N, sizeof(double));
+        s->xbuf[i] = array_alloc(V, sizeof(double));
+        s->ybuf[i] = array_alloc(V, sizeof(double));
+        s->thbuf[i] = array_alloc(N, sizeof(double));
         ok = ok && s->xbuf[i] && s->ybuf[i] && s->thbuf[i] && forces_alloc(&s->fbuf[i], (int)V);
     }
-    s->A0 = calloc(N, sizeof(double));
-    s->P0 = calloc(N, sizeof(double));
-    s->type = calloc(N, 1);
-    s->area = calloc(N, sizeof(double));
-    s->perim = calloc(N, sizeof(double));
-    s->area_new = calloc(N, sizeof(double));
-    s->perim_new = calloc(N, sizeof(double));
-    s->xp = calloc(V, sizeof(double));
-    s->yp = calloc(V, sizeof(double));
+    s->A0 = array_alloc(N, sizeof(double));
+    s->P0 = array_alloc(N, sizeof(double));
+    s->type = array_alloc(N, 1);
+    s->area = array_alloc(N, sizeof(double));
+    s->perim = array_alloc(N, sizeof(double));
+    s->area_new = array_alloc(N, sizeof(double));
+    s->perim_new = array_alloc(N, sizeof(double));
+    s->xp = array_alloc(V, sizeof(double));
+    s->yp = array_alloc(V, sizeof(double));
     s->t1_cap = 64;
     s->t1_pairs = malloc(2 * (size_t)s->t1_cap * sizeof(int));
-    s->vstamp = malloc(V * sizeof(int64_t));
+    s->vstamp = array_alloc(V, sizeof(int64_t));
     ok = ok && s->A0 && s->P0 && s->type && s->area && s->perim && s->area_new &&
          s->perim_new && s->xp && s->yp && forces_alloc(&s->fpred, (int)V) && s->t1_pairs &&
          s->vstamp;
@@ -186,11 +230,11 @@ td_sim *td_sim_alloc(int n_cells, int stride, td_error *err)
 td_status td_sim_grow_stride(td_sim *s, int new_stride)
 {
     size_t N = (size_t)s->n_cells;
-    int *nv = calloc(N * (size_t)new_stride, sizeof(int));
-    int *ne = calloc(N * (size_t)new_stride, sizeof(int));
+    int *nv = array_alloc(N * (size_t)new_stride, sizeof(int));
+    int *ne = array_alloc(N * (size_t)new_stride, sizeof(int));
     if (!nv || !ne) {
-        free(nv);
-        free(ne);
+        array_free(nv);
+        array_free(ne);
         return TD_ERR_NOMEM;
     }
     for (size_t c = 0; c < N; c++) {
@@ -199,8 +243,8 @@ td_status td_sim_grow_stride(td_sim *s, int new_stride)
         memcpy(ne + c * (size_t)new_stride, s->cell_e + c * (size_t)s->stride,
                (size_t)s->cell_nv[c] * sizeof(int));
     }
-    free(s->cell_v);
-    free(s->cell_e);
+    array_free(s->cell_v);
+    array_free(s->cell_e);
     s->cell_v = nv;
     s->cell_e = ne;
     s->stride = new_stride;

@@ -27,3 +27,9 @@ test_cancel = executable('test_prepare_cancel', 'test_prepare_cancel.c',
 foreach t : ['preset', 'from_thread', 'unset_same', 'create_preset', 'create_unset_same']
   test('engine-prepare_cancel_' + t, test_cancel, args : [t], suite : 'engine', timeout : 120)
 endforeach
+
+test_arrays = executable('test_engine_arrays', 'test_arrays.c',
+  include_directories : test_inc,
+  dependencies : [engine_dep],
+  c_args : ['-Wno-pedantic'])
+test('engine-arrays', test_arrays, suite : 'engine', timeout : 120)
