@@ -48,8 +48,11 @@ static int connect_once(ctl *c)
         fprintf(stderr, "tissuectl: cannot create a ZeroMQ socket: %s\n", zmq_strerror(zmq_errno()));
         return CTL_NO_REPLY;
     }
-    int linger = 0;
+    int linger = 0, one = 1;
     zmq_setsockopt(c->sock, ZMQ_LINGER, &linger, sizeof linger);
+    /* an empty hello on connecting: the server knows this connection's routing id from the
+       start and drops a wait left by a closed connection on its fd (PROTOCOL.md, Connections) */
+    zmq_setsockopt(c->sock, ZMQ_PROBE_ROUTER, &one, sizeof one);
     ctl_secure_socket(c, c->sock);
     if (zmq_connect(c->sock, c->endpoint) != 0) {
         fprintf(stderr, "tissuectl: bad endpoint %s: %s\n", c->endpoint, zmq_strerror(zmq_errno()));

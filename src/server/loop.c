@@ -4,6 +4,7 @@
  * paused: the poll blocks (with a timeout, so that a signal arriving just
  * before it is still seen promptly).
  */
+#include "conns.h"
 #include "run.h"
 #include "streams.h"
 #include "server_internal.h"
@@ -152,9 +153,11 @@ static bool has_more(void *sock)
     return zmq_getsockopt(sock, ZMQ_RCVMORE, &more, &sz) == 0 && more;
 }
 
-/* One control message: [routing id] [optional empty delimiter] payload. Returns false when none. */
-static bool fd_closed(const td_server *srv, int fd);
+static bool handle_monitor(td_server *srv);
 
+/* One control message: [routing id] [optional empty delimiter] payload, or [routing id] and
+   an empty frame: a peer's hello (ZMQ_PROBE_ROUTER), which has no answer. Returns false when
+   none. */
 static bool handle_control(td_server *srv)
 {
     zmq_msg_t idm;
@@ -200,6 +203,21 @@ static bool handle_control(td_server *srv)
         return true;
     }
     peer.fd = zmq_msg_get(&body, ZMQ_SRCFD); /* -1 when unknown */
+    /* Connection events before this message go first: with libzmq's one I/O thread the
+       accept of its connection, and the close of every earlier connection on its fd, were
+       reported before it arrived, so once the monitor is drained its fd's state tells
+       whether its connection has closed (conns.h). */
+    while (handle_monitor(srv))
+        ;
+    int replaced = 0;
+    bool stale = srv_conn_message(srv, &peer, &replaced);
+    if (replaced > 0)
+        srv_log(&srv->log, TD_LOG_INFO, "a new connection on fd %d: the closed one's wait is dropped "
+                "(the goal stays)", peer.fd);
+    if (zmq_msg_size(&body) == 0 && !peer.delimiter) {
+        zmq_msg_close(&body);
+        return true; /* a hello: nothing to answer */
+    }
     /* The role comes with every message: the ZAP handler tagged the connection (zap.c). */
     const char *uid = srv->auth.curve ? zmq_msg_gets(&body, "User-Id") : NULL;
     peer.role = srv_role_of_user(uid, srv->auth.curve);
@@ -209,10 +227,10 @@ static bool handle_control(td_server *srv)
         snprintf(peer.who, sizeof peer.who, "fd %d", peer.fd);
     char *reply = srv_process(srv, &peer, zmq_msg_data(&body), zmq_msg_size(&body));
     zmq_msg_close(&body);
-    /* A request can still be queued when its connection's close has been handled (a
-       client interrupted just after sending: Ctrl-C in run_until wait). It has run; a
-       wait it asked for is dropped now, as the close would have dropped it. */
-    if (fd_closed(srv, peer.fd) && srv_goal_drop_connection(srv, peer.fd) > 0)
+    /* A request can still be queued when its connection has closed (a client interrupted
+       just after sending: Ctrl-C in run_until wait). It has run; a wait it asked for is
+       dropped now, as the close would have dropped it. */
+    if (stale && srv_conn_drop_stale(srv) > 0)
         srv_log(&srv->log, TD_LOG_INFO, "a request arrived from a closed connection (fd %d): its wait "
                 "is dropped (the goal stays)", peer.fd);
     if (reply) {
@@ -227,35 +245,6 @@ static bool handle_control(td_server *srv)
         free(reply);
     }
     return true;
-}
-
-/* Whether fd is a control connection closed since it was last accepted. */
-static bool fd_closed(const td_server *srv, int fd)
-{
-    for (int i = 0; fd >= 0 && i < srv->n_closed_fd; i++)
-        if (srv->closed_fd[i] == fd)
-            return true;
-    return false;
-}
-
-static void fd_forget(td_server *srv, int fd)
-{
-    for (int i = 0; i < srv->n_closed_fd; i++)
-        if (srv->closed_fd[i] == fd) {
-            srv->closed_fd[i] = srv->closed_fd[--srv->n_closed_fd];
-            return;
-        }
-}
-
-static void fd_remember_closed(td_server *srv, int fd)
-{
-    if (fd < 0 || fd_closed(srv, fd))
-        return;
-    if (srv->n_closed_fd == SRV_CLOSED_FDS) { /* the oldest goes */
-        memmove(srv->closed_fd, srv->closed_fd + 1, (SRV_CLOSED_FDS - 1) * sizeof srv->closed_fd[0]);
-        srv->n_closed_fd--;
-    }
-    srv->closed_fd[srv->n_closed_fd++] = fd;
 }
 
 /* One monitor event: frame 1 = uint16 event + uint32 value, frame 2 = the endpoint. */
@@ -278,17 +267,16 @@ static bool handle_monitor(td_server *srv)
            wait is dropped so status shows no stale waiter. A message over
            ZMQ_MAXMSGSIZE also closes a connection; that limit is in PROTOCOL.md. */
         int fd = (int)value;
-        fd_remember_closed(srv, fd);
-        int dropped = srv_goal_drop_connection(srv, fd);
+        int dropped = srv_conn_closed(srv, fd);
         if (dropped > 0)
             srv_log(&srv->log, TD_LOG_INFO,
                     "a client closed its connection while waiting for %s; its wait is dropped "
-                    "(the goal stays)", srv->goal.origin ? srv->goal.origin : "a goal");
+                    "(the goal stays; fd %d)", srv->goal.origin ? srv->goal.origin : "a goal", fd);
         else
             srv_log(&srv->log, TD_LOG_DEBUG, "a control connection closed (fd %d)", fd);
     } else {
-        fd_forget(srv, (int)value); /* ZMQ_EVENT_ACCEPTED: the fd is a live connection again */
-        srv_log(&srv->log, TD_LOG_DEBUG, "control connection accepted on %s", addr);
+        srv_conn_accepted(srv, (int)value); /* ZMQ_EVENT_ACCEPTED: the fd is a live connection */
+        srv_log(&srv->log, TD_LOG_DEBUG, "control connection accepted on %s (fd %d)", addr, (int)value);
     }
     return true;
 }

@@ -9,6 +9,7 @@ server_src = files(
   'streams.c',
   'snapshot.c',
   'loop.c',
+  'conns.c',   # control connections told apart (fd, routing id): stale waits
   'cmd_h5.c',  # record / checkpoint / restore (the HDF5 layer's)
   'zap.c',     # CURVE: the ZAP handler and the roles
   'reset.c',   # reset builds the new tissue on a worker thread

@@ -122,12 +122,12 @@ bool srv_goal_add_waiter(td_server *srv, const srv_call *call)
     return true;
 }
 
-int srv_goal_drop_connection(td_server *srv, int fd)
+int srv_goal_drop_waiters(td_server *srv, bool (*gone)(const td_server *, const srv_peer *))
 {
     srv_goal *g = &srv->goal;
     int kept = 0, dropped = 0;
     for (int i = 0; i < g->n_waiters; i++) {
-        if (fd >= 0 && g->waiters[i].peer.valid && g->waiters[i].peer.fd == fd) {
+        if (gone(srv, &g->waiters[i].peer)) {
             cJSON_Delete(g->waiters[i].id);
             dropped++;
         } else {

@@ -10,9 +10,11 @@ void srv_run_slice(struct td_server *srv, double budget_s, int64_t max_steps);
 void srv_goal_cancel(struct td_server *srv, int code, const char *why);
 /* false when out of memory (then no reply would ever come: the caller answers an error). */
 bool srv_goal_add_waiter(struct td_server *srv, const srv_call *call);
-/* Drop (without a reply) the waiters whose connection, socket fd, has closed: a client
-   interrupted while waiting. The goal itself stays. Returns how many were dropped. */
-int srv_goal_drop_connection(struct td_server *srv, int fd);
+/* Drop (without a reply) the waiters for which gone() is true: those whose connection has
+   closed (conns.c), a client interrupted while waiting. The goal itself stays. Returns how
+   many were dropped. */
+int srv_goal_drop_waiters(struct td_server *srv,
+                          bool (*gone)(const struct td_server *srv, const srv_peer *peer));
 /* true when the goal is already met by the current state (then it completes at once). */
 bool srv_goal_check(struct td_server *srv);
 void srv_schedule_clear(struct td_server *srv);

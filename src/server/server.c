@@ -3,6 +3,7 @@
  * reply out, per JSON-RPC 2.0 (batches included). Sockets live in loop.c.
  */
 #include "commands.h"
+#include "conns.h"
 #include "run.h"
 #include "streams.h"
 #include "server_internal.h"
@@ -187,6 +188,7 @@ void td_server_free(td_server *srv)
     srv_reset_free(srv);
     srv_auth_free(&srv->auth);
     free(srv->buckets);
+    srv_conns_free(srv);
     free(srv->control_ep_cfg);
     free(srv->stream_ep_cfg);
     free(srv);

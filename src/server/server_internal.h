@@ -37,7 +37,6 @@
 #define SRV_CONTROL_SNDHWM 64
 /* Stream messages queued per subscriber before the newest are dropped. */
 #define SRV_STREAM_SNDHWM 1000
-#define SRV_CLOSED_FDS 64 /* closed control connections remembered (loop.c) */
 /* Snapshot bytes queued per subscriber: ZMQ bounds a subscriber's queue by message count
    only, and 1000 snapshots of a 10 000-cell tissue are 1.16 GB. So the stream socket's
    SNDHWM is SRV_STREAM_SNAPSHOT_BYTES / (the last snapshot's size), between 2 and
@@ -171,11 +170,11 @@ struct td_server {
     /* Sockets (NULL in process). */
     void *zctx, *control, *stream;
     void *monitor; /* PAIR receiving the control socket's connection events (logged) */
-    /* The control connections most recently closed (their fds), until an accepted
-       connection reuses the fd: a request still queued from one of them is run, but no
-       wait of it is kept (loop.c). */
-    int closed_fd[SRV_CLOSED_FDS];
-    int n_closed_fd;
+    /* Per control-connection fd: closed or not, and its newest routing id, so that a
+       request still queued from a closed connection is run but no wait of it is kept,
+       even when a new connection has its fd (conns.h). */
+    struct srv_fdconn *fdconn;
+    int n_fdconn;
     void *zap;     /* REP on inproc://zeromq.zap.01 when CURVE is on (zap.c) */
     srv_auth auth;
     bool insecure;

@@ -192,6 +192,8 @@ def test_timeout_and_late_reply():
             c.status()
         # not before its timeout (a hang would be the test's own timeout, not a threshold here)
         assert 0.15 < time.monotonic() - t0 and e.value.code is None
+        ident, hello = router.recv_multipart()  # the connection's empty hello (ZMQ_PROBE_ROUTER)
+        assert hello == b""
         ident, body = router.recv_multipart()
         first = json.loads(body)
         router.send_multipart([ident, json.dumps(

@@ -71,6 +71,8 @@ class WithoutFrameTopic(threading.Thread):
             for s, _ in poller.poll(100):
                 msg = s.recv_multipart()
                 if s is self.front:
+                    if not msg[-1]:
+                        continue  # a connection's hello (ZMQ_PROBE_ROUTER): nothing to pass on
                     req = json.loads(msg[-1])
                     n += 1
                     self.pending[n] = (msg[:-1], req.get("id"))

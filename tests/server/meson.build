@@ -16,6 +16,7 @@ server_tests = [
   ['server_gen_tables', 'test_gen_tables.py', 60],  # command specs -> table, schemas, doc
   ['server_stream_reset', 'test_stream_reset.py', 90],  # reset under a full snapshot queue (issue 13)
   ['server_ensemble', 'test_ensemble.py', 180],  # R replicas, the steady estimate (issue 10)
+  ['server_connections', 'test_connections.py', 120],  # stale waits of closed connections (fd reuse)
 ]
 server_tests += [['server_ipv6', 'test_security.py', 60, 'ipv6']]  # SKIP (77) without ::1
 foreach t : server_tests

@@ -41,7 +41,8 @@ def test_bad_input():
         # not JSON at all
         expect(c, '{"jsonrpc": "2.0", "id": 1, "method": "status"', PARSE)
         expect(c, '{"jsonrpc":"2.0","id":1,"method":"status"} trailing', PARSE)
-        expect(c, "", PARSE)
+        c.send_raw("")  # an empty frame is a connection's hello (ZMQ_PROBE_ROUTER): no reply
+        assert c.no_reply(), "an empty frame was answered"
         expect(c, "NaN", PARSE)
         expect(c, '{"jsonrpc":"2.0","id":1,"method":"set","params":{"v":NaN}}', PARSE)
         expect(c, b'{"jsonrpc":"2.0","id":"\xff\xfe","method":"status"}', PARSE)  # not UTF-8

@@ -76,6 +76,9 @@ class Client:
         self._sock = self._ctx.socket(zmq.DEALER)
         self._sock.setsockopt(zmq.LINGER, 0)
         self._sock.setsockopt(zmq.IPV6, 1)
+        # an empty hello on connecting: the server learns at once that this connection owns
+        # its fd, and drops a wait left by a closed one that had it (PROTOCOL.md, Connections)
+        self._sock.setsockopt(zmq.PROBE_ROUTER, 1)
         apply_curve(self._sock, self._curve)
         self._sock.connect(self.endpoint)
 
