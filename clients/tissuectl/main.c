@@ -137,15 +137,15 @@ int main(int argc, char **argv)
     if (key && !*key)
         key = NULL;
     if (server_key || key) {
-        char msg[512];
         if (!server_key || !key) {
             fprintf(stderr, "tissuectl: CURVE needs both --server-key (the server's server.key) and "
                             "--key (your NAME.key_secret), or TISSUED_SERVER_KEY and TISSUED_KEY\n");
             return CTL_USAGE;
         }
-        if (td_cert_load(server_key, false, &c.server_key, msg, sizeof msg) != 0 ||
-            td_cert_load(key, true, &c.key, msg, sizeof msg) != 0) {
-            fprintf(stderr, "tissuectl: %s\n", msg);
+        td_error err = {0};
+        if (td_cert_load(server_key, false, &c.server_key, &err) != TD_OK ||
+            td_cert_load(key, true, &c.key, &err) != TD_OK) {
+            fprintf(stderr, "tissuectl: %s\n", err.msg);
             return CTL_USAGE;
         }
         c.curve = true;

@@ -11,13 +11,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-static td_status fail(td_error *err, const char *fmt, const char *a, const char *b)
-{
-    err->code = TD_ERR_INVALID;
-    snprintf(err->msg, sizeof err->msg, fmt, a, b);
-    return TD_ERR_INVALID;
-}
-
 bool run_edit_any(const run_edits *e)
 {
     return e->n_sets > 0 || e->length_kind != NULL;
@@ -96,7 +89,7 @@ static td_status apply_set(const char *arg, cJSON *root, td_error *err)
     char path[256];
     size_t plen = (size_t)(eq - arg);
     if (plen >= sizeof path)
-        return fail(err, "--set %.200s%s: the key path is too long", arg, "");
+        return td_fail(err, TD_ERR_INVALID, "--set %.200s: the key path is too long", arg);
     memcpy(path, arg, plen);
     path[plen] = '\0';
     const char *text = eq + 1;
@@ -104,7 +97,7 @@ static td_status apply_set(const char *arg, cJSON *root, td_error *err)
     if (!value)
         value = cJSON_CreateString(text); /* a bare word: integrator=heun */
     if (!value)
-        return fail(err, "%s%s: out of memory", "--set", "");
+        return td_fail(err, TD_ERR_NOMEM, "--set: out of memory");
 
     cJSON *node = root;
     const char *seg = path;
@@ -115,20 +108,22 @@ static td_status apply_set(const char *arg, cJSON *root, td_error *err)
         long index;
         if (!split_segment(seg, len, name, sizeof name, &index)) {
             cJSON_Delete(value);
-            return fail(err, "--set %.120s: '%.60s' is not a key path like tissue.p0 or "
-                             "protocol[0].for.strain", path, "");
+            return td_fail(err, TD_ERR_INVALID, "--set %.120s: '%.*s' is not a key path like tissue.p0 or "
+                           "protocol[0].for.strain", path, (int)(len < 60 ? len : 60), seg);
         }
         bool last = dot == NULL;
         if (!cJSON_IsObject(node)) {
             cJSON_Delete(value);
-            return fail(err, "--set %.120s: the key above '%.60s' is not an object", path, name);
+            return td_fail(err, TD_ERR_INVALID, "--set %.120s: the key above '%.60s' is not an object", path,
+                           name);
         }
         cJSON *child = cJSON_GetObjectItemCaseSensitive(node, name);
         if (index >= 0) {
             if (!cJSON_IsArray(child) || index >= cJSON_GetArraySize(child)) {
                 cJSON_Delete(value);
-                return fail(err, "--set %.120s: the scene has no %.60s (a list index is for an existing "
-                                 "element)", path, name);
+                return td_fail(err, TD_ERR_INVALID,
+                               "--set %.120s: the scene has no %.60s (a list index is for an existing element)",
+                               path, name);
             }
             if (last) {
                 cJSON_ReplaceItemInArray(child, (int)index, value);

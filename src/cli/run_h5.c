@@ -34,13 +34,6 @@ static double wall_now(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-static td_status fail(td_error *err, td_status code, const char *fmt, const char *a)
-{
-    err->code = code;
-    snprintf(err->msg, sizeof err->msg, fmt, a);
-    return code;
-}
-
 void run_h5_options_init(run_h5_options *o)
 {
     memset(o, 0, sizeof *o);
@@ -127,16 +120,14 @@ static td_status take_checkpoint_section(run_h5_options *o, cJSON *root, td_erro
         return TD_OK;
     td_status s = TD_OK;
     if (!cJSON_IsObject(c)) {
-        s = fail(err, TD_ERR_INVALID, "%s: must be an object {file, every, minutes}",
-                 "checkpoint");
+        s = td_fail(err, TD_ERR_INVALID, "checkpoint: must be an object {file, every, minutes}");
         goto done;
     }
     for (cJSON *it = c->child; it; it = it->next) {
         const char *k = it->string;
         if (strcmp(k, "file") == 0) {
             if (!cJSON_IsString(it) || !it->valuestring[0]) {
-                s = fail(err, TD_ERR_INVALID, "%s: must be a non-empty string",
-                         "checkpoint.file");
+                s = td_fail(err, TD_ERR_INVALID, "checkpoint.file: must be a non-empty string");
                 goto done;
             }
             free(o->ckpt_file);
@@ -146,7 +137,7 @@ static td_status take_checkpoint_section(run_h5_options *o, cJSON *root, td_erro
             double d = cJSON_IsNumber(it) ? it->valuedouble : -1;
             if (!cJSON_IsNumber(it) || !isfinite(d) || d < 0 || (every && d != floor(d)) ||
                 d > 1e15) {
-                s = fail(err, TD_ERR_INVALID, "checkpoint.%s: must be a number >= 0", k);
+                s = td_fail(err, TD_ERR_INVALID, "checkpoint.%.60s: must be a number >= 0", k);
                 goto done;
             }
             if (every)
@@ -154,8 +145,7 @@ static td_status take_checkpoint_section(run_h5_options *o, cJSON *root, td_erro
             else
                 o->ckpt_minutes = d;
         } else {
-            s = fail(err, TD_ERR_INVALID,
-                     "checkpoint.%s: unknown key (known: file, every, minutes)", k);
+            s = td_fail(err, TD_ERR_INVALID, "checkpoint.%.60s: unknown key (known: file, every, minutes)", k);
             goto done;
         }
     }
@@ -207,14 +197,14 @@ td_status run_h5_load_scene(run_h5_options *o, const char *scene_path, td_scene 
     td_status s;
     bool edited = o->edits && run_edit_any(o->edits);
     if (o->restart_path && edited)
-        return fail(err, TD_ERR_INVALID, "%s",
-                    "--restart continues the checkpoint's own scene: --set, --strain, --time and "
-                    "--steps cannot change it");
+        return td_fail(err, TD_ERR_INVALID,
+                       "--restart continues the checkpoint's own scene: --set, --strain, --time and "
+                       "--steps cannot change it");
     if (o->restart_path) {
         if (scene_path)
-            return fail(err, TD_ERR_INVALID,
-                        "--restart takes the scene stored in the checkpoint; do not also give "
-                        "a scene (got '%s')", scene_path);
+            return td_fail(err, TD_ERR_INVALID,
+                           "--restart takes the scene stored in the checkpoint; do not also give "
+                           "a scene (got '%.200s')", scene_path);
         td_state *st = NULL;
         td_ckpt_meta meta;
         s = td_ckpt_read_ens(o->restart_path, &st, &meta, err);
@@ -227,10 +217,9 @@ td_status run_h5_load_scene(run_h5_options *o, const char *scene_path, td_scene 
             s = parse_scene_text(o, meta.scene_json, sc, err);
         td_ckpt_meta_free(&meta);
         if (s != TD_OK) {
-            char m[240];
-            snprintf(m, sizeof m, "%.239s", err->msg);
-            snprintf(err->msg, sizeof err->msg, "the scene stored in the checkpoint: %.240s", m);
-            return s;
+            char m[sizeof err->msg];
+            snprintf(m, sizeof m, "%s", err->msg);
+            return td_fail(err, s, "the scene stored in the checkpoint: %s", m);
         }
     } else if (scene_path) {
         char *text = NULL;
@@ -258,14 +247,14 @@ td_status run_h5_load_scene(run_h5_options *o, const char *scene_path, td_scene 
         o->ckpt_minutes = o->ckpt_minutes_arg;
     if ((o->ckpt_every > 0 || o->ckpt_minutes > 0) && !o->ckpt_file) {
         td_scene_free(sc);
-        return fail(err, TD_ERR_INVALID, "%s",
-                    "periodic checkpoints need a file (--checkpoint FILE or checkpoint.file)");
+        return td_fail(err, TD_ERR_INVALID,
+                       "periodic checkpoints need a file (--checkpoint FILE or checkpoint.file)");
     }
     free(o->scene_json);
     o->scene_json = scene_json_with_checkpoint(o, sc->json);
     if (!o->scene_json) {
         td_scene_free(sc);
-        return fail(err, TD_ERR_NOMEM, "%s", "out of memory");
+        return td_fail(err, TD_ERR_NOMEM, "out of memory");
     }
     return TD_OK;
 }
@@ -282,8 +271,8 @@ td_ens *run_h5_restore(const run_h5_options *o, const td_scene *sc, int threads,
     td_ckpt_meta_free(&meta);
     td_ens *e = NULL;
     if (cur->stage > sc->n_stages)
-        fail(err, TD_ERR_STATE, "checkpoint '%s': protocol stage beyond the scene's protocol",
-             o->restart_path);
+        td_fail(err, TD_ERR_STATE, "checkpoint '%.200s': protocol stage beyond the scene's protocol",
+                o->restart_path);
     else if (R != sc->replicas)
         td_fail(err, TD_ERR_STATE,
                 "checkpoint '%.200s' holds %d replica%s but its scene's ensemble.replicas is %d",
@@ -348,7 +337,7 @@ td_status run_h5_open(const run_h5_options *o, const td_scene *sc, td_ens *e, ru
         return TD_OK;
     run_h5 *h = calloc(1, sizeof *h);
     if (!h)
-        return fail(err, TD_ERR_NOMEM, "%s", "out of memory");
+        return td_fail(err, TD_ERR_NOMEM, "out of memory");
     int64_t step = ens_step(e);
     h->scene_json = o->scene_json;
     h->snapshot_every = sc->observe.snapshot_every;

@@ -885,13 +885,11 @@ td_sim **td_ckpt_load_sims(const char *path, td_ckpt_meta *meta, td_error *err)
     if (!sims) {
         td_h5_fail(err, TD_ERR_NOMEM, "checkpoint: out of memory");
     } else if (err) {
-        char m[200], who[32] = "";
-        snprintf(m, sizeof m, "%.199s", err->msg);
+        char m[sizeof err->msg], who[32] = "";
+        snprintf(m, sizeof m, "%s", err->msg);
         if (R > 1)
             snprintf(who, sizeof who, "replica %d: ", k);
-        snprintf(err->msg, sizeof err->msg, "checkpoint '%.80s': %sinconsistent state: %s",
-                 path, who, m);
-        err->code = TD_ERR_STATE;
+        td_fail(err, TD_ERR_STATE, "checkpoint '%.80s': %sinconsistent state: %s", path, who, m);
     }
     td_ckpt_sims_free(sims, R);
     td_ckpt_meta_free(meta);

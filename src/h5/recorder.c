@@ -1017,10 +1017,10 @@ td_status td_rec_snapshot_ens(td_rec *r, td_sim *const *sims, int replicas, td_e
     td_h5_quiet_end(&q);
     for (int k = 0; s == TD_OK && k < replicas; k++) {
         s = snapshot_one(r, &r->frames[k], sims[k], err);
-        if (s != TD_OK && replicas > 1) {
+        if (s != TD_OK && replicas > 1 && err) {
             char m[sizeof err->msg];
             snprintf(m, sizeof m, "%s", err->msg);
-            snprintf(err->msg, sizeof err->msg, "replica %d: %.200s", k, m);
+            td_fail(err, s, "replica %d: %s", k, m);
         }
     }
     if (s != TD_OK)

@@ -19,13 +19,6 @@
 
 #define CERT_MAX_BYTES 65536
 
-static int fail(char *msg, size_t n, const char *fmt, const char *a, const char *b)
-{
-    if (msg && n)
-        snprintf(msg, n, fmt, a, b);
-    return -1;
-}
-
 /* The last component of a path (messages name files, not where they live). */
 static const char *base_of(const char *path)
 {
@@ -68,63 +61,67 @@ static int find_key(const char *text, const char *name, char out[TD_KEY_Z85])
     return -1;
 }
 
-int td_cert_load(const char *path, bool want_secret, td_cert *out, char *msg, size_t msg_size)
+td_status td_cert_load(const char *path, bool want_secret, td_cert *out, td_error *err)
 {
     memset(out, 0, sizeof *out);
     const char *name = base_of(path);
     int fd = open(path, O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
     if (fd < 0)
-        return fail(msg, msg_size, "key file '%s': %s", name, strerror(errno));
+        return td_fail(err, TD_ERR_INVALID, "key file '%s': %s", name, strerror(errno));
     struct stat sb;
     if (fstat(fd, &sb) != 0 || !S_ISREG(sb.st_mode)) {
         close(fd);
-        return fail(msg, msg_size, "key file '%s': %s", name, "not a regular file");
+        return td_fail(err, TD_ERR_INVALID, "key file '%s': not a regular file", name);
     }
     if (sb.st_size > CERT_MAX_BYTES) {
         close(fd);
-        return fail(msg, msg_size, "key file '%s': %s", name, "too large for a certificate");
+        return td_fail(err, TD_ERR_INVALID, "key file '%s': too large for a certificate", name);
     }
     char *text = malloc((size_t)sb.st_size + 1);
-    ssize_t got = text ? read(fd, text, (size_t)sb.st_size) : -1;
+    if (!text) {
+        close(fd);
+        return td_fail(err, TD_ERR_NOMEM, "key file '%s': out of memory", name);
+    }
+    ssize_t got = read(fd, text, (size_t)sb.st_size);
+    int read_errno = errno;
     close(fd);
     if (got < 0) {
         free(text);
-        return fail(msg, msg_size, "key file '%s': %s", name, "cannot be read");
+        return td_fail(err, TD_ERR_INVALID, "key file '%s': cannot be read: %s", name, strerror(read_errno));
     }
     text[got] = '\0';
-    int rc = 0;
+    td_status rc = TD_OK;
     if (memchr(text, '\0', (size_t)got) || find_key(text, "public-key", out->public_z85) != 0)
-        rc = fail(msg, msg_size, "key file '%s': %s", name,
-                  "no valid public-key = \"<40 Z85 characters>\" line (not a ZeroMQ certificate)");
+        rc = td_fail(err, TD_ERR_INVALID,
+                     "key file '%s': no valid public-key = \"<40 Z85 characters>\" line (not a ZeroMQ "
+                     "certificate)", name);
     else if (want_secret && find_key(text, "secret-key", out->secret_z85) != 0)
-        rc = fail(msg, msg_size, "key file '%s': %s", name,
-                  "no valid secret-key line (give the NAME.key_secret file, not NAME.key)");
-    if (rc == 0 && want_secret && (sb.st_mode & 077)) {
-        char mode[16];
-        snprintf(mode, sizeof mode, "%04o", (unsigned)(sb.st_mode & 07777));
-        rc = fail(msg, msg_size, "secret key file '%s' is open to other users (mode %s); "
-                  "run chmod 600 on it", name, mode);
-    }
-    if (rc == 0 && want_secret) {
+        rc = td_fail(err, TD_ERR_INVALID,
+                     "key file '%s': no valid secret-key line (give the NAME.key_secret file, not NAME.key)",
+                     name);
+    if (rc == TD_OK && want_secret && (sb.st_mode & 077))
+        rc = td_fail(err, TD_ERR_INVALID,
+                     "secret key file '%s' is open to other users (mode %04o); run chmod 600 on it", name,
+                     (unsigned)(sb.st_mode & 07777));
+    if (rc == TD_OK && want_secret) {
         /* the public key must be the secret key's: a mixed-up file is refused */
         char derived[TD_KEY_Z85];
         if (zmq_curve_public(derived, out->secret_z85) != 0 || strcmp(derived, out->public_z85) != 0)
-            rc = fail(msg, msg_size, "key file '%s': %s", name,
-                      "its public key does not belong to its secret key");
+            rc = td_fail(err, TD_ERR_INVALID, "key file '%s': its public key does not belong to its secret key",
+                         name);
     }
     memset(text, 0, (size_t)got);
     free(text);
-    if (rc != 0)
+    if (rc != TD_OK)
         memset(out, 0, sizeof *out);
     return rc;
 }
 
-static int write_cert(const char *path, mode_t mode, const td_cert *c, bool secret, char *msg,
-                      size_t msg_size)
+static td_status write_cert(const char *path, mode_t mode, const td_cert *c, bool secret, td_error *err)
 {
     int fd = open(path, O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, mode);
     if (fd < 0)
-        return fail(msg, msg_size, "cannot create '%s': %s", path, strerror(errno));
+        return td_fail(err, TD_ERR_INVALID, "cannot create '%s': %s", path, strerror(errno));
     char stamp[32];
     time_t now = time(NULL);
     struct tm tm;
@@ -146,34 +143,38 @@ static int write_cert(const char *path, mode_t mode, const td_cert *c, bool secr
     if (secret)
         n += snprintf(text + n, sizeof text - (size_t)n, "    secret-key = \"%s\"\n", c->secret_z85);
     bool ok = write(fd, text, (size_t)n) == n && fsync(fd) == 0;
+    int write_errno = errno;
     memset(text, 0, sizeof text);
-    if (close(fd) != 0 || !ok) {
-        unlink(path);
-        return fail(msg, msg_size, "writing '%s' failed: %s", path, strerror(errno));
+    if (close(fd) != 0 && ok) {
+        ok = false;
+        write_errno = errno;
     }
-    return 0;
+    if (!ok) {
+        unlink(path);
+        return td_fail(err, TD_ERR_INVALID, "writing '%s' failed: %s", path, strerror(write_errno));
+    }
+    return TD_OK;
 }
 
-int td_cert_generate(const char *base, td_cert *out, char *msg, size_t msg_size)
+td_status td_cert_generate(const char *base, td_cert *out, td_error *err)
 {
     memset(out, 0, sizeof *out);
     if (zmq_curve_keypair(out->public_z85, out->secret_z85) != 0)
-        return fail(msg, msg_size, "cannot make a key pair: %s%s",
-                    zmq_strerror(zmq_errno()), " (libzmq without CURVE?)");
+        return td_fail(err, TD_ERR_INVALID, "cannot make a key pair: %s (libzmq without CURVE?)",
+                       zmq_strerror(zmq_errno()));
     char pub[4096], sec[4096];
     if ((size_t)snprintf(pub, sizeof pub, "%s.key", base) >= sizeof pub ||
         (size_t)snprintf(sec, sizeof sec, "%s.key_secret", base) >= sizeof sec)
-        return fail(msg, msg_size, "%s%s", "name too long", "");
+        return td_fail(err, TD_ERR_INVALID, "name too long");
     if (access(pub, F_OK) == 0 || access(sec, F_OK) == 0)
-        return fail(msg, msg_size, "'%s' or its .key_secret exists already; %s", pub,
-                    "choose another name or remove them");
-    if (write_cert(sec, 0600, out, true, msg, msg_size) != 0)
-        return -1;
-    if (write_cert(pub, 0644, out, false, msg, msg_size) != 0) {
+        return td_fail(err, TD_ERR_INVALID, "'%s' or its .key_secret exists already; choose another name or "
+                       "remove them", pub);
+    td_status s = write_cert(sec, 0600, out, true, err);
+    if (s != TD_OK)
+        return s;
+    if ((s = write_cert(pub, 0644, out, false, err)) != TD_OK)
         unlink(sec);
-        return -1;
-    }
-    return 0;
+    return s;
 }
 
 void td_keyring_free(td_keyring *ring)
@@ -185,27 +186,26 @@ void td_keyring_free(td_keyring *ring)
     memset(ring, 0, sizeof *ring);
 }
 
-int td_keyring_load(const char *dir, td_keyring *ring, char *msg, size_t msg_size)
+td_status td_keyring_load(const char *dir, td_keyring *ring, td_error *err)
 {
     memset(ring, 0, sizeof *ring);
     DIR *d = opendir(dir);
     if (!d)
-        return fail(msg, msg_size, "key directory '%s': %s", dir, strerror(errno));
-    int rc = 0, cap = 0;
+        return td_fail(err, TD_ERR_INVALID, "key directory '%s': %s", dir, strerror(errno));
+    td_status rc = TD_OK;
+    int cap = 0;
     for (struct dirent *e; (e = readdir(d));) {
         size_t len = strlen(e->d_name);
         if (len < 5 || strcmp(e->d_name + len - 4, ".key") != 0)
             continue;
         char path[4096];
         if ((size_t)snprintf(path, sizeof path, "%s/%s", dir, e->d_name) >= sizeof path) {
-            rc = fail(msg, msg_size, "key directory '%s': %s", dir, "a name is too long");
+            rc = td_fail(err, TD_ERR_INVALID, "key directory '%s': a name is too long", dir);
             break;
         }
         td_cert c;
-        if (td_cert_load(path, false, &c, msg, msg_size) != 0) {
-            rc = -1;
+        if ((rc = td_cert_load(path, false, &c, err)) != TD_OK)
             break;
-        }
         if (ring->n == cap) {
             int nc = cap ? 2 * cap : 8;
             char (*k)[TD_KEY_Z85] = realloc(ring->keys, sizeof *k * (size_t)nc);
@@ -215,7 +215,7 @@ int td_keyring_load(const char *dir, td_keyring *ring, char *msg, size_t msg_siz
             if (nm)
                 ring->names = nm;
             if (!k || !nm) {
-                rc = fail(msg, msg_size, "%s%s", "out of memory", "");
+                rc = td_fail(err, TD_ERR_NOMEM, "key directory '%s': out of memory", dir);
                 break;
             }
             cap = nc;
@@ -223,13 +223,13 @@ int td_keyring_load(const char *dir, td_keyring *ring, char *msg, size_t msg_siz
         memcpy(ring->keys[ring->n], c.public_z85, TD_KEY_Z85);
         ring->names[ring->n] = strdup(e->d_name);
         if (!ring->names[ring->n]) {
-            rc = fail(msg, msg_size, "%s%s", "out of memory", "");
+            rc = td_fail(err, TD_ERR_NOMEM, "key directory '%s': out of memory", dir);
             break;
         }
         ring->n++;
     }
     closedir(d);
-    if (rc != 0)
+    if (rc != TD_OK)
         td_keyring_free(ring);
     return rc;
 }
@@ -259,9 +259,9 @@ int tissued_keygen_main(int argc, char **argv)
         return out == stdout ? 0 : 2;
     }
     td_cert c;
-    char msg[512];
-    if (td_cert_generate(argv[1], &c, msg, sizeof msg) != 0) {
-        fprintf(stderr, "tissued keygen: %s\n", msg);
+    td_error err = {0};
+    if (td_cert_generate(argv[1], &c, &err) != TD_OK) {
+        fprintf(stderr, "tissued keygen: %s\n", err.msg);
         return 1;
     }
     printf("wrote %s.key (public: %s) and %s.key_secret (secret, mode 0600)\n", argv[1],

@@ -15,6 +15,8 @@
 #include <stdbool.h>
 #include <stddef.h>
 
+#include "tissued/engine.h" /* td_status, td_error, td_fail */
+
 #define TD_KEY_BYTES 32
 #define TD_KEY_Z85 41 /* 40 characters and a NUL */
 
@@ -24,12 +26,13 @@ typedef struct {
 } td_cert;
 
 /* Read a certificate. want_secret: the file must hold a secret key, and must not be readable
-   or writable by group or others (a loose secret is refused, as ssh does). 0 or -1 with msg. */
-int td_cert_load(const char *path, bool want_secret, td_cert *out, char *msg, size_t msg_size);
+   or writable by group or others (a loose secret is refused, as ssh does). TD_OK, or
+   TD_ERR_INVALID / TD_ERR_NOMEM with err's message naming the file (out is then zeroed). */
+td_status td_cert_load(const char *path, bool want_secret, td_cert *out, td_error *err);
 
 /* tissued keygen: a new key pair as BASE.key (mode 0644) and BASE.key_secret (mode 0600),
-   neither of which may exist already. 0 or -1 with msg. */
-int td_cert_generate(const char *base, td_cert *out, char *msg, size_t msg_size);
+   neither of which may exist already. TD_OK or an error in err. */
+td_status td_cert_generate(const char *base, td_cert *out, td_error *err);
 
 /* A set of public keys (Z85): a directory of client certificates, like authorized_keys. */
 typedef struct {
@@ -39,8 +42,8 @@ typedef struct {
 } td_keyring;
 
 /* Load every NAME.key file in dir (other files are ignored). A malformed one fails the whole
-   load, naming it. 0 or -1 with msg. */
-int td_keyring_load(const char *dir, td_keyring *ring, char *msg, size_t msg_size);
+   load, naming it (ring is then empty). TD_OK or an error in err. */
+td_status td_keyring_load(const char *dir, td_keyring *ring, td_error *err);
 void td_keyring_free(td_keyring *ring);
 /* The index of the key (Z85) in the ring, or -1. */
 int td_keyring_find(const td_keyring *ring, const char *z85);

@@ -17,9 +17,10 @@ server_src = files(
   'observe.c',    # the ensemble's measurement and the steady estimate
 )
 # ZeroMQ certificates: the server, `tissued keygen` and tissuectl read and write them.
-keys_lib = static_library('tissued_keys', 'keys.c', dependencies : [zmq_dep])
+# Errors are td_error values (td_fail, in the engine library).
+keys_lib = static_library('tissued_keys', 'keys.c', dependencies : [zmq_dep, engine_dep])
 keys_dep = declare_dependency(link_with : keys_lib, include_directories : include_directories('.'),
-  dependencies : [zmq_dep])
+  dependencies : [zmq_dep, engine_dep])
 server_lib = static_library('tissued_server', server_src,
   include_directories : [inc, build_inc],
   dependencies : [ensemble_dep, steady_dep, scene_dep, engine_dep, h5_dep, cjson_dep, zmq_dep, m_dep, build_info_dep, keys_dep,

@@ -70,10 +70,9 @@ bool srv_endpoint_is_local(const char *ep)
 /* CURVE keys, or loopback only, or an explicit --insecure. */
 static td_status setup_auth(td_server *srv, const td_server_config *cfg, td_error *err)
 {
-    char msg[sizeof err->msg];
-    if (srv_auth_load(&srv->auth, cfg->curve_secret, cfg->controllers_dir, cfg->observers_dir, msg,
-                      sizeof msg) != 0)
-        return td_fail(err, TD_ERR_INVALID, "%s", msg);
+    td_status s = srv_auth_load(&srv->auth, cfg->curve_secret, cfg->controllers_dir, cfg->observers_dir, err);
+    if (s != TD_OK)
+        return s;
     if (!cfg->curve_secret && cfg->observers_dir)
         return td_fail(err, TD_ERR_INVALID, "--observers goes with --curve-secret and --controllers");
     srv->insecure = cfg->insecure;

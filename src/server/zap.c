@@ -10,25 +10,26 @@
 
 #define ZAP_MAX_FRAMES 16
 
-int srv_auth_load(srv_auth *a, const char *secret_file, const char *controllers_dir,
-                  const char *observers_dir, char *msg, size_t msg_size)
+td_status srv_auth_load(srv_auth *a, const char *secret_file, const char *controllers_dir,
+                        const char *observers_dir, td_error *err)
 {
     memset(a, 0, sizeof *a);
     if (!secret_file)
-        return 0;
-    if (!controllers_dir) {
-        snprintf(msg, msg_size, "--curve-secret needs --controllers DIR (the controllers' public "
-                                "NAME.key files)");
-        return -1;
-    }
-    if (td_cert_load(secret_file, true, &a->server, msg, msg_size) != 0 ||
-        td_keyring_load(controllers_dir, &a->controllers, msg, msg_size) != 0 ||
-        (observers_dir && td_keyring_load(observers_dir, &a->observers, msg, msg_size) != 0)) {
+        return TD_OK;
+    if (!controllers_dir)
+        return td_fail(err, TD_ERR_INVALID,
+                       "--curve-secret needs --controllers DIR (the controllers' public NAME.key files)");
+    td_status s = td_cert_load(secret_file, true, &a->server, err);
+    if (s == TD_OK)
+        s = td_keyring_load(controllers_dir, &a->controllers, err);
+    if (s == TD_OK && observers_dir)
+        s = td_keyring_load(observers_dir, &a->observers, err);
+    if (s != TD_OK) {
         srv_auth_free(a);
-        return -1;
+        return s;
     }
     a->curve = true;
-    return 0;
+    return TD_OK;
 }
 
 void srv_auth_free(srv_auth *a)

@@ -25,9 +25,10 @@ typedef struct {
     td_keyring controllers, observers;
 } srv_auth;
 
-/* Load the server's secret and the key directories (observers_dir may be NULL). */
-int srv_auth_load(srv_auth *a, const char *secret_file, const char *controllers_dir,
-                  const char *observers_dir, char *msg, size_t msg_size);
+/* Load the server's secret and the key directories (observers_dir may be NULL); no
+   secret_file: no authentication. TD_OK, or an error in err (a is then empty). */
+td_status srv_auth_load(srv_auth *a, const char *secret_file, const char *controllers_dir,
+                        const char *observers_dir, td_error *err);
 void srv_auth_free(srv_auth *a);
 
 /* The decision on one ZAP request, from its frames (pure: the fuzz target calls it). */

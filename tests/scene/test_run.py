@@ -274,6 +274,30 @@ def test_set_and_length_overrides():
     check(rc == 0 and [x["step"] for x in samples(out)] == [10, 50], f"--set protocol[0]: {out}")
 
 
+def test_edit_and_checkpoint_messages():
+    """The --set and checkpoint-section errors reach the user whole (exit 2, one line naming
+    the scene, the key and what is wrong; nothing on stdout). The segment a key path cannot
+    be read at is named: it printed '' before (the message had lost its argument)."""
+    p0 = '{"tissue": {"p0": 3.8}}'
+    for args, stdin, msg in (
+            (["--set", "tissue.p0[x]=1"], None, "default scene: --set tissue.p0[x]: 'p0[x]' is not a key "
+                                                "path like tissue.p0 or protocol[0].for.strain"),
+            (["--set", "tissue..p0=1"], None, "default scene: --set tissue..p0: '' is not a key path like "
+                                              "tissue.p0 or protocol[0].for.strain"),
+            (["--set", "tissue.p0.x=1", "-"], p0, "stdin: --set tissue.p0.x: the key above 'x' is not an object"),
+            (["--set", "k" * 300 + "=1"], None, "default scene: --set %s: the key path is too long" % ("k" * 200)),
+            (["-"], '{"checkpoint": 3}', "stdin: checkpoint: must be an object {file, every, minutes}"),
+            (["-"], '{"checkpoint": {"file": ""}}', "stdin: checkpoint.file: must be a non-empty string"),
+            (["-"], '{"checkpoint": {"every": -1}}', "stdin: checkpoint.every: must be a number >= 0"),
+            (["-"], '{"checkpoint": {"bogus": 1}}', "stdin: checkpoint.bogus: unknown key (known: file, every, "
+                                                    "minutes)"),
+            (["-"], '{"checkpoint": {"every": 5}}', "stdin: periodic checkpoints need a file (--checkpoint FILE "
+                                                    "or checkpoint.file)")):
+        rc, out, err = run(args, stdin=stdin)
+        check(rc == 2 and err == "tissued run: %s\n" % msg and out == "",
+              f"{args} {stdin}: exit {rc}, {err!r}, expected {msg!r}")
+
+
 def run_in_pty(args):
     """Run tissued with stderr on a pseudo-terminal; returns (exit status, what the terminal got)."""
     import pty
@@ -356,7 +380,8 @@ def test_interrupt():
 
 
 for t in [test_usage, test_params_json, test_write_error, test_interrupt, test_bad_scenes, test_determinism, test_threads, test_sample_fields_and_boundaries,
-          test_blowup, test_blowup_names_p0, test_set_and_length_overrides, test_progress_line_on_a_terminal,
+          test_blowup, test_blowup_names_p0, test_set_and_length_overrides, test_edit_and_checkpoint_messages,
+          test_progress_line_on_a_terminal,
           test_example_scenes]:
     t()
 if failures:

@@ -72,13 +72,14 @@ if ! ./fuzz_server -max_total_time="$seconds" -max_len=4096 -timeout=10 -rss_lim
 fi
 grep -E "^stat::number_of_executed_units|^#[0-9]+.*DONE" "$work/fuzz.log" | tail -n 2 || true
 
-# The ZAP handler's decision (src/server/zap.c): a third of the time again.
+# The ZAP handler's decision (src/server/zap.c): a third of the time again. The key loaders'
+# errors are td_error values (td_fail: src/engine/params.c).
 echo "fuzz_short: building the ZAP target"
 "$CLANG" -std=c17 -g -O1 -D_POSIX_C_SOURCE=200809L -DTISSUED_LIBFUZZER \
     -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
-    -I"$root/src/server" "$root/src/server/zap.c" "$root/src/server/keys.c" \
-    "$root/src/server/log.c" "$here/fuzz_zap.c" \
-    $(pkg-config --cflags --libs libzmq) -o "$work/fuzz_zap"
+    -I"$root/include" -I"$root/src/server" "$root/src/server/zap.c" "$root/src/server/keys.c" \
+    "$root/src/server/log.c" "$root/src/engine/params.c" "$here/fuzz_zap.c" \
+    $(pkg-config --cflags --libs libzmq) -lm -o "$work/fuzz_zap"
 mkdir -p "$work/corpus_zap"
 cp "$here"/fuzz_corpus_zap/* "$work/corpus_zap/"
 if ! ./fuzz_zap -max_total_time=$(( (seconds + 2) / 3 )) -max_len=1024 -timeout=10 \

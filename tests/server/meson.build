@@ -11,6 +11,7 @@ server_tests = [
   ['server_protocol_doc', 'test_protocol_doc.py', 60],
   ['server_promises', 'test_promises.py', 60],
   ['server_security', 'test_security.py', 90],  # CURVE keys and roles (issue 13)
+  ['server_key_errors', 'test_key_errors.py', 60],  # a bad key file's message, word for word
   ['server_responsive', 'test_responsive.py', 90],  # reset off the loop (issue 13)
   ['server_threads', 'test_threads.py', 60],  # --threads (issue 12)
   ['server_gen_tables', 'test_gen_tables.py', 60],  # command specs -> table, schemas, doc
