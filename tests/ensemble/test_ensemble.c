@@ -653,7 +653,5 @@ int main(int argc, char **argv)
         fprintf(stderr, "unknown case '%s'\n", c);
         return 2;
     }
-    if (check_failures)
-        fprintf(stderr, "%d check(s) failed\n", check_failures);
-    return check_failures ? 1 : 0;
+    return check_summary("ensemble");
 }

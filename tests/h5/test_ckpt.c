@@ -459,7 +459,6 @@ int main(int argc, char **argv)
     else
         fprintf(stderr, "unknown test '%s'\n", argv[1]);
     test_dir_remove();
-    if (check_failures)
-        fprintf(stderr, "%d failures\n", check_failures);
-    return rc ? rc : check_failures ? 1 : 0;
+    int s = check_summary("checkpoint");
+    return rc ? rc : s;
 }

@@ -136,10 +136,5 @@ int main(void)
     test_values(1);
     test_values(2);
     test_dir_remove();
-    if (check_failures) {
-        fprintf(stderr, "%d check(s) failed\n", check_failures);
-        return 1;
-    }
-    printf("recorder quantities: all checks passed\n");
-    return 0;
+    return check_summary("recorder quantities");
 }

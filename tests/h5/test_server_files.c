@@ -201,7 +201,5 @@ int main(void)
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", root);
     if (system(cmd) != 0)
         fprintf(stderr, "could not remove %s\n", root);
-    if (check_failures)
-        fprintf(stderr, "%d failures\n", check_failures);
-    return check_failures ? 1 : 0;
+    return check_summary("server files");
 }

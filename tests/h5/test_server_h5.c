@@ -248,7 +248,5 @@ int main(void)
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
     if (system(cmd) != 0)
         fprintf(stderr, "cleanup failed\n");
-    if (check_failures)
-        fprintf(stderr, "%d failures\n", check_failures);
-    return check_failures ? 1 : 0;
+    return check_summary("server h5");
 }

@@ -433,10 +433,6 @@ int main(void)
     test_table_covers_params();
     test_table_matches_engine();
     test_param_json();
-    if (check_failures) {
-        fprintf(stderr, "%d check(s) failed\n", check_failures);
-        return 1;
-    }
-    printf("scene parse: all checks passed (%zu bad scenes rejected)\n", sizeof bad / sizeof bad[0]);
-    return 0;
+    printf("scene parse: %zu bad scenes tried\n", sizeof bad / sizeof bad[0]);
+    return check_summary("scene parse");
 }

@@ -279,10 +279,5 @@ int main(void)
     test_live_change();
     test_strain_zero_rate_live();
     test_protocol_json();
-    if (check_failures) {
-        fprintf(stderr, "%d check(s) failed\n", check_failures);
-        return 1;
-    }
-    printf("protocol: all checks passed\n");
-    return 0;
+    return check_summary("protocol");
 }

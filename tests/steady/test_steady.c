@@ -539,7 +539,5 @@ int main(int argc, char **argv)
         fprintf(stderr, "no test named %s\n", argv[1]);
         return 2;
     }
-    if (check_failures)
-        fprintf(stderr, "%d check(s) failed\n", check_failures);
-    return check_failures ? 1 : 0;
+    return check_summary("steady");
 }
