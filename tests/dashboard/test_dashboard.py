@@ -10,7 +10,6 @@ import os
 import shutil
 import sys
 import tempfile
-import threading
 import time
 
 import pytest
@@ -90,33 +89,24 @@ def env():
     gw = Gateway(srv.control, extra_args=["--status-hz", "5", "--nice", "0", "--cpu-headroom", "0"])
     browsers = []
     e = {"srv": srv, "gw": gw, "tmp": tmp, "browsers": browsers}
-    second = {}
+    def second():
+        # started by the test that needs it, not beside the others' waits (a Chromium
+        # starting takes seconds of CPU: on a loaded machine the first page's frames
+        # ran out of their bound while one started in the background)
+        if "second_d" not in e:
+            e["second_d"] = chromium(tmp)
+            browsers.append(e["second_d"])
+        return e["second_d"]
 
-    def start_second():
-        try:
-            second["d"] = chromium(tmp)
-        except Exception as ex:  # reported by the test that needs it
-            second["error"] = ex
-
-    # Both browsers start here, side by side, before any test waits on a page: a Chromium
-    # starting during the first tests took the CPU their pages needed to draw (on a loaded
-    # machine 'three snapshot frames drawn' ran out of its bound).
-    t = threading.Thread(target=start_second)
     try:
-        t.start()
         gw.start()
         browsers.append(chromium(tmp))
-        t.join()
         browsers[0].get(gw.url)
         e["d"] = browsers[0]
         e["c"] = Client(srv.control, timeout=10)
-        e["second"] = lambda: second.get("d") or second["error"]
+        e["second"] = second
         yield e
     finally:
-        if t.ident is not None:
-            t.join()
-            if "d" in second:
-                browsers.append(second["d"])
         if "c" in e:
             e["c"].close()
         for b in browsers:
@@ -265,8 +255,6 @@ def test_pause_step_resume(env):
 def test_second_browser_sees_the_same_state(env):
     d, c = env["d"], env["c"]
     d2 = env["second"]()
-    if isinstance(d2, Exception):
-        raise d2
     d2.get(env["gw"].url)
     st2 = until(d2, lambda s: s["framesDrawn"] >= 1 and s["samples"] > 0, "the second browser draws")
     assert st2["cellsDrawn"] == 36
@@ -387,3 +375,23 @@ def test_reconnects_after_server_restart(env):
     until(d, lambda s: s["frameStep"] is not None and s["frameStep"] <= step + 10 ** 6 and s["framesDrawn"] > 0
           and s["samples"] > 0 and d.execute_script("return dashboard.cols.step[0]") < step,
           "the new server's frames and samples")
+
+
+# One meson test per group (tests/dashboard/meson.build: DASHBOARD_GROUP), each with its own
+# server, gateway and browser, so that no single time bound covers every browser test (on a
+# machine loaded to 40, all eleven in one took more than its 600 s). Without the variable:
+# all, in file order. Every test is in exactly one group.
+GROUPS = {
+    "view": ("test_tissue_drawn_from_snapshots", "test_stress_plot_grows_with_the_servers_samples",
+             "test_a_slow_page_gets_fewer_frames_and_the_server_builds_only_those",
+             "test_error_band_only_when_samples_carry_sxy_se"),
+    "controls": ("test_typed_value_and_slider_reach_the_server", "test_invalid_values_show_the_servers_words",
+                 "test_pause_step_resume", "test_protocol_record_checkpoint"),
+    "restarts": ("test_second_browser_sees_the_same_state", "test_reconnects_after_gateway_restart",
+                 "test_reconnects_after_server_restart"),
+}
+_ALL = sorted(n for n in list(globals()) if n.startswith("test_"))
+assert sorted(n for g in GROUPS.values() for n in g) == _ALL, "a test in no group, or in two"
+if os.environ.get("DASHBOARD_GROUP"):
+    for _n in set(_ALL) - set(GROUPS[os.environ["DASHBOARD_GROUP"]]):
+        del globals()[_n]
