@@ -139,19 +139,24 @@ def main():
     print("machine: %d CPUs, load average %.2f %.2f %.2f at start; this process's policy %s"
           % ((ncpu,) + os.getloadavg() + ({os.SCHED_OTHER: "SCHED_OTHER", os.SCHED_FIFO: "SCHED_FIFO"}
                                          .get(os.sched_getscheduler(0), str(os.sched_getscheduler(0))),)))
+    everything = set(range(ncpu))
+    if args.layout != "shared":
+        # before this process's ZeroMQ context exists, so that its I/O thread (which reads
+        # the subscriber's messages) inherits it; the server is pinned once started
+        os.sched_setaffinity(0, everything - {0})
     srv = Server(args.tissued, args.cells, tmp)
     try:
         pid = srv.proc.pid
         if args.server_policy == "other":
             for t in os.listdir("/proc/%d/task" % pid):
                 os.sched_setscheduler(int(t), os.SCHED_OTHER, os.sched_param(0))
-        everything = set(range(ncpu))
         if args.layout == "split":
             pin([pid], {0})
-            os.sched_setaffinity(0, everything - {0})
         elif args.layout == "split-io":
             pin_sim_thread(pid, {0}, everything - {0})
-            os.sched_setaffinity(0, everything - {0})
+        print("affinity: server threads %s; this process's threads %s" % (
+            sorted({tuple(sorted(os.sched_getaffinity(int(t)))) for t in os.listdir("/proc/%d/task" % pid)}),
+            sorted({tuple(sorted(os.sched_getaffinity(int(t)))) for t in os.listdir("/proc/self/task")})))
         srv.call("stream", {"topic": "stress", "every_steps": args.every})
         srv.call("stream", {"topic": "snapshot", "enabled": False})
         srv.call("resume")

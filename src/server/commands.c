@@ -88,9 +88,7 @@ static int cmd_hello(td_server *srv, const cJSON *params, const srv_call *call, 
     cJSON *ep = cJSON_AddObjectToObject(r, "endpoints");
     cJSON_AddStringToObject(ep, "control", srv->control_ep[0] ? srv->control_ep : srv->control_ep_cfg);
     cJSON_AddStringToObject(ep, "stream", srv->stream_ep[0] ? srv->stream_ep : srv->stream_ep_cfg);
-    cJSON *topics = cJSON_AddArrayToObject(r, "topics");
-    for (int i = 0; i < SRV_N_TOPICS; i++)
-        cJSON_AddItemToArray(topics, cJSON_CreateString(srv->topics[i].name));
+    cJSON_AddItemToObject(r, "topics", srv_topic_names_json(srv));
     cJSON *cmds = cJSON_AddArrayToObject(r, "commands");
     int n;
     const srv_command *t = srv_command_table(&n);
@@ -199,9 +197,7 @@ static int cmd_help(td_server *srv, const cJSON *params, const srv_call *call, c
         for (int i = 0; i < n; i++)
             cJSON_AddItemToArray(cmds, command_json(&t[i]));
         cJSON_AddItemToObject(r, "parameters", parameters_json());
-        cJSON *topics = cJSON_AddArrayToObject(r, "topics");
-        for (int i = 0; i < SRV_N_TOPICS; i++)
-            cJSON_AddItemToArray(topics, cJSON_CreateString(srv->topics[i].name));
+        cJSON_AddItemToObject(r, "topics", srv_topic_names_json(srv));
         cJSON_AddItemToObject(r, "error_codes", error_codes_json());
     }
     *result = r;
@@ -797,6 +793,7 @@ static int cmd_stream(td_server *srv, const cJSON *params, const srv_call *call,
         cJSON_AddItemToObject(topics, srv->topics[i].name, srv_topic_json(&srv->topics[i]));
     cJSON_AddNumberToObject(cJSON_GetObjectItemCaseSensitive(topics, "snapshot"), "replica",
                             srv_snapshot_replica(srv));
+    cJSON_AddItemToObject(topics, "batch", srv_batch_json(srv)); /* per-subscriber streams */
     srv_add_state(r, srv);
     *result = r;
     return 0;

@@ -112,11 +112,28 @@ typedef struct {
     char *text;
 } srv_queued;
 
+/* Stress rows for a subscriber that asked for them in batches (streams.c): one message a
+   batch, sent when its oldest row has waited interval_ms, when it reaches
+   SRV_STREAM_BATCH_BYTES, and at once while paused. interval_ms 0: not a batch stream. */
+#define SRV_STREAM_BATCH_BYTES (32 << 10)
+typedef struct {
+    int interval_ms;
+    int64_t keep;      /* every keep-th stress sample becomes a row */
+    int64_t samples;   /* stress samples since the stream began */
+    uint64_t seq;      /* messages sent */
+    uint64_t rows_sent;
+    char *rows;        /* the waiting rows, comma-separated */
+    size_t len, cap;
+    int n_rows;
+    double since;      /* monotonic time of the oldest waiting row */
+} srv_batch;
+
 /* One XPUB subscription prefix and how many subscribers hold it. */
 typedef struct {
     char *prefix;
     size_t len;
     int count;
+    srv_batch batch; /* a prefix of the form batch:<ms>ms:<k>x is also a batch stream */
 } srv_subscription;
 
 
@@ -162,6 +179,7 @@ struct td_server {
     srv_topic topics[SRV_N_TOPICS];
     srv_subscription *subs;
     int n_subs;
+    int n_batch; /* subscriptions that are batch streams (they make the stress rows wanted) */
     srv_queued queue[SRV_STREAM_QUEUE_MAX];
     int n_queued;
     int stream_hwm;      /* the stream socket's ZMQ_SNDHWM now (see SRV_STREAM_SNAPSHOT_BYTES) */

@@ -30,5 +30,10 @@ void srv_streams_subscription(struct td_server *srv, const unsigned char *msg, s
 srv_topic *srv_topic_find(struct td_server *srv, const char *name);
 cJSON *srv_topic_json(const srv_topic *t);
 cJSON *srv_sequences_json(const struct td_server *srv);
+/* hello's and help's "topics": the topic names, and "batch" (the batch streams). */
+cJSON *srv_topic_names_json(const struct td_server *srv);
+/* The stream reply's "batch": the subscription form, its fields (min, max, doc) and the
+   batch streams now open (topic, subscribers, interval_ms, keep, seq, rows sent). */
+cJSON *srv_batch_json(const struct td_server *srv);
 
 #endif

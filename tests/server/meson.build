@@ -6,6 +6,7 @@ server_tests = [
   ['server_commands', 'test_commands.py', 60],
   ['server_bad_input', 'test_bad_input.py', 60],
   ['server_streams', 'test_streams.py', 60],
+  ['server_batch', 'test_batch.py', 60],  # stress rows in batches for subscribers that ask (issue 14)
   ['server_physics', 'test_physics.py', 60],
   ['server_lifecycle', 'test_lifecycle.py', 60],
   ['server_protocol_doc', 'test_protocol_doc.py', 60],

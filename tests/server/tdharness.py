@@ -260,6 +260,12 @@ class Client:
         return rep["error"]
 
 
+def stream_schema(topic):
+    """The schema of a stream message: streams/<topic>.json; a batch stream's topic frame is
+    its subscription, batch:<interval>ms:<keep>x."""
+    return "streams/%s.json" % topic.split(":")[0]
+
+
 class Subscriber:
     def __init__(self, server, topics, rcvhwm=None):
         self.sock = server.ctx.socket(zmq.SUB)
@@ -277,7 +283,7 @@ class Subscriber:
         frames = self.sock.recv_multipart()
         topic = frames[0].decode()
         header = json.loads(frames[1])
-        SCHEMAS.validate("streams/%s.json" % topic, header)
+        SCHEMAS.validate(stream_schema(topic), header)
         assert header["topic"] == topic
         return topic, header, frames[2:]
 

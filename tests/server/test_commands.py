@@ -17,7 +17,7 @@ def test_hello_help():
         r = c.ok("hello")
         assert r["server"] == "tissued" and r["protocol_version"] == "1.0"
         assert r["endpoints"]["control"] == s.control and r["endpoints"]["stream"] == s.stream
-        assert set(r["topics"]) == {"stress", "snapshot", "event", "frame"}
+        assert set(r["topics"]) == {"stress", "snapshot", "event", "frame", "batch"}
         for t in r["topics"]:  # topic names are not prefixes of one another
             assert not any(o != t and o.startswith(t) for o in r["topics"])
         expected = {"hello", "help", "status", "get", "set", "pause", "resume", "step", "run_until",

@@ -39,9 +39,9 @@ def test_examples_validate():
     topics = set()
     for b in blocks("stream"):
         topic, header = b.split("\n", 1)
-        h.SCHEMAS.validate("streams/%s.json" % topic, json.loads(header))
-        topics.add(topic)
-    assert topics == {"stress", "snapshot", "event", "frame"}
+        h.SCHEMAS.validate(h.stream_schema(topic), json.loads(header))
+        topics.add(topic.split(":")[0])
+    assert topics == {"stress", "snapshot", "event", "frame", "batch"}
 
 
 def test_event_types():
