@@ -585,9 +585,10 @@ char *srv_process(td_server *srv, const srv_peer *peer, const char *buf, size_t 
         cJSON_Delete(doc);
         double now = srv_now();
         if (now - srv->ratelog_window >= 1.0) {
-            srv_log(&srv->log, TD_LOG_WARN, "rate limit: %s sends faster than %g requests a second "
-                    "(%d refusals in the last second)", peer->who[0] ? peer->who : "a client",
-                    srv->peer_rate, srv->ratelog_count + 1);
+            int refused = srv->ratelog_count + 1;
+            srv_log(&srv->log, TD_LOG_WARN, "rate limit: %s sends faster than %g request%s a second "
+                    "(%d refusal%s in the last second)", peer->who[0] ? peer->who : "a client",
+                    srv->peer_rate, srv->peer_rate == 1 ? "" : "s", refused, refused == 1 ? "" : "s");
             srv->ratelog_window = now;
             srv->ratelog_count = 0;
         } else {

@@ -186,8 +186,9 @@ def test_rate_limit_per_connection():
         most = int((BURST + RATE * elapsed) // SIZE)
         assert BURST // SIZE <= served <= most and served + limited == N, (served, limited, elapsed)
         assert "fixed" in other.ok("status")
-        assert re.search(r"WARN\s+rate limit: fd \d+ sends faster than %g requests a second" % RATE,
-                         s.log())
+        # at a rate of 1, "1 request a second" (not "1 requests"), and "1 refusal" when one
+        assert re.search(r"WARN\s+rate limit: fd \d+ sends faster than 1 request a second "
+                         r"\((1 refusal|([02-9]|\d\d+) refusals) in the last second\)", s.log()), s.log()
         print("flood: %d batches served, %d refused in %.1f s" % (served, limited, elapsed))
 
 if __name__ == "__main__":
