@@ -1,6 +1,6 @@
 /*
  * tissued serve [--scene F] [--control EP] [--stream EP] [--paused] [--log-level L] [--slice-ms MS]
- *               [--peer-rate R] [--peer-burst B] ...
+ *               [--threads N] [--peer-rate R] [--peer-burst B] ... (usage() below lists them all)
  *
  * Starts the steering daemon (src/server). SIGINT and SIGTERM only set a
  * flag; the loop stops at a step boundary, closes its sockets and exits 0.
@@ -27,7 +27,9 @@ static void usage(FILE *out)
     fprintf(out,
             "usage: tissued serve [--scene FILE] [--control ENDPOINT] [--stream ENDPOINT]\n"
             "                     [--paused] [--log-level debug|info|warn|error] [--slice-ms MS]\n"
-            "                     [--threads N] [--peer-rate R] [--peer-burst B]\n"
+            "                     [--threads N] [--peer-rate R] [--peer-burst B] [--data-dir DIR]\n"
+            "                     [--curve-secret F] [--controllers DIR] [--observers DIR]\n"
+            "                     [--insecure]\n"
             "  --scene FILE       scene to build (default: the built-in default scene)\n"
             "  --control ENDPOINT JSON-RPC 2.0 commands, ROUTER (default %s)\n"
             "  --stream ENDPOINT  stress/snapshot/event streams, XPUB (default %s)\n"

@@ -5,6 +5,7 @@ and the documented error codes and commands are the server's. The command specs
 import json
 import os
 import re
+import subprocess
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -201,6 +202,26 @@ def test_dispatcher_enforces_specs():
         assert st["step"] == step0 and st["state"] == "paused", st
 
 
+def test_usage_is_serve_help():
+    """The usage block at the top of this document is `tissued serve --help`'s synopsis, and
+    that synopsis names every option the help describes (with the same argument)."""
+    out = subprocess.run([h.tissued_binary(), "serve", "--help"], capture_output=True, text=True,
+                         timeout=h.scaled(30))
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert lines[0].startswith("usage: tissued serve "), lines[0]
+    n = next(i for i, l in enumerate(lines) if l.startswith("  --"))
+    synopsis = re.findall(r"\[([^\]]+)\]", " ".join(lines[:n]))
+    described = [m.group(1) + (" " + m.group(2) if m.group(2) else "")
+                 for m in (re.match(r"  (--[\w-]+)(?: ([A-Z]+))?", l) for l in lines[n:]) if m]
+    for opt in described:  # "--log-level debug|info|..." is described as "--log-level"
+        assert any(g == opt or g.startswith(opt + " ") for g in synopsis), \
+            "tissued serve --help describes %s but its synopsis leaves it out" % opt
+    m = re.search(r"^```\n(tissued serve .*?)^```", open(DOC, encoding="utf-8").read(), re.S | re.M)
+    assert m, "PROTOCOL.md has no usage block of tissued serve"
+    assert re.findall(r"\[([^\]]+)\]", m.group(1)) == synopsis, (m.group(1), synopsis)
+
+
 if __name__ == "__main__":
     h.run_tests([test_examples_validate, test_event_types, test_doc_matches_server,
-                 test_help_is_the_specs, test_dispatcher_enforces_specs])
+                 test_help_is_the_specs, test_dispatcher_enforces_specs, test_usage_is_serve_help])
