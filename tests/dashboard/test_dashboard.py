@@ -121,7 +121,11 @@ def test_tissue_drawn_from_snapshots(env):
     n_cells = c.status()["fixed"]["n_cells"]
     st = until(d, lambda s: s["framesDrawn"] >= 3, "three snapshot frames drawn")
     assert st["cellsDrawn"] == st["frameCells"] == n_cells == 36
-    assert st["framesMode"] == "frame"  # this server's frame topic (test_gateway_old_server: without)
+    # this server's frame topic and batch streams (test_gateway_old_server: without): the
+    # page has stress rows, and the server published not one plain stress message
+    assert (st["framesMode"], st["stressMode"]) == ("frame", "batch")
+    until(d, lambda s: s["samples"] > 0, "stress rows on the page")
+    assert c.status()["sequences"]["stress"] == 0
     # a frame of the running server (the frame topic: at the step it was asked for, off the
     # snapshot cadence), not ahead of it, and newer than the first
     first = st["frameStep"]

@@ -60,3 +60,17 @@ def test_host_cpu_reads_proc_stat():
     a = gw.host_cpu()
     assert a is not None and 0 <= a[0] <= a[1]
 
+def test_stress_stride_keeps_about_the_cap_and_does_not_flap():
+    assert gw.stress_stride(1500, 200) == 8  # 187 rows/s kept
+    assert gw.stress_stride(150, 200) == 1 and gw.stress_stride(1500, 0) == 1  # 0: all
+    # at a boundary the stride holds: down only once half of it keeps under 0.7 of the cap
+    assert gw.stress_stride(1000, 200, 8) == 8      # 125/s; at 4 it would be 250/s
+    assert gw.stress_stride(500, 200, 8) == 4       # 62/s at 8; 125/s at 4
+    assert gw.stress_stride(1700, 200, 8) == 16     # over the cap: up at once
+    assert gw.stress_stride(0, 200, 8) == 1         # a paused server: all of what comes
+
+
+def test_batch_topic_is_the_servers_form():
+    # PROTOCOL.md: exactly batch:<ms>ms:<k>x, plain decimals
+    assert gw.batch_topic(8) == b"batch:50ms:8x"
+    assert gw.batch_topic(1, 200) == b"batch:200ms:1x"

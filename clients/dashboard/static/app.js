@@ -13,7 +13,7 @@ const PLOT_MS = 200;        // the plots are redrawn at most this often
 const D = window.dashboard = {
   conn: {ws: "connecting", opened: 0, reconnects: 0, serverOk: null, note: ""},
   fields: [], cols: {}, seen: 0, stride: 1, kept: [], dropped: 0, status: null, params: {}, events: [],
-  lastReply: null, framesReceived: 0, framesSkipped: 0, lastFrameSeq: null,
+  lastReply: null, modes: {}, framesReceived: 0, framesSkipped: 0, lastFrameSeq: null,
   view: new TissueView($("tissue")),
   stressPlot: new Plot($("stress"), "strain \u03b3", "stress"),
   t1Plot: new Plot($("t1"), "strain \u03b3", "T1 / (cell \u00b7 time)"),
@@ -206,11 +206,15 @@ function settle(id) {
     if (id === undefined || input.dataset.pending === String(id)) delete input.dataset.pending;
 }
 
-function onFrames(mode, why) {
-  // the frame topic is the normal case; an older server's snapshot topic is worth a line
-  if (mode !== D.framesMode) logLine("frames: " + why, mode === "frame" ? "gateway" : "bad");
-  D.framesMode = mode;
-  $("server-line").textContent = "server " + D.gateway.endpoint + (mode === "frame" ? "" : " (frames: snapshot topic)");
+const NORMAL_MODES = {frames: "frame", stress: "batch"};  // what a current server gives
+
+function onMode(of, mode, why) {
+  // how the gateway gets frames and stress rows; an older server's way is marked
+  if (mode !== D.modes[of]) logLine(of + ": " + why, mode === NORMAL_MODES[of] ? "gateway" : "bad");
+  D.modes[of] = mode;
+  const old = Object.keys(NORMAL_MODES).filter(k => D.modes[k] && D.modes[k] !== NORMAL_MODES[k]);
+  $("server-line").textContent = "server " + D.gateway.endpoint +
+    (old.length ? " (older server: " + old.map(k => k + " by the " + (k === "frames" ? "snapshot" : "stress") + " topic").join(", ") + ")" : "");
 }
 
 function onMessage(m) {
@@ -230,12 +234,12 @@ function onMessage(m) {
       D.conn.serverOk = m.server_ok;
       if (m.status) onStatus(m.status);
       $("server-line").textContent = "server " + m.gateway.endpoint;
-      D.framesMode = null;  // the log was cleared: say it again
-      if (m.gateway.frames) onFrames(m.gateway.frames, m.gateway.frames_why);
+      D.modes = {};  // the log was cleared: say them again
+      for (const [of, v] of Object.entries(m.gateway.modes || {})) onMode(of, v.mode, v.why);
       showConn();
       break;
-    case "frames":  // which of the server's topics the gateway takes frames from
-      onFrames(m.mode, m.why);
+    case "mode":  // which of the server's topics the gateway takes frames or stress rows from
+      onMode(m.of, m.mode, m.why);
       break;
     case "status":
       if (m.back) note(m.restarted ? "server restarted \u2014 trace cleared" : "server answers again");
@@ -449,7 +453,7 @@ D.stats = () => ({
   frameCells: D.view.stats.nCells, maxExtent: D.view.stats.maxExtent, frameStep: D.view.stats.step,
   samples: D.cols.step ? D.cols.step.length : 0, received: D.seen, stride: D.stride,
   gatewayStride: D.gatewayStride || 1, fps: D.fps || null, fpsWhy: D.fpsWhy || null,
-  framesMode: D.framesMode || null,
+  framesMode: D.modes.frames || null, stressMode: D.modes.stress || null,
   plotDrawn: D.stressPlot.drawnPoints || 0,
   plotXmax: D.stressPlot.xmax === undefined ? null : D.stressPlot.xmax,
   lastStep: D.cols.step && D.cols.step.length ? D.cols.step[D.cols.step.length - 1] : null, plotPoints: D.stressPlot.points || 0,
