@@ -339,7 +339,8 @@ def main():
                         os.setpriority(os.PRIO_PROCESS, 0, args.server_nice + args.nice_pages)
                     pin([gw.proc.pid], gw_cpus)
                     if kind == "gw":  # the gateway alone: its stress subscription and status polls
-                        wait_for(lambda: c.status()["subscribers"]["stress"] >= 1, 30, "the gateway to subscribe")
+                        # (its event subscription: its stress rows may come by a batch stream)
+                        wait_for(lambda: c.status()["subscribers"]["event"] >= 1, 30, "the gateway to subscribe")
                         time.sleep(args.warmup / 2)
                         rate, cpu, snaps = window(c, args.seconds, groups)
                         r["gw"].append(rate)
