@@ -79,11 +79,15 @@ def test_batch_fewer_messages_same_rows():
 
 def test_batch_keep_and_interval_while_running():
     """Running freely: a batch:20ms:1x subscriber gets contiguous steps and seqs, in messages
-    sent as the interval passes (far below the byte bound, before any pause); a batch:20ms:3x
+    sent as the interval passes (far below the byte bound, before any pause: a 16-cell tissue
+    steps about 1.2 M times a second on this machine, so at stress every 500 steps a row of
+    ~1 KB came 50 times in 20 ms and the 32 KiB bound, not the interval, sent each message;
+    every 10000 steps it is 2 to 4 rows); a batch:20ms:3x
     one every third of the same rows; the stress topic itself, with no subscriber, is not
     published (its seq stays); unsubscribing ends a stream."""
+    EVERY = 10000
     with h.Server() as s:
-        c = paused(s, 500)
+        c = paused(s, EVERY)
         b1 = s.subscriber("batch:20ms:1x")
         b3 = s.subscriber("batch:20ms:3x")
         wait_streams(c, 2)
@@ -100,10 +104,10 @@ def test_batch_keep_and_interval_while_running():
         assert max(len(json.dumps(m[1])) for m in running) < 16 * 1024, [len(m[1]["rows"]) for m in running]
         assert [m[1]["seq"] for m in got] == list(range(1, len(got) + 1))
         steps = [r["step"] for m in got for r in m[1]["rows"]]
-        assert steps == list(range(steps[0], steps[0] + 500 * len(steps), 500)), steps[:20]
+        assert steps == list(range(steps[0], steps[0] + EVERY * len(steps), EVERY)), steps[:20]
         steps3 = [r["step"] for m in got3 for r in m[1]["rows"]]
         assert [m[1]["seq"] for m in got3] == list(range(1, len(got3) + 1))
-        assert len(steps3) >= 2 and steps3 == list(range(steps3[0], steps3[0] + 1500 * len(steps3), 1500)), steps3
+        assert len(steps3) >= 2 and steps3 == list(range(steps3[0], steps3[0] + 3 * EVERY * len(steps3), 3 * EVERY)), steps3
         assert set(steps3) <= set(steps), (steps3, steps)
         b3.close()
         wait_streams(c, 1)
