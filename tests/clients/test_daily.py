@@ -102,7 +102,11 @@ def test_client_still_usable_after_interrupt():
         # (the request may or may not have left before the socket closed: no claim on the goal)
         assert c.pause()["state"] == "paused"
         assert c.get("v")["params"]["v"] == pytest.approx(0.12)
-        assert waiters(c) == 0
+        # A wait that did reach the server is dropped when the server sees the old
+        # connection's close, which is not ordered with the new connection's requests:
+        # zmq_close hands the old socket to libzmq's reaper, so its TCP close can come after
+        # the new socket has connected and been answered. Wait for the drop (bounded).
+        wait_for(lambda: waiters(c) == 0, "the server to drop the interrupted call's waiter")
 
 
 class _SendThenInterrupt:
