@@ -173,9 +173,20 @@ def stale_wait_then_new_connection(probe, new_sends_first, routing_id, hello):
         return dropped, fd, wait_dropped(w), srv.log()
 
 
-def forced(probe, new_sends_first, routing_id=None, hello=False):
+def hello_read_late(log, fd):
+    """Whether the new connection's hello was read only after the stale request (which then
+    had its wait kept until that hello dropped it): the server read the stale request before
+    the slice, in the same turn as the watcher's status, ahead of the new handshake."""
+    return "a new connection on fd %d: the closed one's wait is dropped" % fd in log
+
+
+def forced(probe, new_sends_first, routing_id=None, hello=False, hello_read_first=False):
+    """hello_read_first: the ordering also needs the new connection's hello read before the
+    stale request (a try where it came after is retried)."""
     for attempt in range(ATTEMPTS):
         r = stale_wait_then_new_connection(probe, new_sends_first, routing_id, hello)
+        if r is not None and hello_read_first and hello_read_late(r[3], r[1]):
+            r = None
         if r is not None:
             if attempt:
                 print("(the ordering came about at try %d)" % (attempt + 1), flush=True)
@@ -201,7 +212,7 @@ def test_stale_request_read_after_the_new_connections_hello():
     """The other order: both connections said hello, the ROUTER reads one message of each in
     turn, so the new connection's hello is read before the stale request, which then comes
     from a connection older than its fd's owner: it runs, its wait is not kept."""
-    dropped, fd, _, log = forced(probe=True, new_sends_first=False, hello=True)
+    dropped, fd, _, log = forced(probe=True, new_sends_first=False, hello=True, hello_read_first=True)
     assert dropped, "the stale wait on fd %d was kept for the new connection" % fd
     assert "a request arrived from a closed connection (fd %d)" % fd in log, log
 
