@@ -141,7 +141,7 @@ int main(void)
     CHECK(td_sim_step(s, 2, &err) == TD_OK, "%s", err.msg);
     char mode[32];
     thp_mode(mode, sizeof mode);
-    printf("%s arrays (THP mode: %s)\n", check_failures ? "FAIL" : "ok", mode);
+    printf("arrays: THP mode %s\n", mode);
     td_sim_free(s);
-    return check_failures ? 1 : 0;
+    return check_summary("engine arrays");
 }

@@ -372,6 +372,5 @@ int main(int argc, char **argv)
         test_threads();
     if (!only || !strcmp(only, "avx2_path"))
         test_avx2_path();
-    printf("%s\n", check_failures ? "FAIL" : "ok");
-    return check_failures ? 1 : 0;
+    return check_summary("engine internal");
 }

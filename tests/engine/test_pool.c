@@ -339,6 +339,5 @@ int main(void)
     }
     test_steal();
     test_sleep();
-    printf("%s pool\n", check_failures ? "FAIL" : "ok");
-    return check_failures ? 1 : 0;
+    return check_summary("pool");
 }

@@ -186,5 +186,5 @@ int main(int argc, char **argv)
         fprintf(stderr, "no test named %s\n", argc > 1 ? argv[1] : "");
         return 2;
     }
-    return check_failures ? 1 : 0;
+    return check_summary("prepare_cancel");
 }

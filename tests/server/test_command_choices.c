@@ -85,10 +85,5 @@ int main(void)
           "an action without a branch: rc %d, code %d, %s", rc, err.code, err.message);
 
     td_server_free(srv);
-    if (check_failures) {
-        fprintf(stderr, "%d check(s) failed\n", check_failures);
-        return 1;
-    }
-    printf("command choices: all checks passed\n");
-    return 0;
+    return check_summary("command choices");
 }

@@ -209,10 +209,5 @@ int main(void)
     test_numbers();
     test_numbers_as_before();
     test_strings();
-    if (check_failures) {
-        fprintf(stderr, "test_jsonrpc: %d failure(s)\n", check_failures);
-        return 1;
-    }
-    printf("test_jsonrpc: ok\n");
-    return 0;
+    return check_summary("test_jsonrpc");
 }
