@@ -29,8 +29,13 @@
  *      [0, 0.6]): blocks not yet long against the correlation time leave neighbours
  *      correlated and the plain sd(y) / sqrt(k) short (its 2-error interval covered a
  *      known mean ~91 % of the time under AR(1) noise with blocks of 3 correlation times,
- *      ~94-95 % with the factor); and the slope's standard error from the residuals, d_b,
- *      with k - 2 dof;
+ *      ~94-95 % with the factor); and the slope's standard error from the residuals about
+ *      the line, d_b, with k - 2 dof, widened by the same factor with rho_d the lag-1
+ *      correlation of those residuals (of each replica's about its own line, pooled;
+ *      + 2/k for its bias about a line; clamped likewise): the slope weights the block
+ *      means smoothly, so the factor is the mean's to within a few % (docs/VALIDATION.md
+ *      2d); without it a known zero drift was covered 80 % of the time, not 95 %, with
+ *      blocks of 0.6 correlation times;
  *      from the replicas (R >= 2, exact for independent replicas whatever the correlation
  *      time): each replica's own window mean and slope; e_r = sd(means) / sqrt(R),
  *      d_r = sd(slopes) / sqrt(R), each with R - 1 dof;
@@ -40,10 +45,10 @@
  *      |drift| <= z x drift_err + rel_tol x scale   (no significant trend, or a tiny one)
  *      z x drift_err <= resolve x scale             (long enough to have seen a drift of
  *                                                    resolve x the mean: too noisy is not steady)
- *      |y_k - mean of the others| <= z_last x their sd x sqrt(1 + 1/(k-1))
- *                                                   (the newest block is not a jump: a jump
- *                                                    in the last block or two hides itself
- *                                                    from the line fit by its residual)
+ *      |y_j - mean of the others| <= z_end x their sd x sqrt(1 + 1/(k-1)) for the first
+ *      and the newest block j       (no transient left at the start, no jump at the end:
+ *                                    either hides itself from the line fit by its residual,
+ *                                    the more so as rho_d widens drift_err)
  *    The floor keeps the rule usable at a mean near zero (no shear), where Python's
  *    relative conditions never pass.
  * 4. Steady now (steady_now) = the window passes, and since the change the strain has moved
@@ -56,9 +61,8 @@
  *
  * Differences from the Python rule, on purpose: the window's blocks are the estimate's
  * (10 to 40 of them, a power-of-two number of samples each) rather than exactly 10; the
- * errors pool the replicas' spread with block averaging; the scale has a floor; the
- * newest block is checked; and minimum strain and time since the change replace "a
- * transient long enough".
+ * errors pool the replicas' spread with block averaging; the scale has a floor; and
+ * minimum strain and time since the change replace "a transient long enough".
  */
 #ifndef TISSUED_STEADY_H
 #define TISSUED_STEADY_H
@@ -71,7 +75,7 @@
 typedef struct {
     int min_blocks;     /* blocks in a tested window (>= 4); default 10 (Python's STEADY_BLOCKS) */
     double z;           /* default 2 (STEADY_Z) */
-    double z_last;      /* default 3: the newest block against the window's others */
+    double z_end;       /* default 3: the window's first and newest blocks, each against the others */
     double rel_tol;     /* default 0.02 (STEADY_REL_TOL) */
     double resolve;     /* default 0.5 (STEADY_RESOLVE) */
     double floor_frac;  /* default 0.25: scale floor as a fraction of the single-value sd */

@@ -44,7 +44,7 @@ void td_steady_config_default(td_steady_config *c)
     c->z = 2.0;
     c->rel_tol = 0.02;
     c->resolve = 0.5;
-    c->z_last = 3.0;
+    c->z_end = 3.0;
     c->floor_frac = 0.25;
     c->min_strain = 0.0;
     c->min_time = 0.0;
@@ -55,7 +55,7 @@ td_status td_steady_config_check(const td_steady_config *c, td_error *err)
     if (c->min_blocks < 4 || c->min_blocks > 1000)
         return td_fail(err, TD_ERR_INVALID, "steady: min_blocks %d is out of range [4, 1000]", c->min_blocks);
     struct { const char *name; double v; } nonneg[] = {
-        {"z", c->z}, {"z_last", c->z_last}, {"rel_tol", c->rel_tol}, {"resolve", c->resolve}, {"floor_frac", c->floor_frac},
+        {"z", c->z}, {"z_end", c->z_end}, {"rel_tol", c->rel_tol}, {"resolve", c->resolve}, {"floor_frac", c->floor_frac},
         {"min_strain", c->min_strain}, {"min_time", c->min_time}};
     for (size_t i = 0; i < sizeof nonneg / sizeof nonneg[0]; i++)
         if (!isfinite(nonneg[i].v) || nonneg[i].v < 0)
@@ -189,6 +189,56 @@ static double pooled(double v1, int dof1, double v2, int dof2)
     return ((double)dof1 * v1 + (double)dof2 * v2) / (double)(dof1 + dof2);
 }
 
+/* The factor (1 + rho) / (1 - rho) by which an AR(1) series' lag-1 correlation rho widens the
+   variance of a slowly weighted sum of it (a mean, a fitted slope): rho = num / den (the lag-1
+   sum over the squares, both about what was fitted) + bias, the estimator's bias for
+   uncorrelated values (1/k about a mean, 2/k about a line of k points), clamped to
+   [0, STEADY_RHO_MAX]. tissued_client.analysis.ar1_widening is the same. */
+static double ar1_widening(double num, double den, double bias)
+{
+    double rho = (den > 0 ? num / den : 0) + bias;
+    rho = rho < 0 ? 0 : (rho > STEADY_RHO_MAX ? STEADY_RHO_MAX : rho);
+    return (1 + rho) / (1 - rho);
+}
+
+/* Lag-1 and square sums of a series' residuals, added over the replicas. */
+typedef struct {
+    double num, den;
+} lag_sum;
+
+/* Adds to m the sums of the k block means sums[i * stride] / bs about mean, and to l those
+   about the line mean + slope x p_i (p_i the centred block position). */
+static void add_lags(const double *sums, size_t stride, int k, double bs, double mean, double slope, lag_sum *m,
+                     lag_sum *l)
+{
+    double prev = 0, lprev = 0;
+    for (int i = 0; i < k; i++) {
+        double y = sums[(size_t)i * stride] / bs - mean, ly = y - slope * ((i + 0.5) / k - 0.5);
+        m->den += y * y;
+        l->den += ly * ly;
+        if (i > 0) {
+            m->num += prev * y;
+            l->num += lprev * ly;
+        }
+        prev = y;
+        lprev = ly;
+    }
+}
+
+/* Block j of the window [d, nb) (whose block means sum to sum) against the window's others:
+   its deviation from their mean and the tolerance z_end x their sd x sqrt(1 + 1/(k-1)). */
+static void end_block(const td_steady *s, int d, int j, double sum, double *dev, double *tol)
+{
+    int k = s->nb - d;
+    double bs = (double)s->bs, yj = s->msum[j] / bs;
+    double om = (sum - yj) / (k - 1), ov = 0;
+    for (int i = d; i < s->nb; i++)
+        if (i != j)
+            ov += (s->msum[i] / bs - om) * (s->msum[i] / bs - om);
+    *dev = yj - om;
+    *tol = s->cfg.z_end * sqrt(ov / (k - 2) * (1.0 + 1.0 / (k - 1)));
+}
+
 /* The drift test on complete blocks [d, nb): fills e (blocks, mean, err, drift, drift_err)
    and returns whether the window passes (the span conditions are not part of it). */
 static bool window_test(const td_steady *s, int d, td_steady_estimate *e)
@@ -220,18 +270,16 @@ static bool window_test(const td_steady *s, int d, td_steady_estimate *e)
     /* Blocks not yet long against the correlation time leave neighbouring block means
        correlated, and sd(y) / sqrt(k) then falls short (the block-averaging plateau is not
        reached): with AR(1) noise of correlation time ~10 samples and 30 blocks of 128, the
-       2-error interval covered the true mean 90 % of the time. The lag-1 correlation of the
-       block means (pooled over the replicas about their own window means, +1/k for its
-       bias, clamped to [0, rho_max]) corrects it as for an AR(1) series of blocks. */
-    double lag_num = 0, lag_den = 0;
-    if (R == 1) {
-        for (int i = 0; i < k; i++) {
-            double y = s->msum[d + i] / bs - mean;
-            lag_den += y * y;
-            if (i + 1 < k)
-                lag_num += y * (s->msum[d + i + 1] / bs - mean);
-        }
-    }
+       2-error interval covered the true mean 90 % of the time. Both errors are widened as
+       for an AR(1) series of blocks (ar1_widening): the mean's by the lag-1 correlation of
+       the block means about their mean, the slope's by that of the residuals about the
+       fitted line (a real drift does not count as correlation there), each pooled over the
+       replicas about their own window mean or line. The slope is a sum of the block means
+       with weights p_i that change slowly, so the same factor holds for it as for the mean
+       to within a few % at 10 to 40 blocks (docs/VALIDATION.md 2d). */
+    lag_sum lm = {0, 0}, ll = {0, 0}; /* about the mean, about the line */
+    if (R == 1)
+        add_lags(s->msum + d, 1, k, bs, mean, slope, &lm, &ll);
     double er2 = 0, dr2 = 0;
     if (R >= 2) {
         /* each replica's window mean and slope, their spread (two-pass for accuracy) */
@@ -256,22 +304,14 @@ static bool window_test(const td_steady *s, int d, td_steady_estimate *e)
         for (int r = 0; r < R; r++) {
             vm += (mr[r] - mbar) * (mr[r] - mbar);
             vb += (br[r] - bbar) * (br[r] - bbar);
-            double prev = 0;
-            for (int i = 0; i < k; i++) {
-                double y = s->rsum[(size_t)(d + i) * (size_t)R + (size_t)r] / bs - mr[r];
-                lag_den += y * y;
-                if (i > 0)
-                    lag_num += prev * y;
-                prev = y;
-            }
+            add_lags(s->rsum + (size_t)d * (size_t)R + (size_t)r, (size_t)R, k, bs, mr[r], br[r], &lm, &ll);
         }
         free(mr);
         er2 = vm / (R - 1) / R;
         dr2 = vb / (R - 1) / R;
     }
-    double rho = (lag_den > 0 ? lag_num / lag_den : 0) + 1.0 / k;
-    rho = rho < 0 ? 0 : (rho > STEADY_RHO_MAX ? STEADY_RHO_MAX : rho);
-    eb2 *= (1 + rho) / (1 - rho);
+    eb2 *= ar1_widening(lm.num, lm.den, 1.0 / k);
+    db2 *= ar1_widening(ll.num, ll.den, 2.0 / k);
     double err = sqrt(pooled(eb2, k - 1, er2, R - 1));
     double drift_err = sqrt(pooled(db2, k - 2, dr2, R - 1));
     double n = (double)k * bs * R;
@@ -281,14 +321,14 @@ static bool window_test(const td_steady *s, int d, td_steady_estimate *e)
     double allowed = c->z * drift_err + c->rel_tol * scale;
     bool resolved = c->z * drift_err <= c->resolve * scale;
     bool flat = fabs(slope) <= allowed;
-    /* The newest block against the others: a jump in the last block or two inflates the
-       residuals enough to hide itself from the drift test, not from this. */
-    double om = (sum - s->msum[s->nb - 1] / bs) / (k - 1), ov = 0;
-    for (int i = d; i < s->nb - 1; i++)
-        ov += (s->msum[i] / bs - om) * (s->msum[i] / bs - om);
-    double last_dev = s->msum[s->nb - 1] / bs - om;
-    double last_tol = c->z_last * sqrt(ov / (k - 2) * (1.0 + 1.0 / (k - 1)));
-    bool last_ok = fabs(last_dev) <= last_tol;
+    /* The window's first and newest blocks, each against the others: a transient left at
+       the start, or a jump in the last block or two, inflates the residuals enough to hide
+       itself from the drift test (the more so as the residuals' correlation widens
+       drift_err), not from this. */
+    double first_dev, first_tol, last_dev, last_tol;
+    end_block(s, d, d, sum, &first_dev, &first_tol);
+    end_block(s, d, s->nb - 1, sum, &last_dev, &last_tol);
+    bool first_ok = fabs(first_dev) <= first_tol, last_ok = fabs(last_dev) <= last_tol;
     e->blocks = k;
     e->block_samples = s->bs;
     e->window_step = s->bstep[d];
@@ -305,10 +345,13 @@ static bool window_test(const td_steady *s, int d, td_steady_estimate *e)
     else if (!last_ok)
         snprintf(e->reason, sizeof e->reason, "the newest block is %.3g off the others' mean (allowed %.3g)",
                  last_dev, last_tol);
+    else if (!first_ok)
+        snprintf(e->reason, sizeof e->reason, "the window's first block is %.3g off the others' mean (allowed %.3g)",
+                 first_dev, first_tol);
     else
         snprintf(e->reason, sizeof e->reason, "drift %.3g +- %.3g across the window (allowed %.3g)", slope,
                  drift_err, allowed);
-    return resolved && flat && last_ok;
+    return resolved && flat && last_ok && first_ok;
 }
 
 /* Run the window search (steady_window's) over the complete blocks. */

@@ -21,13 +21,19 @@ def test_white_noise_is_steady():
 
 
 def test_correlated_noise_is_steady():
-    for seed in range(5):
-        rng = np.random.default_rng(100 + seed)
-        e = np.zeros(N)
-        for i in range(1, N):  # AR(1), correlation time ~50 samples
-            e[i] = 0.98 * e[i - 1] + 0.05 * rng.normal()
-        d = drift_test(1.0 + e)
-        assert d["steady"], d["reason"]
+    """AR(1) noise of coefficient 0.98 (correlation time ~100 samples, sd a quarter of the
+    mean), 400 fixed-seed series: drift_test calls the whole series steady in 90.25 % (a
+    false drift, a block at either end 3 sd off, or, with blocks of only 4 correlation times,
+    too noisy to tell: each the honest verdict now and then), and steady_window, which then
+    drops the start, finds a steady window in 99.75 %."""
+    rng = np.random.default_rng(5)
+    e = np.zeros((400, N))
+    w = 0.05 * rng.normal(size=(400, N))
+    for i in range(1, N):
+        e[:, i] = 0.98 * e[:, i - 1] + w[:, i]
+    whole = np.mean([drift_test(1.0 + row)["steady"] for row in e])
+    kept = np.mean([steady_window(1.0 + row)["steady"] for row in e])
+    assert whole >= 0.85 and kept >= 0.98, (whole, kept)
 
 
 def test_ramp_is_not_steady_and_its_drift_is_measured():
@@ -57,6 +63,22 @@ def test_relaxation_is_steady_after_its_transient():
         w = steady_window(x)
         assert w["steady"] and w["discarded"] >= 0.1
         assert w["mean"] == pytest.approx(1.0, abs=0.01)  # the plateau, not the transient
+
+
+def test_a_short_transient_is_dropped():
+    """A relaxation whose transient lies in the first block or two (time constant 100 or 200
+    samples, blocks of 400) leaves a residual about the line that hides it from the drift
+    test; the first-block check sees it, so steady_window drops it and keeps the plateau's
+    mean (1.0): within 0.2 % here; without the check (the line fit alone) the whole window
+    passed with the mean 2.6 % (tau 100) and 5.1 % (tau 200) low (the test fails on it)."""
+    t = np.arange(N)
+    for tau in (100.0, 200.0):
+        for seed in range(5):
+            x = 1.0 - np.exp(-t / tau) + 0.05 * np.random.default_rng(seed).normal(size=N)
+            w = steady_window(x)
+            assert w["steady"] and w["discarded"] >= 0.1, (tau, seed, w["reason"])
+            assert w["mean"] == pytest.approx(1.0, abs=0.002), (tau, seed, w["mean"])
+        assert "first block" in drift_test(x)["reason"]
 
 
 def test_too_noisy_to_tell_is_not_steady():
@@ -100,3 +122,25 @@ def test_error_covers_the_mean(phi, lo, hi):
         cover += abs(d["mean"] - c) <= 2 * d["err"]
     f = cover / trials
     assert lo <= f <= hi, "phi %g: 2-error coverage %.4f outside [%g, %g]" % (phi, f, lo, hi)
+
+
+@pytest.mark.parametrize("phi, lo, hi", [(0.99, 0.90, 0.96), (0.95, 0.915, 0.96), (0.0, 0.915, 0.96)])
+def test_drift_error_covers_zero_drift(phi, lo, hi):
+    """drift_test's drift_err is a standard error too: with no drift, |drift| <= 2 drift_err
+    as often as a 2-error interval of a slope with 8 degrees of freedom should (10 blocks:
+    91.95 % for the t distribution; the rule's z = 2 does not correct for it). 4000 samples,
+    fixed seed, 2000 trials (binomial sd 0.006). AR(1) noise of coefficient 0.99
+    (correlation time ~200 samples, blocks of 2): the plain slope error from the residuals
+    covered 87.95 %, widened by the residuals' lag-1 correlation (ar1_widening) 91.1 %;
+    coefficient 0.95: 90.85 % -> 93.1 %; white noise 91.75 % -> 93.75 %. The first two fail
+    on the plain error."""
+    rng = np.random.default_rng(4343)
+    trials = 2000
+    x = 0.03 + _ar1_trials(rng, trials, 4000, phi, 0.02)
+    cover = 0
+    for row in x:
+        d = drift_test(row)
+        assert d["n_blocks"] == 10 and d["drift_err"] > 0
+        cover += abs(d["drift"]) <= 2 * d["drift_err"]
+    f = cover / trials
+    assert lo <= f <= hi, "phi %g: 2-error drift coverage %.4f outside [%g, %g]" % (phi, f, lo, hi)

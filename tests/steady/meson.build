@@ -3,7 +3,8 @@ test_steady = executable('test_steady', 'test_steady.c',
   include_directories : test_inc,
   dependencies : [steady_dep])
 foreach t : ['constant', 'replicas', 'relaxation', 'exponential', 'ramp', 'step_change', 'minimum_span', 'zero_mean',
-             'window_mean', 'bad_input', 'sticky', 'coverage']
+             'window_mean', 'bad_input', 'sticky', 'coverage',
+             'drift_coverage', 'first_block']
   test('steady-' + t, test_steady, args : [t], suite : 'steady', timeout : 120)
 endforeach
 # The Python rule's errors against the C estimate's on the same series (the two share one

@@ -2,8 +2,8 @@
 server's (src/steady/steady.c) on the same numbers: for each series the C estimate's
 window (its start, block count and block length) is cut out and given to drift_test with
 that many blocks; mean, err, drift and drift_err must agree to rounding. The series cover
-white noise, correlated noise whose block means' lag-1 correlation is clamped (at 0 and at
-the maximum) and not, and a relaxation whose window starts late. Fixed seeds."""
+white noise, correlated noise whose block means' lag-1 correlation (about their mean for
+err, about the fitted line for drift_err) is clamped (at 0 and at the maximum) and not, and a relaxation whose window starts late. Fixed seeds."""
 import os
 import subprocess
 import sys
@@ -49,7 +49,7 @@ def cases():
 
 
 def test_python_errors_are_the_servers():
-    rhos, late = [], 0
+    rhos, drhos, late = [], [], 0
     for name, x in cases():
         c = c_estimate(x)
         assert c["samples"] == len(x) and c["blocks"] >= 10, (name, c)
@@ -60,8 +60,15 @@ def test_python_errors_are_the_servers():
         assert d["n_blocks"] == c["blocks"]
         for k in ("mean", "err", "drift", "drift_err"):
             assert d[k] == pytest.approx(c[k], rel=1e-9, abs=1e-15), (name, k, d[k], c[k])
-        rhos.append(analysis.block_error(w.reshape(c["blocks"], -1).mean(axis=1))[1])
+        blocks = w.reshape(c["blocks"], -1).mean(axis=1)
+        rhos.append(analysis.block_error(blocks)[1])
+        pos = (np.arange(c["blocks"]) + 0.5) / c["blocks"]
+        drhos.append(analysis.ar1_widening(blocks - np.polyval(np.polyfit(pos, blocks, 1), pos),
+                                           2.0 / c["blocks"])[1])
     # the cases reach both clamps and the unclamped middle, and a window that starts late
     assert min(rhos) == 0.0 and max(rhos) == analysis.BLOCK_RHO_MAX, rhos
     assert any(0.0 < r < analysis.BLOCK_RHO_MAX for r in rhos), rhos
+    # and so do the drift's (the residuals about the line), so its widening is compared too
+    assert min(drhos) == 0.0 and max(drhos) == analysis.BLOCK_RHO_MAX, drhos
+    assert any(0.0 < r < analysis.BLOCK_RHO_MAX for r in drhos), drhos
     assert late >= 1

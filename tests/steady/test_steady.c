@@ -118,43 +118,115 @@ static void test_constant(void)
     }
 }
 
-/* Coverage under strongly correlated noise, the case the plain block error got wrong: AR(1)
-   noise of coefficient 0.95 (correlation time ~ 39 samples) about a known mean, 4000 samples,
-   so the window's blocks (128 samples) are only ~3 correlation times long. The 2-error
-   interval must cover the mean in about 95 % of the trials: 93.5 % (R = 1) and 95.1 %
-   (R = 8) here, 90.9 % and 93.1 % before the block means' lag-1 correction; and the
-   correction must not widen the error of white noise much beyond 95 % (96.6 %). Fixed
-   seeds: the same numbers every run; the bounds are ~2-3 binomial sd. */
-static void test_coverage(void)
+/* One coverage case: trials series of 4000 samples of AR(1) noise (coefficient phi, sd 0.02)
+   about the mean 0.03 with no drift, R replicas, seed; the fractions of trials whose 2-error
+   intervals cover the known mean (mean2) and the known zero drift (drift2). whole: every
+   window passes (rel_tol, resolve and z_end out of reach), so the estimate is always the
+   first, whole window's, not the one the window search picked for passing. */
+static void coverage_trials(double phi, int R, int trials, uint64_t seed, bool whole, double *mean2,
+                            double *drift2)
 {
     const double c = 0.03, sigma = 0.02;
+    rng_state = seed;
+    int cover = 0, cover_d = 0;
+    double x[8];
+    for (int t = 0; t < trials; t++) {
+        td_steady *s = make(R, 0, 0);
+        if (whole) {
+            td_steady_config cfg = *td_steady_get_config(s);
+            cfg.rel_tol = cfg.resolve = cfg.z_end = 1e9;
+            td_error err = {0};
+            CHECK(td_steady_set_config(s, &cfg, &err) == TD_OK, "set_config: %s", err.msg);
+        }
+        noise nz;
+        noise_init(&nz, R, phi, sigma);
+        for (int64_t i = 0; i < 4000; i++)
+            feed(s, i, c, &nz, x);
+        td_steady_estimate e;
+        td_steady_get(s, &e);
+        CHECK(!whole || e.window_step == 0, "whole window: it starts at step %lld", (long long)e.window_step);
+        cover += fabs(e.sxy_mean - c) <= 2 * e.sxy_err;
+        cover_d += fabs(e.drift) <= 2 * e.drift_err;
+        free(nz.e);
+        td_steady_free(s);
+    }
+    *mean2 = (double)cover / trials;
+    *drift2 = (double)cover_d / trials;
+}
+
+/* Coverage of the mean's error under strongly correlated noise, the case the plain block
+   error got wrong: AR(1) noise of coefficient 0.95 (correlation time ~ 39 samples) about a
+   known mean, 4000 samples, so the window's blocks (128 samples) are only ~3 correlation
+   times long. On the whole window (whole: at 4000 samples this noise is at the edge of "too
+   noisy to tell", and with the drift's error widened too the window search reports the last
+   half in 38 % of the trials, not 15 %, whose fewer blocks cover at the t distribution's
+   ~92 %: this tests the error, not the search). The 2-error interval must cover the mean in
+   about 95 % of the trials: 94.4 % (R = 1) and 95.3 % (R = 8) here, 91.8 % and 93.3 % with
+   the plain sd / sqrt(k) (the test fails on it); and the correction must not widen the error
+   of white noise much beyond 95 % (96.6 %). Fixed seeds: the same numbers every run; the
+   bounds are ~2-3 binomial sd. */
+static void test_coverage(void)
+{
     struct { double phi; int R, trials; double lo, hi; } cases[] = {
         {0.95, 1, 2000, 0.925, 0.97}, {0.95, 8, 1000, 0.94, 0.97}, {0.0, 1, 1000, 0.93, 0.975}};
     for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
-        int R = cases[k].R, trials = cases[k].trials;
-        rng_state = 777 + k;
-        int cover = 0, cover1 = 0;
-        double x[8];
-        for (int t = 0; t < trials; t++) {
-            td_steady *s = make(R, 0, 0);
+        double f, fd;
+        coverage_trials(cases[k].phi, cases[k].R, cases[k].trials, 777 + k, true, &f, &fd);
+        printf("coverage phi %.2f R=%d: %.3f at 2 err (%d trials)\n", cases[k].phi, cases[k].R, f, cases[k].trials);
+        CHECK(f >= cases[k].lo && f <= cases[k].hi, "phi %.2f R=%d: the 2-error interval covers the mean in "
+              "%.3f of the trials, expected 0.95 (bounds [%.3f, %.3f])", cases[k].phi, cases[k].R, f, cases[k].lo,
+              cases[k].hi);
+    }
+}
+
+/* The drift's error likewise, on the whole window: no drift, so |drift| <= 2 drift_err in about
+   95 % of the trials. Widened by the residuals' lag-1 correlation: 95.6 % (phi 0.95, R = 1),
+   95.1 % (R = 8), 92.9 % (phi 0.99: blocks of 0.6 correlation times, rho_d at its clamp) and
+   94.9 % (white noise); with the plain residual error 93.4 %, 92.9 %, 80.3 % and 93.5 % (the
+   test fails on it at phi 0.99 and R = 8). */
+static void test_drift_coverage(void)
+{
+    struct { double phi; int R, trials; double lo, hi; } cases[] = {
+        {0.95, 1, 2000, 0.925, 0.97}, {0.95, 8, 1000, 0.93, 0.97}, {0.99, 1, 1000, 0.92, 0.97},
+        {0.0, 1, 1000, 0.93, 0.975}};
+    for (size_t k = 0; k < sizeof cases / sizeof cases[0]; k++) {
+        double f, fd;
+        coverage_trials(cases[k].phi, cases[k].R, cases[k].trials, 1777 + k, true, &f, &fd);
+        printf("drift coverage phi %.2f R=%d: %.3f at 2 drift_err (mean %.3f at 2 err, %d trials)\n", cases[k].phi,
+               cases[k].R, fd, f, cases[k].trials);
+        CHECK(fd >= cases[k].lo && fd <= cases[k].hi, "phi %.2f R=%d: the 2-error interval covers the zero drift "
+              "in %.3f of the trials, expected 0.95 (bounds [%.3f, %.3f])", cases[k].phi, cases[k].R, fd,
+              cases[k].lo, cases[k].hi);
+    }
+}
+
+/* A transient in the window's first block or two (R = 1, time constant 100 or 200 samples
+   against blocks of 128 to 256): its residual about the line widens drift_err and hides it
+   from the drift test; the first-block check sees it, so the window search starts after it
+   and the mean is the plateau's (1.0) within 0.2 % (0.15 % at most here). With the widening
+   but without the check the whole window passed, its mean 2.5 % (tau 100) and 5.0 % (tau 200)
+   low; before both, 0.7 to 0.85 % low at tau 200 (the test fails on both). */
+static void test_first_block(void)
+{
+    for (int tau = 100; tau <= 200; tau += 100)
+        for (int seed = 0; seed < 5; seed++) {
+            rng_state = 4000 + (uint64_t)seed;
+            td_steady *s = make(1, 0, 0);
             noise nz;
-            noise_init(&nz, R, cases[k].phi, sigma);
+            noise_init(&nz, 1, 0.0, 0.05);
+            double x[1];
             for (int64_t i = 0; i < 4000; i++)
-                feed(s, i, c, &nz, x);
+                feed(s, i, 1.0 - exp(-(double)i / tau), &nz, x);
             td_steady_estimate e;
             td_steady_get(s, &e);
-            cover += fabs(e.sxy_mean - c) <= 2 * e.sxy_err;
-            cover1 += fabs(e.sxy_mean - c) <= e.sxy_err;
+            printf("first block: tau %d seed %d: mean %.4f from step %lld, %s\n", tau, seed, e.sxy_mean,
+                   (long long)e.window_step, e.reason);
+            CHECK(e.steady_now && e.window_step > 0, "tau %d seed %d: %s", tau, seed, e.reason);
+            CHECK(fabs(e.sxy_mean - 1.0) <= 0.002, "tau %d seed %d: mean %.4f from step %lld, not the plateau's",
+                  tau, seed, e.sxy_mean, (long long)e.window_step);
             free(nz.e);
             td_steady_free(s);
         }
-        double f = (double)cover / trials, f1 = (double)cover1 / trials;
-        printf("coverage phi %.2f R=%d: %.3f at 2 err, %.3f at 1 err (%d trials)\n", cases[k].phi, R, f, f1,
-               trials);
-        CHECK(f >= cases[k].lo && f <= cases[k].hi, "phi %.2f R=%d: the 2-error interval covers the mean in "
-              "%.3f of the trials, expected 0.95 (bounds [%.3f, %.3f])", cases[k].phi, R, f, cases[k].lo,
-              cases[k].hi);
-    }
 }
 
 /* With replicas the error is the replicas' spread too: the estimate with R = 16 is about 4 times
@@ -527,7 +599,8 @@ int main(int argc, char **argv)
         {"step_change", test_step_change}, {"minimum_span", test_minimum_span},
         {"zero_mean", test_zero_mean},     {"window_mean", test_window_mean_exact},
         {"bad_input", test_bad_input},     {"sticky", test_sticky},
-        {"coverage", test_coverage},
+        {"coverage", test_coverage},       {"drift_coverage", test_drift_coverage},
+        {"first_block", test_first_block},
     };
     int ran = 0;
     for (size_t i = 0; i < sizeof tests / sizeof tests[0]; i++)

@@ -21,27 +21,39 @@ import numpy as np
 BLOCK_RHO_MAX = 0.6
 
 
+def ar1_widening(resid, bias):
+    """The factor (1 + rho) / (1 - rho) by which an AR(1) series' lag-1 correlation rho
+    widens the variance of a slowly weighted sum of it (a mean, a fitted slope), and rho:
+    the lag-1 correlation of resid (the values about what was fitted to them) + bias, the
+    estimator's bias for uncorrelated values (1/k about a mean, 2/k about a line of k
+    points), clamped to [0, BLOCK_RHO_MAX]. src/steady/steady.c's ar1_widening is the
+    same. Returns (factor, rho)."""
+    d = np.asarray(resid, dtype=np.float64)
+    den = float(np.sum(d * d))
+    rho = (float(np.sum(d[:-1] * d[1:])) / den if den > 0 else 0.0) + bias
+    rho = min(max(rho, 0.0), BLOCK_RHO_MAX)
+    return (1 + rho) / (1 - rho), rho
+
+
 def block_error(blocks):
     """Standard error of the mean of k block means, widened for their correlation.
 
     The plain sd(blocks) / sqrt(k) assumes independent block means; blocks not yet long
     against the correlation time leave neighbours correlated and that error short (under
     AR(1) noise with 10 blocks of ~10 correlation times its 2-error interval covered a known
-    mean 91 % of the time, not 95 %). As for an AR(1) series of blocks it is widened by
-    sqrt((1 + rho) / (1 - rho)), rho = the block means' lag-1 correlation about their mean,
-    + 1/k for its bias, clamped to [0, BLOCK_RHO_MAX]. The server's steady-state estimate
-    computes the same (src/steady/steady.c window_test; tests/steady/test_python_rule.py
-    checks the two agree on the same series). Returns (err, rho); err is nan with fewer
-    than 2 blocks."""
+    mean 91 % of the time, not 95 %). As for an AR(1) series of blocks the variance is
+    widened by (1 + rho) / (1 - rho), rho = the block means' lag-1 correlation about their
+    mean, + 1/k for its bias, clamped to [0, BLOCK_RHO_MAX] (ar1_widening). The server's
+    steady-state estimate computes the same (src/steady/steady.c window_test;
+    tests/steady/test_python_rule.py checks the two agree on the same series). Returns
+    (err, rho); err is nan with fewer than 2 blocks."""
     y = np.asarray(blocks, dtype=np.float64)
     k = len(y)
     if k < 2:
         return math.nan, math.nan
     d = y - y.mean()
-    den = float(np.sum(d * d))
-    rho = (float(np.sum(d[:-1] * d[1:])) / den if den > 0 else 0.0) + 1.0 / k
-    rho = min(max(rho, 0.0), BLOCK_RHO_MAX)
-    return math.sqrt(den / (k - 1) / k * (1 + rho) / (1 - rho)), rho
+    factor, rho = ar1_widening(d, 1.0 / k)
+    return math.sqrt(float(np.sum(d * d)) / (k - 1) / k * factor), rho
 
 
 def block_average(x, n_blocks=10):
@@ -221,25 +233,40 @@ STEADY_BLOCKS = 10
 STEADY_Z = 2.0
 STEADY_REL_TOL = 0.02
 STEADY_RESOLVE = 0.5
+STEADY_Z_END = 3.0
 
 
-def drift_test(x, n_blocks=STEADY_BLOCKS, z=STEADY_Z, rel_tol=STEADY_REL_TOL, resolve=STEADY_RESOLVE):
+def _end_block(blocks, j, z_end):
+    """Block j against the others: its deviation from their mean and the tolerance
+    z_end x their sd x sqrt(1 + 1/(k-1)) (src/steady/steady.c end_block)."""
+    others = np.delete(blocks, j)
+    k = len(blocks)
+    return float(blocks[j] - others.mean()), z_end * float(others.std(ddof=1)) * math.sqrt(1 + 1 / (k - 1))
+
+
+def drift_test(x, n_blocks=STEADY_BLOCKS, z=STEADY_Z, rel_tol=STEADY_REL_TOL, resolve=STEADY_RESOLVE,
+               z_end=STEADY_Z_END):
     """Is the series x (evenly spaced samples of one window) steady? A drift test on
     block means.
 
     The window is cut into n_blocks equal blocks; a straight line is fitted to the
     block means against the block's position, and drift = slope x window length is the
     change of the mean across the window, with its standard error from the scatter of
-    the block means about the line. The window is steady when
+    the block means about the line, widened by the lag-1 correlation of that scatter
+    (ar1_widening, + 2/k for its bias about a line), as the mean's error is by the block
+    means' (block_error) and as the server's estimate does. The window is steady when
 
         |drift| <= z * drift_err + rel_tol * |mean|   and   z * drift_err <= resolve * |mean|
 
     i.e. any trend is either not significant (z standard errors) or smaller than
     rel_tol of the mean, and the window is long enough to have seen a drift of
-    resolve (half) of the mean: a window too noisy to tell is not called steady. Block means, not samples, carry the errors because samples of
+    resolve (half) of the mean: a window too noisy to tell is not called steady; and
+    neither the first nor the last block is more than z_end x the others' sd off their
+    mean (x sqrt(1 + 1/(k-1))): a transient left at the start or a jump at the end hides
+    itself from the line fit by its residual, the more so as that residual's correlation
+    widens drift_err (as in the server's estimate). Block means, not samples, carry the errors because samples of
     a time series are correlated (blocks much longer than the correlation time are
-    nearly independent; block_error widens the mean's error for what correlation is
-    left between neighbours, the drift's is not widened, as in the server's estimate).
+    nearly independent; what correlation is left between neighbours widens both errors).
     Returns a dict: steady, mean, err (block-average standard error), drift,
     drift_err, rel_drift (drift / |mean|), n_blocks, n, reason.
     """
@@ -259,17 +286,26 @@ def drift_test(x, n_blocks=STEADY_BLOCKS, z=STEADY_Z, rel_tol=STEADY_REL_TOL, re
     mean, err, _ = block_average(x[:size * nb], nb)
     slope, icept = np.polyfit(pos, blocks, 1)
     resid = blocks - (slope * pos + icept)
-    s2 = float(np.sum(resid ** 2) / (nb - 2))
+    s2 = float(np.sum(resid ** 2) / (nb - 2)) * ar1_widening(resid, 2.0 / nb)[0]
     slope_err = math.sqrt(s2 / float(np.sum((pos - pos.mean()) ** 2)))
     drift, drift_err = float(slope), float(slope_err)  # pos spans 1 window: slope = drift
     allowed = z * drift_err + rel_tol * abs(mean)
     out.update(mean=mean, err=err, drift=drift, drift_err=drift_err, n_blocks=nb,
                rel_drift=drift / abs(mean) if mean else math.inf)
     resolved = z * drift_err <= resolve * abs(mean)
-    out["steady"] = bool(abs(drift) <= allowed and resolved)
+    flat = abs(drift) <= allowed
+    last_dev, last_tol = _end_block(blocks, nb - 1, z_end)
+    first_dev, first_tol = _end_block(blocks, 0, z_end)
+    ends = abs(last_dev) <= last_tol and abs(first_dev) <= first_tol
+    out["steady"] = bool(flat and resolved and ends)
     if not resolved:
         out["reason"] = ("NOT steady: too noisy to tell (drift %.3g +- %.3g across the window, mean %.3g): "
                          "a longer window is needed" % (drift, drift_err, mean))
+    elif flat and not ends:
+        out["reason"] = ("NOT steady: the window's last block is %.3g off the others' mean (allowed %.3g)" % (
+            last_dev, last_tol) if abs(last_dev) > last_tol else
+            "NOT steady: the window's first block is %.3g off the others' mean (allowed %.3g)" % (
+                first_dev, first_tol))
     else:
         out["reason"] = ("steady: drift %.3g +- %.3g across the window (allowed %.3g)" if out["steady"] else
                          "NOT steady: the mean drifts by %.3g +- %.3g across the window (allowed %.3g)") % (
@@ -278,7 +314,7 @@ def drift_test(x, n_blocks=STEADY_BLOCKS, z=STEADY_Z, rel_tol=STEADY_REL_TOL, re
 
 
 def steady_window(x, n_blocks=STEADY_BLOCKS, z=STEADY_Z, rel_tol=STEADY_REL_TOL, resolve=STEADY_RESOLVE,
-                  max_discard=0.5, step=0.1):
+                  max_discard=0.5, step=0.1, z_end=STEADY_Z_END):
     """The steady part of a series: drop the first 0, 10, 20 ... 50 % (max_discard, step)
     of it until the rest passes drift_test; the earliest such start wins (the longest
     steady window). Returns drift_test's dict for that window plus start (the index of its
@@ -291,7 +327,7 @@ def steady_window(x, n_blocks=STEADY_BLOCKS, z=STEADY_Z, rel_tol=STEADY_REL_TOL,
     while True:
         frac = min(k * step, max_discard)
         start = int(round(frac * n))
-        res = drift_test(x[start:], n_blocks, z, rel_tol, resolve)
+        res = drift_test(x[start:], n_blocks, z, rel_tol, resolve, z_end)
         res["start"], res["discarded"] = start, frac
         if res["steady"] or frac >= max_discard - 1e-12:
             return res
