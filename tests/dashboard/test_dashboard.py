@@ -346,6 +346,103 @@ def test_error_band_only_when_samples_carry_sxy_se(env):
           "the long trace drawn with at most 4 points per column")
 
 
+# A Plot on a canvas of its own in the page, fed by hand: what it draws, and when.
+PLOT_JS = r"""
+const [op, arg] = arguments;
+if (op === "new") {
+  const cv = document.createElement("canvas"); cv.width = 520; cv.height = 300;
+  window.__plots = window.__plots || {};
+  window.__plots[arg] = {plot: new Plot(cv, "x", "y"), x: [], y: [], band: []};
+  return null;
+}
+const P = window.__plots[arg.name];
+if (op === "add") {
+  for (const [x, y, e] of arg.points) { P.x.push(x); P.y.push(y); P.band.push(e === undefined ? null : e); }
+  return null;
+}
+if (op === "invalidate") { P.plot.invalidate(); return null; }
+if (op === "draw") {
+  P.plot.draw([{name: "s", colour: "#1f77b4", x: P.x, y: P.y, band: arg.band ? P.band : null, width: 1.6}]);
+  return Object.assign({}, P.plot.stats, {view: P.plot.view});
+}
+if (op === "pixels") {  // the canvas' RGB, row by row
+  const c = P.plot.canvas, d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data, out = [];
+  for (let i = 0; i < d.length; i += 4) out.push(d[i], d[i + 1], d[i + 2]);
+  return out;
+}
+"""
+
+
+def plot(d, op, arg):
+    return d.execute_script(PLOT_JS, op, arg)
+
+
+def test_plot_decimates_keeps_spikes_and_redraws_only_what_changed(env):
+    """The stress plot's decimation to pixel columns keeps a one-sample spike among 20 000
+    samples; a draw with nothing new repaints nothing; new samples repaint a strip of the last
+    columns, and the strips add up to the same picture as one full draw of all the samples;
+    samples past the y scale rescale (a full redraw)."""
+    d = env["d"]
+    n, spike = 20000, 17345
+    pts = [[i * 1e-3, 0.0] for i in range(n)]
+    pts[spike][1] = 0.9
+    plot(d, "new", "a")
+    plot(d, "add", {"name": "a", "points": pts[:17000]})
+    st = plot(d, "draw", {"name": "a"})
+    assert (st["full"], st["strips"], st["idle"]) == (1, 0, 0)
+    view = st["view"]
+    w, h = 520, 300
+    m = {"l": 62, "r": 10, "t": 8, "b": 34}
+    pw, ph = w - m["l"] - m["r"], h - m["t"] - m["b"]
+
+    def at(px_x, value):  # the canvas pixel of (x, value) in this view
+        return (round(m["l"] + (px_x - view["x0"]) / (view["x1"] - view["x0"]) * pw),
+                round(m["t"] + ph - (value - view["y0"]) / (view["y1"] - view["y0"]) * ph))
+
+    def blue(px, x, y):  # the series' colour (#1f77b4, antialiased on white) at or next to (x, y)
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                k = 3 * ((y + dy) * w + x + dx)
+                r, g, b = px[k:k + 3]
+                if b - r > 60:
+                    return True
+        return False
+
+    before = plot(d, "pixels", {"name": "a"})
+    # nothing new: nothing repainted
+    st = plot(d, "draw", {"name": "a"})
+    assert (st["full"], st["strips"], st["idle"]) == (1, 0, 1)
+    assert plot(d, "pixels", {"name": "a"}) == before
+    # the rest, with the spike, in chunks: strips only (the scales had room), and the spike is there
+    for a in range(17000, n, 1000):
+        plot(d, "add", {"name": "a", "points": pts[a:a + 1000]})
+        st = plot(d, "draw", {"name": "a"})
+        assert st["view"] == view
+        assert st["stripPx"] < pw
+    assert (st["full"], st["strips"]) == (1, 3), st
+    inc = plot(d, "pixels", {"name": "a"})
+    x, y_top = at(pts[spike][0], 0.9)
+    y_top += 2  # (just under its tip)
+    assert blue(inc, x, y_top), "the one-sample spike is drawn"
+    assert not blue(inc, at(pts[spike - 2000][0], 0)[0], y_top), "and only where it is"
+    # the same samples drawn at once on the same scales: the same picture, pixel for pixel
+    # (almost: antialiasing)
+    plot(d, "new", "b")
+    plot(d, "add", {"name": "b", "points": pts[:17000]})
+    plot(d, "draw", {"name": "b"})
+    plot(d, "add", {"name": "b", "points": pts[17000:]})
+    plot(d, "invalidate", {"name": "b"})
+    st_b = plot(d, "draw", {"name": "b"})
+    assert st_b["view"] == view and (st_b["full"], st_b["strips"]) == (2, 0)
+    once = plot(d, "pixels", {"name": "b"})
+    differ = sum(1 for i in range(0, len(once), 3) if max(abs(p - q) for p, q in zip(once[i:i + 3], inc[i:i + 3])) > 24)
+    assert differ <= 20, differ
+    # a sample above the y scale: a new scale, a full redraw
+    plot(d, "add", {"name": "a", "points": [[n * 1e-3, 5.0]]})
+    st = plot(d, "draw", {"name": "a"})
+    assert st["full"] == 2 and st["view"]["y1"] >= 5.0 and st["view"] != view
+
+
 def test_reconnects_after_gateway_restart(env):
     d = env["d"]
     gw = env["gw"]
@@ -388,7 +485,8 @@ def test_reconnects_after_server_restart(env):
 GROUPS = {
     "view": ("test_tissue_drawn_from_snapshots", "test_stress_plot_grows_with_the_servers_samples",
              "test_a_slow_page_gets_fewer_frames_and_the_server_builds_only_those",
-             "test_error_band_only_when_samples_carry_sxy_se"),
+             "test_error_band_only_when_samples_carry_sxy_se",
+             "test_plot_decimates_keeps_spikes_and_redraws_only_what_changed"),
     "controls": ("test_typed_value_and_slider_reach_the_server", "test_invalid_values_show_the_servers_words",
                  "test_pause_step_resume", "test_protocol_record_checkpoint"),
     "restarts": ("test_second_browser_sees_the_same_state", "test_reconnects_after_gateway_restart",

@@ -20,7 +20,7 @@ const D = window.dashboard = {
 };
 
 let ws = null, nextId = 1, pendingFrame = null, drawScheduled = false, plotsDirty = false;
-let lastPlot = 0, plotTimer = null;
+let lastPlot = 0, plotTimer = null, lastInfo = 0, infoTimer = null;
 const waiting = new Map();  // request id -> what it was, for the message line
 
 // ---- stress samples, column-wise ----
@@ -31,6 +31,8 @@ function clearSamples() {
   D.seen = 0;        // rows received since the last clear
   D.stride = 1;      // only rows whose number is a multiple of this are kept
   D.kept = [];       // the numbers of the rows kept
+  D.hasSe = false;   // some row carries sxy_se (an ensemble's): the plot draws its band
+  D.t1rate = [];     // the T1 rate of each row kept (t1Rate), appended as rows come
   plotsDirty = true;
 }
 
@@ -38,10 +40,12 @@ function clearSamples() {
 // already kept and for those to come, so that old and new parts are equally dense.
 function addRows(rows) {
   const names = D.fields;
+  const se = names.indexOf("sxy_se");
   for (const r of rows) {
     if (D.seen++ % D.stride) continue;
     D.kept.push(D.seen - 1);
     for (let i = 0; i < names.length; i++) D.cols[names[i]].push(r[i]);
+    if (se >= 0 && r[se] !== null) D.hasSe = true;
   }
   if (D.kept.length > MAX_POINTS) {
     D.stride *= 2;
@@ -53,20 +57,32 @@ function addRows(rows) {
   schedule();
 }
 
+// The T1 rate over the last T1_WINDOW rows kept, per cell, for each row: D.t1rate grows with
+// the rows (the plot reads only its new entries); a new column (thinned or cleared) or a
+// new cell count computes it again.
 function t1Rate() {
-  const t = D.cols.time || [], c = D.cols.t1_count || [], out = new Array(t.length).fill(null);
+  const t = D.cols.time || [], c = D.cols.t1_count || [];
   const cells = D.status && D.status.fixed ? D.status.fixed.n_cells : 1;
-  for (let i = T1_WINDOW; i < t.length; i++) {
-    const dt = t[i] - t[i - T1_WINDOW];
-    if (dt > 0 && c[i] >= c[i - T1_WINDOW]) out[i] = (c[i] - c[i - T1_WINDOW]) / dt / cells;
+  if (D.t1of !== t || D.t1cells !== cells || D.t1rate.length > t.length) {
+    D.t1rate = []; D.t1of = t; D.t1cells = cells;
+  }
+  const out = D.t1rate;
+  for (let i = out.length; i < t.length; i++) {
+    const dt = i >= T1_WINDOW ? t[i] - t[i - T1_WINDOW] : 0;
+    out.push(dt > 0 && c[i] >= c[i - T1_WINDOW] ? (c[i] - c[i - T1_WINDOW]) / dt / cells : null);
   }
   return out;
+}
+
+// A DOM text set only when it changes (each change costs a layout and a repaint).
+function setText(el, text) {
+  if (el.textContent !== text) el.textContent = text;
 }
 
 function drawPlots() {
   const x = D.cols.strain || [];
   const series = [{name: "\u03c3xy", colour: "#1f77b4", x, y: D.cols.sxy || [], width: 1.6,
-                   band: (D.cols.sxy_se || []).some(v => v !== null) ? D.cols.sxy_se : null}];
+                   band: D.hasSe ? D.cols.sxy_se : null}];
   if ($("show-normal").checked) {
     series.push({name: "\u03c3xx", colour: "#ff7f0e", x, y: D.cols.sxx || []});
     series.push({name: "\u03c3yy", colour: "#2ca02c", x, y: D.cols.syy || []});
@@ -77,11 +93,11 @@ function drawPlots() {
   D.t1Plot.draw([{name: "T1 rate", colour: "#9467bd", x, y: rate}]);
   const n = x.length;
   const every = D.stride * (D.gatewayStride || 1);  // of the server's samples, one in every
-  $("stress-info").textContent = n ? n + " samples" + (every > 1 ? " (1 in " + every + ")" : "") +
+  setText($("stress-info"), n ? n + " samples" + (every > 1 ? " (1 in " + every + ")" : "") +
     (D.dropped ? ", " + D.dropped + " thinned on the way" : "") +
-    (series[0].band ? ", band: \u00b1 standard error" : "") : "";
+    (series[0].band ? ", band: \u00b1 standard error" : "") : "");
   const last = rate.length ? rate[rate.length - 1] : null;
-  $("t1-info").textContent = last !== null ? "now " + last.toPrecision(3) : "";
+  setText($("t1-info"), last !== null ? "now " + last.toPrecision(3) : "");
   plotsDirty = false;
 }
 
@@ -103,13 +119,7 @@ function render() {
     if (seq !== null) D.lastFrameSeq = seq;
     // (D.ackDelayMs: a test's stand-in for a page that draws slowly)
     if (D.ackDelayMs) setTimeout(() => send({cmd: "ack"}), D.ackDelayMs); else send({cmd: "ack"});
-    const h = f.head;
-    const reps = D.status && D.status.replicas > 1 ? D.status.replicas : 0;  // an ensemble: which tissue
-    $("tissue-info").textContent = (reps ? "replica " + (h.replica || 0) + " of " + reps + ": " : "") +
-      "step " + h.step + ", strain " + h.strain.toFixed(4) + ", " +
-      D.view.stats.cellsDrawn + " cells drawn, T1 count " + h.t1_count + "; frames drawn " +
-      D.view.stats.frames + ", skipped " + D.framesSkipped +
-      (D.fpsWhy ? "; at most " + D.fps + "/s (" + D.fpsWhy + ")" : "");
+    tissueInfo();
   }
   if (plotsDirty && !plotTimer) {
     const wait = lastPlot + PLOT_MS - performance.now();
@@ -121,6 +131,27 @@ function render() {
     }
     else plotTimer = setTimeout(() => { plotTimer = null; schedule(); }, wait);
   }
+}
+
+// The line under the tissue, at most INFO_MS apart (it changes with every frame; each change
+// is a layout and a repaint), and always after the last frame.
+const INFO_MS = 250;
+function tissueInfo() {
+  const wait = lastInfo + INFO_MS - performance.now();
+  if (wait > 0) {
+    if (!infoTimer) infoTimer = setTimeout(() => { infoTimer = null; tissueInfo(); }, wait);
+    return;
+  }
+  lastInfo = performance.now();
+  const f = D.view.frame;
+  if (!f) return;
+  const h = f.head;
+  const reps = D.status && D.status.replicas > 1 ? D.status.replicas : 0;  // an ensemble: which tissue
+  setText($("tissue-info"), (reps ? "replica " + (h.replica || 0) + " of " + reps + ": " : "") +
+    "step " + h.step + ", strain " + h.strain.toFixed(4) + ", " +
+    D.view.stats.cellsDrawn + " cells drawn, T1 count " + h.t1_count + "; frames drawn " +
+    D.view.stats.frames + ", skipped " + D.framesSkipped +
+    (D.fpsWhy ? "; at most " + D.fps + "/s (" + D.fpsWhy + ")" : ""));
 }
 
 // ---- the connection ----
@@ -307,20 +338,26 @@ const STATE_ROWS = [
 ];
 const PARAM_ROWS = ["shear_rate", "v", "p0", "dt", "Dr", "kA", "kP", "motility_weight_sum", "integrator"];
 
+const stateCells = new Map();  // row key -> its value cell, made once
+
 function onStatus(s) {
   D.status = s;
   const rows = STATE_ROWS.map(([k, f]) => [k, f(s)]).concat(PARAM_ROWS.map(k => [k, s.params[k]]));
-  $("state").innerHTML = "";
-  for (const [k, v] of rows) {
-    const tr = $("state").insertRow();
-    tr.insertCell().textContent = k;
-    tr.insertCell().textContent = v;
-    tr.dataset.key = k;
+  for (const [k, v] of rows) {  // each cell's text changes only when its value does
+    let td = stateCells.get(k);
+    if (!td) {
+      const tr = $("state").insertRow();
+      tr.insertCell().textContent = k;
+      td = tr.insertCell();
+      tr.dataset.key = k;
+      stateCells.set(k, td);
+    }
+    setText(td, String(v));
   }
   for (const el of document.querySelectorAll(".param")) {
     const name = el.dataset.param, input = el.querySelector(".value");
     if (document.activeElement !== input && !input.classList.contains("edited") && !input.dataset.pending) {
-      input.value = String(s.params[name]);
+      if (input.value !== String(s.params[name])) input.value = String(s.params[name]);
       setSlider(el, s.params[name]);
     }
   }
@@ -328,11 +365,8 @@ function onStatus(s) {
 
 function setSlider(el, value) {
   const slider = el.querySelector("input[type=range]");
-  if (el.dataset.scale === "log") {
-    if (value > 0) slider.value = Math.log10(value);
-  } else {
-    slider.value = value;
-  }
+  const v = el.dataset.scale === "log" ? (value > 0 ? String(Math.log10(value)) : null) : String(value);
+  if (v !== null && slider.value !== v) slider.value = v;
 }
 
 function sliderValue(el) {

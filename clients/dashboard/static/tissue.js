@@ -32,16 +32,18 @@ function decodeFrame(buf) {
   };
 }
 
-// Every cell as a flat [x0, y0, x1, y1, ...] array, unwrapped and placed with its centroid
-// inside [0, Lx) x [0, Ly).
-function unwrapCells(f) {
-  const {Lx, Ly, offset} = f.head, pos = f.pos, out = [];
-  for (let c = 0; c + 1 < f.offsets.length; c++) {
-    const a = f.offsets[c], b = f.offsets[c + 1], p = new Float64Array(2 * (b - a));
-    let x = pos[2 * f.indices[a]], y = pos[2 * f.indices[a] + 1], cx = 0, cy = 0;
+// Every cell unwrapped and placed with its centroid inside [0, Lx) x [0, Ly): cell c's
+// vertices are xy[2k], xy[2k + 1] for k in [offsets[c], offsets[c + 1]) (xy is reused from
+// frame to frame when it is large enough: no allocation per cell or per frame).
+function unwrapCells(f, xy) {
+  const {Lx, Ly, offset} = f.head, pos = f.pos, idx = f.indices, off = f.offsets;
+  if (!xy || xy.length < 2 * idx.length) xy = new Float64Array(2 * idx.length);
+  for (let c = 0; c + 1 < off.length; c++) {
+    const a = off[c], b = off[c + 1];
+    let x = pos[2 * idx[a]], y = pos[2 * idx[a] + 1], cx = 0, cy = 0;
     for (let k = a; k < b; k++) {
       if (k > a) {
-        const v = f.indices[k], u = f.indices[k - 1];
+        const v = idx[k], u = idx[k - 1];
         let dx = pos[2 * v] - pos[2 * u], dy = pos[2 * v + 1] - pos[2 * u + 1];
         const ky = Math.round(dy / Ly);
         dy -= ky * Ly;
@@ -49,17 +51,16 @@ function unwrapCells(f) {
         dx -= Math.round(dx / Lx) * Lx;
         x += dx; y += dy;
       }
-      p[2 * (k - a)] = x; p[2 * (k - a) + 1] = y;
+      xy[2 * k] = x; xy[2 * k + 1] = y;
       cx += x; cy += y;
     }
     cx /= b - a; cy /= b - a;
     const ky = Math.floor(cy / Ly);
     let sx = -ky * offset;
     sx -= Math.floor((cx + sx) / Lx) * Lx;
-    for (let k = 0; k < p.length; k += 2) { p[k] += sx; p[k + 1] -= ky * Ly; }
-    out.push(p);
+    for (let k = a; k < b; k++) { xy[2 * k] += sx; xy[2 * k + 1] -= ky * Ly; }
   }
-  return out;
+  return xy;
 }
 
 // Tension of every edge, T_a + T_b, keyed by its vertex pair.
@@ -76,6 +77,10 @@ function edgeTensions(f) {
   return t;
 }
 
+const SHAPE_LEVELS = 32;  // shape index colours: viridis in this many steps (one fill each)
+const VIRIDIS_LEVELS = Array.from({length: SHAPE_LEVELS}, (_, i) => viridis(i / (SHAPE_LEVELS - 1)));
+const VIRIDIS_BAR = Array.from({length: 60}, (_, i) => viridis(i / 59));  // the legend's colour bar
+
 class TissueView {
   constructor(canvas) {
     this.canvas = canvas;
@@ -89,19 +94,25 @@ class TissueView {
     this.stats = {frames: 0, cellsDrawn: 0, maxExtent: 0, step: null, nCells: 0};
   }
 
+  // Each edge once (the two cells sharing it draw it at the same place, unless they lie in
+  // different images, then at both), in BINS width classes: one stroke per class, one fill
+  // per colour, so a frame is a handful of paths whatever the number of cells.
   draw(f) {
     if (f) this.frame = f;
     f = this.frame;
     if (!f) return;
     const ctx = this.ctx, W = this.canvas.width, H = this.canvas.height;
-    const {Lx, Ly, offset} = f.head, nv = f.head.n_vertices;
-    const polys = unwrapCells(f);
+    const {Lx, Ly, offset} = f.head, nv = f.head.n_vertices, off = f.offsets, idx = f.indices;
+    const xy = this.xy = unwrapCells(f, this.xy), nc = off.length - 1;
     let maxExtent = 0, bx0 = 0, bx1 = Lx, by0 = 0, by1 = Ly;
-    for (const p of polys) {
+    for (let c = 0; c < nc; c++) {
       let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity;
-      for (let k = 0; k < p.length; k += 2) {
-        x0 = Math.min(x0, p[k]); x1 = Math.max(x1, p[k]);
-        y0 = Math.min(y0, p[k + 1]); y1 = Math.max(y1, p[k + 1]);
+      for (let k = off[c]; k < off[c + 1]; k++) {
+        const x = xy[2 * k], y = xy[2 * k + 1];
+        if (x < x0) x0 = x;
+        if (x > x1) x1 = x;
+        if (y < y0) y0 = y;
+        if (y > y1) y1 = y;
       }
       maxExtent = Math.max(maxExtent, (x1 - x0) / Lx, (y1 - y0) / Ly);
       bx0 = Math.min(bx0, x0); bx1 = Math.max(bx1, x1); by0 = Math.min(by0, y0); by1 = Math.max(by1, y1);
@@ -111,72 +122,121 @@ class TissueView {
     const pad = this.pad, top = 18;
     const s = Math.min((W - 8) / (Lx + 2 * pad), (H - 8 - top) / (Ly + 2 * pad));
     const ox = (W - s * Lx) / 2, oy = top + (H - top - s * Ly) / 2;
-    const X = x => ox + s * x, Y = y => oy + s * (Ly - y);
 
     ctx.setTransform(1, 0, 0, 1, 0, 0);
     ctx.fillStyle = "#fff";
     ctx.fillRect(0, 0, W, H);
 
-    // cell colours
-    const nc = polys.length, fills = new Array(nc);
-    let lo = Infinity, hi = -Infinity;
+    // cell colours: a level per cell, one path per level
+    if (!this.level || this.level.length < nc) this.level = new Uint8Array(nc);
+    const level = this.level;
+    let lo = Infinity, hi = -Infinity, colours;
     if (this.colourBy === "shape") {
-      const q = new Float64Array(nc);
       for (let c = 0; c < nc; c++) {
-        q[c] = f.perimeter[c] / Math.sqrt(f.area[c]);
-        lo = Math.min(lo, q[c]); hi = Math.max(hi, q[c]);
+        const q = f.perimeter[c] / Math.sqrt(f.area[c]);
+        if (q < lo) lo = q;
+        if (q > hi) hi = q;
       }
-      for (let c = 0; c < nc; c++) fills[c] = viridis(hi > lo ? (q[c] - lo) / (hi - lo) : 0.5);
+      for (let c = 0; c < nc; c++) {
+        const t = hi > lo ? (f.perimeter[c] / Math.sqrt(f.area[c]) - lo) / (hi - lo) : 0.5;
+        level[c] = Math.min(SHAPE_LEVELS - 1, Math.max(0, Math.round(t * (SHAPE_LEVELS - 1))));
+      }
+      colours = VIRIDIS_LEVELS;
     } else {
-      for (let c = 0; c < nc; c++) fills[c] = TYPE_COLOURS[f.type[c] & 1];
+      for (let c = 0; c < nc; c++) level[c] = f.type[c] & 1;
+      colours = TYPE_COLOURS;
     }
     const images = [];
     for (const ky of this.tile ? [-1, 0, 1] : [0])
-      for (const kx of this.tile ? [-1, 0, 1] : [0]) images.push([kx * Lx + ky * offset, ky * Ly]);
-
+      for (const kx of this.tile ? [-1, 0, 1] : [0]) images.push(kx * Lx + ky * offset, ky * Ly);
+    // the world-to-canvas map, with y up, in the context's transform (the paths are built in
+    // world coordinates; line widths are set in pixels, so they are divided by s)
     ctx.save();
-    if (this.tile) { ctx.beginPath(); ctx.rect(X(0), Y(Ly), s * Lx, s * Ly); ctx.clip(); }
-    for (let c = 0; c < nc; c++) {
-      const p = polys[c];
-      ctx.fillStyle = fills[c];
-      for (const [dx, dy] of images) {
-        ctx.beginPath();
-        for (let k = 0; k < p.length; k += 2) ctx.lineTo(X(p[k] + dx), Y(p[k + 1] + dy));
-        ctx.closePath();
-        ctx.fill();
+    if (this.tile) { ctx.beginPath(); ctx.rect(ox, oy, s * Lx, s * Ly); ctx.clip(); }
+    ctx.setTransform(s, 0, 0, -s, ox, oy + s * Ly);
+    for (let lv = 0; lv < colours.length; lv++) {
+      let any = false;
+      ctx.beginPath();
+      for (let c = 0; c < nc; c++) {
+        if (level[c] !== lv) continue;
+        any = true;
+        const a = off[c], b = off[c + 1];
+        for (let i = 0; i < images.length; i += 2) {
+          const dx = images[i], dy = images[i + 1];
+          ctx.moveTo(xy[2 * a] + dx, xy[2 * a + 1] + dy);
+          for (let k = a + 1; k < b; k++) ctx.lineTo(xy[2 * k] + dx, xy[2 * k + 1] + dy);
+          ctx.closePath();
+        }
       }
+      if (!any) continue;
+      ctx.fillStyle = colours[lv];
+      ctx.fill();
     }
 
-    // edges: width proportional to tension (compressed edges keep a thin line), drawn in
-    // a few width classes so that a frame is a handful of strokes
-    const BINS = 8, maxW = Math.max(2, 0.14 * s), minW = 0.6;
-    const paths = Array.from({length: BINS}, () => new Path2D());
-    const tens = this.showTension ? edgeTensions(f) : null;
-    let tmax = 0;
-    if (tens) for (const v of tens.values()) tmax = Math.max(tmax, v);
+    // edges, each once where both its cells draw it at the same place; tension T_a + T_b
+    const ne = idx.length;
+    if (!this.edgeAt || this.edgeAt.length < ne) {
+      this.edgeAt = new Int32Array(ne); this.edgeT = new Float64Array(ne); this.edgeBin = new Uint8Array(ne);
+      this.edgeOf = new Int32Array(ne);
+    }
+    const edgeAt = this.edgeAt, edgeT = this.edgeT, edgeBin = this.edgeBin, edgeOf = this.edgeOf;
+    const first = this.firstEdge || (this.firstEdge = new Map());
+    first.clear();
+    const eps = 1e-6 * (Lx + Ly);
+    let n = 0;  // edges to draw: edgeAt[i] = the entry k (cell vertex k to the next), edgeOf[i] = its tension slot
     for (let c = 0; c < nc; c++) {
-      const p = polys[c], a = f.offsets[c], n = p.length / 2;
-      for (let k = 0; k < n; k++) {
-        let bin = 0;
-        if (tens && tmax > 0) {
-          const u = f.indices[a + k], v = f.indices[a + (k + 1) % n];
-          const t = tens.get(Math.min(u, v) * nv + Math.max(u, v));
-          bin = Math.min(BINS - 1, Math.max(0, Math.round((BINS - 1) * t / tmax)));
+      const a = off[c], b = off[c + 1];
+      for (let k = a; k < b; k++) {
+        const k2 = k + 1 < b ? k + 1 : a, u = idx[k], v = idx[k2];
+        const key = u < v ? u * nv + v : v * nv + u, j = first.get(key);
+        if (j === undefined) {
+          first.set(key, n); edgeAt[n] = k; edgeOf[n] = n; edgeT[n] = f.tension[c]; n++;
+          continue;
         }
-        const k2 = (k + 1) % n;
-        for (const [dx, dy] of images) {
-          paths[bin].moveTo(X(p[2 * k] + dx), Y(p[2 * k + 1] + dy));
-          paths[bin].lineTo(X(p[2 * k2] + dx), Y(p[2 * k2 + 1] + dy));
+        edgeT[j] += f.tension[c];
+        // the same edge from the other cell: drawn again only if it lies elsewhere (another image)
+        const kj = edgeAt[j], x0 = xy[2 * kj], y0 = xy[2 * kj + 1];
+        if (Math.abs(x0 - xy[2 * k2]) + Math.abs(y0 - xy[2 * k2 + 1]) > eps &&
+            Math.abs(x0 - xy[2 * k]) + Math.abs(y0 - xy[2 * k + 1]) > eps) {
+          edgeAt[n] = k; edgeOf[n] = j; n++;
         }
       }
     }
+    // the other end of each edge: the next entry of its cell (found from the cell offsets)
+    if (!this.nextOf || this.nextOf.length < ne) this.nextOf = new Int32Array(ne);
+    const nextOf = this.nextOf;
+    for (let c = 0; c < nc; c++) {
+      const a = off[c], b = off[c + 1];
+      for (let k = a; k < b; k++) nextOf[k] = k + 1 < b ? k + 1 : a;
+    }
+    const BINS = 8, maxW = Math.max(2, 0.14 * s), minW = 0.6;
+    let tmax = 0;
+    if (this.showTension) for (let i = 0; i < n; i++) if (edgeOf[i] === i && edgeT[i] > tmax) tmax = edgeT[i];
+    const graded = this.showTension && tmax > 0;
+    for (let i = 0; i < n; i++)
+      edgeBin[i] = graded ? Math.min(BINS - 1, Math.max(0, Math.round((BINS - 1) * edgeT[edgeOf[i]] / tmax))) : 0;
     ctx.strokeStyle = "#202020";
     ctx.lineCap = "round";
-    for (let b = 0; b < BINS; b++) {
-      ctx.lineWidth = tens && tmax > 0 ? Math.max(minW, maxW * b / (BINS - 1)) : 1;
-      ctx.stroke(paths[b]);
+    for (let bin = 0; bin < BINS; bin++) {
+      let any = false;
+      ctx.beginPath();
+      for (let i = 0; i < n; i++) {
+        if (edgeBin[i] !== bin) continue;
+        any = true;
+        const k = edgeAt[i], k2 = nextOf[k];
+        for (let m = 0; m < images.length; m += 2) {
+          const dx = images[m], dy = images[m + 1];
+          ctx.moveTo(xy[2 * k] + dx, xy[2 * k + 1] + dy);
+          ctx.lineTo(xy[2 * k2] + dx, xy[2 * k2 + 1] + dy);
+        }
+      }
+      if (!any) continue;
+      ctx.lineWidth = (graded ? Math.max(minW, maxW * bin / (BINS - 1)) : 1) / s;
+      ctx.stroke();
     }
     ctx.restore();
+    const X = x => ox + s * x, Y = y => oy + s * (Ly - y);
+    this.edgesDrawn = n;
 
     // the box, and the Lees-Edwards offset: the image above is shifted by +offset in x
     ctx.setLineDash([5, 4]);
@@ -184,19 +244,19 @@ class TissueView {
     ctx.lineWidth = 1;
     ctx.strokeRect(X(0), Y(Ly), s * Lx, s * Ly);
     ctx.setLineDash([]);
-    const off = ((offset % Lx) + Lx) % Lx, ay = Y(Ly) - 0.5 * Math.min(s * pad, 18) - 2;
+    const shift = ((offset % Lx) + Lx) % Lx, ay = Y(Ly) - 0.5 * Math.min(s * pad, 18) - 2;
     ctx.strokeStyle = ctx.fillStyle = "#b71c1c";
     ctx.lineWidth = 2;
-    ctx.beginPath(); ctx.moveTo(X(0), ay); ctx.lineTo(X(off), ay); ctx.stroke();
-    ctx.beginPath(); ctx.moveTo(X(off), ay - 5); ctx.lineTo(X(off), Y(Ly)); ctx.stroke();
-    ctx.beginPath(); ctx.moveTo(X(off), ay); ctx.lineTo(X(off) - 6, ay - 4); ctx.lineTo(X(off) - 6, ay + 4);
+    ctx.beginPath(); ctx.moveTo(X(0), ay); ctx.lineTo(X(shift), ay); ctx.stroke();
+    ctx.beginPath(); ctx.moveTo(X(shift), ay - 5); ctx.lineTo(X(shift), Y(Ly)); ctx.stroke();
+    ctx.beginPath(); ctx.moveTo(X(shift), ay); ctx.lineTo(X(shift) - 6, ay - 4); ctx.lineTo(X(shift) - 6, ay + 4);
     ctx.fill();
     ctx.font = "12px sans-serif";
     ctx.textAlign = "left";
     ctx.fillText("Lees-Edwards offset " + offset.toFixed(3) + "  (box " + Lx.toFixed(2) + " x " +
                  Ly.toFixed(2) + ")", 6, 13);
     if (this.colourBy === "shape" && hi >= lo) {
-      for (let i = 0; i < 60; i++) { ctx.fillStyle = viridis(i / 59); ctx.fillRect(W - 150 + 2 * i, 4, 2, 10); }
+      for (let i = 0; i < 60; i++) { ctx.fillStyle = VIRIDIS_BAR[i]; ctx.fillRect(W - 150 + 2 * i, 4, 2, 10); }
       ctx.fillStyle = "#333";
       ctx.textAlign = "right";
       ctx.fillText(lo.toFixed(2), W - 153, 13);
@@ -205,6 +265,6 @@ class TissueView {
     }
     this.stats.frames++;
     Object.assign(this.stats, {cellsDrawn: nc, maxExtent, step: f.head.step, nCells: f.head.n_cells,
-                               seq: f.head.seq, maxTension: tmax});
+                               seq: f.head.seq, maxTension: tmax, edgesDrawn: n});
   }
 }
