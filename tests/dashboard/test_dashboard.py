@@ -26,7 +26,7 @@ from headless import Gateway, chromium, stats  # noqa: E402
 from selenium.webdriver.common.by import By  # noqa: E402
 from selenium.webdriver.common.keys import Keys  # noqa: E402
 from selenium.common.exceptions import TimeoutException  # noqa: E402
-from selenium.webdriver.support.ui import WebDriverWait  # noqa: E402
+from selenium.webdriver.support.ui import Select, WebDriverWait  # noqa: E402
 
 ARTIFACTS = os.environ.get("DASHBOARD_ARTIFACTS") or tempfile.gettempdir()
 WAIT = 40  # seconds: the bound on every wait, never a measured threshold
@@ -147,7 +147,46 @@ def test_tissue_drawn_from_snapshots(env):
     assert px["ink"] > 0.3 * px["n"]
     for h in px["hits"]:  # both cell types fill a good part of the picture
         assert h > 0.05 * px["n"]
+    # each edge stroked once where its two cells draw it at the same place (twice only across
+    # the box, where they lie in different images): half the cells' vertex entries, and more
+    assert st["frameEntries"] / 2 <= st["edgesDrawn"] < 0.75 * st["frameEntries"], st
     shot(d, "tissue")
+
+
+def test_tissue_by_shape_index_and_periodic_images(env):
+    """Colour by shape index: the cells in viridis colours (not the type colours); periodic
+    images: the box filled with cells (the images fill the gaps of the whole cells)."""
+    d = env["d"]
+    box_ink = """
+        const V = dashboard.view, f = V.frame, c = V.canvas, W = c.width, H = c.height,
+              {Lx, Ly} = f.head, top = 18, s = Math.min((W - 8) / (Lx + 2 * V.pad), (H - 8 - top) / (Ly + 2 * V.pad)),
+              ox = (W - s * Lx) / 2, oy = top + (H - top - s * Ly) / 2,
+              d = c.getContext('2d').getImageData(Math.ceil(ox) + 3, Math.ceil(oy) + 3,
+                                                   Math.floor(s * Lx) - 6, Math.floor(s * Ly) - 6).data,
+              types = arguments[0];
+        let white = 0, typed = 0, n = d.length / 4;
+        for (let i = 0; i < d.length; i += 4) {
+          if (d[i] > 245 && d[i + 1] > 245 && d[i + 2] > 245) white++;
+          if (types.some(k => Math.abs(d[i] - k[0]) + Math.abs(d[i + 1] - k[1]) + Math.abs(d[i + 2] - k[2]) < 6)) typed++;
+        }
+        return {white: white / n, typed: typed / n};"""
+    types = [list(t) for t in TYPE_COLOURS]
+    try:
+        Select(d.find_element(By.ID, "colour-by")).select_by_value("shape")
+        f0 = stats(d)["framesDrawn"]
+        until(d, lambda s: s["framesDrawn"] > f0 + 1, "frames drawn by shape index")
+        px = d.execute_script(box_ink, types)
+        assert px["typed"] < 0.01, px  # no cell left in a type colour
+        d.find_element(By.ID, "tile").click()
+        f0 = stats(d)["framesDrawn"]
+        until(d, lambda s: s["framesDrawn"] > f0 + 1, "frames drawn with periodic images")
+        px = d.execute_script(box_ink, types)
+        assert px["white"] < 0.02, px  # the box is all cells (and edges)
+        shot(d, "shape-tiled")
+    finally:
+        Select(d.find_element(By.ID, "colour-by")).select_by_value("type")
+        if d.find_element(By.ID, "tile").is_selected():
+            d.find_element(By.ID, "tile").click()
 
 
 def test_stress_plot_grows_with_the_servers_samples(env):
@@ -437,6 +476,23 @@ def test_plot_decimates_keeps_spikes_and_redraws_only_what_changed(env):
     once = plot(d, "pixels", {"name": "b"})
     differ = sum(1 for i in range(0, len(once), 3) if max(abs(p - q) for p, q in zip(once[i:i + 3], inc[i:i + 3])) > 24)
     assert differ <= 20, differ
+    # sparse samples (the lines between them span many columns), added one by one: the
+    # strips still add up to one full draw's picture
+    sparse = [[k, (k * 7919 % 11) / 10] for k in range(8)] + [[7.3, 0.2], [7.6, 0.8], [8.0, 0.3], [8.5, 0.6]]
+    for name in ("c", "e"):
+        plot(d, "new", name)
+        plot(d, "add", {"name": name, "points": sparse[:8]})
+        plot(d, "draw", {"name": name})
+    for p in sparse[8:]:
+        plot(d, "add", {"name": "c", "points": [p]})
+        st_c = plot(d, "draw", {"name": "c"})
+    plot(d, "add", {"name": "e", "points": sparse[8:]})
+    plot(d, "invalidate", {"name": "e"})
+    st_e = plot(d, "draw", {"name": "e"})
+    assert st_c["view"] == st_e["view"] and st_c["strips"] == 4 and st_e["strips"] == 0, (st_c, st_e)
+    inc, once = plot(d, "pixels", {"name": "c"}), plot(d, "pixels", {"name": "e"})
+    differ = sum(1 for i in range(0, len(once), 3) if max(abs(p - q) for p, q in zip(once[i:i + 3], inc[i:i + 3])) > 24)
+    assert differ <= 20, differ
     # a sample above the y scale: a new scale, a full redraw
     plot(d, "add", {"name": "a", "points": [[n * 1e-3, 5.0]]})
     st = plot(d, "draw", {"name": "a"})
@@ -483,7 +539,8 @@ def test_reconnects_after_server_restart(env):
 # machine loaded to 40, all eleven in one took more than its 600 s). Without the variable:
 # all, in file order. Every test is in exactly one group.
 GROUPS = {
-    "view": ("test_tissue_drawn_from_snapshots", "test_stress_plot_grows_with_the_servers_samples",
+    "view": ("test_tissue_drawn_from_snapshots", "test_tissue_by_shape_index_and_periodic_images",
+             "test_stress_plot_grows_with_the_servers_samples",
              "test_a_slow_page_gets_fewer_frames_and_the_server_builds_only_those",
              "test_error_band_only_when_samples_carry_sxy_se",
              "test_plot_decimates_keeps_spikes_and_redraws_only_what_changed"),

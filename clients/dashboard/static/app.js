@@ -485,6 +485,7 @@ D.stats = () => ({
   ws: D.conn.ws, reconnects: D.conn.reconnects, serverOk: D.conn.serverOk, banner: D.conn.shown,
   framesReceived: D.framesReceived, framesDrawn: D.view.stats.frames, cellsDrawn: D.view.stats.cellsDrawn,
   frameCells: D.view.stats.nCells, maxExtent: D.view.stats.maxExtent, frameStep: D.view.stats.step,
+  edgesDrawn: D.view.stats.edgesDrawn || 0, frameEntries: D.view.frame ? D.view.frame.head.n_entries : 0,
   samples: D.cols.step ? D.cols.step.length : 0, received: D.seen, stride: D.stride,
   gatewayStride: D.gatewayStride || 1, fps: D.fps || null, fpsWhy: D.fpsWhy || null,
   framesMode: D.modes.frames || null, stressMode: D.modes.stress || null,

@@ -87,7 +87,11 @@ class Columns {
         if (hi > r.hi) r.hi = hi;
         if (lo < r.lo) r.lo = lo;
       } else {
-        runs.push({px, first: v, min: v, max: v, last: v, pen: !this.broken && r !== null, hi, lo});
+        const pen = !this.broken && r !== null;
+        runs.push({px, first: v, min: v, max: v, last: v, pen, hi, lo});
+        // a new run changes the pixels from the run it joins on (sparse samples lie far apart)
+        const from = r !== null ? r.px : px;
+        if (from < this.dirty) this.dirty = from;
       }
       this.broken = false;
       if (px < this.dirty) this.dirty = px;
