@@ -74,3 +74,19 @@ def test_batch_topic_is_the_servers_form():
     # PROTOCOL.md: exactly batch:<ms>ms:<k>x, plain decimals
     assert gw.batch_topic(8) == b"batch:50ms:8x"
     assert gw.batch_topic(1, 200) == b"batch:200ms:1x"
+
+
+def test_min_fps_above_fps_is_a_usage_error(capsys):
+    # the host-CPU rule's floor above the pages' most frames a second made no sense and was
+    # taken as given (the floor silently above the cap)
+    for argv in (["--fps", "10", "--min-fps", "20"], ["--min-fps", "31"]):
+        try:
+            gw.parse_args(argv)
+        except SystemExit as e:
+            assert e.code == 2
+        else:
+            raise AssertionError("%s accepted" % argv)
+        err = capsys.readouterr().err
+        assert "--min-fps" in err and "above --fps" in err, err
+    _, args = gw.parse_args(["--fps", "10", "--min-fps", "10"])  # equal is fine
+    assert args.min_fps == args.fps == 10
