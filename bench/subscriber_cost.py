@@ -117,6 +117,42 @@ def quartiles(xs):
     return xs[0], q[0], q[1], q[2], xs[-1]
 
 
+def interleave(kinds, rounds, off, on, note=""):
+    """Rounds of windows: per kind (the order rotated each round) an off window, off() -> its
+    step rate, then the kind's, on(kind) -> its step rate; one more off window at the end. So each
+    kind's window has an off window on either side: {kind: [its rate / the mean of those two]}.
+    Prints each round's ratios (note(): what to add to the line)."""
+    ratios = {k: [] for k in kinds}
+    last_off = off()
+    pending = []  # (kind, rate, the off rate before it) waiting for the off window after
+    for rnd in range(rounds):
+        order = kinds[rnd % len(kinds):] + kinds[:rnd % len(kinds)]
+        for i, k in enumerate(order):
+            if i > 0:
+                last_off = off()
+                for kk, rate, before in pending:
+                    ratios[kk].append(rate / ((before + last_off) / 2))
+                pending = []
+            pending.append((k, on(k), last_off))
+        last_off = off()
+        for kk, rate, before in pending:
+            ratios[kk].append(rate / ((before + last_off) / 2))
+        print("  round %d: %s%s" % (rnd + 1, "  ".join("%s %.3f" % (k, ratios[k][-1]) for k in kinds),
+                                    note() if note else ""), flush=True)
+    return ratios
+
+
+def print_ratios(kinds, ratios, label):
+    """Per kind: the number of ratios, their median, its standard error (1.25 sigma / sqrt n),
+    the extremes and quartiles."""
+    print("  %-18s %4s %8s %8s   %s" % (label, "n", "median", "+-se", "min q1 q3 max"))
+    for k in kinds:
+        xs = ratios[k]
+        lo, q1, med, q3, hi = quartiles(xs)
+        se = 1.25 * statistics.stdev(xs) / len(xs) ** 0.5 if len(xs) > 1 else float("nan")
+        print("  %-18s %4d %8.3f %8.3f   %.3f %.3f %.3f %.3f" % (k, len(xs), med, se, lo, q1, q3, hi))
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--tissued", default=os.path.join(ROOT, "build", "src", "cli", "tissued"))
@@ -160,7 +196,6 @@ def main():
         srv.call("stream", {"topic": "stress", "every_steps": args.every})
         srv.call("stream", {"topic": "snapshot", "enabled": False})
         srv.call("resume")
-        ratios = {k: [] for k in kinds}
         res = {k: [] for k in ["off"] + kinds}
 
         def off():
@@ -169,42 +204,25 @@ def main():
             res["off"].append(r)
             return r["rate"]
 
-        last_off = off()
-        pending = []  # (kind, rate) waiting for the off window after them
-        for rnd in range(args.rounds):
-            order = kinds[rnd % len(kinds):] + kinds[:rnd % len(kinds)]
-            for i, k in enumerate(order):
-                if i > 0:
-                    last_off = off()
-                    for kk, rate, before in pending:
-                        ratios[kk].append(rate / ((before + last_off) / 2))
-                    pending = []
-                sock = srv.ctx.socket(zmq.SUB)
-                sock.setsockopt(zmq.LINGER, 0)
-                sock.connect(srv.stream)
-                sock.setsockopt(zmq.SUBSCRIBE, k.encode())
-                wait_count(srv, k, 1, sock)
-                time.sleep(args.settle)
-                while sock.poll(0):
-                    sock.recv_multipart()
-                r = window(srv, args.seconds, sock)
-                res[k].append(r)
-                pending.append((k, r["rate"], last_off))
-                sock.close(0)
-                wait_count(srv, k, 0)
-            last_off = off()
-            for kk, rate, before in pending:
-                ratios[kk].append(rate / ((before + last_off) / 2))
-            pending = []
-            print("  round %d: %s" % (rnd + 1, "  ".join("%s %.3f" % (k, ratios[k][-1]) for k in kinds)), flush=True)
+        def on(k):
+            sock = srv.ctx.socket(zmq.SUB)
+            sock.setsockopt(zmq.LINGER, 0)
+            sock.connect(srv.stream)
+            sock.setsockopt(zmq.SUBSCRIBE, k.encode())
+            wait_count(srv, k, 1, sock)
+            time.sleep(args.settle)
+            while sock.poll(0):
+                sock.recv_multipart()
+            r = window(srv, args.seconds, sock)
+            res[k].append(r)
+            sock.close(0)
+            wait_count(srv, k, 0)
+            return r["rate"]
+
+        ratios = interleave(kinds, args.rounds, off, on)
         print("\nstep rate with the subscriber / without (each on window against the mean of the off windows"
               " on either side)")
-        print("  %-18s %4s %8s %8s   %s" % ("subscriber", "n", "median", "+-se", "min q1 q3 max"))
-        for k in kinds:
-            xs = ratios[k]
-            lo, q1, med, q3, hi = quartiles(xs)
-            se = 1.25 * statistics.stdev(xs) / len(xs) ** 0.5 if len(xs) > 1 else float("nan")
-            print("  %-18s %4d %8.3f %8.3f   %.3f %.3f %.3f %.3f" % (k, len(xs), med, se, lo, q1, q3, hi))
+        print_ratios(kinds, ratios, "subscriber")
         print("\nper window kind (medians): steps/s, messages/s and rows/s read, server CPU us/step, context "
               "switches/s of the simulation thread and of the server's other threads")
         for k, rs in res.items():

@@ -21,15 +21,17 @@ CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
 
 class Gateway:
     """clients/dashboard/dashboard in a subprocess; start() waits (bounded) for the URL it
-    prints. port 0: a free one (keep .port to restart it on the same one)."""
+    prints. port 0: a free one (keep .port to restart it on the same one). script: another
+    gateway (an older tree's clients/dashboard/dashboard, for a before/after bench)."""
 
-    def __init__(self, endpoint, port=0, extra_args=()):
+    def __init__(self, endpoint, port=0, extra_args=(), script=DASHBOARD):
         self.endpoint, self.port, self.extra_args = endpoint, port, list(extra_args)
+        self.script = script
         self.proc = None
         self.url = None
 
     def start(self, timeout=40):
-        self.proc = subprocess.Popen(["/usr/bin/python3", DASHBOARD, "--listen", "127.0.0.1:%d" % self.port,
+        self.proc = subprocess.Popen(["/usr/bin/python3", self.script, "--listen", "127.0.0.1:%d" % self.port,
                                       "--endpoint", self.endpoint] + self.extra_args,
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         ready, _, _ = select.select([self.proc.stdout], [], [], timeout)
