@@ -8,7 +8,7 @@ dashboard_env.set('PYTHONDONTWRITEBYTECODE', '1')
 dashboard_env.set('DASHBOARD_ARTIFACTS', meson.current_build_dir())
 foreach t : [['dashboard-keys', 'test_gateway_keys.py', 120],
            ['dashboard-units', 'test_gateway_units.py', 60], ['dashboard-ensemble', 'test_gateway_ensemble.py', 120],
-           ['dashboard-old-server', 'test_gateway_old_server.py', 120]]
+           ['dashboard-old-server', 'test_gateway_old_server.py', 120], ['dashboard-idle', 'test_gateway_idle.py', 120]]
   test(t[0], python3_debian,
     args : ['-m', 'pytest', '-q', '-p', 'no:cacheprovider', files(t[1])],
     env : dashboard_env,

@@ -14,6 +14,8 @@ vertices counter-clockwise. ``polygons()`` unwraps every cell across the
 periodic boundaries so that no cell is torn, and places it with its centroid
 inside the box.
 """
+import math
+
 import numpy as np
 
 CELL_ARRAYS = ("area", "perimeter", "A0", "P0", "tension", "pressure", "polarity")
@@ -87,7 +89,7 @@ class Snapshot:
         for d, buf in zip(descs, frames):
             shape = tuple(int(s) for s in d["shape"])
             dt = np.dtype(d["dtype"])
-            expect = int(np.prod(shape)) * dt.itemsize
+            expect = math.prod(shape) * dt.itemsize  # (np.prod: 20 us a call, most of a 100-cell message)
             if len(buf) != expect:
                 raise ValueError("frame %s: %d bytes, expected %d" % (d["name"], len(buf), expect))
             arrays[d["name"]] = np.frombuffer(buf, dtype=dt).reshape(shape).copy()
