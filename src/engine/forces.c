@@ -137,25 +137,62 @@ TD_PASS void edge_pass(const td_sim *s, const double *x, const double *y, const 
     }
 }
 
+/* Near edges are few (a few per hundred edges): the AVX2 build's scans test
+   blocks of NEAR_BLOCK lengths at once, in a loop that vectorises, and look at
+   the edges of a block only when it has one (in the baseline build that test
+   cost more than the edge-by-edge scan). `wide`: the AVX2 build. */
+enum { NEAR_BLOCK = 8 };
+
+/* Whether one of the NEAR_BLOCK lengths from l on is below the threshold. */
+static inline __attribute__((always_inline)) bool near_block_hit(const double *l, double threshold)
+{
+    long long hits = 0;
+    for (int i = 0; i < NEAR_BLOCK; i++)
+        hits |= l[i] < threshold ? -1LL : 0LL;
+    return hits != 0;
+}
+
 /* Edges of [e0, e1) shorter than the threshold, into f's near list. */
-TD_PASS void near_scan(const td_sim *s, td_forces *f, double threshold, int e0, int e1)
+TD_PASS void near_scan(const td_sim *s, td_forces *f, double threshold, int e0, int e1, bool wide)
 {
     const double *len = s->sc.len;
+    if (!wide) {
 #pragma GCC unroll 4
-    for (int e = e0; e < e1; e++)
-        if (len[e] < threshold && !near_push(f, s->edge_v[2 * e], s->edge_v[2 * e + 1]))
-            f->near_complete = false;
+        for (int e = e0; e < e1; e++)
+            if (len[e] < threshold && !near_push(f, s->edge_v[2 * e], s->edge_v[2 * e + 1]))
+                f->near_complete = false;
+        return;
+    }
+    for (int b0 = e0; b0 < e1; b0 += NEAR_BLOCK) {
+        int b1 = e1 - b0 < NEAR_BLOCK ? e1 : b0 + NEAR_BLOCK;
+        if (b1 - b0 == NEAR_BLOCK && !near_block_hit(len + b0, threshold))
+            continue;
+        for (int e = b0; e < b1; e++)
+            if (len[e] < threshold && !near_push(f, s->edge_v[2 * e], s->edge_v[2 * e + 1]))
+                f->near_complete = false;
+    }
 }
 
 /* The same for a part of a threaded evaluation: the edges, in order, into
    near_e from e0 on; returns how many. */
-TD_PASS int near_scan_part(const td_sim *s, double threshold, int e0, int e1)
+TD_PASS int near_scan_part(const td_sim *s, double threshold, int e0, int e1, bool wide)
 {
     const double *len = s->sc.len;
     int *out = s->sc.near_e + e0, n = 0;
-    for (int e = e0; e < e1; e++)
-        if (len[e] < threshold)
-            out[n++] = e;
+    if (!wide) {
+        for (int e = e0; e < e1; e++)
+            if (len[e] < threshold)
+                out[n++] = e;
+        return n;
+    }
+    for (int b0 = e0; b0 < e1; b0 += NEAR_BLOCK) {
+        int b1 = e1 - b0 < NEAR_BLOCK ? e1 : b0 + NEAR_BLOCK;
+        if (b1 - b0 == NEAR_BLOCK && !near_block_hit(len + b0, threshold))
+            continue;
+        for (int e = b0; e < b1; e++)
+            if (len[e] < threshold)
+                out[n++] = e;
+    }
     return n;
 }
 
@@ -240,6 +277,22 @@ TD_PASS int cell_pass(const td_sim *s, double *area, double *perim, bool motile,
  *   F_a = g + t, F_b = g - t,  g = (pa_R - pa_L)/2 (ey, -ex),  t = (T_L + T_R) u.
  * Motility: the edge adds |e| to l_i of both its ends in both its cells.
  */
+/* The force of edge e's cells L and R on its two ends. */
+static inline __attribute__((always_inline)) void edge_force_one(const td_v2 *pt, const td_v2 *es, const double *inv, td_v2 *restrict fe,
+                            int e, unsigned L, unsigned R, td_v2 flip)
+{
+    /* (pa_R - pa_L, tp_R + tp_L): tp_R - (-tp_L) is the same sum exactly */
+    td_v2 v = pt[R] - pt[L] * flip;
+    double hp = 0.5 * v[0];
+    double t = v[1] * inv[e];
+    td_v2 d = es[2 * e];           /* (ex, ey) */
+    td_v2 h2 = {hp, -hp};
+    td_v2 g = h2 * td_v2_swap(d);  /* (hp ey, -hp ex) */
+    td_v2 tv = t * d;
+    fe[2 * e] = g + tv;
+    fe[2 * e + 1] = g - tv;
+}
+
 TD_PASS void edge_force_pass(const td_sim *s, bool motile, int e0, int e1)
 {
     const td_scratch *c = &s->sc;
@@ -248,21 +301,18 @@ TD_PASS void edge_force_pass(const td_sim *s, bool motile, int e0, int e1)
     const double *inv = c->inv, *len = c->len;
     td_v2 *restrict fe = c->fe, *restrict ml = c->ml;
     const td_v2 flip = {1.0, -1.0};
+    /* two loops, not a test per edge (GCC -O2 does not unswitch loops) */
+    if (motile) {
 #pragma GCC unroll 2
-    for (int e = e0; e < e1; e++) {
-        unsigned L = (unsigned)ec[2 * e], R = (unsigned)ec[2 * e + 1];
-        /* (pa_R - pa_L, tp_R + tp_L): tp_R - (-tp_L) is the same sum exactly */
-        td_v2 v = pt[R] - pt[L] * flip;
-        double hp = 0.5 * v[0];
-        double t = v[1] * inv[e];
-        td_v2 d = es[2 * e];                                  /* (ex, ey) */
-        td_v2 h2 = {hp, -hp};
-        td_v2 g = h2 * td_v2_swap(d);  /* (hp ey, -hp ex) */
-        td_v2 tv = t * d;
-        fe[2 * e] = g + tv;
-        fe[2 * e + 1] = g - tv;
-        if (motile)
+        for (int e = e0; e < e1; e++) {
+            unsigned L = (unsigned)ec[2 * e], R = (unsigned)ec[2 * e + 1];
+            edge_force_one(pt, es, inv, fe, e, L, R, flip);
             ml[e] = len[e] * (n[L] + n[R]);
+        }
+    } else {
+#pragma GCC unroll 2
+        for (int e = e0; e < e1; e++)
+            edge_force_one(pt, es, inv, fe, e, (unsigned)ec[2 * e], (unsigned)ec[2 * e + 1], flip);
     }
 }
 
@@ -354,7 +404,7 @@ TD_PASS void near_copy_part(const td_sim *s, td_forces *f, int e0, int count, in
     }
 }
 
-TD_PASS void force_part_body(void *arg, int k)
+TD_PASS void force_part_body(void *arg, int k, bool wide)
 {
     force_job *j = arg;
     const td_sim *s = j->s;
@@ -364,7 +414,7 @@ TD_PASS void force_part_body(void *arg, int k)
         int e0 = part_start(E, k, j->nparts), e1 = part_start(E, k + 1, j->nparts);
         edge_pass(s, j->x, j->y, j->box, e0, e1);
         if (j->near_threshold >= 0.0)
-            j->n_near[k] = near_scan_part(s, j->near_threshold, e0, e1);
+            j->n_near[k] = near_scan_part(s, j->near_threshold, e0, e1, wide);
         break;
     }
     case 1:
@@ -388,26 +438,26 @@ TD_PASS void force_part_body(void *arg, int k)
 /* Part k of a threaded evaluation, in each instruction set's build. */
 static void force_part(void *arg, int k)
 {
-    force_part_body(arg, k);
+    force_part_body(arg, k, false);
 }
 
 #if TD_HAVE_AVX2_PATH
 TD_TARGET_AVX2 static void force_part_avx2(void *arg, int k)
 {
-    force_part_body(arg, k);
+    force_part_body(arg, k, true);
 }
 #endif
 
 /* The passes of an evaluation on the calling thread alone. */
 TD_PASS int forces_serial_body(const td_sim *s, const double *x, const double *y,
                                const td_box *box, td_forces *f, double *area, double *perim,
-                               double near_threshold)
+                               double near_threshold, bool wide)
 {
     bool motile = s->p.v != 0.0;
     int E = s->n_edges, V = s->n_vertices;
     edge_pass(s, x, y, box, 0, E);
     if (near_threshold >= 0.0)
-        near_scan(s, f, near_threshold, 0, E);
+        near_scan(s, f, near_threshold, 0, E, wide);
     int bad = cell_pass(s, area, perim, motile, 0, s->n_cells);
     edge_force_pass(s, motile, 0, E);
     vertex_pass(s, f, motile, 0, V);
@@ -417,7 +467,7 @@ TD_PASS int forces_serial_body(const td_sim *s, const double *x, const double *y
 static int forces_serial(const td_sim *s, const double *x, const double *y, const td_box *box,
                          td_forces *f, double *area, double *perim, double near_threshold)
 {
-    return forces_serial_body(s, x, y, box, f, area, perim, near_threshold);
+    return forces_serial_body(s, x, y, box, f, area, perim, near_threshold, false);
 }
 
 #if TD_HAVE_AVX2_PATH
@@ -425,7 +475,7 @@ TD_TARGET_AVX2 static int forces_serial_avx2(const td_sim *s, const double *x, c
                                              const td_box *box, td_forces *f, double *area,
                                              double *perim, double near_threshold)
 {
-    return forces_serial_body(s, x, y, box, f, area, perim, near_threshold);
+    return forces_serial_body(s, x, y, box, f, area, perim, near_threshold, true);
 }
 
 bool td_cpu_has_avx2(void)
