@@ -12,7 +12,7 @@ test_internal = executable('test_engine_internal', 'test_internal.c',
   dependencies : [engine_dep],
   c_args : ['-Wno-pedantic'])
 foreach t : ['t1_near_list', 't1_journal', 'noise_blocks', 'sincos', 'ziggurat', 'threads',
-             'avx2_path']
+             'avx2_path', 'near_scan']
   test('engine-' + t, test_internal, args : [t], suite : 'engine', timeout : 120)
 endforeach
 

@@ -355,6 +355,75 @@ static void test_avx2_path(void)
 #endif
 }
 
+/* The near-T1 scans (blocks of NEAR_BLOCK lengths in the AVX2 build, edge by edge
+   in the baseline one; serial, and threaded parts of any length) list exactly the
+   edges shorter than the threshold, in edge order, as (a < b) pairs. */
+static void test_near_scan(void)
+{
+    td_params p;
+    td_params_default(&p);
+    p.v = 1.0;
+    td_error err;
+    /* 10 x 14 cells: 420 edges, not a multiple of 8 (a short last block); 40 x 40 with
+       2 threads: 64 parts of ~75 edges (full blocks, and a short one in each part) */
+    const int rows[2] = {10, 40}, cols[2] = {14, 40};
+    for (int size = 0; size < 2; size++) {
+        td_lattice lat = {rows[size], cols[size], 1.4, 7};
+        td_sim *s = td_sim_create(&lat, &p, &err);
+        CHECK(s != NULL, "%s", err.msg);
+        if (!s)
+            return;
+        if (size == 1) {
+            s->threads_min_cells = 1;
+            CHECK(td_sim_set_threads(s, 2, &err) == TD_OK, "%s", err.msg);
+            CHECK(td_sim_parts(s) > 1, "the threaded passes are not taken");
+        }
+        CHECK(td_sim_step(s, 200, &err) == TD_OK, "%s", err.msg);
+        int E = s->n_edges;
+        td_forces *f = &s->fbuf[1 - s->fcur];
+        td_box box = td_sim_box(s);
+        int *want = malloc(2 * (size_t)E * sizeof(int));
+        CHECK(want != NULL, "out of memory");
+        if (!want)
+            return;
+        /* thresholds: none, the sim's own, and about half and most of the edges */
+        double mean = 0;
+        for (int e = 0; e < E; e++)
+            mean += s->sc.len[e] / E;
+        const double thresholds[] = {0.0, td_near_threshold(s), 0.5 * mean, mean, INFINITY};
+        int shown = 0;
+        for (int wide = 0; wide < 2; wide++) {
+            if (wide && !td_cpu_has_avx2())
+                continue;
+            s->avx2 = wide;
+            for (size_t t = 0; t < sizeof thresholds / sizeof thresholds[0]; t++) {
+                double thr = thresholds[t];
+                td_compute_forces(s, s->x, s->y, &box, f, s->area_new, s->perim_new, thr);
+                int n = 0;
+                for (int e = 0; e < E; e++)
+                    if (s->sc.len[e] < thr) {
+                        int a = s->edge_v[2 * e], b = s->edge_v[2 * e + 1];
+                        want[2 * n] = a < b ? a : b;
+                        want[2 * n + 1] = a < b ? b : a;
+                        n++;
+                    }
+                if (t == 1)
+                    shown = n;
+                CHECK(f->near_complete && f->n_near == n &&
+                          !memcmp(f->near, want, 2 * (size_t)n * sizeof(int)),
+                      "%d x %d, %s build, threshold %g: near list of %d pairs (complete %d), "
+                      "the edges below it: %d",
+                      rows[size], cols[size], wide ? "AVX2" : "baseline", thr, f->n_near,
+                      f->near_complete, n);
+            }
+        }
+        /* the check means something only if some blocks have near edges and some not */
+        CHECK(shown > 0 && shown < E / 8, "%d near edges at the sim's threshold", shown);
+        free(want);
+        td_sim_free(s);
+    }
+}
+
 int main(int argc, char **argv)
 {
     const char *only = argc > 1 ? argv[1] : NULL;
@@ -372,5 +441,7 @@ int main(int argc, char **argv)
         test_threads();
     if (!only || !strcmp(only, "avx2_path"))
         test_avx2_path();
+    if (!only || !strcmp(only, "near_scan"))
+        test_near_scan();
     return check_summary("engine internal");
 }
