@@ -171,6 +171,9 @@ def test_tissue_by_shape_index_and_periodic_images(env):
         }
         return {white: white / n, typed: typed / n};"""
     types = [list(t) for t in TYPE_COLOURS]
+    # (the canvases are opaque, which start black: a view is white before its first frame)
+    assert d.execute_script("""const c = document.createElement('canvas'); c.width = c.height = 20;
+        new TissueView(c); return Array.from(c.getContext('2d').getImageData(5, 5, 1, 1).data);""") == [255] * 4
     try:
         Select(d.find_element(By.ID, "colour-by")).select_by_value("shape")
         f0 = stats(d)["framesDrawn"]

@@ -106,7 +106,7 @@ class Columns {
 class Plot {
   constructor(canvas, xlabel, ylabel) {
     this.canvas = canvas;
-    this.ctx = canvas.getContext("2d");
+    this.ctx = canvas.getContext("2d", {alpha: false});  // opaque (as tissue.js); every first draw is full
     this.xlabel = xlabel;
     this.ylabel = ylabel;
     this.logY = false;
@@ -209,7 +209,7 @@ class Plot {
     const m = this.margin, W = this.canvas.width, H = this.canvas.height, pw = W - m.l - m.r, ph = H - m.t - m.b;
     const layer = this.layer && this.layer.width === W && this.layer.height === H ? this.layer : document.createElement("canvas");
     layer.width = W; layer.height = H;  // (clears it)
-    const ctx = layer.getContext("2d");
+    const ctx = layer.getContext("2d", {alpha: false});
     ctx.fillStyle = "#fff";
     ctx.fillRect(0, 0, W, H);
     ctx.strokeStyle = "#999";

@@ -84,7 +84,11 @@ const VIRIDIS_BAR = Array.from({length: 60}, (_, i) => viridis(i / 59));  // the
 class TissueView {
   constructor(canvas) {
     this.canvas = canvas;
-    this.ctx = canvas.getContext("2d");
+    // opaque: the compositor copies the canvas instead of blending it (Viz 0.5-1.3 ms less a
+    // frame in software); an opaque canvas starts black, so white until the first frame
+    this.ctx = canvas.getContext("2d", {alpha: false});
+    this.ctx.fillStyle = "#fff";
+    this.ctx.fillRect(0, 0, canvas.width, canvas.height);
     this.colourBy = "type";
     this.showTension = true;
     this.tile = false;
