@@ -54,6 +54,7 @@ from tissued_client import Client  # noqa: E402
 from tissued_client.local import LocalServer  # noqa: E402
 
 from headless import Gateway, chromium, stats  # noqa: E402
+from dashboard_page_cost import process_type  # noqa: E402
 
 
 def autogroup():
@@ -118,6 +119,19 @@ def cpu_seconds(pids):
     """user + system CPU seconds of these processes and all their descendants."""
     table = proc_table()
     return sum(table.get(p, (0, 0))[1] for p in tree(pids, table)) / os.sysconf("SC_CLK_TCK")
+
+
+def chromium_kind(roots, kind):
+    """The processes of kind ("renderer", "gpu-process") of these Chromiums (neither has
+    children of its own, so cpu_seconds counts each once)."""
+    out = []
+    for p in tree(roots):
+        try:
+            if process_type(p) == kind:
+                out.append(p)
+        except OSError:
+            pass
+    return out
 
 
 def pin(pids, cpus):
@@ -296,7 +310,8 @@ def main():
                 browsers.append(chromium(tmp))
             c.resume()
             page_pids = lambda: [d.service.process.pid for d in browsers]  # noqa: E731
-            groups = [lambda: [srv.proc.pid], lambda: [gw.proc.pid] if gw is not None else [], page_pids]
+            groups = [lambda: [srv.proc.pid], lambda: [gw.proc.pid] if gw is not None else [], page_pids,
+                      lambda: chromium_kind(page_pids(), "renderer"), lambda: chromium_kind(page_pids(), "gpu-process")]
             for layout in layouts:
                 server_cpus, gw_cpus, page_cpus = {
                     "split": ({0}, all_cpus - {0}, all_cpus - {0}),
@@ -417,6 +432,9 @@ def main():
         allf = [x for row in r["fps"] for x in row]
         # each page's CPU per frame it drew; the gateway's per frame it sent (the gw windows' CPU off)
         page_ms = [1e3 * cpu[2] / sum(f) for cpu, f in zip(r["cpu_on"], r["fps"]) if sum(f) > 0]
+        # of which the renderers (the page's JavaScript, layout, paint, canvas rasterization,
+        # its compositor thread) and the GPU processes (the display compositor, in software here)
+        split_ms = [[1e3 * cpu[k] / sum(f) for cpu, f in zip(r["cpu_on"], r["fps"]) if sum(f) > 0] for k in (3, 4)]
         gw_idle = med(x[1] for x in r["cpu_gw"]) if r["cpu_gw"] else 0.0
         gw_ms = [1e3 * (cpu[1] - gw_idle) / recv for cpu, recv in zip(r["cpu_on"], r["recv"]) if recv > 0]
         print("\n[%s] load average %.2f at its start, %.2f at its end" % (layout, r["load0"][0], r["load1"][0]))
@@ -436,8 +454,13 @@ def main():
               % (med(x[0] for x in r["cpu_off"]), med(x[0] for x in r["cpu_gw"]) if r["cpu_gw"] else float("nan"),
                  med(x[0] for x in r["cpu_on"]), gw_idle, med(x[1] for x in r["cpu_on"]),
                  med(x[2] for x in r["cpu_on"])))
-        print("  CPU per frame: a page %.1f ms per frame it draws, the gateway %.2f ms more per frame it sends"
-              % (med(page_ms) if page_ms else float("nan"), med(gw_ms) if gw_ms else float("nan")))
+        nan = float("nan")
+        print("  CPU per frame: a page %.1f ms per frame it draws (renderer %.1f, GPU process %.1f, the rest %.1f), "
+              "the gateway %.2f ms more per frame it sends"
+              % (med(page_ms) if page_ms else nan, med(split_ms[0]) if page_ms else nan,
+                 med(split_ms[1]) if page_ms else nan,
+                 med(a - b - c for a, b, c in zip(page_ms, *split_ms)) if page_ms else nan,
+                 med(gw_ms) if gw_ms else nan))
         print("  frames drawn per page per second: median %.1f (min %.1f, max %.1f); gateway's cap at the end: %s"
               % (med(allf), min(allf), max(allf), " ".join("%g" % x for x in r["cap"][-1])))
         print("  snapshots the server built per second while on: median %.1f; frames the pages received "
