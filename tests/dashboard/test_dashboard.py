@@ -6,6 +6,7 @@ machine is. Screenshots go to $DASHBOARD_ARTIFACTS (the meson build dir) as test
 The tests run in file order: the last ones restart the gateway and the server.
 """
 import json
+import math
 import os
 import shutil
 import sys
@@ -403,9 +404,10 @@ if (op === "add") {
   return null;
 }
 if (op === "invalidate") { P.plot.invalidate(); return null; }
+if (op === "log") { P.plot.logY = arg.log; return null; }
 if (op === "draw") {
   P.plot.draw([{name: "s", colour: "#1f77b4", x: P.x, y: P.y, band: arg.band ? P.band : null, width: 1.6}]);
-  return Object.assign({}, P.plot.stats, {view: P.plot.view});
+  return Object.assign({}, P.plot.stats, {view: P.plot.view, points: P.plot.points});
 }
 if (op === "pixels") {  // the canvas' RGB, row by row
   const c = P.plot.canvas, d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data, out = [];
@@ -500,6 +502,13 @@ def test_plot_decimates_keeps_spikes_and_redraws_only_what_changed(env):
     plot(d, "add", {"name": "a", "points": [[n * 1e-3, 5.0]]})
     st = plot(d, "draw", {"name": "a"})
     assert st["full"] == 2 and st["view"]["y1"] >= 5.0 and st["view"] != view
+    # a log scale: the samples read again, only the positive ones drawable, the scale in decades
+    plot(d, "log", {"name": "a", "log": True})
+    st = plot(d, "draw", {"name": "a"})
+    assert st["full"] == 3 and st["points"] == 2 and st["view"]["logY"], st
+    assert st["view"]["y0"] <= math.log10(0.9) and st["view"]["y1"] >= math.log10(5.0)
+    plot(d, "log", {"name": "a", "log": False})
+    assert plot(d, "draw", {"name": "a"})["points"] == n + 1
 
 
 def test_reconnects_after_gateway_restart(env):
