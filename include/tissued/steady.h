@@ -127,7 +127,10 @@ void td_steady_rearm(td_steady *s);
 td_status td_steady_add(td_steady *s, int64_t step, double strain, double time, const double *sxy,
                         td_error *err);
 
-/* The estimate now (cheap: the window test runs when a block completes). */
+/* The estimate now (cheap: the window test runs when a block completes; the reason is
+   printed here, for whoever reads it, from the numbers the window test kept). */
 void td_steady_get(const td_steady *s, td_steady_estimate *out);
+/* td_steady_get's steady alone (no reason printed): reached since the last reset or re-arm. */
+bool td_steady_reached(const td_steady *s);
 
 #endif

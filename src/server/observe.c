@@ -161,11 +161,7 @@ void srv_steady_after_steps(td_server *srv)
 
 bool srv_steady_now(const td_server *srv)
 {
-    if (!srv->steady)
-        return false;
-    td_steady_estimate est;
-    td_steady_get(srv->steady, &est);
-    return est.steady;
+    return srv->steady && td_steady_reached(srv->steady); /* no reason printed for a goal check */
 }
 
 static void add_num(cJSON *o, const char *name, double v)

@@ -15,6 +15,15 @@
    lengthen. */
 #define STEADY_RHO_MAX 0.6
 
+/* Why a window passes or not, kept as the numbers of its sentence (window_reason): a reason
+   is read far less often than windows are tested (every sample early on, up to six windows
+   each), and printing it each time was 60 % of td_steady_add's instructions there. */
+enum { WHY_NONE, WHY_NOISY, WHY_DRIFTS, WHY_NEWEST, WHY_FIRST, WHY_FLAT };
+typedef struct {
+    int why;
+    double v[3];
+} window_why;
+
 struct td_steady {
     td_steady_config cfg;
     int R;
@@ -31,7 +40,8 @@ struct td_steady {
     double since_strain, since_time;
     double last_strain, last_time;
     double all_sum;      /* sum of the ensemble mean over all samples since the change */
-    td_steady_estimate win; /* the window test at the last completed block */
+    td_steady_estimate win; /* the window test at the last completed block (reason "") */
+    window_why why;      /* and why it passed or not */
     bool passes;         /* its drift test passed */
     bool reached;        /* steady now at some sample since the reset or re-arm (sticky) */
     int64_t reached_step;
@@ -77,6 +87,7 @@ static void clear(td_steady *s)
     s->all_sum = 0;
     s->passes = false;
     memset(&s->win, 0, sizeof s->win);
+    s->why.why = WHY_NONE;
     td_steady_rearm(s);
 }
 
@@ -153,6 +164,8 @@ void td_steady_free(td_steady *s)
 }
 
 int td_steady_replicas(const td_steady *s) { return s->R; }
+
+bool td_steady_reached(const td_steady *s) { return s->reached; }
 
 const td_steady_config *td_steady_get_config(const td_steady *s) { return &s->cfg; }
 
@@ -240,8 +253,8 @@ static void end_block(const td_steady *s, int d, int j, double sum, double *dev,
 }
 
 /* The drift test on complete blocks [d, nb): fills e (blocks, mean, err, drift, drift_err)
-   and returns whether the window passes (the span conditions are not part of it). */
-static bool window_test(const td_steady *s, int d, td_steady_estimate *e)
+   and w, and returns whether the window passes (the span conditions are not part of it). */
+static bool window_test(const td_steady *s, int d, td_steady_estimate *e, window_why *w)
 {
     const td_steady_config *c = &s->cfg;
     int k = s->nb - d, R = s->R;
@@ -336,22 +349,40 @@ static bool window_test(const td_steady *s, int d, td_steady_estimate *e)
     e->sxy_err = err;
     e->drift = slope;
     e->drift_err = drift_err;
-    if (!resolved)
-        snprintf(e->reason, sizeof e->reason,
-                 "too noisy to tell: drift %.3g +- %.3g across the window, mean %.3g", slope, drift_err, mean);
-    else if (!flat)
-        snprintf(e->reason, sizeof e->reason, "the mean drifts by %.3g +- %.3g across the window (allowed %.3g)",
-                 slope, drift_err, allowed);
-    else if (!last_ok)
-        snprintf(e->reason, sizeof e->reason, "the newest block is %.3g off the others' mean (allowed %.3g)",
-                 last_dev, last_tol);
-    else if (!first_ok)
-        snprintf(e->reason, sizeof e->reason, "the window's first block is %.3g off the others' mean (allowed %.3g)",
-                 first_dev, first_tol);
-    else
-        snprintf(e->reason, sizeof e->reason, "drift %.3g +- %.3g across the window (allowed %.3g)", slope,
-                 drift_err, allowed);
+    w->why = !resolved ? WHY_NOISY : !flat ? WHY_DRIFTS : !last_ok ? WHY_NEWEST : !first_ok ? WHY_FIRST : WHY_FLAT;
+    double v[][3] = {{0, 0, 0},
+                     {slope, drift_err, mean},
+                     {slope, drift_err, allowed},
+                     {last_dev, last_tol, 0},
+                     {first_dev, first_tol, 0},
+                     {slope, drift_err, allowed}};
+    memcpy(w->v, v[w->why], sizeof w->v);
     return resolved && flat && last_ok && first_ok;
+}
+
+/* The window's sentence, from its numbers. */
+static void window_reason(const window_why *w, char *buf, size_t n)
+{
+    const double *v = w->v;
+    switch (w->why) {
+    case WHY_NOISY:
+        snprintf(buf, n, "too noisy to tell: drift %.3g +- %.3g across the window, mean %.3g", v[0], v[1], v[2]);
+        break;
+    case WHY_DRIFTS:
+        snprintf(buf, n, "the mean drifts by %.3g +- %.3g across the window (allowed %.3g)", v[0], v[1], v[2]);
+        break;
+    case WHY_NEWEST:
+        snprintf(buf, n, "the newest block is %.3g off the others' mean (allowed %.3g)", v[0], v[1]);
+        break;
+    case WHY_FIRST:
+        snprintf(buf, n, "the window's first block is %.3g off the others' mean (allowed %.3g)", v[0], v[1]);
+        break;
+    case WHY_FLAT:
+        snprintf(buf, n, "drift %.3g +- %.3g across the window (allowed %.3g)", v[0], v[1], v[2]);
+        break;
+    default:
+        snprintf(buf, n, "%s", "");
+    }
 }
 
 /* Run the window search (steady_window's) over the complete blocks. */
@@ -360,6 +391,7 @@ static void evaluate(td_steady *s)
     int mb = s->cfg.min_blocks;
     s->passes = false;
     memset(&s->win, 0, sizeof s->win);
+    s->why.why = WHY_NONE;
     if (s->nb < mb)
         return;
     int last_d = 0;
@@ -369,14 +401,16 @@ static void evaluate(td_steady *s)
             break;
         last_d = d;
         td_steady_estimate e;
+        window_why w;
         memset(&e, 0, sizeof e);
-        if (window_test(s, d, &e)) {
+        if (window_test(s, d, &e, &w)) {
             s->win = e;
+            s->why = w;
             s->passes = true;
             return;
         }
     }
-    window_test(s, last_d, &s->win);
+    window_test(s, last_d, &s->win, &s->why);
 }
 
 /* Merge neighbouring complete blocks pairwise: half as many, twice as long. */
@@ -498,6 +532,8 @@ void td_steady_get(const td_steady *s, td_steady_estimate *out)
                  s->nb, c->min_blocks);
         return;
     }
+    char wr[sizeof out->reason];
+    window_reason(&s->why, wr, sizeof wr);
     snprintf(out->reason, sizeof out->reason, "%s%s%s%.160s", since[0] ? since : "",
-             since[0] ? "" : (out->steady_now ? "steady: " : "not steady: "), span, s->win.reason);
+             since[0] ? "" : (out->steady_now ? "steady: " : "not steady: "), span, wr);
 }

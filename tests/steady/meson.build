@@ -4,7 +4,7 @@ test_steady = executable('test_steady', 'test_steady.c',
   dependencies : [steady_dep])
 foreach t : ['constant', 'replicas', 'relaxation', 'exponential', 'ramp', 'step_change', 'minimum_span', 'zero_mean',
              'window_mean', 'bad_input', 'sticky', 'coverage',
-             'drift_coverage', 'first_block']
+             'drift_coverage', 'first_block', 'reason_text']
   test('steady-' + t, test_steady, args : [t], suite : 'steady', timeout : 120)
 endforeach
 # The Python rule's errors against the C estimate's on the same series (the two share one

@@ -14,6 +14,9 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* test_reason_text: the hash of every reason it reads, from the eager code of a887638 */
+#define REASON_HASH 0x4161ce19a8e9b6e8ull
+
 static uint64_t rng_state;
 
 static uint64_t next_u64(void)
@@ -227,6 +230,70 @@ static void test_first_block(void)
             free(nz.e);
             td_steady_free(s);
         }
+}
+
+/* The reason is what it was word for word, however it is built: every reason read after every
+   sample of seven series that reach each branch (too few samples, too noisy to tell, a drift, the
+   newest block off, the first block off, steady, not yet the span, steady since a step) hashed
+   (FNV-1a) against the hash of the same texts from the code that formatted them at every
+   window test (a887638). The series use uniform noise from the integer generator only (no libm),
+   so every build sees the same numbers. One text of each branch is printed. */
+static void test_reason_text(void)
+{
+    static const char *branch[] = {"too few samples", "too noisy to tell", "the mean drifts",
+                                   "the newest block", "the window's first block", "steady: drift",
+                                   "not yet strain", "steady since step"};
+    enum { NB = sizeof branch / sizeof branch[0] };
+    bool seen[NB] = {false};
+    uint64_t h = 1469598103934665603ull;
+    long reads = 0;
+    for (int series = 0; series < 7; series++) {
+        rng_state = 31 + (uint64_t)series;
+        td_steady *s = make(series == 5 ? 2 : 1, series == 4 ? 2.5 : 0, 0);
+        if (series == 6) { /* only the end blocks can fail it */
+            td_steady_config cfg = *td_steady_get_config(s);
+            cfg.rel_tol = cfg.resolve = 1e3;
+            td_error err = {0};
+            CHECK(td_steady_set_config(s, &cfg, &err) == TD_OK, "set_config: %s", err.msg);
+        }
+        double x[2];
+        for (int64_t i = 0; i < 3000; i++) {
+            double t = (double)i, m = 0.03, amp = 0.01;
+            if (series == 1)
+                amp = 0.2;                      /* too noisy */
+            else if (series == 2)
+                m = 0.03 + 2e-5 * t;            /* a ramp */
+            else if (series == 3)
+                m = i < 2900 ? 0.03 : 0.06;     /* a jump at the end */
+            else if (series == 4)
+                m = 0.03 - (i < 100 ? 5e-4 * (100 - t) : 0); /* a transient; min_strain 2.5 */
+            else if (series == 5)
+                m = i < 2000 ? 0.03 : 0.034;    /* steady, then a small step: steady since */
+            else if (series == 6)
+                m = i == 0 ? 1.0 : 0.03;        /* a first sample off, alone in the first window */
+            for (int r = 0; r < (series == 5 ? 2 : 1); r++)
+                x[r] = m + amp * ((double)(next_u64() >> 11) / 9007199254740992.0 - 0.5);
+            td_error err = {0};
+            CHECK(td_steady_add(s, 10 * i, 1e-3 * t, 0.1 * t, x, &err) == TD_OK, "add: %s", err.msg);
+            td_steady_estimate e;
+            td_steady_get(s, &e);
+            for (const char *c = e.reason; *c; c++)
+                h = (h ^ (unsigned char)*c) * 1099511628211ull;
+            h = (h ^ '\n') * 1099511628211ull;
+            reads++;
+            for (int b = 0; b < NB; b++)
+                if (!seen[b] && strstr(e.reason, branch[b])) {
+                    seen[b] = true;
+                    printf("reason (series %d, sample %lld): %s\n", series, (long long)i, e.reason);
+                }
+        }
+        td_steady_free(s);
+    }
+    for (int b = 0; b < NB; b++)
+        CHECK(seen[b], "no reason with '%s': the series do not reach that branch", branch[b]);
+    printf("reason text: %ld reads, hash %016llx\n", reads, (unsigned long long)h);
+    CHECK(h == REASON_HASH, "the reasons read differ from the texts they were (hash %016llx, expected %016llx)",
+          (unsigned long long)h, (unsigned long long)REASON_HASH);
 }
 
 /* With replicas the error is the replicas' spread too: the estimate with R = 16 is about 4 times
@@ -600,7 +667,7 @@ int main(int argc, char **argv)
         {"zero_mean", test_zero_mean},     {"window_mean", test_window_mean_exact},
         {"bad_input", test_bad_input},     {"sticky", test_sticky},
         {"coverage", test_coverage},       {"drift_coverage", test_drift_coverage},
-        {"first_block", test_first_block},
+        {"first_block", test_first_block}, {"reason_text", test_reason_text},
     };
     int ran = 0;
     for (size_t i = 0; i < sizeof tests / sizeof tests[0]; i++)
