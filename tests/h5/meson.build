@@ -86,3 +86,9 @@ test('h5-server-ens', python3_debian,
   env : ['TISSUED=' + tissued_exe.full_path()],
   depends : tissued_exe,
   suite : 'h5', timeout : 120)
+# A failing checkpoint, restore or recording reaches tissued run, the server's reply and
+# tissuectl with the library's whole message (its prefixes included), word for word.
+test('h5-error-messages', python3_debian,
+  args : [files('test_error_messages.py'), tissued_exe, tissuectl_exe],
+  depends : [tissued_exe, tissuectl_exe],
+  suite : 'h5', timeout : 180)
