@@ -35,7 +35,7 @@ typedef enum {
 
 typedef struct {
     td_status code;
-    char msg[320];
+    char msg[512]; /* room for a file name of NAME_MAX (255) bytes and its sentence */
 } td_error;
 
 /* Integrators for the overdamped equation of motion. */

@@ -162,7 +162,7 @@ struct td_server {
     bool running;       /* false: paused */
     const char *pause_reason; /* "user", "start", "goal", "instability", "step" */
     bool unstable;      /* the last stepping failed; cleared by resume/step/reset */
-    char last_error[320];
+    char last_error[sizeof ((td_error *)0)->msg];
     bool stop_requested;
 
     /* The stage schedule (the scene's, or one loaded with the `protocol` command). */

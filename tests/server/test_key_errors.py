@@ -1,7 +1,8 @@
 """A bad key file's message reaches the user whole, word for word, through each program
 that reads keys (they share keys.c's td_cert_load / td_keyring_load, whose errors are
 td_error values): tissuectl (exit 2, before any connection), `tissued keygen` (exit 1) and
-`tissued serve` at start (exit 2). Each message names the file and what is wrong with it.
+`tissued serve` at start (exit 2). Each message names the file and what is wrong with it,
+also when the file's name is long (250 bytes).
 """
 import os
 import shutil
@@ -56,6 +57,20 @@ def test_messages():
         for args, msg in cases:
             got = ctl(*args)
             assert got == "tissuectl: %s\n" % msg, (args, got)
+        # a long name (250 bytes, a file deep in a long path): its message is longer than the
+        # 320 bytes a td_error held, and must still arrive whole
+        deep = os.path.join(d, *(["d" * 200] * 5))
+        os.makedirs(deep)
+        long_bad = os.path.join(deep, "k" * 246 + ".key")
+        shutil.copy(bad, long_bad)
+        got = ctl(long_bad, alice_sec)
+        want = "tissuectl: key file '%s': %s\n" % (os.path.basename(long_bad), NOT_A_CERT)
+        assert len(want) > 330 and got == want, (len(got), got)
+        long_pub = os.path.join(deep, "p" * 246 + ".key")
+        shutil.copy(srv_pub, long_pub)
+        got = ctl(srv_pub, long_pub)
+        assert got == ("tissuectl: key file '%s': no valid secret-key line (give the NAME.key_secret file, not "
+                       "NAME.key)\n" % os.path.basename(long_pub)), (len(got), got)
         os.chmod(alice_sec, 0o640)
         got = ctl(srv_pub, alice_sec)
         assert got == ("tissuectl: secret key file 'alice.key_secret' is open to other users (mode 0640); "
