@@ -426,22 +426,9 @@ static void test_near_scan(void)
 
 int main(int argc, char **argv)
 {
-    const char *only = argc > 1 ? argv[1] : NULL;
-    if (!only || !strcmp(only, "t1_near_list"))
-        test_t1_near_list();
-    if (!only || !strcmp(only, "t1_journal"))
-        test_t1_journal();
-    if (!only || !strcmp(only, "noise_blocks"))
-        test_noise_blocks();
-    if (!only || !strcmp(only, "sincos"))
-        test_sincos();
-    if (!only || !strcmp(only, "ziggurat"))
-        test_ziggurat();
-    if (!only || !strcmp(only, "threads"))
-        test_threads();
-    if (!only || !strcmp(only, "avx2_path"))
-        test_avx2_path();
-    if (!only || !strcmp(only, "near_scan"))
-        test_near_scan();
-    return check_summary("engine internal");
+    static const check_test tests[] = {{"t1_near_list", test_t1_near_list}, {"t1_journal", test_t1_journal},
+                                       {"noise_blocks", test_noise_blocks}, {"sincos", test_sincos},
+                                       {"ziggurat", test_ziggurat},         {"threads", test_threads},
+                                       {"avx2_path", test_avx2_path},       {"near_scan", test_near_scan}};
+    return check_run("engine internal", tests, sizeof tests / sizeof tests[0], argc, argv);
 }

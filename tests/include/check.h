@@ -3,6 +3,7 @@
 #define TD_CHECK_H
 
 #include <stdio.h>
+#include <string.h>
 
 static int check_failures;
 
@@ -29,6 +30,29 @@ static inline int check_summary(const char *name)
     }
     printf("%s: all checks passed\n", name);
     return 0;
+}
+
+/* A test program's named tests: check_run runs the one named by argv[1] (all without one)
+   and ends as check_summary does; a name it does not know exits 2, so a misspelt meson test
+   argument fails instead of passing having run nothing. */
+typedef struct {
+    const char *name;
+    void (*fn)(void);
+} check_test;
+
+static inline int check_run(const char *name, const check_test *tests, size_t n, int argc, char **argv)
+{
+    int ran = 0;
+    for (size_t i = 0; i < n; i++)
+        if (argc < 2 || strcmp(argv[1], tests[i].name) == 0) {
+            tests[i].fn();
+            ran++;
+        }
+    if (!ran) {
+        fprintf(stderr, "%s: no test named %s\n", name, argv[1]);
+        return 2;
+    }
+    return check_summary(name);
 }
 
 #endif

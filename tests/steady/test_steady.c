@@ -660,7 +660,7 @@ static void test_bad_input(void)
 
 int main(int argc, char **argv)
 {
-    struct { const char *name; void (*fn)(void); } tests[] = {
+    static const check_test tests[] = {
         {"constant", test_constant},       {"replicas", test_replicas_shrink},
         {"relaxation", test_relaxation},   {"exponential", test_exponential}, {"ramp", test_ramp},
         {"step_change", test_step_change}, {"minimum_span", test_minimum_span},
@@ -669,15 +669,5 @@ int main(int argc, char **argv)
         {"coverage", test_coverage},       {"drift_coverage", test_drift_coverage},
         {"first_block", test_first_block}, {"reason_text", test_reason_text},
     };
-    int ran = 0;
-    for (size_t i = 0; i < sizeof tests / sizeof tests[0]; i++)
-        if (argc < 2 || strcmp(argv[1], tests[i].name) == 0) {
-            tests[i].fn();
-            ran++;
-        }
-    if (!ran) {
-        fprintf(stderr, "no test named %s\n", argv[1]);
-        return 2;
-    }
-    return check_summary("steady");
+    return check_run("steady", tests, sizeof tests / sizeof tests[0], argc, argv);
 }
