@@ -33,9 +33,10 @@ the 2% that matter here. The on/gw ratio of neighbouring windows is the pages' s
 3 browsers add to the gateway's own cost). The frames each page drew are counted from the
 page itself, the snapshots the server built from its sequence numbers; CPU per frame (the
 pages', the gateway's) from /proc. The load average is printed: the machine may be shared.
-A layout meets the target only if its on ratio is >= 0.95 AND the pages drew at least 0.8 x
---fps frames a second each (the target is stated at 30 snapshots/s: a layout whose pages get
-a few frames a second says nothing about it).
+A layout meets the target only if its on ratio's mean - 2 SE is >= 0.95 AND the pages drew at
+least 0.8 x --fps frames a second each (the target is stated at 30 snapshots/s: a layout whose
+pages get a few frames a second says nothing about it); it fails where mean + 2 SE < 0.95, and
+an interval that spans 0.95 is reported as not resolved.
 """
 import argparse
 import json
@@ -469,10 +470,22 @@ def main():
         print("  JavaScript per draw in a page (running mean): tissue %.1f ms, plots %.1f ms"
               % (med(x[0] for row in r["ms"] for x in row), med(x[1] for row in r["ms"] for x in row)))
         fast = med(allf) >= 0.8 * args.fps
-        m = med(ratios["on"])
-        verdict = ("MET" if m >= 0.95 and fast else
-                   "not met" if m < 0.95 else
-                   "not shown: ratio >= 0.95 but the pages drew %.1f frames/s, not >= %.0f" % (med(allf), 0.8 * args.fps))
+        # The verdict takes the on/off ratio's mean +- 2 SE, not its median alone: on this kind of
+        # VM the off windows drift by tens of per cent, and a median of a dozen such ratios lands
+        # on either side of 0.95 by chance. Only an interval wholly on one side decides.
+        on = ratios["on"]
+        m = statistics.mean(on)
+        se2 = 2 * statistics.stdev(on) / len(on) ** 0.5 if len(on) > 1 else float("inf")
+        if m + se2 < 0.95:
+            verdict = "not met (on/off %.3f +- %.3f)" % (m, se2)
+        elif m - se2 < 0.95:
+            verdict = ("not resolved: on/off %.3f +- %.3f (mean +- 2 SE) spans 0.95; more windows or a "
+                       "quieter machine" % (m, se2))
+        elif fast:
+            verdict = "MET (on/off %.3f +- %.3f)" % (m, se2)
+        else:
+            verdict = ("not shown: on/off %.3f +- %.3f but the pages drew %.1f frames/s, not >= %.0f"
+                       % (m, se2, med(allf), 0.8 * args.fps))
         print("  target (on/off >= 0.95 with each page drawing >= 0.8 x --fps): %s" % verdict)
     print("\nserver subscribers at the end: %s" % json.dumps(status["subscribers"]))
 
