@@ -69,22 +69,6 @@ double td_near_threshold(const td_sim *s)
     return (s->p.l_T1 + 2.0 * limit) / (1.0 - r) * (1.0 + 1e-9) + 1e-12;
 }
 
-/* Record edge a-b as near a T1; returns false if the list cannot grow. */
-static bool near_push(td_forces *f, int a, int b)
-{
-    if (f->n_near == f->near_cap) {
-        int *grown = realloc(f->near, 4 * (size_t)f->near_cap * sizeof(int));
-        if (!grown)
-            return false;
-        f->near = grown;
-        f->near_cap *= 2;
-    }
-    f->near[2 * f->n_near] = a < b ? a : b;
-    f->near[2 * f->n_near + 1] = a < b ? b : a;
-    f->n_near++;
-    return true;
-}
-
 /* Pass 1, edges [e0, e1): minimum-image vector, length, inverse length. The
    gather of the end points and the arithmetic are separate loops so that the
    second one vectorises. */
@@ -152,29 +136,8 @@ static inline __attribute__((always_inline)) bool near_block_hit(const double *l
     return hits != 0;
 }
 
-/* Edges of [e0, e1) shorter than the threshold, into f's near list. */
-TD_PASS void near_scan(const td_sim *s, td_forces *f, double threshold, int e0, int e1, bool wide)
-{
-    const double *len = s->sc.len;
-    if (!wide) {
-#pragma GCC unroll 4
-        for (int e = e0; e < e1; e++)
-            if (len[e] < threshold && !near_push(f, s->edge_v[2 * e], s->edge_v[2 * e + 1]))
-                f->near_complete = false;
-        return;
-    }
-    for (int b0 = e0; b0 < e1; b0 += NEAR_BLOCK) {
-        int b1 = e1 - b0 < NEAR_BLOCK ? e1 : b0 + NEAR_BLOCK;
-        if (b1 - b0 == NEAR_BLOCK && !near_block_hit(len + b0, threshold))
-            continue;
-        for (int e = b0; e < b1; e++)
-            if (len[e] < threshold && !near_push(f, s->edge_v[2 * e], s->edge_v[2 * e + 1]))
-                f->near_complete = false;
-    }
-}
-
-/* The same for a part of a threaded evaluation: the edges, in order, into
-   near_e from e0 on; returns how many. */
+/* Edges of [e0, e1) shorter than the threshold, in order, into near_e from e0
+   on; returns how many. The serial evaluation scans all edges as one part. */
 TD_PASS int near_scan_part(const td_sim *s, double threshold, int e0, int e1, bool wide)
 {
     const double *len = s->sc.len;
@@ -448,6 +411,17 @@ TD_TARGET_AVX2 static void force_part_avx2(void *arg, int k)
 }
 #endif
 
+/* The serial scan's n near edges (near_e from 0 on) as f's near list. */
+TD_PASS void near_list_serial(const td_sim *s, td_forces *f, int n)
+{
+    if (!near_reserve(f, n)) {
+        f->near_complete = false; /* the T1 pass scans every edge */
+        return;
+    }
+    near_copy_part(s, f, 0, n, 0);
+    f->n_near = n;
+}
+
 /* The passes of an evaluation on the calling thread alone. */
 TD_PASS int forces_serial_body(const td_sim *s, const double *x, const double *y,
                                const td_box *box, td_forces *f, double *area, double *perim,
@@ -457,7 +431,7 @@ TD_PASS int forces_serial_body(const td_sim *s, const double *x, const double *y
     int E = s->n_edges, V = s->n_vertices;
     edge_pass(s, x, y, box, 0, E);
     if (near_threshold >= 0.0)
-        near_scan(s, f, near_threshold, 0, E, wide);
+        near_list_serial(s, f, near_scan_part(s, near_threshold, 0, E, wide));
     int bad = cell_pass(s, area, perim, motile, 0, s->n_cells);
     edge_force_pass(s, motile, 0, E);
     vertex_pass(s, f, motile, 0, V);
